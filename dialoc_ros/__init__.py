@@ -1,0 +1,1 @@
+"""DiaLoc for ROS 2: dialog-based localization on a map, turn by turn."""

@@ -1,0 +1,215 @@
+"""
+The ``dialoc`` command: dataset tools, scoring and the main job.
+
+Each subcommand is a function ``cmd_<name>(args) -> int``; heavy imports happen inside them so
+that ``dialoc --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import fields, replace
+from pathlib import Path
+import sys
+from typing import Callable, Sequence
+
+from dialoc_ros.data.way import SPLITS, WayFormatError
+
+DEFAULT_DATA = Path('data/synth0')
+
+
+class CliError(Exception):
+    """A user-facing error: printed without a traceback, exit status 2."""
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    """Generate the synthetic WAY benchmark."""
+    from dialoc_ros.data.synth.generate import PRESETS, format_summary, generate
+
+    config = PRESETS[args.preset]
+    overrides = {f.name: getattr(args, f.name) for f in fields(config)
+                 if getattr(args, f.name, None) is not None}
+    try:
+        config = replace(config, **overrides)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.force:
+        raise CliError(f'{out}: output folder is not empty (use --force to write over it)')
+    summary = generate(out, seed=args.seed, config=config, progress=not args.quiet)
+    print(format_summary(summary))
+    return 0
+
+
+def _episodes(dataset, split: str):
+    if split not in SPLITS:
+        raise CliError(f'split {split!r}: expected one of {", ".join(SPLITS)}')
+    return dataset.episodes(split)
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    """Score a predictions file against a split."""
+    from dialoc_ros.data.scoring import (
+        format_metrics, read_predictions, score_predictions, write_metrics)
+    from dialoc_ros.data.way import WayDataset
+
+    dataset = WayDataset(args.data)
+    episodes = _episodes(dataset, args.split)
+    predictions = read_predictions(args.predictions)
+    metrics = score_predictions(dataset, episodes, predictions, where=str(args.predictions))
+    metrics['split'] = args.split
+    path = write_metrics(args.out, metrics)
+    print(format_metrics(metrics, f'{args.split}: {args.predictions}'))
+    print(f'wrote {path}')
+    return 0
+
+
+def run_baseline(data: Path | str, split: str, name: str, out: Path | str, seed: int = 0,
+                 title: str = '') -> dict:
+    """Predict with a chance baseline, write predictions.json and metrics.json, print the table."""
+    from dialoc_ros.data.baselines import baseline_predictions
+    from dialoc_ros.data.scoring import (
+        format_metrics, score_predictions, write_metrics, write_predictions)
+    from dialoc_ros.data.way import WayDataset
+
+    dataset = WayDataset(data)
+    episodes = _episodes(dataset, split)
+    predictions = baseline_predictions(dataset, episodes, name, seed=seed)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_predictions(out / 'predictions.json', predictions)
+    if episodes and episodes[0].final is None:
+        print(f'{split} has no ground truth: wrote {out / "predictions.json"} only')
+        return {}
+    metrics = score_predictions(dataset, episodes, predictions, where=name)
+    metrics.update(split=split, baseline=name, seed=seed)
+    write_metrics(out, metrics)
+    print(format_metrics(metrics, title or f'{name} baseline on {split}'))
+    print(f'wrote {out / "predictions.json"} and {out / "metrics.json"}')
+    return metrics
+
+
+def cmd_baseline(args: argparse.Namespace) -> int:
+    """Chance-level baselines."""
+    run_baseline(args.data, args.split, args.name, args.out, args.seed)
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    """Draw one episode: floor plan with the path, occupancy twin, dialog."""
+    from dialoc_ros.data.figures import episode_figure
+    from dialoc_ros.data.way import WayDataset
+
+    dataset = WayDataset(args.data)
+    episodes = _episodes(dataset, args.split)
+    if args.episode is None:
+        episode = episodes[0]
+    else:
+        matches = [e for e in episodes if e.episode_id == args.episode]
+        if not matches:
+            raise CliError(f'episode {args.episode!r} is not in {args.split}')
+        episode = matches[0]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    episode_figure(dataset, episode).save(out)
+    print(f'wrote {out} (episode {episode.episode_id}, scan {episode.scan})')
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """
+    Run the main job on the embedded defaults.
+
+    Generates the default synthetic benchmark (seed 0) unless it is there, then scores the chance
+    baselines on valSeen and valUnseen.
+    """
+    from dialoc_ros.data.synth.generate import format_summary, generate
+
+    data = Path(args.data)
+    if not (data / 'summary.json').is_file():
+        print(f'generating the synthetic WAY benchmark into {data} ...')
+        print(format_summary(generate(data, seed=0)))
+    else:
+        print(f'using the benchmark in {data}')
+    rows = []
+    for split in ('valSeen', 'valUnseen'):
+        for name in ('random', 'center'):
+            m = run_baseline(data, split, name, Path(args.out) / f'{name}_{split}')
+            rows.append((split, name, m['final']))
+    print('\nchance levels (floor given):')
+    print(f'{"split":<11}{"baseline":<10}{"LE (m)":>8}{"Acc@0":>8}{"Acc@3":>8}{"Acc@5":>8}')
+    for split, name, f in rows:
+        a = f['acc_pct']
+        print(f'{split:<11}{name:<10}{f["le_m"]:8.2f}{a["0"]:8.2f}{a["3"]:8.2f}{a["5"]:8.2f}')
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser of ``dialoc`` and its subcommands."""
+    from dialoc_ros.data.synth.generate import PRESETS, SynthConfig
+
+    parser = argparse.ArgumentParser(
+        prog='dialoc', description='Dialog-based localization (DiaLoc) tools: the WAY dataset, '
+        'the synthetic benchmark, scoring.')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    def add(name: str, func: Callable[[argparse.Namespace], int], help_: str
+            ) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_, description=func.__doc__)
+        p.set_defaults(func=func)
+        return p
+
+    p = add('synth', cmd_synth, 'generate a synthetic benchmark in the WAY layout')
+    p.add_argument('--out', required=True, help='dataset root to write')
+    p.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    p.add_argument('--preset', choices=sorted(PRESETS), default='default',
+                   help='size preset (default: WAY-sized; tiny is for tests)')
+    for f in fields(SynthConfig):
+        p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name,
+                       type=float if f.type in (float, 'float') else int,
+                       help=f'override the preset (default preset: {f.default})')
+    p.add_argument('--force', action='store_true', help='write into a non-empty folder')
+    p.add_argument('--quiet', action='store_true', help='no progress bars')
+
+    p = add('score', cmd_score, 'score predictions (LE, Acc@k, CMC, per turn)')
+    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
+    p.add_argument('--split', required=True, help='train, valSeen, valUnseen or test')
+    p.add_argument('--predictions', required=True,
+                   help='{episodeId: {"viewpoint": vp, "turns": [...]}} JSON file')
+    p.add_argument('--out', required=True, help='folder for metrics.json')
+
+    p = add('baseline', cmd_baseline, 'chance-level baselines (random or map-centre node)')
+    p.add_argument('name', choices=('random', 'center'))
+    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
+    p.add_argument('--split', required=True, help='train, valSeen, valUnseen or test')
+    p.add_argument('--out', required=True, help='folder for predictions.json and metrics.json')
+    p.add_argument('--seed', type=int, default=0, help='seed of the random baseline')
+
+    p = add('show', cmd_show, 'draw an episode (floor plan, occupancy map, path, dialog)')
+    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
+    p.add_argument('--split', default='valUnseen', help='split (default valUnseen)')
+    p.add_argument('--episode', help='episodeId (default: the first of the split)')
+    p.add_argument('--out', required=True, help='PNG file to write')
+
+    p = add('demo', cmd_demo, 'the main job on the embedded defaults')
+    p.add_argument('--data', default=str(DEFAULT_DATA),
+                   help=f'benchmark root, generated if missing (default {DEFAULT_DATA})')
+    p.add_argument('--out', default='runs/demo', help='output folder (default runs/demo)')
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dialoc`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (CliError, WayFormatError, FileNotFoundError) as e:
+        print(f'dialoc {args.command}: error: {e}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f'dialoc {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

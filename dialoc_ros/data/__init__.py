@@ -1,0 +1,1 @@
+"""The data layer: WAY reader, scoring, baselines, synthetic benchmark; no torch or rclpy."""

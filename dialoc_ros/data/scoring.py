@@ -1,0 +1,312 @@
+"""
+Scoring of WAY localization, the Graph_LED definition that DiaLoc uses (floor given).
+
+A prediction is a viewpoint per episode (and optionally one per turn). Heatmap predictions are
+turned into viewpoints with :func:`snap_heatmap`: upsample to the native 700 x 1200 map, take the
+argmax on the true floor, snap to the nearest node (Euclidean, in pixels) of that floor that has
+geodesic distances. The localization error LE is the geodesic distance in metres between the
+ground-truth node and the predicted one; Acc@k is the share of episodes with LE <= k.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+import math
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from dialoc_ros.data.way import (
+    Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, ScanNodes, WayDataset, WayFormatError)
+import numpy as np
+
+ACC_THRESHOLDS_M = (0, 3, 5, 10)
+CMC_THRESHOLDS_M = tuple(range(21))
+
+
+# -- heatmap helpers ----------------------------------------------------------------------
+
+def upsample_heatmap(heatmap: np.ndarray,
+                     shape: tuple[int, int] = (MAP_HEIGHT_PX, MAP_WIDTH_PX)) -> np.ndarray:
+    """
+    Bilinearly resize a [row, col] heatmap to ``shape`` = (rows, cols), e.g. 56x56 to 700x1200.
+
+    Pixel centres are aligned (half-pixel convention), as torch's ``align_corners=False``.
+    """
+    heatmap = np.asarray(heatmap, dtype=np.float64)
+    if heatmap.ndim != 2 or heatmap.size == 0:
+        raise ValueError(f'heatmap should be a non-empty 2-D array, got shape {heatmap.shape}')
+    rows, cols = shape
+    out = heatmap
+    for axis, n_out in ((0, rows), (1, cols)):
+        n_in = out.shape[axis]
+        pos = np.clip((np.arange(n_out) + 0.5) * n_in / n_out - 0.5, 0, n_in - 1)
+        lo = np.floor(pos).astype(int)
+        hi = np.minimum(lo + 1, n_in - 1)
+        w = pos - lo
+        a, b = np.take(out, lo, axis=axis), np.take(out, hi, axis=axis)
+        w = w[:, None] if axis == 0 else w[None, :]
+        out = a * (1 - w) + b * w
+    return out
+
+
+def heatmap_argmax(heatmap: np.ndarray) -> tuple[int, int]:
+    """(row, col) of the maximum; the first one in row-major order on ties."""
+    heatmap = np.asarray(heatmap)
+    row, col = np.unravel_index(int(np.argmax(heatmap)), heatmap.shape)
+    return int(row), int(col)
+
+
+def snap_to_node(nodes: ScanNodes, floor: int, pixel_xy: tuple[float, float]) -> str:
+    """Return the node of ``floor`` nearest (Euclidean, pixels) to ``pixel_xy`` [x, y]."""
+    candidates = nodes.on_floor(floor)
+    if candidates.size == 0:
+        raise WayFormatError(f'scan {nodes.scan}: no node with geodesic distances on floor '
+                             f'{floor}')
+    d2 = ((nodes.pixels_xy[candidates] - np.asarray(pixel_xy, dtype=float)) ** 2).sum(axis=1)
+    return nodes.viewpoints[int(candidates[int(np.argmin(d2))])]
+
+
+def snap_heatmap(nodes: ScanNodes, floor: int, heatmap: np.ndarray,
+                 shape: tuple[int, int] = (MAP_HEIGHT_PX, MAP_WIDTH_PX)) -> str:
+    """Upsample ``heatmap`` to the native map ``shape``, take its argmax and snap it to a node."""
+    row, col = heatmap_argmax(upsample_heatmap(heatmap, shape))
+    return snap_to_node(nodes, floor, (col, row))
+
+
+def probability_at_pixel(probabilities: np.ndarray, pixel_xy: tuple[float, float],
+                         shape: tuple[int, int] = (MAP_HEIGHT_PX, MAP_WIDTH_PX)) -> float:
+    """
+    Return the probability of the heatmap cell holding a map pixel.
+
+    ``pixel_xy`` is [x=col, y=row] on a map of ``shape`` = (rows, cols).
+
+    ``probabilities`` is a normalised heatmap at its own resolution (e.g. a 56x56 softmax), so
+    the value is comparable across map sizes: the paper's per-turn "confidence".
+    """
+    probabilities = np.asarray(probabilities, dtype=np.float64)
+    rows, cols = probabilities.shape
+    row = min(max(int(pixel_xy[1] * rows / shape[0]), 0), rows - 1)
+    col = min(max(int(pixel_xy[0] * cols / shape[1]), 0), cols - 1)
+    return float(probabilities[row, col])
+
+
+# -- predictions --------------------------------------------------------------------------
+
+@dataclass
+class Prediction:
+    """A submission entry: the final viewpoint and optionally one per turn."""
+
+    viewpoint: str
+    turns: list[str] | None = None
+
+
+def read_predictions(path: Path | str) -> dict[str, Prediction]:
+    """Read ``{episodeId: {"viewpoint": vp, "turns": [vp, ...]}}``; ``turns`` is optional."""
+    path = Path(path)
+    if not path.is_file():
+        raise WayFormatError(f'{path}: predictions file not found')
+    try:
+        raw = json.loads(path.read_text(encoding='utf-8'))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise WayFormatError(f'{path}: malformed JSON ({e})') from None
+    if not isinstance(raw, dict):
+        raise WayFormatError(f'{path}: expected an object keyed by episodeId')
+    out = {}
+    for episode_id, entry in raw.items():
+        where = f'{path}: episode {episode_id}'
+        if not isinstance(entry, dict) or not isinstance(entry.get('viewpoint'), str):
+            raise WayFormatError(f'{where}: expected {{"viewpoint": "<id>", "turns": [...]}}')
+        turns = entry.get('turns')
+        if turns is not None and (not isinstance(turns, list)
+                                  or not all(isinstance(t, str) for t in turns)):
+            raise WayFormatError(f"{where}: field 'turns' should be a list of viewpoint ids")
+        out[str(episode_id)] = Prediction(entry['viewpoint'], turns)
+    return out
+
+
+def write_predictions(path: Path | str, predictions: Mapping[str, Prediction]) -> None:
+    """Write predictions in the submission format, episodes in the given order."""
+    out = {}
+    for episode_id, p in predictions.items():
+        out[episode_id] = {'viewpoint': p.viewpoint}
+        if p.turns is not None:
+            out[episode_id]['turns'] = list(p.turns)
+    Path(path).write_text(json.dumps(out, indent=1) + '\n', encoding='utf-8')
+
+
+# -- metrics ------------------------------------------------------------------------------
+
+def summarize_errors(errors_m: Sequence[float]) -> dict[str, Any]:
+    """Mean LE (metres) and Acc@0/3/5/10 (percent) of a list of errors."""
+    e = np.asarray(errors_m, dtype=float)
+    if e.size == 0:
+        return {'count': 0, 'le_m': None, 'acc_pct': {str(k): None for k in ACC_THRESHOLDS_M}}
+    return {'count': int(e.size), 'le_m': round(float(e.mean()), 4),
+            'acc_pct': {str(k): round(100.0 * float((e <= k).mean()), 4)
+                        for k in ACC_THRESHOLDS_M}}
+
+
+def cmc_curve(errors_m: Sequence[float]) -> dict[str, list[float]]:
+    """Acc@k in percent for k = 0..20 metres."""
+    e = np.asarray(errors_m, dtype=float)
+    return {'k_m': list(CMC_THRESHOLDS_M),
+            'acc_pct': [round(100.0 * float((e <= k).mean()), 4) if e.size else 0.0
+                        for k in CMC_THRESHOLDS_M]}
+
+
+@dataclass
+class EpisodeScore:
+    """Errors of one episode: the final prediction, and per turn when turns were given."""
+
+    episode_id: str
+    num_turns: int
+    error_m: float
+    turn_errors_m: list[float] | None = None          # vs the location after each turn
+    turn_errors_final_m: list[float] | None = None    # vs the final location
+    confidences: list[float] | None = None
+
+
+@dataclass
+class Scorer:
+    """Scores viewpoint predictions against a split; the distance tables are read once."""
+
+    dataset: WayDataset
+    _nodes: dict[str, ScanNodes] = field(default_factory=dict)
+
+    def nodes(self, scan: str) -> ScanNodes:
+        """Arrays of ``scan`` (cached here and in the dataset)."""
+        if scan not in self._nodes:
+            self._nodes[scan] = self.dataset.scan_nodes(scan)
+        return self._nodes[scan]
+
+    def distance_m(self, scan: str, gt_viewpoint: str, viewpoint: str, where: str) -> float:
+        """Geodesic distance between two viewpoints of ``scan``; ``where`` names the caller."""
+        nodes = self.nodes(scan)
+        if viewpoint not in nodes.index:
+            raise WayFormatError(f'{where}: viewpoint {viewpoint!r} is not a node of scan {scan} '
+                                 'with geodesic distances')
+        if gt_viewpoint not in nodes.index:
+            raise WayFormatError(f'{where}: ground-truth viewpoint {gt_viewpoint!r} has no '
+                                 f'geodesic distances in scan {scan}')
+        d = nodes.geodesic_m[nodes.index[gt_viewpoint], nodes.index[viewpoint]]
+        if not math.isfinite(d):
+            raise WayFormatError(f'{where}: no geodesic distance between {gt_viewpoint} and '
+                                 f'{viewpoint} in scan {scan}')
+        return float(d)
+
+    def score_episode(self, episode: Episode, prediction: Prediction,
+                      where: str = 'predictions') -> EpisodeScore:
+        """Errors of one episode's prediction."""
+        if episode.final is None:
+            raise WayFormatError(f'{where}: episode {episode.episode_id} has no finalLocation '
+                                 '(the test split is not scored here)')
+        at = f'{where}: episode {episode.episode_id}'
+        final_vp = episode.final.viewpoint
+        score = EpisodeScore(episode.episode_id, episode.num_turns,
+                             self.distance_m(episode.scan, final_vp, prediction.viewpoint, at))
+        if prediction.turns is not None:
+            if len(prediction.turns) != episode.num_turns:
+                raise WayFormatError(f"{at}: 'turns' has {len(prediction.turns)} entries, the "
+                                     f'dialog has {episode.num_turns} turns')
+            score.turn_errors_m = [
+                self.distance_m(episode.scan, episode.turn_location(t).viewpoint, vp, at)
+                for t, vp in enumerate(prediction.turns)]
+            score.turn_errors_final_m = [
+                self.distance_m(episode.scan, final_vp, vp, at) for vp in prediction.turns]
+        return score
+
+
+def score_predictions(dataset: WayDataset, episodes: Sequence[Episode],
+                      predictions: Mapping[str, Prediction],
+                      where: str = 'predictions',
+                      confidences: Mapping[str, Sequence[float]] | None = None
+                      ) -> dict[str, Any]:
+    """
+    Score a split's predictions: the dictionary written to ``metrics.json``.
+
+    Every episode of the split needs a prediction; predictions for unknown episodes are an error
+    too, since they mean the wrong split or file. ``confidences`` (episodeId to the probability
+    at the ground-truth pixel per turn) is added per turn when given.
+    """
+    known = {e.episode_id for e in episodes}
+    missing = [e.episode_id for e in episodes if e.episode_id not in predictions]
+    extra = [k for k in predictions if k not in known]
+    if missing:
+        raise WayFormatError(f'{where}: no prediction for {len(missing)} of {len(episodes)} '
+                             f'episodes (first: {", ".join(missing[:5])})')
+    if extra:
+        raise WayFormatError(f'{where}: {len(extra)} predictions for episodes not in the split '
+                             f'(first: {", ".join(extra[:5])}); is it the right split?')
+    scorer = Scorer(dataset)
+    scores = [scorer.score_episode(e, predictions[e.episode_id], where) for e in episodes]
+    if confidences is not None:
+        for s in scores:
+            s.confidences = list(confidences.get(s.episode_id, []))
+    errors = [s.error_m for s in scores]
+    metrics: dict[str, Any] = {'num_episodes': len(scores), 'final': summarize_errors(errors),
+                               'cmc': cmc_curve(errors)}
+    per_turn = [s for s in scores if s.turn_errors_m is not None]
+    if per_turn:
+        metrics['per_turn'] = per_turn_metrics(per_turn)
+    return metrics
+
+
+def per_turn_metrics(scores: Sequence[EpisodeScore]) -> dict[str, Any]:
+    """Per-turn LE grouped by dialog length T, and by turn index over all dialogs."""
+    by_length: dict[str, Any] = {}
+    for length in sorted({s.num_turns for s in scores}):
+        group = [s for s in scores if s.num_turns == length]
+        entry = {
+            'num_episodes': len(group),
+            'le_m': [round(float(np.mean([s.turn_errors_m[t] for s in group])), 4)
+                     for t in range(length)],
+            'le_m_vs_final': [round(float(np.mean([s.turn_errors_final_m[t] for s in group])), 4)
+                              for t in range(length)]}
+        if all(s.confidences for s in group):
+            entry['confidence'] = [round(float(np.mean([s.confidences[t] for s in group])), 6)
+                                   for t in range(length)]
+        by_length[str(length)] = entry
+    max_turns = max(s.num_turns for s in scores)
+    by_index = []
+    for t in range(max_turns):
+        group = [s for s in scores if s.num_turns > t]
+        row = summarize_errors([s.turn_errors_m[t] for s in group])
+        row['turn'] = t + 1
+        if all(s.confidences for s in group):
+            row['confidence'] = round(float(np.mean([s.confidences[t] for s in group])), 6)
+        by_index.append(row)
+    return {'by_dialog_length': by_length, 'by_turn': by_index}
+
+
+def format_metrics(metrics: Mapping[str, Any], title: str = '') -> str:
+    """Format a metrics dictionary as a plain-text table for the terminal."""
+    lines = [title] if title else []
+    accs = ''.join(f'{"Acc@" + str(k):>8}' for k in ACC_THRESHOLDS_M)
+    head = f'{"":<14}{"n":>6}{"LE (m)":>9}' + accs
+
+    def row(name: str, s: Mapping[str, Any]) -> str:
+        le = f'{s["le_m"]:9.2f}' if s['le_m'] is not None else f'{"-":>9}'
+        accs = ''.join(f'{s["acc_pct"][str(k)]:8.2f}' if s['acc_pct'][str(k)] is not None
+                       else f'{"-":>8}' for k in ACC_THRESHOLDS_M)
+        return f'{name:<14}{s["count"]:>6}{le}{accs}'
+
+    lines += [head, row('final', metrics['final'])]
+    for r in metrics.get('per_turn', {}).get('by_turn', []):
+        lines.append(row(f'after turn {r["turn"]}', r))
+    by_length = metrics.get('per_turn', {}).get('by_dialog_length', {})
+    if by_length:
+        lines.append('LE (m) per turn, by dialog length T:')
+        for length, entry in by_length.items():
+            values = ' '.join(f'{v:6.2f}' for v in entry['le_m'])
+            lines.append(f'  T={length:<3} n={entry["num_episodes"]:<5} {values}')
+    return '\n'.join(lines)
+
+
+def write_metrics(out_dir: Path | str, metrics: Mapping[str, Any]) -> Path:
+    """Write ``metrics.json`` under ``out_dir`` (created) and return its path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / 'metrics.json'
+    path.write_text(json.dumps(metrics, indent=1) + '\n', encoding='utf-8')
+    return path

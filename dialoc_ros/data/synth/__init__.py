@@ -1,0 +1,1 @@
+"""The synthetic WAY benchmark: buildings, renders, navigation graphs, dialogs."""

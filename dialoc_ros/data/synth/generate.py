@@ -1,0 +1,292 @@
+"""
+Write a complete synthetic benchmark in the WAY layout (see dialoc_ros.data.way).
+
+Buildings are split three ways: train buildings (train and valSeen episodes), valUnseen
+buildings and test buildings, never shared. Every random draw comes from a generator seeded by
+(seed, what, index), so the same seed writes byte-identical files whatever is generated first.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict, dataclass, field, fields
+import json
+from pathlib import Path
+import time
+from typing import Any
+
+from dialoc_ros.data.synth.buildings import Building, make_building, scan_name
+from dialoc_ros.data.synth.dialogs import EpisodePlan, plan_episode, Scene, word_plan
+from dialoc_ros.data.synth.graph import build_graph
+from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
+from dialoc_ros.data.way import MAP_HEIGHT_PX
+import numpy as np
+from PIL import Image
+from tqdm import tqdm
+
+CAMERA_HEIGHT_M = 1.5
+FLOOR_HEIGHT_M = 3.0
+_SPLIT_CODES = {'train': 1, 'valSeen': 2, 'valUnseen': 3, 'test': 4}
+
+
+@dataclass
+class SynthConfig:
+    """How big the benchmark is. The defaults are sized like WAY."""
+
+    train_buildings: int = 60
+    val_unseen_buildings: int = 11
+    test_buildings: int = 12
+    train_episodes: int = 4000
+    val_seen_episodes: int = 300
+    val_unseen_episodes: int = 500
+    test_episodes: int = 500
+    two_floor_share: float = 0.4
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == 'two_floor_share':
+                if not 0.0 <= value <= 1.0:
+                    raise ValueError(f'two_floor_share must be in [0, 1], got {value}')
+            elif value < 1:
+                raise ValueError(f'{f.name} must be at least 1, got {value}')
+
+
+PRESETS = {
+    'default': SynthConfig(),
+    'small': SynthConfig(train_buildings=12, val_unseen_buildings=4, test_buildings=3,
+                         train_episodes=600, val_seen_episodes=60, val_unseen_episodes=100,
+                         test_episodes=60),
+    'tiny': SynthConfig(train_buildings=3, val_unseen_buildings=2, test_buildings=1,
+                        train_episodes=24, val_seen_episodes=8, val_unseen_episodes=12,
+                        test_episodes=6, two_floor_share=0.5),
+}
+
+
+@dataclass
+class SynthBuilding:
+    """A generated building with what is needed to write it and to plan episodes in it."""
+
+    building: Building
+    scene: Scene
+
+
+def _rng(seed: int, *path: int) -> np.random.Generator:
+    return np.random.default_rng([seed, *path])
+
+
+def _pixel(building: Building, xy: tuple[float, float]) -> list[int]:
+    return [int(round(xy[0] * building.px_per_m)), int(round(xy[1] * building.px_per_m))]
+
+
+def _location(sb: SynthBuilding, node: int) -> list:
+    n = sb.scene.graph.nodes[node]
+    return [n.viewpoint, _pixel(sb.building, n.xy), n.floor]
+
+
+def make_synth_building(seed: int, index: int, two_floor_share: float,
+                        used_names: set[str]) -> SynthBuilding:
+    """Make building number ``index`` of the benchmark with ``seed``."""
+    rng = _rng(seed, 0, index)
+    name = scan_name(rng)
+    while name in used_names:
+        name = scan_name(rng)
+    used_names.add(name)
+    floors = 2 if rng.random() < two_floor_share else 1
+    building = make_building(rng, name, floors)
+    return SynthBuilding(building, Scene(building, build_graph(rng, building)))
+
+
+def episode_record(sb: SynthBuilding, plan: EpisodePlan, dialog: list[str], episode_id: str,
+                   socket_id: str, with_ground_truth: bool) -> dict[str, Any]:
+    """One episode in the WAY schema."""
+    record: dict[str, Any] = {'episodeId': episode_id, 'scanName': sb.building.scan,
+                              'dialogArray': dialog}
+    if with_ground_truth:
+        final = plan.turns[-1].path[-1]
+        n = sb.scene.graph.nodes[final]
+        x_m, y_m = n.xy
+        record['finalLocation'] = {
+            'viewPoint': n.viewpoint, 'floor': n.floor, 'pixel_coord': _pixel(sb.building, n.xy),
+            'mesh_coord': [round(x_m, 3), round(MAP_HEIGHT_PX / sb.building.px_per_m - y_m, 3)]}
+        nav = [plan.start]
+        for turn in plan.turns:
+            nav += [i for i in turn.path if i != nav[-1]]
+        record['navPath'] = [sb.scene.graph.nodes[i].viewpoint for i in nav]
+        record['detailedNavPath'] = [[_location(sb, i) for i in turn.path]
+                                     for turn in plan.turns]
+    record['socketId'] = socket_id
+    return record
+
+
+def _write_json(path: Path, obj: Any, indent: int | None = None) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open('w', encoding='utf-8') as f:
+        json.dump(obj, f, indent=indent, separators=(',', ':') if indent is None else None)
+        f.write('\n')
+
+
+def _save_png(path: Path, array: np.ndarray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(array).save(path, optimize=False, compress_level=6)
+
+
+def write_building_files(root: Path, sb: SynthBuilding, tables: dict[str, dict]) -> None:
+    """Render both map styles and add the scan's entries to the shared tables."""
+    b, graph = sb.building, sb.scene.graph
+    scan = b.scan
+    for floor in b.floors:
+        f = floor.level
+        _save_png(root / 'floorplans' / f'floor_{f}' / f'{scan}_{f}.png',
+                  render_floorplan(b, floor))
+        _save_png(root / 'occupancy' / f'floor_{f}' / f'{scan}_{f}.png',
+                  render_occupancy(b, floor))
+        (root / 'occupancy' / f'floor_{f}' / f'{scan}_{f}.yaml').write_text(
+            f'image: {scan}_{f}.png\nmode: trinary\nresolution: {1.0 / b.px_per_m:.6f}\n'
+            'origin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\n'
+            'free_thresh: 0.25\n', encoding='utf-8')
+    tables['pix2mesh'][scan] = {str(f.level): {'threeMeterRadius': round(3 * b.px_per_m, 3)}
+                                for f in b.floors}
+    tables['node2pix'][scan] = {
+        n.viewpoint: [_pixel(b, n.xy), round(n.floor * FLOOR_HEIGHT_M + CAMERA_HEIGHT_M, 3),
+                      n.floor] for n in graph.nodes}
+    vps = [n.viewpoint for n in graph.nodes]
+    geo = np.round(graph.geodesic_m, 2)
+    tables['geodistance'][scan] = {
+        a: {b_: float(geo[i, j]) for j, b_ in enumerate(vps)} for i, a in enumerate(vps)}
+    adjacency = np.zeros((len(vps), len(vps)), dtype=bool)
+    for i, j in graph.edges:
+        adjacency[i, j] = adjacency[j, i] = True
+    rooms = [(n.floor, n.room) for n in graph.nodes]
+    connectivity = []
+    for i, n in enumerate(graph.nodes):
+        x_m, y_m = n.xy
+        z_m = n.floor * FLOOR_HEIGHT_M + CAMERA_HEIGHT_M
+        pose = [1.0, 0.0, 0.0, round(x_m, 4), 0.0, 1.0, 0.0,
+                round(MAP_HEIGHT_PX / b.px_per_m - y_m, 4), 0.0, 0.0, 1.0, z_m,
+                0.0, 0.0, 0.0, 1.0]
+        visible = [bool(adjacency[i, j] or (rooms[i] == rooms[j] and i != j))
+                   for j in range(len(vps))]
+        connectivity.append({'image_id': n.viewpoint, 'pose': pose, 'included': True,
+                             'visible': visible,
+                             'unobstructed': [bool(v) for v in adjacency[i]],
+                             'height': CAMERA_HEIGHT_M})
+    _write_json(root / 'connectivity' / f'{scan}_connectivity.json', connectivity)
+
+
+@dataclass
+class SplitStats:
+    """What the summary reports for one split."""
+
+    episodes: int = 0
+    turns: Counter = field(default_factory=Counter)
+    rooms_after_turn: dict[int, list[int]] = field(default_factory=dict)
+    nodes_after_turn: dict[int, list[int]] = field(default_factory=dict)
+    moves: int = 0
+
+    def add(self, plan: EpisodePlan) -> None:
+        self.episodes += 1
+        self.turns[len(plan.turns)] += 1
+        for t, turn in enumerate(plan.turns):
+            self.rooms_after_turn.setdefault(t + 1, []).append(turn.candidates)
+            self.nodes_after_turn.setdefault(t + 1, []).append(turn.candidate_nodes)
+            self.moves += bool(turn.moved)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {'episodes': self.episodes,
+                'turns_histogram': {str(k): self.turns[k] for k in sorted(self.turns)},
+                'mean_rooms_consistent_after_turn': {
+                    str(t): round(float(np.mean(v)), 3)
+                    for t, v in sorted(self.rooms_after_turn.items())},
+                'mean_waypoints_consistent_after_turn': {
+                    str(t): round(float(np.mean(v)), 3)
+                    for t, v in sorted(self.nodes_after_turn.items())},
+                'turns_with_a_move': self.moves}
+
+
+def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
+             progress: bool = True) -> dict[str, Any]:
+    """Write the benchmark under ``out`` and return its summary (also ``out/summary.json``)."""
+    config = config or SynthConfig()
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    n_buildings = config.train_buildings + config.val_unseen_buildings + config.test_buildings
+    tables: dict[str, dict] = {'pix2mesh': {}, 'node2pix': {}, 'geodistance': {}}
+    names: set[str] = set()
+    buildings = []
+    for index in tqdm(range(n_buildings), desc='buildings', unit='bldg', disable=not progress):
+        sb = make_synth_building(seed, index, config.two_floor_share, names)
+        write_building_files(root, sb, tables)
+        buildings.append(sb)
+    train_b = buildings[:config.train_buildings]
+    unseen_b = buildings[config.train_buildings:config.train_buildings +
+                         config.val_unseen_buildings]
+    test_b = buildings[config.train_buildings + config.val_unseen_buildings:]
+    plan_splits = (('train', train_b, config.train_episodes),
+                   ('valSeen', train_b, config.val_seen_episodes),
+                   ('valUnseen', unseen_b, config.val_unseen_episodes),
+                   ('test', test_b, config.test_episodes))
+    stats: dict[str, SplitStats] = {}
+    next_id = 0
+    for split, pool, count in plan_splits:
+        records, paraphrased = [], []
+        stats[split] = SplitStats()
+        for k in tqdm(range(count), desc=f'{split} episodes', unit='ep', disable=not progress):
+            rng = _rng(seed, _SPLIT_CODES[split], k)
+            sb = pool[k % len(pool)]
+            plan = plan_episode(rng, sb.scene)
+            dialog, registers = word_plan(rng, plan)
+            para, _ = word_plan(_rng(seed, 10 + _SPLIT_CODES[split], k), plan, registers)
+            socket_id = rng.bytes(8).hex()
+            record = episode_record(sb, plan, dialog, str(next_id), socket_id, split != 'test')
+            next_id += 1
+            records.append(record)
+            paraphrased.append({**record, 'paraphrasedDialogArray': para})
+            stats[split].add(plan)
+        _write_json(root / 'way_splits' / f'{split}_data.json', records, indent=1)
+        _write_json(root / 'paraphrased' / f'{split}_data.json', paraphrased, indent=1)
+    _write_json(root / 'floorplans' / 'pix2meshDistance.json', tables['pix2mesh'], indent=1)
+    _write_json(root / 'floorplans' / 'allScans_Node2pix.json', tables['node2pix'])
+    _write_json(root / 'geodistance_nodes.json', tables['geodistance'])
+    waypoints = [int(np.sum([n.floor == f.level for n in sb.scene.graph.nodes]))
+                 for sb in buildings for f in sb.building.floors]
+    summary = {
+        'seed': seed, 'config': asdict(config),
+        'buildings': {'train': [sb.building.scan for sb in train_b],
+                      'valUnseen': [sb.building.scan for sb in unseen_b],
+                      'test': [sb.building.scan for sb in test_b]},
+        'floors': len(waypoints),
+        'waypoints_per_floor': {'mean': round(float(np.mean(waypoints)), 2),
+                                'min': int(np.min(waypoints)), 'max': int(np.max(waypoints))},
+        'splits': {s: st.as_dict() for s, st in stats.items()},
+    }
+    _write_json(root / 'summary.json', summary, indent=1)
+    summary['seconds'] = round(time.perf_counter() - started, 1)
+    return summary
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """Format the summary as a readable report."""
+    lines = [f'synthetic WAY benchmark, seed {summary["seed"]}: {summary["floors"]} floors in '
+             f'{sum(len(v) for v in summary["buildings"].values())} buildings '
+             f'(train {len(summary["buildings"]["train"])}, valUnseen '
+             f'{len(summary["buildings"]["valUnseen"])}, test '
+             f'{len(summary["buildings"]["test"])})']
+    w = summary['waypoints_per_floor']
+    lines.append(f'waypoints per floor: mean {w["mean"]}, min {w["min"]}, max {w["max"]}')
+    lines.append(f'{"split":<10}{"episodes":>9}   turns per dialog (1..6)')
+    for split, s in summary['splits'].items():
+        hist = ' '.join(f'{s["turns_histogram"].get(str(t), 0):>5}' for t in range(1, 7))
+        lines.append(f'{split:<10}{s["episodes"]:>9}   {hist}')
+    lines.append('mean rooms consistent with the dialog so far, after turn 1, 2, ...:')
+    for split, s in summary['splits'].items():
+        values = ' '.join(f'{v:6.2f}' for v in s['mean_rooms_consistent_after_turn'].values())
+        lines.append(f'  {split:<10}{values}')
+    lines.append('mean waypoints consistent with the dialog so far, after turn 1, 2, ...:')
+    for split, s in summary['splits'].items():
+        values = ' '.join(f'{v:6.1f}' for v in s['mean_waypoints_consistent_after_turn'].values())
+        lines.append(f'  {split:<10}{values}')
+    if 'seconds' in summary:
+        lines.append(f'generated in {summary["seconds"]} s')
+    return '\n'.join(lines)
