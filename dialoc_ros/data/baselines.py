@@ -5,41 +5,50 @@ from __future__ import annotations
 from typing import Sequence
 
 from dialoc_ros.data.scoring import Prediction, snap_to_node
-from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
+from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, ScanNodes, WayDataset
 import numpy as np
 
 BASELINES = ('random', 'center')
 
 
-def _floor_of(episode: Episode, dataset: WayDataset, rng: np.random.Generator) -> int:
-    # Scoring assumes the floor is given; the test split has no ground truth, so a floor is drawn.
+def _floors(episode: Episode, dataset: WayDataset, rng: np.random.Generator
+            ) -> tuple[list[int], int]:
+    """Return the floor given at each turn and at the end of ``episode``."""
     if episode.final is not None:
-        return episode.final.floor
-    floors = [f for f in dataset.floors(episode.scan)
-              if dataset.scan_nodes(episode.scan).on_floor(f).size]
-    return int(rng.choice(floors))
+        return ([episode.turn_location(t).floor for t in range(episode.num_turns)],
+                episode.final.floor)
+    # The test split has no ground truth: one floor with nodes is drawn for the whole dialog.
+    nodes = dataset.scan_nodes(episode.scan)
+    floors = [f for f in dataset.floors(episode.scan) if nodes.on_floor(f).size]
+    floor = int(rng.choice(floors))
+    return [floor] * episode.num_turns, floor
 
 
 def baseline_predictions(dataset: WayDataset, episodes: Sequence[Episode], name: str,
                          seed: int = 0) -> dict[str, Prediction]:
     """
-    Predictions of baseline ``name`` (random or center), one viewpoint per turn as well.
+    Predict with baseline ``name`` (random or center), one viewpoint per turn as well.
 
-    ``random`` draws a node of the episode's floor uniformly at every turn (seeded);
-    ``center`` snaps the centre of the 1200 x 700 map to the nearest node of the floor.
+    ``random`` draws a node of the given floor uniformly at every turn (seeded); ``center``
+    snaps the centre of the 1200 x 700 map to the nearest node of the given floor. The floor
+    given is the ground truth's at that turn, as in the scoring.
     """
     if name not in BASELINES:
         raise ValueError(f'baseline {name!r}: expected one of {", ".join(BASELINES)}')
     rng = np.random.default_rng(seed)
+    centre_xy = (MAP_WIDTH_PX / 2, MAP_HEIGHT_PX / 2)
+
+    def pick(nodes: ScanNodes, floor: int) -> str:
+        if name == 'random':
+            return nodes.viewpoints[int(rng.choice(nodes.on_floor(floor)))]
+        return snap_to_node(nodes, floor, centre_xy)
+
     out = {}
     for episode in episodes:
         nodes = dataset.scan_nodes(episode.scan)
-        floor = _floor_of(episode, dataset, rng)
-        turns = max(episode.num_turns, 1)
-        if name == 'random':
-            choice = rng.choice(nodes.on_floor(floor), size=turns)
-            vps = [nodes.viewpoints[int(i)] for i in choice]
-        else:
-            vps = [snap_to_node(nodes, floor, (MAP_WIDTH_PX / 2, MAP_HEIGHT_PX / 2))] * turns
-        out[episode.episode_id] = Prediction(vps[-1], vps[:episode.num_turns])
+        turn_floors, final_floor = _floors(episode, dataset, rng)
+        turns = [pick(nodes, f) for f in turn_floors]
+        final = turns[-1] if turns and turn_floors[-1] == final_floor else \
+            pick(nodes, final_floor)
+        out[episode.episode_id] = Prediction(final, turns)
     return out

@@ -242,7 +242,11 @@ def score_predictions(dataset: WayDataset, episodes: Sequence[Episode],
     scores = [scorer.score_episode(e, predictions[e.episode_id], where) for e in episodes]
     if confidences is not None:
         for s in scores:
-            s.confidences = list(confidences.get(s.episode_id, []))
+            values = list(confidences.get(s.episode_id, []))
+            if len(values) != s.num_turns:
+                raise WayFormatError(f'{where}: episode {s.episode_id}: {len(values)} '
+                                     f'confidences for {s.num_turns} turns')
+            s.confidences = values
     errors = [s.error_m for s in scores]
     metrics: dict[str, Any] = {'num_episodes': len(scores), 'final': summarize_errors(errors),
                                'cmc': cmc_curve(errors)}

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import functools
 import json
+import math
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -93,12 +94,16 @@ class Episode:
         """
         Ground truth after turn ``turn`` (0-based): the last move of that observer turn.
 
-        Turns past the recorded path fall back to the final location.
+        A turn without moves leaves the observer where the last move before it ended; turns
+        past the recorded path, or with no move recorded before them, give the final location.
         """
         if self.final is None:
             raise ValueError(f'episode {self.episode_id} has no ground truth (test split?)')
-        if turn < len(self.detailed_nav_path) and self.detailed_nav_path[turn]:
-            return self.detailed_nav_path[turn][-1]
+        if turn >= len(self.detailed_nav_path):
+            return self.final
+        for steps in reversed(self.detailed_nav_path[:turn + 1]):
+            if steps:
+                return steps[-1]
         return self.final
 
     def turn_texts(self, paraphrased: bool = False) -> list[str]:
@@ -170,19 +175,26 @@ class _Field:
         return value
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and \
+        math.isfinite(value)
+
+
 def _pixel(value: Any, where: str) -> tuple[float, float]:
-    if (not isinstance(value, (list, tuple)) or len(value) < 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                       for v in value[:2])):
-        raise WayFormatError(f'{where}: expected a pixel [x, y], got {value!r}')
+    if not isinstance(value, (list, tuple)) or len(value) < 2 or \
+            not all(_is_number(v) for v in value[:2]):
+        raise WayFormatError(f'{where}: expected a pixel [x, y] of finite numbers, '
+                             f'got {value!r}')
     return float(value[0]), float(value[1])
 
 
 def _floor(value: Any, where: str) -> int:
-    try:
+    # Floors are whole numbers, stored as ints in episodes and as strings in table keys.
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.lstrip('-').isdigit():
         return int(value)
-    except (TypeError, ValueError):
-        raise WayFormatError(f'{where}: expected a floor number, got {value!r}') from None
+    raise WayFormatError(f'{where}: expected a floor number, got {value!r}')
 
 
 def _strings(value: Any, where: str) -> tuple[str, ...]:
@@ -260,6 +272,7 @@ class WayDataset:
         self.root = Path(root)
         if not self.root.is_dir():
             raise WayFormatError(f'{self.root}: dataset root not found')
+        self._scan_nodes: dict[str, ScanNodes] = {}
 
     # -- splits ---------------------------------------------------------------------------
 
@@ -289,29 +302,25 @@ class WayDataset:
 
     # -- per-scan tables ------------------------------------------------------------------
 
-    @functools.cached_property
-    def _pix2mesh(self) -> dict[str, dict[str, Any]]:
-        path = self.root / 'floorplans' / 'pix2meshDistance.json'
+    def _table(self, relative: str) -> dict[str, Any]:
+        """Read a JSON table keyed by scan, e.g. ``floorplans/pix2meshDistance.json``."""
+        path = self.root / relative
         table = _read_json(path)
         if not isinstance(table, dict):
             raise WayFormatError(f'{path}: expected an object keyed by scan')
         return table
+
+    @functools.cached_property
+    def _pix2mesh(self) -> dict[str, dict[str, Any]]:
+        return self._table('floorplans/pix2meshDistance.json')
 
     @functools.cached_property
     def _node2pix(self) -> dict[str, dict[str, Any]]:
-        path = self.root / 'floorplans' / 'allScans_Node2pix.json'
-        table = _read_json(path)
-        if not isinstance(table, dict):
-            raise WayFormatError(f'{path}: expected an object keyed by scan')
-        return table
+        return self._table('floorplans/allScans_Node2pix.json')
 
     @functools.cached_property
     def _geodistance(self) -> dict[str, dict[str, dict[str, float]]]:
-        path = self.root / 'geodistance_nodes.json'
-        table = _read_json(path)
-        if not isinstance(table, dict):
-            raise WayFormatError(f'{path}: expected an object keyed by scan')
-        return table
+        return self._table('geodistance_nodes.json')
 
     @property
     def scans(self) -> list[str]:
@@ -323,6 +332,8 @@ class WayDataset:
         where = self.root / 'floorplans' / 'pix2meshDistance.json'
         if scan not in self._pix2mesh:
             raise WayFormatError(f'{where}: scan {scan!r} not found')
+        if not isinstance(self._pix2mesh[scan], dict):
+            raise WayFormatError(f'{where}: scan {scan}: expected an object keyed by floor')
         return sorted(_floor(k, f'{where}: scan {scan}: floor key') for k in self._pix2mesh[scan])
 
     def px_per_m(self, scan: str, floor: int) -> float:
@@ -331,6 +342,8 @@ class WayDataset:
         floors = self._pix2mesh.get(scan)
         if floors is None:
             raise WayFormatError(f'{where}: scan {scan!r} not found')
+        if not isinstance(floors, dict):
+            raise WayFormatError(f'{where}: scan {scan}: expected an object keyed by floor')
         entry = floors.get(str(floor), floors.get(floor))  # type: ignore[call-overload]
         if entry is None:
             raise WayFormatError(f'{where}: scan {scan}: floor {floor} not found')
@@ -363,9 +376,13 @@ class WayDataset:
                                  'not found')
         return table
 
-    @functools.lru_cache(maxsize=None)
     def scan_nodes(self, scan: str) -> ScanNodes:
         """Nodes of ``scan`` as arrays; only those present in the geodesic table are kept."""
+        if scan not in self._scan_nodes:
+            self._scan_nodes[scan] = self._build_scan_nodes(scan)
+        return self._scan_nodes[scan]
+
+    def _build_scan_nodes(self, scan: str) -> ScanNodes:
         pixels = self.node_pixels(scan)
         table = self.geodesic(scan)
         where = self.root / 'geodistance_nodes.json'
@@ -402,9 +419,9 @@ class WayDataset:
             f = _Field(node, f'{path}: [{i}]')
             f.get('image_id', str)
             pose = f.get('pose', list)
-            if len(pose) != 16:
-                raise WayFormatError(f'{path}: [{i}]: pose should have 16 numbers, '
-                                     f'got {len(pose)}')
+            if len(pose) != 16 or not all(_is_number(v) for v in pose):
+                raise WayFormatError(f'{path}: [{i}]: pose should be 16 finite numbers '
+                                     f'(row-major 4x4), got {len(pose)} values')
             for key in ('visible', 'unobstructed'):
                 if len(f.get(key, list)) != len(graph):
                     raise WayFormatError(f'{path}: [{i}]: {key} should have one entry per node '
@@ -433,7 +450,7 @@ class WayDataset:
         try:
             with Image.open(path) as image:
                 image = image.convert('RGBA' if style == 'floorplan' else 'L')
-                return np.asarray(image)
+                return np.array(image)  # a writable copy, for augmentation in place
         except (UnidentifiedImageError, OSError) as e:
             raise WayFormatError(f'{path}: not a readable image ({e})') from None
 

@@ -225,6 +225,17 @@ def _wall_segments(floor: Floor) -> list[tuple[tuple[float, float], tuple[float,
     return out
 
 
+def _draw_walls(pen: _Pen, floor: Floor, fill) -> None:
+    """Draw the walls with their door gaps, and a post at every room corner to join them."""
+    for p0, p1, t in _wall_segments(floor):
+        pen.line(p0, p1, fill, t)
+    h = WALL_M * 0.85
+    for room in floor.rooms:
+        r = room.rect
+        for x, y in ((r.x0, r.y0), (r.x1, r.y0), (r.x0, r.y1), (r.x1, r.y1)):
+            pen.rect(Rect(x - h, y - h, x + h, y + h), fill)
+
+
 def render_floorplan(building: Building, floor: Floor) -> np.ndarray:
     """Render the RGBA floor plan of ``floor``: [row, col, 4] uint8, 700 x 1200."""
     image = Image.new('RGBA', (MAP_WIDTH_PX, MAP_HEIGHT_PX), (0, 0, 0, 0))
@@ -234,13 +245,7 @@ def render_floorplan(building: Building, floor: Floor) -> np.ndarray:
     for room in floor.rooms:          # flat things first, so furniture stands on rugs
         for item in sorted(room.items, key=lambda i: i.obstacle):
             _glyph(pen, item)
-    for p0, p1, t in _wall_segments(floor):
-        pen.line(p0, p1, WALL_RGB, t)
-    for room in floor.rooms:
-        for x, y in ((room.rect.x0, room.rect.y0), (room.rect.x1, room.rect.y0),
-                     (room.rect.x0, room.rect.y1), (room.rect.x1, room.rect.y1)):
-            h = WALL_M * 0.85
-            pen.rect(Rect(x - h, y - h, x + h, y + h), WALL_RGB)
+    _draw_walls(pen, floor, WALL_RGB)
     for w in floor.windows:
         pen.line(w.p0, w.p1, WINDOW_RGB, WALL_M * 0.9)
     for d in floor.doors:             # the door leaf and its swing
@@ -271,11 +276,5 @@ def render_occupancy(building: Building, floor: Floor) -> np.ndarray:
         for item in room.items:
             if item.obstacle:
                 pen.rect(item.rect, OCC_OCCUPIED)
-    for p0, p1, t in _wall_segments(floor):
-        pen.line(p0, p1, OCC_OCCUPIED, t)
-    for room in floor.rooms:
-        for x, y in ((room.rect.x0, room.rect.y0), (room.rect.x1, room.rect.y0),
-                     (room.rect.x0, room.rect.y1), (room.rect.x1, room.rect.y1)):
-            h = WALL_M * 0.85
-            pen.rect(Rect(x - h, y - h, x + h, y + h), OCC_OCCUPIED)
+    _draw_walls(pen, floor, OCC_OCCUPIED)
     return np.asarray(image)

@@ -1,0 +1,22 @@
+"""Shared fixtures: the hand-written WAY dataset that mirrors the real schema."""
+
+from pathlib import Path
+import shutil
+from typing import Any
+
+import pytest
+from way_fixture import write_way_fixture
+
+
+@pytest.fixture(scope='session')
+def template(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """Write the fixture dataset once per session."""
+    return write_way_fixture(tmp_path_factory.mktemp('template') / 'way')
+
+
+@pytest.fixture
+def way(template: dict[str, Any], tmp_path: Path) -> dict[str, Any]:
+    """Give each test its own copy of the fixture dataset, free to corrupt."""
+    root = tmp_path / 'way'
+    shutil.copytree(template['root'], root)
+    return {**template, 'root': root}
