@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import fields, replace
+import os
 from pathlib import Path
 import sys
 from typing import Callable, Sequence
 
-from dialoc_ros.data.way import SPLITS, WayFormatError
+from dialoc_ros.data.way import SPLITS
 
 DEFAULT_DATA = Path('data/synth0')
 
@@ -116,6 +117,49 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train DiaLoc or a LingUNet baseline from a preset, with overrides."""
+    from dialoc_ros.model.config import override, preset
+    from dialoc_ros.model.train import train
+
+    try:
+        config = override(preset(args.preset), args.overrides)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    summary = train(config, args.data, args.out, resume=args.resume, device=args.device,
+                    cache_dir=args.cache, progress=not args.quiet)
+    print(f'trained {summary["epochs"]} epochs ({summary["steps"]} steps) in '
+          f'{summary["seconds"]} s; best checkpoint {Path(args.out) / "best.pt"}')
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """Evaluate a checkpoint: predictions, metrics, figures."""
+    from dialoc_ros.data.way import WayDataset
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.evaluate import evaluate
+    from dialoc_ros.model.train import pick_device
+
+    _episodes(WayDataset(args.data), args.split)       # a bad root or split fails first
+    device = str(pick_device(args.device))
+    model, config, _ = checkpoint.load(args.checkpoint, device=device)
+    evaluate(model, config, args.data, args.split, args.out, mode=args.mode,
+             style=args.map_style, device=device, limit=args.limit, cache_dir=Path(args.cache),
+             progress=not args.quiet)
+    print(f'wrote {args.out}/predictions.json, metrics.json and figures')
+    return 0
+
+
+def cmd_tables(args: argparse.Namespace) -> int:
+    """Make the paper's comparison and ablation tables from trained runs."""
+    from dialoc_ros.model.tables import make_tables
+
+    print(make_tables([Path(r) for r in args.runs], Path(args.data), Path(args.out),
+                      device=args.device, progress=not args.quiet))
+    print(f'wrote {Path(args.out) / "tables.md"}')
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """
     Run the main job on the embedded defaults.
@@ -142,6 +186,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
         a = f['acc_pct']
         print(f'{split:<11}{name:<10}{f["le_m"]:8.2f}{a["0"]:8.2f}{a["3"]:8.2f}{a["5"]:8.2f}')
     return 0
+
+
+def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the arguments of ``dialoc train`` (also used by ``python -m ...model.train``)."""
+    parser.add_argument('--preset', default='tiny-cpu', help='tiny-cpu, paper or test')
+    parser.add_argument('--data', required=True, help='dataset root (WAY layout)')
+    parser.add_argument('--out', required=True, help='run folder')
+    parser.add_argument('--set', dest='overrides', action='append', default=[],
+                        metavar='SECTION.NAME=VALUE',
+                        help='override a setting, e.g. --set train.epochs=3 --set model.mode=i '
+                        '(repeatable)')
+    parser.add_argument('--resume', action='store_true', help='continue from RUN/last.pt')
+    parser.add_argument('--device', default='auto', help='auto, cpu or cuda')
+    parser.add_argument('--cache', default='cache', help='folder for cached text features')
+    parser.add_argument('--quiet', action='store_true', help='no progress bars')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -191,6 +250,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--episode', help='episodeId (default: the first of the split)')
     p.add_argument('--out', required=True, help='PNG file to write')
 
+    p = add('train', cmd_train, 'train DiaLoc-e/-i, single-shot DiaLoc or LingUNet(-e/-i)')
+    add_train_arguments(p)
+
+    p = add('eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)')
+    p.add_argument('--checkpoint', default='default',
+                   help='checkpoint file, or "default" for the bundled one')
+    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
+    p.add_argument('--split', required=True, help='train, valSeen or valUnseen')
+    p.add_argument('--out', required=True, help='output folder')
+    p.add_argument('--mode', choices=('multi', 'single'), default='multi',
+                   help='multi: a prediction after every turn; single: one from the dialog')
+    p.add_argument('--map-style', choices=('floorplan', 'occupancy'), default='floorplan',
+                   help='which render of the maps to use')
+    p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
+    p.add_argument('--device', default='auto', help='auto, cpu or cuda')
+    p.add_argument('--cache', default='cache', help='folder for cached text features')
+    p.add_argument('--quiet', action='store_true', help='no progress bars')
+
+    p = add('tables', cmd_tables, "the paper's comparison and ablation tables from runs")
+    p.add_argument('--runs', nargs='+', required=True, help='run folders (with best.pt)')
+    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
+    p.add_argument('--out', required=True, help='folder for tables.md')
+    p.add_argument('--device', default='cpu', help='cpu or cuda')
+    p.add_argument('--quiet', action='store_true', help='no progress bars')
+
     p = add('demo', cmd_demo, 'the main job on the embedded defaults')
     p.add_argument('--data', default=str(DEFAULT_DATA),
                    help=f'benchmark root, generated if missing (default {DEFAULT_DATA})')
@@ -203,7 +287,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (CliError, WayFormatError, FileNotFoundError) as e:
+    except (CliError, FileNotFoundError, ValueError) as e:
+        # WayFormatError, CheckpointError and config errors are ValueErrors that name their
+        # input; DIALOC_DEBUG=1 shows the traceback instead.
+        if os.environ.get('DIALOC_DEBUG'):
+            raise
         print(f'dialoc {args.command}: error: {e}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -20,3 +20,21 @@ def way(template: dict[str, Any], tmp_path: Path) -> dict[str, Any]:
     root = tmp_path / 'way'
     shutil.copytree(template['root'], root)
     return {**template, 'root': root}
+
+
+@pytest.fixture(scope='session')
+def tiny_synth(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Generate a tiny synthetic benchmark once per session (seed 1)."""
+    from dialoc_ros.data.synth.generate import generate, PRESETS
+
+    root = tmp_path_factory.mktemp('synth') / 'tiny'
+    generate(root, seed=1, config=PRESETS['tiny'], progress=False)
+    return root
+
+
+@pytest.fixture(scope='session')
+def text_encoder():
+    """Load the frozen MiniLM text encoder once per session."""
+    from dialoc_ros.model.text import TextEncoder
+
+    return TextEncoder()

@@ -1,0 +1,1 @@
+"""The model layer: DiaLoc, LingUNet baselines, losses, training, evaluation; torch, no rclpy."""

@@ -1,0 +1,69 @@
+"""
+What every localizer model shares: encode the map once, then one state update per turn.
+
+A model implements ``encode_map``, ``initial_state``, ``step`` and ``heatmap``; the turn loop
+in :meth:`TurnByTurn.forward` is the same for DiaLoc and LingUNet, and the localizer session
+calls the four pieces one turn at a time.
+"""
+
+from __future__ import annotations
+
+from dialoc_ros.model.config import ModelConfig
+import torch
+from torch import nn
+
+
+class TurnByTurn(nn.Module):
+    """Base of the localizer models; ``config.mode`` is 'e', 'i' or 'single'."""
+
+    config: ModelConfig
+
+    @property
+    def input_hw(self) -> tuple[int, int]:
+        """(rows, cols) of the map the model takes."""
+        raise NotImplementedError
+
+    def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
+        """Encode maps [B, 3, rows, cols]; computed once per map."""
+        raise NotImplementedError
+
+    def initial_state(self, encoded: torch.Tensor) -> torch.Tensor:
+        """Return the state before the first turn."""
+        raise NotImplementedError
+
+    def step(self, encoded: torch.Tensor, state: torch.Tensor, text: torch.Tensor,
+             text_mask: torch.Tensor) -> torch.Tensor:
+        """Advance the state by one turn (``text`` [B, N, D] text-encoder features)."""
+        raise NotImplementedError
+
+    def heatmap(self, state: torch.Tensor) -> torch.Tensor:
+        """Read a state as heatmap logits [B, rows, cols]."""
+        raise NotImplementedError
+
+    def forward(self, maps: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor
+                ) -> torch.Tensor:
+        """
+        Heatmap logits after each turn, [B, T, rows, cols].
+
+        ``texts`` [B, T, N, D] and ``text_masks`` [B, T, N] hold the turns; a padded turn has
+        one True token so that attention stays defined. In single-shot mode T is 1 and the one
+        "turn" is the whole dialog.
+        """
+        encoded = self.encode_map(maps)
+        state = self.initial_state(encoded)
+        out = []
+        for t in range(texts.shape[1]):
+            state = self.step(encoded, state, texts[:, t], text_masks[:, t])
+            out.append(self.heatmap(state))
+        return torch.stack(out, dim=1)
+
+
+def build_model(config: ModelConfig) -> TurnByTurn:
+    """Build the model named by ``config.arch`` ('dialoc' or 'lingunet')."""
+    if config.arch == 'dialoc':
+        from dialoc_ros.model.dialoc import DiaLoc
+
+        return DiaLoc(config)
+    from dialoc_ros.model.lingunet import LingUNet
+
+    return LingUNet(config)

@@ -1,0 +1,128 @@
+"""
+Checkpoints: the weights with the full config and the library versions that made them.
+
+``default`` names the checkpoint bundled in the package (``dialoc_ros/checkpoints/``).
+Loading checks the file, the format, and that the weights fit the architecture the file
+declares; asking for one architecture and getting another is an error that says which fields
+differ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+import platform
+from typing import Any
+
+from dialoc_ros.model.base import build_model, TurnByTurn
+from dialoc_ros.model.config import Config, ModelConfig
+import torch
+
+FORMAT = 'dialoc_ros.checkpoint/1'
+BUNDLED = Path(__file__).resolve().parents[1] / 'checkpoints' / 'dialoc_e_tiny_cpu.pt'
+# Fields that make weights incompatible; the rest (weights file, dropout) may differ.
+ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'map_size', 'text_dim', 'fusion_depth',
+               'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels',
+               'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, unreadable, or does not fit; the message names the file."""
+
+
+def resolve(path: str | Path) -> Path:
+    """Turn ``'default'`` into the bundled checkpoint; other paths are kept."""
+    return BUNDLED if str(path) == 'default' else Path(path)
+
+
+def versions() -> dict[str, str]:
+    """Versions of the libraries that shape the weights."""
+    import timm
+    import transformers
+
+    return {'torch': str(torch.__version__), 'timm': str(timm.__version__),
+            'transformers': str(transformers.__version__),
+            'python': platform.python_version()}
+
+
+def save(path: Path, model: TurnByTurn, config: Config, **extra: Any) -> None:
+    """Write ``model``'s weights with ``config``, the versions, and ``extra`` (metrics, epoch)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    payload = {'format': FORMAT, 'config': config.to_dict(), 'versions': versions(),
+               'model': state, **extra}
+    tmp = path.with_suffix(path.suffix + '.tmp')
+    torch.save(payload, tmp)
+    tmp.replace(path)                  # never leave a half-written checkpoint behind
+
+
+def read(path: str | Path) -> dict[str, Any]:
+    """Read a checkpoint file and check its format; returns the raw payload."""
+    path = resolve(path)
+    if not path.is_file():
+        hint = ' (the bundled checkpoint is missing: reinstall the package)' \
+            if path == BUNDLED else ''
+        raise CheckpointError(f'checkpoint {path}: file not found{hint}')
+    try:
+        # TorchVersion is a str subclass; early checkpoints stored it as is.
+        with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
+            payload = torch.load(path, map_location='cpu', weights_only=True)
+    except Exception as e:  # torch raises several types for corrupt files
+        raise CheckpointError(f'checkpoint {path}: not a readable torch file ({e})') from None
+    if not isinstance(payload, dict) or payload.get('format') != FORMAT:
+        raise CheckpointError(f'checkpoint {path}: not a dialoc_ros checkpoint (expected '
+                              f'format {FORMAT!r})')
+    return payload
+
+
+def config_of(path: str | Path) -> Config:
+    """Return the config stored in a checkpoint."""
+    payload = read(path)
+    try:
+        return Config.from_dict(payload['config'])
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f'checkpoint {resolve(path)}: its config is invalid ({e})') from None
+
+
+def arch_differences(a: ModelConfig, b: ModelConfig) -> list[str]:
+    """Describe the architecture fields where ``a`` and ``b`` differ."""
+    da, db = asdict(a), asdict(b)
+    return [f'{k}: {da[k]!r} vs {db[k]!r}' for k in ARCH_FIELDS if da[k] != db[k]]
+
+
+def load(path: str | Path, expected: ModelConfig | None = None,
+         device: str | torch.device = 'cpu') -> tuple[TurnByTurn, Config, dict[str, Any]]:
+    """
+    Build the model a checkpoint declares and load its weights.
+
+    With ``expected``, the checkpoint's architecture must match it. Returns (model in eval
+    mode, config, payload without the weights).
+    """
+    path = resolve(path)
+    payload = read(path)
+    config = config_of(path)
+    if expected is not None:
+        diff = arch_differences(config.model, expected)
+        if diff:
+            raise CheckpointError(f'checkpoint {path}: saved for another architecture '
+                                  f'({"; ".join(diff)}; checkpoint vs expected)')
+    model_config = config.model
+    if model_config.vit_weights:       # the weights are in the checkpoint already
+        from dataclasses import replace
+
+        model_config = replace(model_config, vit_weights='')
+    model = build_model(model_config)
+    try:
+        result = model.load_state_dict(payload['model'], strict=False)
+    except RuntimeError as e:          # shapes that do not fit
+        first = str(e).strip().splitlines()[1:2] or [str(e)[:200]]
+        raise CheckpointError(f'checkpoint {path}: weights do not fit its declared '
+                              f'architecture ({first[0].strip()})') from None
+    if result.missing_keys or result.unexpected_keys:
+        keys = (result.missing_keys or result.unexpected_keys)[:3]
+        raise CheckpointError(f'checkpoint {path}: weights do not fit its declared '
+                              f'architecture ({len(result.missing_keys)} missing, '
+                              f'{len(result.unexpected_keys)} unexpected, e.g. {keys})')
+    model.to(device).eval()
+    meta = {k: v for k, v in payload.items() if k != 'model'}
+    return model, config, meta

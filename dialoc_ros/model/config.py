@@ -1,0 +1,197 @@
+"""
+Configuration of models and training: one dataclass each, and the named presets.
+
+Every knob is a named field with its default visible here; presets override a few of them and
+the command line overrides any (``dialoc train --preset tiny-cpu --set train.epochs=3``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+ARCHITECTURES = ('dialoc', 'lingunet')
+MODES = ('e', 'i', 'single')
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The architecture: what a checkpoint must match to be loaded."""
+
+    arch: str = 'dialoc'                 # 'dialoc' or 'lingunet'
+    mode: str = 'e'                      # 'e' explicit, 'i' implicit, 'single' (one shot)
+    # Map encoder (DiaLoc): a timm ViT; depth/width override the named variant.
+    vit: str = 'vit_tiny_patch16_224'
+    vit_depth: int = 0                   # 0 keeps the variant's depth
+    vit_weights: str = ''                # a local .pth/.safetensors/.npz file, or '' (scratch)
+    map_size: int = 224                  # DiaLoc input, square (anisotropic resize)
+    # Text encoder: frozen, a transformers folder; '' = all-MiniLM-L6-v2 from its package.
+    text_encoder: str = ''
+    text_dim: int = 384                  # hidden size of the text encoder
+    max_turn_tokens: int = 100           # N, tokens of one turn
+    max_dialog_tokens: int = 256         # single-shot: tokens of the whole dialog
+    # Fusion encoder Phi.
+    fusion_depth: int = 1
+    fusion_heads: int = 3
+    fusion_mlp_ratio: float = 2.0
+    dropout: float = 0.0
+    # Head: 14x14xC tokens to a heatmap_size x heatmap_size map of logits.
+    heatmap_size: int = 56
+    head_channels: int = 64
+    # LingUNet baselines.
+    lingunet_map_hw: tuple[int, int] = (455, 780)   # (rows, cols) of the map input
+    lingunet_channels: int = 64
+    lingunet_lstm: int = 300             # BiLSTM hidden size per direction
+
+    def __post_init__(self) -> None:
+        if self.arch not in ARCHITECTURES:
+            raise ValueError(f'model.arch {self.arch!r}: expected one of {ARCHITECTURES}')
+        if self.mode not in MODES:
+            raise ValueError(f'model.mode {self.mode!r}: expected one of {MODES}')
+        if self.map_size % 16:
+            raise ValueError(f'model.map_size must be a multiple of 16, got {self.map_size}')
+        if self.heatmap_size != 4 * (self.map_size // 16):
+            raise ValueError('model.heatmap_size must be 4x the patch grid '
+                             f'({4 * (self.map_size // 16)}), got {self.heatmap_size}')
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The training run: optimisation, losses, data, augmentation, selection."""
+
+    epochs: int = 30
+    batch_size: int = 16
+    lr: float = 2e-5
+    weight_decay: float = 0.01
+    optimizer: str = 'adamw'             # 'adamw' or 'adam'
+    warmup_steps: int = 0
+    grad_clip: float = 1.0
+    sigma_m: float = 3.0                 # Gaussian target, metres
+    alpha: float = 0.0                   # multi-shot decay
+    beta: float = 1.0                    # auxiliary loss weight
+    map_style: str = 'floorplan'         # 'floorplan', 'occupancy' or 'mixed'
+    paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog
+    max_turns: int = 6                   # longer dialogs keep their last turns
+    augment: bool = True                 # colour jitter, resized crop, 180-degree rotation
+    crop_scale: tuple[float, float] = (0.75, 1.0)
+    crop_ratio: tuple[float, float] = (0.9, 1.0)
+    select_metric: str = 'acc5'          # best checkpoint on valUnseen: acc5, acc0 or le
+    select_split: str = 'valUnseen'
+    eval_every: int = 1                  # epochs between validations
+    val_limit: int = 0                   # episodes per validation (0 = all)
+    train_limit: int = 0                 # episodes of train used (0 = all)
+    bf16: bool = False                   # bf16 autocast on the CPU (fp32 in tests)
+    seed: int = 0
+    workers: int = 0                     # DataLoader workers
+    threads: int = 0                     # torch threads (0 = torch's default)
+
+    def __post_init__(self) -> None:
+        if self.map_style not in ('floorplan', 'occupancy', 'mixed'):
+            raise ValueError(f'train.map_style {self.map_style!r}: expected floorplan, '
+                             'occupancy or mixed')
+        if not 0.0 <= self.alpha <= 1.0:
+            raise ValueError(f'train.alpha must be in [0, 1], got {self.alpha}')
+        if self.select_metric not in ('acc5', 'acc0', 'le'):
+            raise ValueError(f'train.select_metric {self.select_metric!r}: acc5, acc0 or le')
+        if self.optimizer not in ('adamw', 'adam'):
+            raise ValueError(f'train.optimizer {self.optimizer!r}: adamw or adam')
+        if self.epochs < 1 or self.batch_size < 1:
+            raise ValueError('train.epochs and train.batch_size must be at least 1')
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole run: the model and its training."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for JSON and checkpoints."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> 'Config':
+        """Rebuild from :meth:`to_dict` output; unknown keys are an error."""
+        return cls(model=_build(ModelConfig, data.get('model', {}), 'model'),
+                   train=_build(TrainConfig, data.get('train', {}), 'train'))
+
+
+def _build(cls, data: dict[str, Any], where: str):
+    names = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ValueError(f'{where}: unknown settings {", ".join(unknown)}')
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    return cls(**values)
+
+
+def override(config: Config, assignments: list[str]) -> Config:
+    """Apply ``section.name=value`` strings (``train.epochs=3``, ``model.mode=i``)."""
+    for text in assignments:
+        key, sep, raw = text.partition('=')
+        section, _, name = key.strip().partition('.')
+        if not sep or section not in ('model', 'train') or not name:
+            raise ValueError(f'override {text!r}: expected section.name=value, e.g. '
+                             'train.epochs=3 or model.fusion_depth=3')
+        part = getattr(config, section)
+        known = {f.name: f for f in fields(part)}
+        if name not in known:
+            raise ValueError(f'override {text!r}: {section} has no setting {name!r} '
+                             f'(known: {", ".join(sorted(known))})')
+        current = getattr(part, name)
+        try:
+            value = _parse(raw.strip(), current)
+        except ValueError:
+            raise ValueError(f'override {text!r}: cannot read {raw!r} as '
+                             f'{type(current).__name__}') from None
+        config = replace(config, **{section: replace(part, **{name: value})})
+    return config
+
+
+def _parse(raw: str, current: Any) -> Any:
+    if isinstance(current, bool):
+        if raw.lower() in ('1', 'true', 'yes', 'on'):
+            return True
+        if raw.lower() in ('0', 'false', 'no', 'off'):
+            return False
+        raise ValueError(raw)
+    if isinstance(current, tuple):
+        parts = [p for p in raw.strip('()[] ').split(',') if p.strip()]
+        kind = type(current[0]) if current else float
+        return tuple(kind(p) for p in parts)
+    return type(current)(raw)
+
+
+PRESETS: dict[str, Config] = {
+    # Trains to a useful model on a 2-core CPU in about an hour: a 6-layer ViT-tiny from
+    # scratch, MiniLM text, one fusion block, both map styles mixed.
+    'tiny-cpu': Config(
+        model=ModelConfig(vit='vit_tiny_patch16_224', vit_depth=6, fusion_depth=1,
+                          fusion_heads=3, head_channels=48,
+                          lingunet_map_hw=(228, 390), lingunet_channels=48,
+                          lingunet_lstm=128),
+        train=TrainConfig(epochs=8, batch_size=16, lr=5e-4, weight_decay=0.05,
+                          warmup_steps=100, alpha=0.5, beta=1.0, map_style='mixed',
+                          paraphrase_p=0.3, bf16=True, val_limit=300)),
+    # The paper's setting: ViT-B/16 (ImageNet-21k weights from a local file), BERT-base from
+    # a local folder, depth 3, batch 16, 30 epochs, AdamW 2e-5, the paper's augmentations.
+    'paper': Config(
+        model=ModelConfig(vit='vit_base_patch16_224', fusion_depth=3, fusion_heads=12,
+                          text_encoder='bert-base-uncased', text_dim=768, head_channels=256,
+                          fusion_mlp_ratio=4.0, dropout=0.1),
+        train=TrainConfig(epochs=30, batch_size=16, lr=2e-5, alpha=0.0, beta=1.0)),
+    # For tests: tiny everywhere, fp32, no augmentation.
+    'test': Config(
+        model=ModelConfig(vit='vit_tiny_patch16_224', vit_depth=1, map_size=64,
+                          heatmap_size=16, fusion_depth=1, fusion_heads=2, head_channels=8,
+                          lingunet_map_hw=(64, 96), lingunet_channels=8, lingunet_lstm=16),
+        train=TrainConfig(epochs=1, batch_size=4, lr=1e-3, augment=False, val_limit=8)),
+}
+
+
+def preset(name: str) -> Config:
+    """Look up a named preset: tiny-cpu, paper or test."""
+    if name not in PRESETS:
+        raise ValueError(f'preset {name!r}: expected one of {", ".join(sorted(PRESETS))}')
+    return PRESETS[name]

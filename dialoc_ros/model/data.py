@@ -1,0 +1,260 @@
+"""
+Episodes as tensors: maps resized for the model, cached text features, per-turn targets.
+
+A sample holds the map (uint8, the model's input size), each turn's text features (or the whole
+dialog's for single-shot), and each turn's ground truth in normalised coordinates with the
+target's sigma, so that the Gaussian target is made after the augmentations, on the device.
+Augmentations (training only) transform the map and the ground truth together: colour jitter,
+random resized crop that keeps every turn's location, and a random 180-degree rotation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
+from dialoc_ros.model.config import Config
+from dialoc_ros.model.text import pad_features, TextCache
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+MAP_STYLES = ('floorplan', 'occupancy')
+
+
+def map_to_rgb(array: np.ndarray) -> np.ndarray:
+    """Turn a WAY map (RGBA floor plan or grey occupancy) into RGB uint8 on white."""
+    if array.ndim == 2:
+        return np.repeat(array[..., None], 3, axis=2)
+    if array.shape[2] == 4:
+        alpha = array[..., 3:4].astype(np.float32) / 255.0
+        rgb = array[..., :3].astype(np.float32) * alpha + 255.0 * (1.0 - alpha)
+        return rgb.round().astype(np.uint8)
+    return array[..., :3]
+
+
+def resize_map(rgb: np.ndarray, size_hw: tuple[int, int]) -> torch.Tensor:
+    """Resize an RGB uint8 map [rows, cols, 3] to a uint8 tensor [3, *size_hw] (area filter)."""
+    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float()
+    x = F.interpolate(x, size=size_hw, mode='area' if x.shape[-1] >= size_hw[1] else 'bilinear')
+    return x[0].round().clamp(0, 255).to(torch.uint8)
+
+
+def normalise(maps: torch.Tensor) -> torch.Tensor:
+    """Map uint8 [B, 3, H, W] to floats in [-1, 1], as the models take them."""
+    return maps.float().div(127.5).sub(1.0)
+
+
+class MapStore:
+    """Maps of a dataset resized to the model's input, loaded once per (scan, floor, style)."""
+
+    def __init__(self, dataset: WayDataset, size_hw: tuple[int, int]):
+        self.dataset = dataset
+        self.size_hw = size_hw
+        self.maps: dict[tuple[str, int, str], torch.Tensor] = {}
+
+    def get(self, scan: str, floor: int, style: str) -> torch.Tensor:
+        """Return the map of ``scan`` at ``floor`` in ``style`` as uint8 [3, rows, cols]."""
+        key = (scan, floor, style)
+        if key not in self.maps:
+            rgb = map_to_rgb(self.dataset.load_map(scan, floor, style))
+            self.maps[key] = resize_map(rgb, self.size_hw)
+        return self.maps[key]
+
+
+@dataclass
+class Sample:
+    """One episode ready for a batch."""
+
+    index: int
+    map_u8: torch.Tensor             # uint8 [3, rows, cols]
+    texts: list[torch.Tensor]        # per turn (or one for single-shot): [tokens, D]
+    center_uv: torch.Tensor          # [T, 2] ground truth after each turn, normalised
+    sigma_uv: torch.Tensor           # [T, 2] the target's sigma, normalised
+    floors: list[int]                # floor given at each turn
+
+
+def turn_texts(episode: Episode, paraphrased: bool, max_turns: int) -> list[str]:
+    """Return the last ``max_turns`` turns of ``episode`` as node-style messages."""
+    return episode.turn_texts(paraphrased)[-max_turns:]
+
+
+def dialog_text(turns: Sequence[str]) -> str:
+    """Join turns into the single-shot text: the whole dialog with its speaker markers."""
+    return '\n'.join(turns)
+
+
+TEXT_FORMS = ('turns', 'dialog', 'prefixes')
+
+
+def text_form_for(mode: str, multi: bool = True) -> str:
+    """
+    Return how a model in ``mode`` reads the dialog.
+
+    Multi-shot models take one text per turn, or the whole dialog in one step when ``multi`` is
+    False; single-shot models take the whole dialog, or every prefix of it when asked for a
+    prediction per turn (recomputing from scratch at each turn).
+    """
+    if mode == 'single':
+        return 'prefixes' if multi else 'dialog'
+    return 'turns' if multi else 'dialog'
+
+
+class EpisodeDataset(torch.utils.data.Dataset):
+    """
+    A split as samples for training or evaluation.
+
+    ``style`` picks the map: 'floorplan', 'occupancy' or 'mixed' (drawn per sample).
+    ``text_form`` is 'turns', 'dialog' or 'prefixes' (see :func:`text_form_for`). With
+    ``augment`` each sample is transformed with its own seeded generator (seed, epoch, index).
+    """
+
+    def __init__(self, dataset: WayDataset, episodes: Sequence[Episode], config: Config,
+                 texts: TextCache, maps: MapStore, style: str, text_form: str,
+                 augment: bool = False, paraphrases: dict[str, Episode] | None = None):
+        self.dataset = dataset
+        self.episodes = list(episodes)
+        self.config = config
+        self.texts = texts
+        self.maps = maps
+        self.style = style
+        if text_form not in TEXT_FORMS:
+            raise ValueError(f'text_form {text_form!r}: expected one of {TEXT_FORMS}')
+        self.text_form = text_form
+        self.augment = augment
+        self.paraphrases = paraphrases or {}
+        self.epoch = 0
+        missing = [e.episode_id for e in self.episodes if e.final is None]
+        if missing:
+            raise ValueError(f'episodes without ground truth cannot be used here (first: '
+                             f'{missing[0]}); the test split is for submission only')
+
+    def set_epoch(self, epoch: int) -> None:
+        """Change the augmentation draws (and the map style draws) for a new epoch."""
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def _texts(self, turns: list[str]) -> list[tuple[str, int]]:
+        m = self.config.model
+        if self.text_form == 'turns':
+            return [(t, m.max_turn_tokens) for t in turns]
+        if self.text_form == 'dialog':
+            return [(dialog_text(turns), m.max_dialog_tokens)]
+        return [(dialog_text(turns[:t + 1]), m.max_dialog_tokens) for t in range(len(turns))]
+
+    def text_keys(self) -> list[tuple[str, int]]:
+        """Every (text, token limit) this dataset may ask the cache for."""
+        keys = []
+        for e in self.episodes:
+            keys += self._texts(turn_texts(e, False, self.config.train.max_turns))
+            if e.episode_id in self.paraphrases:
+                keys += self._texts(turn_texts(self.paraphrases[e.episode_id], True,
+                                               self.config.train.max_turns))
+        return keys
+
+    def __getitem__(self, index: int) -> Sample:
+        e = self.episodes[index]
+        cfg = self.config.train
+        rng = np.random.default_rng([cfg.seed, self.epoch, index])
+        style = self.style if self.style != 'mixed' else MAP_STYLES[int(rng.integers(2))]
+        para = e.episode_id in self.paraphrases and rng.random() < cfg.paraphrase_p
+        source = self.paraphrases[e.episode_id] if para else e
+        turns = turn_texts(source, para, cfg.max_turns)
+        first = e.num_turns - len(turns)
+        locations = [e.turn_location(t) for t in range(first, e.num_turns)]
+        texts = [self.texts.get(text, limit) for text, limit in self._texts(turns)]
+        if self.text_form == 'dialog':
+            locations = [e.final]
+        px_per_m = torch.tensor([self.dataset.px_per_m(e.scan, loc.floor) for loc in locations])
+        center = torch.tensor([[loc.pixel_xy[0] / MAP_WIDTH_PX, loc.pixel_xy[1] / MAP_HEIGHT_PX]
+                               for loc in locations], dtype=torch.float32)
+        sigma_px = cfg.sigma_m * px_per_m
+        sigma = torch.stack([sigma_px / MAP_WIDTH_PX, sigma_px / MAP_HEIGHT_PX], 1).float()
+        image = self.maps.get(e.scan, e.final.floor, style)
+        if self.augment and cfg.augment:
+            image, center, sigma = augment(image, center, sigma, rng, cfg.crop_scale,
+                                           cfg.crop_ratio)
+        return Sample(index, image, texts, center, sigma, [loc.floor for loc in locations])
+
+
+def augment(image: torch.Tensor, center: torch.Tensor, sigma: torch.Tensor,
+            rng: np.random.Generator, scale: tuple[float, float], ratio: tuple[float, float]
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """
+    Colour jitter, a resized crop that keeps every ground-truth point, a 180-degree rotation.
+
+    ``center`` and ``sigma`` are [T, 2] in normalised coordinates and move with the map.
+    """
+    _, rows, cols = image.shape
+    for _ in range(10):
+        area = rng.uniform(*scale)
+        aspect = rng.uniform(*ratio)
+        if rng.random() < 0.5:
+            aspect = 1.0 / aspect
+        w = min(1.0, float(np.sqrt(area * aspect)))
+        h = min(1.0, float(np.sqrt(area / aspect)))
+        u0 = rng.uniform(0.0, 1.0 - w)
+        v0 = rng.uniform(0.0, 1.0 - h)
+        inside = ((center[:, 0] >= u0) & (center[:, 0] <= u0 + w) &
+                  (center[:, 1] >= v0) & (center[:, 1] <= v0 + h)).all()
+        if inside:
+            c0, c1 = int(round(u0 * cols)), int(round((u0 + w) * cols))
+            r0, r1 = int(round(v0 * rows)), int(round((v0 + h) * rows))
+            crop = image[:, r0:max(r1, r0 + 1), c0:max(c1, c0 + 1)][None].float()
+            image = F.interpolate(crop, size=(rows, cols), mode='bilinear',
+                                  align_corners=False)[0].round().clamp(0, 255).to(torch.uint8)
+            center = (center - torch.tensor([c0 / cols, r0 / rows])) / torch.tensor(
+                [(max(c1, c0 + 1) - c0) / cols, (max(r1, r0 + 1) - r0) / rows])
+            sigma = sigma / torch.tensor([(max(c1, c0 + 1) - c0) / cols,
+                                          (max(r1, r0 + 1) - r0) / rows])
+            break
+    if rng.random() < 0.5:
+        image = image.flip(1, 2)
+        center = 1.0 - center
+    gain = torch.tensor(rng.uniform(0.8, 1.2, size=3), dtype=torch.float32)[:, None, None]
+    contrast = float(rng.uniform(0.8, 1.2))
+    x = image.float()
+    mean = x.mean()
+    x = ((x - mean) * contrast + mean) * gain * float(rng.uniform(0.85, 1.15))
+    return x.round().clamp(0, 255).to(torch.uint8), center, sigma
+
+
+@dataclass
+class Batch:
+    """A collated batch; ``texts`` [B, T, N, D] with ``text_masks`` [B, T, N]."""
+
+    index: torch.Tensor
+    maps: torch.Tensor
+    texts: torch.Tensor
+    text_masks: torch.Tensor
+    num_turns: torch.Tensor
+    center_uv: torch.Tensor          # [B, T, 2]
+    sigma_uv: torch.Tensor           # [B, T, 2]
+
+    def to(self, device: torch.device) -> 'Batch':
+        """Move every tensor to ``device``."""
+        return Batch(*(getattr(self, f).to(device) for f in self.__dataclass_fields__))
+
+
+def collate(samples: Sequence[Sample]) -> Batch:
+    """Pad turns and tokens; a padded turn gets one unmasked zero token."""
+    turns = max(len(s.texts) for s in samples)
+    flat = [s.texts[t] if t < len(s.texts) else s.texts[0][:0]
+            for s in samples for t in range(turns)]
+    feats, mask = pad_features(flat)
+    n, d = feats.shape[1], feats.shape[2]
+    texts = feats.view(len(samples), turns, n, d)
+    masks = mask.view(len(samples), turns, n)
+    empty = ~masks.any(-1)
+    masks[..., 0] |= empty
+    center = torch.full((len(samples), turns, 2), 0.5)
+    sigma = torch.full((len(samples), turns, 2), 0.1)
+    for i, s in enumerate(samples):
+        center[i, :len(s.texts)] = s.center_uv
+        sigma[i, :len(s.texts)] = s.sigma_uv
+    return Batch(torch.tensor([s.index for s in samples]),
+                 torch.stack([s.map_u8 for s in samples]),
+                 texts, masks, torch.tensor([len(s.texts) for s in samples]), center, sigma)

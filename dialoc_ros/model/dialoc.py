@@ -1,0 +1,151 @@
+"""
+DiaLoc: a ViT map encoder, a fusion encoder Phi over the dialog turns, a conv/deconv head.
+
+V = ViT(map) is M x C patch tokens (class token dropped), computed once per map. Each turn's
+text tokens L_t come from the frozen text encoder, projected to C. A fusion block is
+self-attention over the M state tokens, cross-attention with the state as queries and the turn's
+tokens as keys and values (padding masked), and a feed-forward layer; Phi is ``fusion_depth`` of
+them. The state update is
+
+- DiaLoc-e (explicit): S_0 = 1, S_t = Phi(V * S_{t-1}, L_t)
+- DiaLoc-i (implicit): S_0 = V, S_t = Phi(S_{t-1}, L_t)
+- single-shot: one step with the whole dialog as L.
+
+The head reads S as a 14 x 14 x C map and upsamples it to a 56 x 56 heatmap of logits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dialoc_ros.model.base import TurnByTurn
+from dialoc_ros.model.config import ModelConfig
+import torch
+from torch import nn
+
+
+def build_vit(config: ModelConfig) -> nn.Module:
+    """Create the timm ViT map encoder, loading local weights when ``vit_weights`` is set."""
+    import timm
+
+    kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.map_size}
+    if config.vit_depth:
+        kwargs['depth'] = config.vit_depth
+    vit = timm.create_model(config.vit, **kwargs)
+    if config.vit_weights:
+        load_vit_weights(vit, Path(config.vit_weights))
+    return vit
+
+
+def load_vit_weights(vit: nn.Module, path: Path) -> None:
+    """Load ViT weights from a local .npz (original ViT), .safetensors or torch file."""
+    if not path.is_file():
+        raise FileNotFoundError(f'model.vit_weights: {path} not found')
+    if path.suffix == '.npz':
+        vit.load_pretrained(str(path))
+        return
+    if path.suffix == '.safetensors':
+        from safetensors.torch import load_file
+
+        state = load_file(str(path))
+    else:
+        state = torch.load(path, map_location='cpu', weights_only=True)
+        state = state.get('state_dict', state.get('model', state))
+    state = {k: v for k, v in state.items() if not k.startswith('head.')}
+    if 'pos_embed' in state and state['pos_embed'].shape != vit.pos_embed.shape:
+        from timm.layers import resample_abs_pos_embed
+
+        state['pos_embed'] = resample_abs_pos_embed(
+            state['pos_embed'], vit.patch_embed.grid_size,
+            num_prefix_tokens=vit.num_prefix_tokens)
+    result = vit.load_state_dict(state, strict=False)
+    if result.missing_keys:
+        raise ValueError(f'model.vit_weights: {path} lacks {len(result.missing_keys)} weights '
+                         f'of {type(vit).__name__} (first: {result.missing_keys[0]}); is it a '
+                         'checkpoint of the same ViT variant?')
+
+
+class FusionBlock(nn.Module):
+    """Self-attention over the state, cross-attention to the turn's text, feed-forward."""
+
+    def __init__(self, dim: int, heads: int, mlp_ratio: float, dropout: float):
+        super().__init__()
+        self.norm_self = nn.LayerNorm(dim)
+        self.self_attn = nn.MultiheadAttention(dim, heads, dropout=dropout, batch_first=True)
+        self.norm_cross = nn.LayerNorm(dim)
+        self.cross_attn = nn.MultiheadAttention(dim, heads, dropout=dropout, batch_first=True)
+        self.norm_ff = nn.LayerNorm(dim)
+        hidden = int(dim * mlp_ratio)
+        self.ff = nn.Sequential(nn.Linear(dim, hidden), nn.GELU(), nn.Dropout(dropout),
+                                nn.Linear(hidden, dim), nn.Dropout(dropout))
+
+    def forward(self, state: torch.Tensor, text: torch.Tensor, text_mask: torch.Tensor
+                ) -> torch.Tensor:
+        """Update ``state`` [B, M, C] with ``text`` [B, N, C] (``text_mask`` True on tokens)."""
+        x = self.norm_self(state)
+        state = state + self.self_attn(x, x, x, need_weights=False)[0]
+        x = self.norm_cross(state)
+        state = state + self.cross_attn(x, text, text, key_padding_mask=~text_mask,
+                                        need_weights=False)[0]
+        return state + self.ff(self.norm_ff(state))
+
+
+class HeatmapHead(nn.Module):
+    """Conv and transposed conv from the G x G token grid to a 4G x 4G map of logits."""
+
+    def __init__(self, dim: int, channels: int):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(dim, channels, 3, padding=1), nn.GELU(),
+            nn.ConvTranspose2d(channels, channels, 4, stride=2, padding=1), nn.GELU(),
+            nn.ConvTranspose2d(channels, max(channels // 2, 4), 4, stride=2, padding=1),
+            nn.GELU(),
+            nn.Conv2d(max(channels // 2, 4), 1, 1))
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        """Map state tokens [B, M, C] to logits [B, 4G, 4G] (M = G * G)."""
+        b, m, c = state.shape
+        g = int(round(m ** 0.5))
+        return self.net(state.transpose(1, 2).reshape(b, c, g, g)).squeeze(1)
+
+
+class DiaLoc(TurnByTurn):
+    """DiaLoc-e, DiaLoc-i or single-shot DiaLoc, by ``config.mode``."""
+
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.config = config
+        self.vit = build_vit(config)
+        dim = self.vit.embed_dim
+        self.text_proj = nn.Sequential(nn.Linear(config.text_dim, dim), nn.LayerNorm(dim))
+        self.fusion = nn.ModuleList(
+            FusionBlock(dim, config.fusion_heads, config.fusion_mlp_ratio, config.dropout)
+            for _ in range(config.fusion_depth))
+        self.head = HeatmapHead(dim, config.head_channels)
+
+    @property
+    def input_hw(self) -> tuple[int, int]:
+        """(rows, cols) of the map the model takes."""
+        return self.config.map_size, self.config.map_size
+
+    def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
+        """Encode maps [B, 3, S, S] (normalised) to patch tokens V [B, M, C]."""
+        tokens = self.vit.forward_features(maps)
+        return tokens[:, self.vit.num_prefix_tokens:]
+
+    def initial_state(self, v: torch.Tensor) -> torch.Tensor:
+        """Return S_0: ones for DiaLoc-e, V itself for DiaLoc-i and single-shot."""
+        return torch.ones_like(v) if self.config.mode == 'e' else v
+
+    def step(self, v: torch.Tensor, state: torch.Tensor, text: torch.Tensor,
+             text_mask: torch.Tensor) -> torch.Tensor:
+        """Advance the state by one turn; ``text`` [B, N, text_dim] are encoder features."""
+        x = v * state if self.config.mode == 'e' else state
+        t = self.text_proj(text)
+        for block in self.fusion:
+            x = block(x, t, text_mask)
+        return x
+
+    def heatmap(self, state: torch.Tensor) -> torch.Tensor:
+        """Read a state as heatmap logits [B, H, W]."""
+        return self.head(state)

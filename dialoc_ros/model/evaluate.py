@@ -1,0 +1,182 @@
+"""
+Evaluation: heatmaps per turn, snapped to waypoints, scored as in the paper.
+
+``predict`` runs a model over a split and keeps, per episode, the belief after each turn (the
+softmax at the model's heatmap resolution), the snapped viewpoint and the probability at the
+ground-truth cell. ``evaluate`` writes ``predictions.json`` (submission format with per-turn
+viewpoints), ``metrics.json`` (as ``dialoc score``, plus per-turn confidence) and the figures.
+"""
+
+from __future__ import annotations
+
+from contextlib import nullcontext
+from dataclasses import dataclass
+import json
+from pathlib import Path
+import time
+from typing import Any
+
+from dialoc_ros.data.scoring import (
+    format_metrics, Prediction, probability_at_pixel, score_predictions, snap_to_node,
+    write_metrics, write_predictions)
+from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
+from dialoc_ros.model.base import TurnByTurn
+from dialoc_ros.model.config import Config
+from dialoc_ros.model.data import (
+    collate, EpisodeDataset, MapStore, normalise, text_form_for)
+from dialoc_ros.model.text import TextCache, TextEncoder
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+
+@dataclass
+class EpisodeBelief:
+    """What the model believed after each turn of one episode."""
+
+    episode: Episode
+    probabilities: np.ndarray          # [T, rows, cols] softmax of each turn's heatmap
+    viewpoints: list[str]              # snapped prediction after each turn
+    confidences: list[float]           # probability at the ground-truth cell, per turn
+
+
+def snap_batch(probs: torch.Tensor, episodes: list[Episode], floors: list[list[int]],
+               dataset: WayDataset) -> list[list[str]]:
+    """Upsample [B, T, h, w] beliefs to 700 x 1200, take the argmax, snap per floor given."""
+    b, t, h, w = probs.shape
+    up = F.interpolate(probs.reshape(b * t, 1, h, w).float(),
+                       size=(MAP_HEIGHT_PX, MAP_WIDTH_PX), mode='bilinear',
+                       align_corners=False).reshape(b, t, -1)
+    flat = up.argmax(-1).cpu().numpy()
+    out = []
+    for i, e in enumerate(episodes):
+        nodes = dataset.scan_nodes(e.scan)
+        row = []
+        for k, floor in enumerate(floors[i]):
+            r, c = divmod(int(flat[i, k]), MAP_WIDTH_PX)
+            row.append(snap_to_node(nodes, floor, (c, r)))
+        out.append(row)
+    return out
+
+
+@torch.no_grad()
+def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
+            batch_size: int = 16, progress: bool = True, bf16: bool = False
+            ) -> list[EpisodeBelief]:
+    """Run ``model`` over ``data`` and snap each turn's belief to a waypoint."""
+    from tqdm import tqdm
+
+    model.eval()
+    loader = torch.utils.data.DataLoader(data, batch_size=batch_size, shuffle=False,
+                                         collate_fn=collate)
+    autocast = torch.autocast('cpu', dtype=torch.bfloat16) if bf16 and device.type == 'cpu' \
+        else nullcontext()
+    beliefs = []
+    for batch in tqdm(loader, desc='evaluating', unit='batch', disable=not progress,
+                      leave=False):
+        batch = batch.to(device)
+        with autocast:
+            maps = normalise(batch.maps)
+            if data.text_form == 'prefixes':   # single-shot per turn: recompute every prefix
+                logits = torch.cat([model(maps, batch.texts[:, t:t + 1],
+                                          batch.text_masks[:, t:t + 1])
+                                    for t in range(batch.texts.shape[1])], dim=1)
+            else:
+                logits = model(maps, batch.texts, batch.text_masks)
+        probs = torch.softmax(logits.float().flatten(-2), -1).view_as(logits)
+        samples = [data[int(i)] for i in batch.index]
+        episodes = [data.episodes[int(i)] for i in batch.index]
+        floors = [s.floors for s in samples]
+        snapped = snap_batch(probs, episodes, floors, data.dataset)
+        probs_np = probs.cpu().numpy()
+        for i, (e, s) in enumerate(zip(episodes, samples)):
+            n = len(s.floors)
+            locations = [e.final] if data.text_form == 'dialog' else \
+                [e.turn_location(t) for t in range(e.num_turns - n, e.num_turns)]
+            conf = [probability_at_pixel(probs_np[i, k], loc.pixel_xy)
+                    for k, loc in enumerate(locations)]
+            beliefs.append(EpisodeBelief(e, probs_np[i, :n], snapped[i][:n], conf))
+    return beliefs
+
+
+def to_predictions(beliefs: list[EpisodeBelief], per_turn: bool) -> dict[str, Prediction]:
+    """Turn beliefs into submission entries (with per-turn viewpoints when ``per_turn``)."""
+    out = {}
+    for b in beliefs:
+        turns = None
+        if per_turn:
+            # Dialogs longer than max_turns were cut to their last turns: the earlier turns
+            # repeat the first prediction so that every turn has one.
+            pad = b.episode.num_turns - len(b.viewpoints)
+            turns = [b.viewpoints[0]] * pad + b.viewpoints
+        out[b.episode.episode_id] = Prediction(b.viewpoints[-1], turns)
+    return out
+
+
+def score_beliefs(dataset: WayDataset, beliefs: list[EpisodeBelief], per_turn: bool
+                  ) -> dict[str, Any]:
+    """Score beliefs as ``dialoc score`` does, with per-turn confidence."""
+    predictions = to_predictions(beliefs, per_turn)
+    confidences = None
+    if per_turn:
+        confidences = {b.episode.episode_id:
+                       [b.confidences[0]] * (b.episode.num_turns - len(b.confidences))
+                       + b.confidences for b in beliefs}
+    return score_predictions(dataset, [b.episode for b in beliefs], predictions,
+                             where='evaluation', confidences=confidences)
+
+
+def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: TextEncoder,
+                    style: str, multi: bool, limit: int = 0, cache_path: Path | None = None,
+                    maps: MapStore | None = None, progress: bool = True) -> EpisodeDataset:
+    """Episodes of ``split`` with their text features encoded (cached) for evaluation."""
+    episodes = dataset.episodes(split)
+    if limit:
+        episodes = episodes[:limit]
+    maps = maps or MapStore(dataset, _input_hw(config))
+    texts = TextCache(encoder, cache_path)
+    data = EpisodeDataset(dataset, episodes, config, texts, maps, style,
+                          text_form_for(config.model.mode, multi))
+    keys = data.text_keys()
+    for limit_tokens in sorted({k[1] for k in keys}):
+        texts.fill([k[0] for k in keys if k[1] == limit_tokens], limit_tokens, progress=progress)
+    return data
+
+
+def _input_hw(config: Config) -> tuple[int, int]:
+    m = config.model
+    return (m.map_size, m.map_size) if m.arch == 'dialoc' else tuple(m.lingunet_map_hw)
+
+
+def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: str,
+             out: Path | str, mode: str = 'multi', style: str = 'floorplan',
+             device: str = 'cpu', limit: int = 0, figures: bool = True,
+             cache_dir: Path | None = None, progress: bool = True) -> dict[str, Any]:
+    """Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``."""
+    dev = torch.device(device)
+    dataset = WayDataset(data_root)
+    encoder = TextEncoder(config.model.text_encoder, dev)
+    cache = cache_dir / f'text_{split}.pt' if cache_dir else None
+    data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
+                           cache, progress=progress)
+    started = time.perf_counter()
+    beliefs = predict(model.to(dev), data, dev, progress=progress)
+    seconds = time.perf_counter() - started
+    per_turn = mode == 'multi'
+    metrics = score_beliefs(dataset, beliefs, per_turn)
+    metrics.update(split=split, mode=mode, map_style=style, arch=config.model.arch,
+                   model_mode=config.model.mode,
+                   seconds_per_episode=round(seconds / max(len(beliefs), 1), 4))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_predictions(out / 'predictions.json', to_predictions(beliefs, per_turn))
+    write_metrics(out, metrics)
+    if figures:
+        from dialoc_ros.model.figures import write_figures
+
+        write_figures(out, metrics, beliefs, dataset, style)
+    (out / 'config.json').write_text(json.dumps(config.to_dict(), indent=1) + '\n')
+    if progress:
+        print(format_metrics(metrics, f'{config.model.arch}-{config.model.mode} on {split} '
+                             f'({mode}-shot, {style} maps)'))
+    return metrics

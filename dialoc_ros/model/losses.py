@@ -1,0 +1,102 @@
+"""
+The DiaLoc losses: a Gaussian target, the single-shot KL, the multi-shot decay, the auxiliary MSE.
+
+Targets are built in normalised map coordinates (u = x / width, v = y / height, both in [0, 1])
+so that a point and its sigma survive the anisotropic resize to the heatmap grid and the
+geometric augmentations. The Gaussian is truncated at ``TRUNCATE_SIGMAS`` so that the auxiliary
+loss' mask ``target > 0`` is its support, then normalised to sum 1.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+TRUNCATE_SIGMAS = 3.0
+
+
+def gaussian_target(center_uv: torch.Tensor, sigma_uv: torch.Tensor,
+                    size_hw: tuple[int, int]) -> torch.Tensor:
+    """
+    Gaussian heatmaps [B, rows, cols] summing to 1, one per centre.
+
+    ``center_uv`` [B, 2] and ``sigma_uv`` [B, 2] are in normalised coordinates (u along the
+    columns, v along the rows); cell (r, c) has its centre at ((c + 0.5) / cols, (r + 0.5) / rows).
+    A centre whose truncated Gaussian misses every cell gets its nearest cell as a one-hot.
+    """
+    rows, cols = size_hw
+    v = (torch.arange(rows, dtype=torch.float32, device=center_uv.device) + 0.5) / rows
+    u = (torch.arange(cols, dtype=torch.float32, device=center_uv.device) + 0.5) / cols
+    du = (u[None, None, :] - center_uv[:, 0, None, None]) / sigma_uv[:, 0, None, None]
+    dv = (v[None, :, None] - center_uv[:, 1, None, None]) / sigma_uv[:, 1, None, None]
+    d2 = du ** 2 + dv ** 2
+    g = torch.exp(-0.5 * d2) * (d2 <= TRUNCATE_SIGMAS ** 2)
+    total = g.sum(dim=(1, 2), keepdim=True)
+    empty = total.squeeze(-1).squeeze(-1) == 0
+    if empty.any():
+        r = (center_uv[empty, 1] * rows).long().clamp(0, rows - 1)
+        c = (center_uv[empty, 0] * cols).long().clamp(0, cols - 1)
+        g[empty] = 0
+        g[empty.nonzero().squeeze(1), r, c] = 1.0
+        total = g.sum(dim=(1, 2), keepdim=True)
+    return g / total
+
+
+def kl_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """
+    KL(target || softmax(logits)) per heatmap: sum target * (log target - log softmax).
+
+    ``logits`` and ``target`` are [..., rows, cols]; returns [...] (no reduction).
+    """
+    log_p = F.log_softmax(logits.flatten(-2).float(), dim=-1)
+    t = target.flatten(-2).float()
+    return (torch.xlogy(t, t) - t * log_p).sum(-1)
+
+
+def turn_weights(num_turns: torch.Tensor, max_turns: int, alpha: float) -> torch.Tensor:
+    """
+    Multi-shot weights [B, T]: alpha^(T_b - t) / T_b for turns t = 1..T_b, 0 past the dialog.
+
+    alpha = 0 keeps the last turn only (0^0 = 1); alpha = 1 weighs every turn alike.
+    """
+    t = torch.arange(1, max_turns + 1, device=num_turns.device)[None, :]
+    exponent = (num_turns[:, None] - t).float()
+    valid = exponent >= 0
+    w = torch.where(exponent == 0, torch.ones_like(exponent),
+                    torch.full_like(exponent, alpha) ** exponent.clamp(min=0))
+    return w * valid / num_turns[:, None].float()
+
+
+def multishot_loss(logits: torch.Tensor, targets: torch.Tensor, num_turns: torch.Tensor,
+                   alpha: float) -> torch.Tensor:
+    """
+    L_ms = mean over the batch of 1/T sum_t alpha^(T-t) KL(target_t || softmax(H_t)).
+
+    ``logits`` and ``targets`` are [B, T, rows, cols], padded past each dialog's ``num_turns``.
+    """
+    per_turn = kl_loss(logits, targets)                              # [B, T]
+    return (per_turn * turn_weights(num_turns, logits.shape[1], alpha)).sum(1).mean()
+
+
+def aux_loss(logits: torch.Tensor, targets: torch.Tensor, num_turns: torch.Tensor
+             ) -> torch.Tensor:
+    """
+    L_aux = mean over the batch of 1/T sum_t MSE(sigmoid(H_t) * mask_t, target_t).
+
+    ``mask_t = target_t > 0``; the MSE is the mean over the heatmap's cells.
+    """
+    t = targets.float()
+    mse = ((torch.sigmoid(logits.float()) * (t > 0) - t) ** 2).mean(dim=(-2, -1))  # [B, T]
+    steps = torch.arange(logits.shape[1], device=logits.device)[None, :]
+    valid = (steps < num_turns[:, None]).float()
+    return ((mse * valid).sum(1) / num_turns.float()).mean()
+
+
+def dialoc_loss(logits: torch.Tensor, targets: torch.Tensor, num_turns: torch.Tensor,
+                alpha: float, beta: float) -> tuple[torch.Tensor, dict[str, float]]:
+    """Return L = L_ms + beta * L_aux and its parts (floats, for the log)."""
+    ms = multishot_loss(logits, targets, num_turns, alpha)
+    aux = aux_loss(logits, targets, num_turns) if beta else torch.zeros((), device=ms.device)
+    total = ms + beta * aux
+    return total, {'loss': float(total.detach()), 'ms': float(ms.detach()),
+                   'aux': float(aux.detach())}

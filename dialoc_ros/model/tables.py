@@ -1,0 +1,125 @@
+"""
+The paper's tables from trained runs: the comparison table and the ablations, as Markdown.
+
+Each run folder holds ``config.json`` and ``best.pt``. Its evaluation on valSeen and valUnseen
+is read from ``RUN/eval/<split>_<mode>_<style>/metrics.json`` when present and made otherwise
+(by :func:`dialoc_ros.model.evaluate.evaluate`). Multi-shot models are scored after the last
+turn of the iterative run, single-shot models on the whole dialog. Ablation tables compare runs
+that differ from the first DiaLoc run in exactly one of the ablated settings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+from dialoc_ros.data.way import WayDataset
+
+SPLITS = ('valSeen', 'valUnseen')
+ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs i'),
+             ('train', 'alpha', 'decay alpha'), ('train', 'beta', 'auxiliary beta'),
+             ('train', 'paraphrase_p', 'paraphrase augmentation'))
+
+
+def run_name(config) -> str:
+    """Name a run's model as the paper does: DiaLoc-e, LingUNet-i, LingUNet (single)."""
+    base = 'DiaLoc' if config.model.arch == 'dialoc' else 'LingUNet'
+    return base if config.model.mode == 'single' else f'{base}-{config.model.mode}'
+
+
+def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
+                device: str = 'cpu', progress: bool = True) -> dict[str, Any]:
+    """Return (and cache in the run) the metrics of ``run``'s best checkpoint on ``split``."""
+    from dialoc_ros.model import checkpoint
+
+    config = checkpoint.config_of(run / 'best.pt')
+    mode = 'single' if config.model.mode == 'single' else 'multi'
+    out = run / 'eval' / f'{split}_{mode}_{style}'
+    if (out / 'metrics.json').is_file():
+        return json.loads((out / 'metrics.json').read_text())
+    from dialoc_ros.model.evaluate import evaluate
+
+    model, config, _ = checkpoint.load(run / 'best.pt', device=device)
+    return evaluate(model, config, data, split, out, mode=mode, style=style, device=device,
+                    figures=False, cache_dir=Path('cache'), progress=progress)
+
+
+def _cells(metrics: dict[str, Any]) -> list[str]:
+    f = metrics['final']
+    return [f'{f["le_m"]:.2f}', f'{f["acc_pct"]["0"]:.2f}', f'{f["acc_pct"]["5"]:.2f}']
+
+
+def _table(header: Sequence[str], rows: list[list[str]]) -> str:
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
+    return '\n'.join(lines)
+
+
+def chance_rows(data: Path) -> list[list[str]]:
+    """Rows of the random-node and map-centre baselines."""
+    from dialoc_ros.data.baselines import baseline_predictions
+    from dialoc_ros.data.scoring import score_predictions
+
+    dataset = WayDataset(data)
+    rows = []
+    for name, label in (('random', 'random node'), ('center', 'map centre')):
+        row = ['chance', label]
+        for split in SPLITS:
+            episodes = dataset.episodes(split)
+            m = score_predictions(dataset, episodes, baseline_predictions(dataset, episodes,
+                                                                          name))
+            row += _cells(m)
+        rows.append(row)
+    return rows
+
+
+def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu',
+                progress: bool = True) -> str:
+    """Write ``tables.md`` (and ``tables.json``) under ``out``; return the Markdown."""
+    from dialoc_ros.model import checkpoint
+
+    header = ['setting', 'model'] + [f'{s} {c}' for s in SPLITS for c in ('LE', 'Acc0', 'Acc5')]
+    entries = []
+    for run in runs:
+        run = Path(run)
+        config = checkpoint.config_of(run / 'best.pt')
+        metrics = {s: run_metrics(run, data, s, device=device, progress=progress)
+                   for s in SPLITS}
+        entries.append((run, config, metrics))
+    rows = chance_rows(data)
+    for run, config, metrics in sorted(entries, key=lambda e: e[1].model.mode != 'single'):
+        setting = 'single-shot' if config.model.mode == 'single' else 'multi-shot'
+        rows.append([setting, f'{run_name(config)} ({run.name})']
+                    + [c for s in SPLITS for c in _cells(metrics[s])])
+    parts = ['## Comparison (floor given)', '', _table(header, rows)]
+
+    dialoc_runs = [e for e in entries if e[1].model.arch == 'dialoc'
+                   and e[1].model.mode != 'single']
+    if dialoc_runs:
+        ref = dialoc_runs[0]
+        ref_flat = {**{('model', k): v for k, v in asdict(ref[1].model).items()},
+                    **{('train', k): v for k, v in asdict(ref[1].train).items()}}
+        for section, name, title in ABLATIONS:
+            group = [ref]
+            for e in dialoc_runs[1:]:
+                flat = {**{('model', k): v for k, v in asdict(e[1].model).items()},
+                        **{('train', k): v for k, v in asdict(e[1].train).items()}}
+                diff = {k for k in flat if flat[k] != ref_flat[k]}
+                if diff == {(section, name)}:
+                    group.append(e)
+            rows = [[str(getattr(getattr(c, section), name)), f'{run_name(c)} ({r.name})']
+                    + [x for s in SPLITS for x in _cells(m[s])] for r, c, m in group]
+            parts += ['', f'## Ablation: {title}', '']
+            if len(group) > 1:
+                parts.append(_table([name] + header[1:], rows))
+            else:
+                parts.append(f'(no run differs from {ref[0].name} in {section}.{name} alone)')
+    text = '\n'.join(parts) + '\n'
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'tables.md').write_text(text, encoding='utf-8')
+    (out / 'tables.json').write_text(json.dumps(
+        [{'run': str(r), 'name': run_name(c), 'config': c.to_dict(),
+          **{s: m[s]['final'] for s in SPLITS}} for r, c, m in entries], indent=1) + '\n')
+    return text

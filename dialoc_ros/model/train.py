@@ -1,0 +1,233 @@
+"""
+Training, top to bottom: data, model, optimiser, the epoch loop, validation, checkpoints.
+
+Run it as ``dialoc train --preset tiny-cpu --data ROOT --out RUN`` or, on several processes,
+``torchrun --nproc_per_node 2 -m dialoc_ros.model.train --preset tiny-cpu --data ROOT --out RUN``
+(DistributedDataParallel: gloo on the CPU, NCCL on GPUs). The run folder gets ``config.json``,
+``log.jsonl`` (one line per epoch: losses, validation metrics, time), ``best.pt`` (selected on
+``train.select_split`` by ``train.select_metric``) and ``last.pt`` (for ``--resume``).
+"""
+
+from __future__ import annotations
+
+from contextlib import nullcontext
+import json
+import math
+import os
+from pathlib import Path
+import time
+from typing import Any, Sequence
+
+from dialoc_ros.data.way import WayDataset, WayFormatError
+from dialoc_ros.model import checkpoint
+from dialoc_ros.model.base import build_model
+from dialoc_ros.model.config import Config
+from dialoc_ros.model.data import (
+    collate, EpisodeDataset, MapStore, normalise, text_form_for)
+from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
+from dialoc_ros.model.losses import dialoc_loss, gaussian_target
+from dialoc_ros.model.text import fingerprint, TextCache, TextEncoder
+import torch
+import torch.distributed as dist
+
+
+def pick_device(name: str) -> torch.device:
+    """Resolve 'auto', 'cpu' or 'cuda[:N]' to a device."""
+    if name == 'auto':
+        return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
+    if name.startswith('cuda') and not torch.cuda.is_available():
+        raise ValueError(f'device {name!r}: CUDA is not available on this machine')
+    return torch.device(name)
+
+
+def _selection_score(metrics: dict[str, Any], name: str) -> float:
+    final = metrics['final']
+    if name == 'le':
+        return -final['le_m']
+    return final['acc_pct']['5' if name == 'acc5' else '0']
+
+
+def _lr_lambda(warmup: int, total: int):
+    def f(step: int) -> float:
+        if step < warmup:
+            return (step + 1) / warmup
+        progress = (step - warmup) / max(1, total - warmup)
+        return 0.5 * (1.0 + math.cos(math.pi * min(1.0, progress)))
+    return f
+
+
+def train(config: Config, data_root: Path | str, out: Path | str, resume: bool = False,
+          device: str = 'auto', cache_dir: Path | str = 'cache', progress: bool = True
+          ) -> dict[str, Any]:
+    """Train ``config`` on ``data_root`` into the run folder ``out``; return the summary."""
+    from tqdm import tqdm
+
+    cfg = config.train
+    out, cache_dir = Path(out), Path(cache_dir)
+    distributed = int(os.environ.get('WORLD_SIZE', '1')) > 1
+    dev = pick_device(device)
+    if distributed:
+        dist.init_process_group('nccl' if dev.type == 'cuda' else 'gloo')
+        if dev.type == 'cuda':
+            dev = torch.device('cuda', int(os.environ.get('LOCAL_RANK', '0')))
+            torch.cuda.set_device(dev)
+    rank = dist.get_rank() if distributed else 0
+    world = dist.get_world_size() if distributed else 1
+    main = rank == 0
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+
+    # -- data: episodes, maps, cached text features ----------------------------------------
+    dataset = WayDataset(data_root)
+    episodes = dataset.episodes('train')
+    if cfg.train_limit:
+        episodes = episodes[:cfg.train_limit]
+    paraphrases = {}
+    if cfg.paraphrase_p > 0:
+        try:
+            paraphrases = {e.episode_id: e for e in dataset.episodes('train', paraphrased=True)}
+        except WayFormatError:
+            if main:
+                print('no paraphrased/train_data.json: training without paraphrases')
+    encoder = TextEncoder(config.model.text_encoder, dev)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    cache_path = cache_dir / f'text_{fingerprint(encoder.path)}.pt'
+    model = build_model(config.model)
+    maps = MapStore(dataset, model.input_hw)
+    texts = TextCache(encoder, cache_path if main else None)
+    train_data = EpisodeDataset(dataset, episodes, config, texts, maps, cfg.map_style,
+                                text_form_for(config.model.mode), augment=True,
+                                paraphrases=paraphrases)
+    keys = train_data.text_keys()
+    if main:
+        for limit in sorted({k[1] for k in keys}):
+            texts.fill([k[0] for k in keys if k[1] == limit], limit, progress=progress)
+    if distributed:
+        dist.barrier()
+        if not main:
+            texts = TextCache(encoder, cache_path)
+            train_data.texts = texts
+    val_style = 'floorplan' if cfg.map_style == 'mixed' else cfg.map_style
+    val_data = build_eval_data(dataset, cfg.select_split, config, encoder, val_style,
+                               multi=config.model.mode != 'single', limit=cfg.val_limit,
+                               cache_path=cache_path if main else None, maps=maps,
+                               progress=progress and main) if main else None
+
+    sampler = torch.utils.data.DistributedSampler(train_data, shuffle=True, seed=cfg.seed) \
+        if distributed else None
+    generator = torch.Generator().manual_seed(cfg.seed)
+    loader = torch.utils.data.DataLoader(
+        train_data, batch_size=cfg.batch_size, shuffle=sampler is None, sampler=sampler,
+        generator=generator if sampler is None else None, collate_fn=collate,
+        num_workers=cfg.workers, drop_last=len(train_data) > cfg.batch_size * world)
+
+    # -- model, optimiser, schedule --------------------------------------------------------
+    model.to(dev)
+    net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
+    opt_cls = torch.optim.AdamW if cfg.optimizer == 'adamw' else torch.optim.Adam
+    params = [p for p in model.parameters() if p.requires_grad]
+    optimizer = opt_cls(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    total_steps = cfg.epochs * max(1, len(loader))
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer,
+                                                  _lr_lambda(cfg.warmup_steps, total_steps))
+    start_epoch, best, step = 0, -math.inf, 0
+    if resume and (out / 'last.pt').is_file():
+        state = torch.load(out / 'last.pt', map_location='cpu', weights_only=False)
+        saved = Config.from_dict(state['config'])
+        diff = checkpoint.arch_differences(saved.model, config.model)
+        if diff:
+            raise checkpoint.CheckpointError(f'{out / "last.pt"}: cannot resume with another '
+                                             f'architecture ({"; ".join(diff)})')
+        model.load_state_dict(state['model'])
+        optimizer.load_state_dict(state['optimizer'])
+        scheduler.load_state_dict(state['scheduler'])
+        start_epoch, best, step = state['epoch'] + 1, state['best'], state['step']
+        if main:
+            print(f'resuming {out} after epoch {state["epoch"] + 1}')
+    if main:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / 'config.json').write_text(json.dumps(config.to_dict(), indent=1) + '\n')
+    autocast = torch.autocast('cpu', dtype=torch.bfloat16) \
+        if cfg.bf16 and dev.type == 'cpu' else nullcontext()
+
+    # -- epochs ----------------------------------------------------------------------------
+    started = time.perf_counter()
+    for epoch in range(start_epoch, cfg.epochs):
+        epoch_started = time.perf_counter()
+        net.train()
+        train_data.set_epoch(epoch)
+        if sampler is not None:
+            sampler.set_epoch(epoch)
+        sums: dict[str, float] = {}
+        bar = tqdm(loader, desc=f'epoch {epoch + 1}/{cfg.epochs}', unit='batch',
+                   disable=not (progress and main))
+        for batch in bar:
+            batch = batch.to(dev)
+            with autocast:
+                logits = net(normalise(batch.maps), batch.texts, batch.text_masks)
+            b, t, h, w = logits.shape
+            targets = gaussian_target(batch.center_uv.view(-1, 2), batch.sigma_uv.view(-1, 2),
+                                      (h, w)).view(b, t, h, w)
+            loss, parts = dialoc_loss(logits.float(), targets, batch.num_turns, cfg.alpha,
+                                      cfg.beta)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.grad_clip:
+                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            optimizer.step()
+            scheduler.step()
+            step += 1
+            for k, v in parts.items():
+                sums[k] = sums.get(k, 0.0) + v
+            bar.set_postfix(loss=f'{parts["loss"]:.3f}')
+        record: dict[str, Any] = {
+            'epoch': epoch + 1, 'step': step, 'lr': scheduler.get_last_lr()[0],
+            **{f'train_{k}': round(v / max(1, len(loader)), 5) for k, v in sums.items()},
+            'epoch_seconds': round(time.perf_counter() - epoch_started, 1)}
+        if main and ((epoch + 1) % cfg.eval_every == 0 or epoch + 1 == cfg.epochs):
+            beliefs = predict(model, val_data, dev, cfg.batch_size, progress=False)
+            metrics = score_beliefs(dataset, beliefs, per_turn=val_data.text_form != 'dialog')
+            record['val'] = {'split': cfg.select_split, 'episodes': len(beliefs),
+                             **metrics['final']}
+            score = _selection_score(metrics, cfg.select_metric)
+            if score > best:
+                best = score
+                checkpoint.save(out / 'best.pt', model, config, epoch=epoch + 1,
+                                metrics=record['val'])
+                record['best'] = True
+        if main:
+            with (out / 'log.jsonl').open('a', encoding='utf-8') as f:
+                f.write(json.dumps(record) + '\n')
+            val = record.get('val')
+            print(f'epoch {epoch + 1}: loss {record.get("train_loss", 0):.4f}'
+                  + (f', {cfg.select_split} LE {val["le_m"]:.2f} m, Acc@5 '
+                     f'{val["acc_pct"]["5"]:.1f}%' if val else '')
+                  + (' (best)' if record.get('best') else '')
+                  + f', {record["epoch_seconds"]:.0f} s')
+            torch.save({'config': config.to_dict(), 'model': model.state_dict(),
+                        'optimizer': optimizer.state_dict(), 'scheduler': scheduler.state_dict(),
+                        'epoch': epoch, 'best': best, 'step': step}, out / 'last.pt')
+        if distributed:
+            dist.barrier()
+    summary = {'epochs': cfg.epochs, 'steps': step, 'world_size': world,
+               'seconds': round(time.perf_counter() - started, 1), 'best_score': best,
+               'select_metric': cfg.select_metric, 'device': str(dev)}
+    if main:
+        (out / 'train_summary.json').write_text(json.dumps(summary, indent=1) + '\n')
+    if distributed:
+        dist.destroy_process_group()
+    return summary
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point for ``python -m dialoc_ros.model.train`` (what torchrun runs)."""
+    import sys
+
+    from dialoc_ros.cli import main as cli_main
+
+    return cli_main(['train', *(sys.argv[1:] if argv is None else argv)])
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

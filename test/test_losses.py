@@ -1,0 +1,95 @@
+"""The DiaLoc losses against hand-computed values."""
+
+import math
+
+from dialoc_ros.model.losses import (
+    aux_loss, dialoc_loss, gaussian_target, kl_loss, multishot_loss, TRUNCATE_SIGMAS,
+    turn_weights)
+import pytest
+import torch
+
+
+def test_gaussian_target_sums_to_one_and_peaks_at_the_centre():
+    """Check normalisation, the peak cell and the truncation at 3 sigma."""
+    center = torch.tensor([[0.25, 0.75]])
+    sigma = torch.tensor([[0.05, 0.1]])
+    t = gaussian_target(center, sigma, (20, 40))
+    assert t.shape == (1, 20, 40)
+    assert t.sum().item() == pytest.approx(1.0, abs=1e-6)
+    row, col = divmod(int(t.argmax()), 40)
+    assert (row, col) in ((14, 9), (14, 10), (15, 9), (15, 10))
+    # Cell (r, c) centre at ((c + .5) / 40, (r + .5) / 20); beyond 3 sigma it is zero.
+    u = (torch.arange(40) + 0.5) / 40
+    far = ((u - 0.25) / 0.05).abs() > TRUNCATE_SIGMAS
+    assert (t[0, 15, far] == 0).all()
+    assert (t[0, 15, ~far] > 0).all()
+
+
+def test_gaussian_target_ratio_of_two_cells():
+    """Check exp(-d^2 / 2) between the centre cell and its neighbour, by hand."""
+    t = gaussian_target(torch.tensor([[0.5 + 0.5 / 10, 0.5 + 0.5 / 10]]),
+                        torch.tensor([[0.1, 0.1]]), (10, 10))
+    # The centre sits on cell (5, 5); cell (5, 6) is 0.1 away along u, i.e. one sigma.
+    assert (t[0, 5, 6] / t[0, 5, 5]).item() == pytest.approx(math.exp(-0.5), rel=1e-5)
+
+
+def test_gaussian_target_outside_every_cell_is_one_hot():
+    """Check a sigma too small for any cell centre still gives a valid target."""
+    t = gaussian_target(torch.tensor([[0.51, 0.52]]), torch.tensor([[1e-6, 1e-6]]), (4, 4))
+    assert t.sum().item() == pytest.approx(1.0)
+    assert t[0, 2, 2].item() == 1.0
+
+
+def test_kl_by_hand():
+    """Check KL(target || softmax) on two-cell heatmaps computed by hand."""
+    logits = torch.tensor([[[0.0, 0.0]]])
+    assert kl_loss(logits, torch.tensor([[[1.0, 0.0]]])).item() == pytest.approx(math.log(2))
+    logits = torch.tensor([[[math.log(3.0), 0.0]]])
+    expected = 0.5 * math.log(0.5 / 0.75) + 0.5 * math.log(0.5 / 0.25)
+    assert kl_loss(logits, torch.tensor([[[0.5, 0.5]]])).item() == pytest.approx(expected)
+    same = torch.tensor([[[0.2, -1.0], [0.5, 2.0]]])
+    assert kl_loss(same, torch.softmax(same.flatten(), 0).view(1, 2, 2)).item() == \
+        pytest.approx(0.0, abs=1e-6)
+
+
+def test_turn_weights_decay():
+    """Check alpha^(T - t) / T, with 0^0 = 1 and padded turns at zero."""
+    w = turn_weights(torch.tensor([3, 1]), 4, 0.5)
+    assert w[0].tolist() == pytest.approx([0.25 / 3, 0.5 / 3, 1 / 3, 0.0])
+    assert w[1].tolist() == pytest.approx([1.0, 0.0, 0.0, 0.0])
+    assert turn_weights(torch.tensor([3]), 3, 0.0)[0].tolist() == pytest.approx([0, 0, 1 / 3])
+    assert turn_weights(torch.tensor([2]), 2, 1.0)[0].tolist() == pytest.approx([0.5, 0.5])
+
+
+def test_multishot_loss_by_hand():
+    """Check L_ms on a two-turn dialog whose per-turn KLs are log 2 and 0."""
+    target = torch.tensor([1.0, 0.0]).view(1, 1, 1, 2).repeat(1, 2, 1, 1)
+    logits = torch.tensor([[0.0, 0.0], [30.0, -30.0]]).view(1, 2, 1, 2)
+    loss = multishot_loss(logits, target, torch.tensor([2]), alpha=0.5)
+    assert loss.item() == pytest.approx((0.5 * math.log(2) + 1.0 * 0.0) / 2, abs=1e-6)
+    assert multishot_loss(logits, target, torch.tensor([2]), alpha=0.0).item() == \
+        pytest.approx(0.0, abs=1e-6)
+
+
+def test_aux_loss_by_hand():
+    """Check MSE(sigmoid(H) * (target > 0), target) averaged over cells, turns, batch."""
+    target = torch.tensor([1.0, 0.0]).view(1, 1, 1, 2)
+    logits = torch.zeros(1, 1, 1, 2)
+    # sigmoid(0) = 0.5 on the masked cell: ((0.5 - 1)^2 + (0 - 0)^2) / 2 = 0.125
+    assert aux_loss(logits, target, torch.tensor([1])).item() == pytest.approx(0.125)
+    two = torch.cat([target, target], 1)
+    padded = torch.cat([logits, torch.full_like(logits, 9.0)], 1)
+    assert aux_loss(padded, two, torch.tensor([1])).item() == pytest.approx(0.125)
+
+
+def test_total_loss_adds_beta_times_aux():
+    """Check L = L_ms + beta * L_aux and the logged parts."""
+    torch.manual_seed(0)
+    logits = torch.randn(2, 3, 4, 4)
+    targets = gaussian_target(torch.rand(6, 2), torch.full((6, 2), 0.2), (4, 4)).view(2, 3, 4, 4)
+    n = torch.tensor([3, 2])
+    total, parts = dialoc_loss(logits, targets, n, alpha=0.3, beta=2.0)
+    ms = multishot_loss(logits, targets, n, 0.3)
+    aux = aux_loss(logits, targets, n)
+    assert total.item() == pytest.approx((ms + 2.0 * aux).item(), rel=1e-6)
+    assert parts['ms'] == pytest.approx(ms.item()) and parts['aux'] == pytest.approx(aux.item())

@@ -1,0 +1,160 @@
+"""DiaLoc and LingUNet: shapes, the state updates, checkpoints, weights files, text encoder."""
+
+from dataclasses import replace
+
+from dialoc_ros.model import checkpoint
+from dialoc_ros.model.base import build_model
+from dialoc_ros.model.config import Config, override, preset
+from dialoc_ros.model.text import pad_features, TextCache
+import pytest
+import torch
+
+TEST = preset('test')
+
+
+def _inputs(model, batch=2, turns=3, tokens=5, dim=384):
+    torch.manual_seed(0)
+    h, w = model.input_hw
+    masks = torch.ones(batch, turns, tokens, dtype=torch.bool)
+    masks[0, :, 3:] = False
+    return torch.randn(batch, 3, h, w), torch.randn(batch, turns, tokens, dim), masks
+
+
+@pytest.mark.parametrize('arch', ['dialoc', 'lingunet'])
+@pytest.mark.parametrize('mode', ['e', 'i', 'single'])
+def test_forward_shapes_and_turn_by_turn_equivalence(arch, mode):
+    """Check one heatmap per turn, and that stepping by hand gives the same beliefs."""
+    model = build_model(replace(TEST.model, arch=arch, mode=mode)).eval()
+    maps, texts, masks = _inputs(model)
+    with torch.no_grad():
+        out = model(maps, texts, masks)
+        assert out.shape[:2] == (2, 3) and torch.isfinite(out).all()
+        encoded = model.encode_map(maps)
+        state = model.initial_state(encoded)
+        for t in range(3):
+            state = model.step(encoded, state, texts[:, t], masks[:, t])
+            assert torch.allclose(model.heatmap(state), out[:, t], atol=1e-5)
+
+
+def test_dialoc_state_updates_follow_the_paper():
+    """Check S_0 = 1 and Phi(V * S) for DiaLoc-e, S_0 = V and Phi(S) for DiaLoc-i."""
+    e = build_model(replace(TEST.model, mode='e')).eval()
+    maps, texts, masks = _inputs(e)
+    with torch.no_grad():
+        v = e.encode_map(maps)
+        assert torch.equal(e.initial_state(v), torch.ones_like(v))
+        s1 = e.step(v, e.initial_state(v), texts[:, 0], masks[:, 0])
+        i = build_model(replace(TEST.model, mode='i')).eval()
+        i.load_state_dict(e.state_dict())
+        assert torch.equal(i.initial_state(v), v)
+        # With S_0 = 1, DiaLoc-e's first step sees V, exactly as DiaLoc-i's.
+        assert torch.allclose(s1, i.step(v, i.initial_state(v), texts[:, 0], masks[:, 0]),
+                              atol=1e-6)
+        s2e = e.step(v, s1, texts[:, 1], masks[:, 1])
+        s2i = i.step(v, s1, texts[:, 1], masks[:, 1])
+        assert not torch.allclose(s2e, s2i), 'e multiplies by V again, i does not'
+    assert v.shape[1] == (TEST.model.map_size // 16) ** 2, 'class token dropped'
+
+
+def test_text_changes_the_belief():
+    """Check the turn's text reaches the heatmap through the cross-attention."""
+    model = build_model(TEST.model).eval()
+    maps, texts, masks = _inputs(model)
+    with torch.no_grad():
+        a = model(maps, texts, masks)
+        b = model(maps, texts + 1.0, masks)
+    assert not torch.allclose(a, b)
+
+
+def test_checkpoint_round_trip(tmp_path):
+    """Check save/load gives the same outputs and carries the config and versions."""
+    config = replace(TEST, model=replace(TEST.model, fusion_depth=2))
+    model = build_model(config.model).eval()
+    path = tmp_path / 'm.pt'
+    checkpoint.save(path, model, config, epoch=3)
+    loaded, loaded_config, meta = checkpoint.load(path)
+    assert loaded_config == config
+    assert meta['epoch'] == 3 and meta['versions']['torch'] == torch.__version__
+    maps, texts, masks = _inputs(model)
+    with torch.no_grad():
+        assert torch.equal(model(maps, texts, masks), loaded(maps, texts, masks))
+
+
+def test_checkpoint_errors_name_the_file(tmp_path):
+    """Check missing, corrupt, foreign and mismatched checkpoints fail clearly."""
+    with pytest.raises(checkpoint.CheckpointError, match='file not found'):
+        checkpoint.load(tmp_path / 'none.pt')
+    bad = tmp_path / 'bad.pt'
+    bad.write_bytes(b'not a checkpoint')
+    with pytest.raises(checkpoint.CheckpointError, match='bad.pt: not a readable'):
+        checkpoint.load(bad)
+    foreign = tmp_path / 'foreign.pt'
+    torch.save({'weights': torch.zeros(2)}, foreign)
+    with pytest.raises(checkpoint.CheckpointError, match='not a dialoc_ros checkpoint'):
+        checkpoint.load(foreign)
+    path = tmp_path / 'e.pt'
+    checkpoint.save(path, build_model(TEST.model), TEST)
+    other = replace(TEST.model, arch='lingunet', fusion_depth=3)
+    with pytest.raises(checkpoint.CheckpointError, match=r"arch: 'dialoc' vs 'lingunet'"):
+        checkpoint.load(path, expected=other)
+    # Weights that do not fit the declared architecture (edited config).
+    payload = torch.load(path, weights_only=True)
+    payload['config']['model']['fusion_depth'] = 3
+    torch.save(payload, tmp_path / 'edited.pt')
+    with pytest.raises(checkpoint.CheckpointError, match='do not fit'):
+        checkpoint.load(tmp_path / 'edited.pt')
+
+
+def test_vit_weights_load_from_a_local_file(tmp_path):
+    """Check model.vit_weights loads a timm state dict (and refuses another variant's)."""
+    source = build_model(TEST.model)
+    path = tmp_path / 'vit.pth'
+    torch.save(source.vit.state_dict(), path)
+    target = build_model(replace(TEST.model, vit_weights=str(path)))
+    for (k, a), b in zip(source.vit.state_dict().items(), target.vit.state_dict().values()):
+        assert torch.equal(a, b), k
+    torch.save({'blocks.0.norm1.weight': torch.ones(192)}, tmp_path / 'partial.pth')
+    with pytest.raises(ValueError, match='lacks'):
+        build_model(replace(TEST.model, vit_weights=str(tmp_path / 'partial.pth')))
+    with pytest.raises(FileNotFoundError, match='vit_weights'):
+        build_model(replace(TEST.model, vit_weights=str(tmp_path / 'missing.pth')))
+
+
+def test_text_encoder_and_cache(text_encoder, tmp_path):
+    """Check MiniLM encodes offline, truncates at N tokens, and the cache round-trips."""
+    features, mask = text_encoder(['Locator: hi\nObserver: a red sofa', 'word ' * 300], 100)
+    assert features.shape[0] == 2 and features.shape[2] == 384
+    assert mask[1].sum() == 100 and mask[0].sum() < 20
+    cache = TextCache(text_encoder, tmp_path / 'c.pt')
+    cache.fill(['a blue bed', 'a green plant'], 100, progress=False)
+    again = TextCache(text_encoder, tmp_path / 'c.pt')
+    assert torch.equal(again.get('a blue bed', 100), cache.get('a blue bed', 100))
+    padded, m = pad_features([cache.get('a blue bed', 100), cache.get('a green plant', 100)])
+    lengths = [len(cache.get('a blue bed', 100)), len(cache.get('a green plant', 100))]
+    assert padded.shape[0] == 2 and m.sum(1).tolist() == lengths
+
+
+def test_text_encoder_path_errors(tmp_path):
+    """Check a text encoder folder without a model fails with the path and what to do."""
+    from dialoc_ros.model.text import resolve_text_encoder
+
+    with pytest.raises(FileNotFoundError, match='config.json'):
+        resolve_text_encoder(str(tmp_path))
+
+
+def test_config_overrides_and_presets():
+    """Check --set overrides, their errors, and the presets' key settings."""
+    c = override(TEST, ['train.epochs=4', 'model.mode=i', 'train.bf16=false',
+                        'train.crop_scale=0.5,1.0'])
+    assert c.train.epochs == 4 and c.model.mode == 'i' and c.train.crop_scale == (0.5, 1.0)
+    assert Config.from_dict(c.to_dict()) == c
+    with pytest.raises(ValueError, match='no setting'):
+        override(TEST, ['train.nope=1'])
+    with pytest.raises(ValueError, match='section.name=value'):
+        override(TEST, ['epochs=1'])
+    with pytest.raises(ValueError, match='model.mode'):
+        override(TEST, ['model.mode=x'])
+    paper = preset('paper')
+    assert paper.model.vit == 'vit_base_patch16_224' and paper.model.fusion_depth == 3
+    assert paper.train.batch_size == 16 and paper.train.epochs == 30 and paper.train.lr == 2e-5
+    assert preset('tiny-cpu').train.map_style == 'mixed'

@@ -1,0 +1,173 @@
+"""Training, resuming, evaluation, tables and multi-process training on a tiny benchmark."""
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+from dialoc_ros.cli import main
+from dialoc_ros.data.way import WayDataset
+from dialoc_ros.model import checkpoint
+from dialoc_ros.model.base import build_model
+from dialoc_ros.model.config import override, preset
+from dialoc_ros.model.data import augment, collate, EpisodeDataset, MapStore, normalise
+from dialoc_ros.model.losses import dialoc_loss, gaussian_target
+from dialoc_ros.model.text import TextCache
+import numpy as np
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _train(data: Path, out: Path, cache: Path, *sets: str, resume: bool = False) -> int:
+    args = ['train', '--preset', 'test', '--data', str(data), '--out', str(out),
+            '--cache', str(cache), '--quiet', '--device', 'cpu']
+    for s in sets:
+        args += ['--set', s]
+    return main(args + (['--resume'] if resume else []))
+
+
+@pytest.fixture(scope='module')
+def run_e(tiny_synth, tmp_path_factory) -> Path:
+    """Train DiaLoc-e with the test preset for two epochs."""
+    out = tmp_path_factory.mktemp('runs') / 'e'
+    assert _train(tiny_synth, out, out.parent / 'cache', 'train.epochs=2') == 0
+    return out
+
+
+def test_training_writes_log_and_checkpoints(run_e):
+    """Check the log has one line per epoch with losses and validation, and best.pt loads."""
+    lines = [json.loads(x) for x in (run_e / 'log.jsonl').read_text().splitlines()]
+    assert [x['epoch'] for x in lines] == [1, 2]
+    assert all('train_loss' in x and 'val' in x for x in lines)
+    assert any(x.get('best') for x in lines)
+    model, config, meta = checkpoint.load(run_e / 'best.pt')
+    assert config.model.mode == 'e' and 'versions' in meta and 'metrics' in meta
+    assert json.loads((run_e / 'config.json').read_text())['train']['epochs'] == 2
+
+
+def test_resume_continues_after_the_last_epoch(run_e, tiny_synth, tmp_path):
+    """Check --resume picks up at epoch 3 and refuses another architecture."""
+    import shutil
+
+    out = tmp_path / 'e'
+    shutil.copytree(run_e, out)
+    assert _train(tiny_synth, out, run_e.parent / 'cache', 'train.epochs=3', resume=True) == 0
+    lines = [json.loads(x) for x in (out / 'log.jsonl').read_text().splitlines()]
+    assert [x['epoch'] for x in lines] == [1, 2, 3]
+    assert _train(tiny_synth, out, run_e.parent / 'cache', 'train.epochs=4',
+                  'model.fusion_depth=2', resume=True) == 2
+
+
+def test_a_few_steps_learn_a_batch(tiny_synth, text_encoder):
+    """Check the loss falls when fitting one small batch: gradients flow end to end."""
+    config = override(preset('test'), ['train.max_turns=3'])
+    dataset = WayDataset(tiny_synth)
+    model = build_model(config.model)
+    texts = TextCache(text_encoder)
+    data = EpisodeDataset(dataset, dataset.episodes('train')[:4], config, texts,
+                          MapStore(dataset, model.input_hw), 'floorplan', 'turns')
+    texts.fill([k[0] for k in data.text_keys()], config.model.max_turn_tokens, progress=False)
+    batch = collate([data[i] for i in range(4)])
+    torch.manual_seed(0)
+    optimizer = torch.optim.Adam(model.parameters(), lr=2e-3)
+    losses = []
+    for _ in range(25):
+        logits = model(normalise(batch.maps), batch.texts, batch.text_masks)
+        b, t, h, w = logits.shape
+        targets = gaussian_target(batch.center_uv.view(-1, 2), batch.sigma_uv.view(-1, 2),
+                                  (h, w)).view(b, t, h, w)
+        loss, _ = dialoc_loss(logits, targets, batch.num_turns, 0.5, 1.0)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.6 * losses[0]
+
+
+def test_augment_moves_the_ground_truth_with_the_map():
+    """Check the 180-degree turn and the crop keep the marked pixel under the target."""
+    image = torch.zeros(3, 32, 64, dtype=torch.uint8)
+    image[:, 8, 16] = 255                       # a white dot at u = 16.5/64, v = 8.5/32
+    center = torch.tensor([[16.5 / 64, 8.5 / 32]])
+    sigma = torch.tensor([[0.01, 0.01]])
+    for seed in range(20):
+        out, c, s = augment(image, center, sigma, np.random.default_rng(seed),
+                            (0.75, 1.0), (0.9, 1.0))
+        assert out.shape == image.shape
+        assert ((c >= 0) & (c <= 1)).all() and (s >= sigma).all()
+        row, col = divmod(int(out.float().sum(0).argmax()), 64)
+        assert abs(col + 0.5 - c[0, 0].item() * 64) <= 2.5
+        assert abs(row + 0.5 - c[0, 1].item() * 32) <= 2.5
+
+
+def test_eval_writes_predictions_metrics_and_figures(run_e, tiny_synth, tmp_path):
+    """Check dialoc eval on both map styles and in single-shot mode."""
+    cache = str(run_e.parent / 'cache')
+    out = tmp_path / 'ev'
+    assert main(['eval', '--checkpoint', str(run_e / 'best.pt'), '--data', str(tiny_synth),
+                 '--split', 'valUnseen', '--out', str(out), '--cache', cache, '--quiet']) == 0
+    predictions = json.loads((out / 'predictions.json').read_text())
+    episodes = {e.episode_id: e for e in WayDataset(tiny_synth).episodes('valUnseen')}
+    assert set(predictions) == set(episodes)
+    assert all(len(p['turns']) == episodes[k].num_turns for k, p in predictions.items())
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert 'confidence' in metrics['per_turn']['by_turn'][0]
+    for name in ('cmc.png', 'le_per_turn.png', 'confidence_per_turn.png'):
+        assert (out / name).stat().st_size > 1000
+    assert list(out.glob('qualitative_*.png'))
+    occ = tmp_path / 'occ'
+    assert main(['eval', '--checkpoint', str(run_e / 'best.pt'), '--data', str(tiny_synth),
+                 '--split', 'valSeen', '--out', str(occ), '--map-style', 'occupancy',
+                 '--mode', 'single', '--cache', cache, '--quiet']) == 0
+    single = json.loads((occ / 'metrics.json').read_text())
+    assert single['map_style'] == 'occupancy' and 'per_turn' not in single
+
+
+def test_eval_errors(run_e, tiny_synth, tmp_path, capsys):
+    """Check a bad checkpoint and the test split fail with a message."""
+    bad = tmp_path / 'x.pt'
+    bad.write_text('junk')
+    args = ['--data', str(tiny_synth), '--out', str(tmp_path / 'o'), '--quiet']
+    assert main(['eval', '--checkpoint', str(bad), '--split', 'valSeen'] + args) == 2
+    assert 'x.pt' in capsys.readouterr().err
+    assert main(['eval', '--checkpoint', str(run_e / 'best.pt'), '--split', 'test',
+                 '--cache', str(run_e.parent / 'cache')] + args) == 2
+    assert 'ground truth' in capsys.readouterr().err
+
+
+def test_tables_from_runs(run_e, tiny_synth, tmp_path):
+    """Check the comparison table and the e-vs-i ablation from two trained runs."""
+    run_i = tmp_path / 'i'
+    lingunet = tmp_path / 'lingunet'
+    cache = run_e.parent / 'cache'
+    assert _train(tiny_synth, run_i, cache, 'train.epochs=2', 'model.mode=i') == 0
+    assert _train(tiny_synth, lingunet, cache, 'train.epochs=1', 'model.arch=lingunet',
+                  'model.mode=single') == 0
+    out = tmp_path / 'tables'
+    assert main(['tables', '--runs', str(run_e), str(run_i), str(lingunet), '--data',
+                 str(tiny_synth), '--out', str(out), '--quiet']) == 0
+    text = (out / 'tables.md').read_text()
+    assert '| single-shot | LingUNet (lingunet) |' in text
+    assert 'DiaLoc-e (e)' in text and 'DiaLoc-i (i)' in text and 'random node' in text
+    ablation = text.split('## Ablation: e vs i')[1].split('##')[0]
+    assert 'DiaLoc-i (i)' in ablation
+    assert (run_e / 'eval' / 'valUnseen_multi_floorplan' / 'metrics.json').is_file()
+
+
+def test_torchrun_two_processes(tiny_synth, tmp_path):
+    """Check DistributedDataParallel training on 2 CPU processes (gloo) with torchrun."""
+    out = tmp_path / 'ddp'
+    env = {**os.environ, 'OMP_NUM_THREADS': '1'}
+    cmd = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node',
+           '2', '-m', 'dialoc_ros.model.train', '--preset', 'test', '--data', str(tiny_synth),
+           '--out', str(out), '--cache', str(tmp_path / 'cache'), '--quiet', '--device', 'cpu',
+           '--set', 'train.epochs=1']
+    result = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT,
+                            timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((out / 'train_summary.json').read_text())
+    assert summary['world_size'] == 2
+    checkpoint.load(out / 'best.pt')
