@@ -8,6 +8,8 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(include=[PACKAGE, f'{PACKAGE}.*']),
+    # The bundled DiaLoc-e checkpoint (scripts/rebuild_checkpoint.sh makes it again).
+    package_data={PACKAGE: ['checkpoints/*.pt']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
@@ -23,6 +25,7 @@ setup(
     entry_points={
         'console_scripts': [
             'dialoc = dialoc_ros.cli:main',
+            'localizer = dialoc_ros.ros.localizer_node:main',
         ],
     },
 )

@@ -160,6 +160,18 @@ def cmd_tables(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_localize(args: argparse.Namespace) -> int:
+    """Localize from a dialog typed at the terminal, one turn per line, on a map file."""
+    from dialoc_ros.localizer.terminal import localize
+
+    applied = localize(Path(args.map), sys.stdin, Path(args.out), checkpoint=args.checkpoint,
+                       resolution_m=args.resolution,
+                       waypoints=Path(args.waypoints) if args.waypoints else None,
+                       top_k=args.top_k, device=args.device)
+    print(f'{applied} turns applied')
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """
     Run the main job on the embedded defaults.
@@ -274,6 +286,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, help='folder for tables.md')
     p.add_argument('--device', default='cpu', help='cpu or cuda')
     p.add_argument('--quiet', action='store_true', help='no progress bars')
+
+    p = add('localize', cmd_localize, 'localize on a map from turns typed on stdin (no ROS)')
+    p.add_argument('--map', required=True,
+                   help='map_server YAML, WAY floor plan PNG, or an image with --resolution')
+    p.add_argument('--resolution', type=float, help='metres per pixel of an image map')
+    p.add_argument('--waypoints', help='JSON list of [x, y] or lines "x,y" (map frame, m)')
+    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
+    p.add_argument('--top-k', type=int, default=3, help='hypotheses to print (default 3)')
+    p.add_argument('--out', default='runs/localize', help='folder for the overlay PNGs')
+    p.add_argument('--device', default='cpu', help='cpu or cuda')
 
     p = add('demo', cmd_demo, 'the main job on the embedded defaults')
     p.add_argument('--data', default=str(DEFAULT_DATA),

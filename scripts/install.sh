@@ -25,5 +25,5 @@ if [ "$with_tests" = 1 ]; then
   echo "installing test dependencies"
   pip install -r requirements-test.txt
 fi
-pip install --no-deps --no-build-isolation -e .
+pip install --no-deps --no-build-isolation --config-settings editable_mode=compat -e .
 echo "ready: .venv/bin/dialoc, .venv/bin/python"

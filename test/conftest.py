@@ -38,3 +38,19 @@ def text_encoder():
     from dialoc_ros.model.text import TextEncoder
 
     return TextEncoder()
+
+
+@pytest.fixture(scope='session')
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Save an untrained model of the test preset: the node's plumbing needs no skill."""
+    import torch
+
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.base import build_model
+    from dialoc_ros.model.config import preset
+
+    torch.manual_seed(0)
+    config = preset('test')
+    path = tmp_path_factory.mktemp('ckpt') / 'tiny.pt'
+    checkpoint.save(path, build_model(config.model), config)
+    return path

@@ -39,6 +39,9 @@ def resolve_text_encoder(name: str) -> Path:
     return path
 
 
+_SHARED: dict[tuple[str, str], 'TextEncoder'] = {}
+
+
 class TextEncoder(nn.Module):
     """
     Tokenise and encode turns with a frozen transformers encoder.
@@ -61,6 +64,19 @@ class TextEncoder(nn.Module):
         for p in self.model.parameters():
             p.requires_grad_(False)
         self.dim = int(self.model.config.hidden_size)
+
+    @classmethod
+    def shared(cls, name: str = '', device: str | torch.device = 'cpu') -> 'TextEncoder':
+        """
+        Return one encoder per (folder, device) for the whole process.
+
+        It is frozen, so sharing is safe, and sessions created again (tests, resets) skip the
+        reload.
+        """
+        key = (str(resolve_text_encoder(name)), str(torch.device(device)))
+        if key not in _SHARED:
+            _SHARED[key] = cls(name, device)
+        return _SHARED[key]
 
     @property
     def device(self) -> torch.device:

@@ -1,0 +1,1 @@
+"""The localizer: a DiaLoc session over one map and one dialog, and map inputs; no ROS."""

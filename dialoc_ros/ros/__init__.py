@@ -1,0 +1,1 @@
+"""The ROS layer: message conversions, the localizer node, bags and replay (thin)."""

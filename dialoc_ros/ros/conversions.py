@@ -1,0 +1,147 @@
+"""
+Conversions between ROS messages and the localizer's arrays. Message types only, no node.
+
+Frames and conventions: nav_msgs/OccupancyGrid is row-major from cell (0, 0) at
+``info.origin`` (the bottom-left corner), image row 0 is the top, so grids flip vertically on
+the way in and on the way out. Image data is read with numpy straight from the message buffer
+(respecting ``step``); no Python loops over pixels.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+from typing import Sequence
+
+from dialoc_ros.localizer.maps import (
+    from_image, from_occupancy, GridMap, MapError, overlay_rgb)
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header
+
+IMAGE_CHANNELS = {'rgb8': 3, 'bgr8': 3, 'rgba8': 4, 'bgra8': 4, 'mono8': 1}
+YAW_VARIANCE = math.pi ** 2 / 3.0        # a heading uniform on [-pi, pi): none is estimated
+
+
+def yaw_of(q) -> float:
+    """Yaw (rad) of a geometry_msgs/Quaternion."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def grid_from_occupancy(msg: OccupancyGrid, source: str = 'map') -> GridMap:
+    """Turn an OccupancyGrid into a :class:`GridMap` (validated: size, values, resolution)."""
+    info = msg.info
+    data = msg.data
+    # rclpy holds int8[] as array.array('b'): read its buffer; lists (hand-made) as they are.
+    if isinstance(data, (array.array, bytes, bytearray, memoryview)):
+        raw = np.frombuffer(data, dtype=np.int8)
+    else:
+        raw = np.asarray(data, dtype=np.int16)
+    origin = (info.origin.position.x, info.origin.position.y, yaw_of(info.origin.orientation))
+    return from_occupancy(raw, int(info.width), int(info.height), float(info.resolution),
+                          origin, source=source)
+
+
+def image_to_array(msg: Image, source: str = 'map_image') -> np.ndarray:
+    """Decode an Image message to [rows, cols] (mono8) or [rows, cols, 3|4] RGB(A) uint8."""
+    encoding = msg.encoding.lower()
+    if encoding not in IMAGE_CHANNELS:
+        raise MapError(f'{source}: unsupported encoding {msg.encoding!r} (expected one of '
+                       f'{", ".join(IMAGE_CHANNELS)})')
+    channels = IMAGE_CHANNELS[encoding]
+    rows, cols, step = int(msg.height), int(msg.width), int(msg.step)
+    if rows <= 0 or cols <= 0:
+        raise MapError(f'{source}: image of {cols} x {rows} pixels is empty')
+    if step < cols * channels:
+        raise MapError(f'{source}: step {step} is smaller than width x channels '
+                       f'({cols} x {channels})')
+    buffer = np.frombuffer(msg.data, dtype=np.uint8)
+    if buffer.size < step * rows:
+        raise MapError(f'{source}: data has {buffer.size} bytes, step x height is '
+                       f'{step} x {rows} = {step * rows}')
+    array = buffer[:step * rows].reshape(rows, step)[:, :cols * channels]
+    array = array.reshape(rows, cols, channels) if channels > 1 else array.reshape(rows, cols)
+    if encoding in ('bgr8', 'bgra8'):
+        array = array[..., [2, 1, 0] + ([3] if channels == 4 else [])]
+    return array
+
+
+def grid_from_image(msg: Image, resolution_m: float, origin: Sequence[float],
+                    source: str = 'map_image') -> GridMap:
+    """Turn a floor-plan Image with its resolution and origin into a :class:`GridMap`."""
+    if len(origin) != 3:
+        raise MapError(f'{source}: map_image.origin must be [x, y, yaw], got {list(origin)}')
+    return from_image(image_to_array(msg, source), resolution_m,
+                      tuple(float(v) for v in origin), source)
+
+
+def waypoints_from_pose_array(msg: PoseArray) -> np.ndarray:
+    """Positions [N, 2] (map frame, metres) of a PoseArray."""
+    return np.array([[p.position.x, p.position.y] for p in msg.poses],
+                    dtype=np.float64).reshape(-1, 2)
+
+
+def _pose(x: float, y: float) -> Pose:
+    p = Pose()
+    p.position.x, p.position.y = float(x), float(y)
+    p.orientation.w = 1.0
+    return p
+
+
+def pose_stamped(header: Header, xy: Sequence[float]) -> PoseStamped:
+    """Make a PoseStamped at ``xy`` with identity orientation (no heading is estimated)."""
+    return PoseStamped(header=header, pose=_pose(*xy))
+
+
+def pose_with_covariance(header: Header, xy: Sequence[float], cov_xy: np.ndarray
+                         ) -> PoseWithCovarianceStamped:
+    """Make an AMCL-style pose: the x/y block of the 6x6 covariance, a large yaw variance."""
+    msg = PoseWithCovarianceStamped(header=header)
+    msg.pose.pose = _pose(*xy)
+    cov = np.zeros((6, 6))
+    cov[:2, :2] = np.nan_to_num(np.asarray(cov_xy, dtype=np.float64), nan=1.0, posinf=1e6)
+    cov[5, 5] = YAW_VARIANCE
+    msg.pose.covariance = cov.ravel().tolist()
+    return msg
+
+
+def pose_array(header: Header, points: Sequence[Sequence[float]]) -> PoseArray:
+    """Make a PoseArray of positions, in order."""
+    return PoseArray(header=header, poses=[_pose(p[0], p[1]) for p in points])
+
+
+def heatmap_image(header: Header, heatmap: np.ndarray) -> Image:
+    """Make a 32FC1 Image of the belief (peak-normalised floats, row 0 at the top)."""
+    h = np.ascontiguousarray(heatmap, dtype=np.float32)
+    return Image(header=header, height=h.shape[0], width=h.shape[1], encoding='32FC1',
+                 is_bigendian=0, step=h.shape[1] * 4, data=h.tobytes())
+
+
+def overlay_image(header: Header, rgb: np.ndarray, heatmap: np.ndarray) -> Image:
+    """Make an rgb8 Image: the map with the belief colour-mapped over it."""
+    out = overlay_rgb(rgb, heatmap)
+    return Image(header=header, height=out.shape[0], width=out.shape[1], encoding='rgb8',
+                 is_bigendian=0, step=out.shape[1] * 3, data=out.tobytes())
+
+
+def belief_grid(header: Header, heatmap: np.ndarray, grid: GridMap,
+                negligible: float = 0.01) -> OccupancyGrid:
+    """
+    Make the belief an OccupancyGrid on the input map's geometry: 1..98, 0 if negligible.
+
+    RViz's "costmap" colour scheme draws it over the map. The image rows flip back to the
+    grid's bottom-up order.
+    """
+    msg = OccupancyGrid(header=header)
+    msg.info.resolution = float(grid.resolution_m)
+    msg.info.width, msg.info.height = grid.cols, grid.rows
+    msg.info.origin.position.x, msg.info.origin.position.y = grid.origin[0], grid.origin[1]
+    yaw = grid.origin[2]
+    msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(yaw / 2), \
+        math.cos(yaw / 2)
+    h = np.clip(heatmap, 0.0, 1.0)
+    values = np.where(h < negligible, 0, np.round(1 + h * 97)).astype(np.int8)
+    msg.data = array.array('b', values[::-1].tobytes())
+    return msg

@@ -1,0 +1,287 @@
+"""Launch-free integration tests of the localizer node: real rclpy graphs, private contexts."""
+
+import array
+import os
+import time
+
+from dialoc_ros.ros.localizer_node import latched_qos, LocalizerNode
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+# One DDS domain per test process (pytest-xdist workers get their own), so graphs never mix.
+DOMAIN = 40 + os.getpid() % 150
+OUTPUTS = {'pose': PoseStamped, 'pose_with_covariance': PoseWithCovarianceStamped,
+           'hypotheses': PoseArray, 'heatmap': Image, 'heatmap_overlay': Image,
+           'belief_grid': OccupancyGrid}
+
+
+def occupancy_grid(width=120, height=80, resolution=0.05, frame='map', origin=(1.0, -2.0)):
+    """Make an OccupancyGrid of a room with walls and a table."""
+    v = np.zeros((height, width), np.int8)
+    v[0, :] = v[-1, :] = v[:, 0] = v[:, -1] = 100
+    v[20:30, 40:60] = 100
+    v[60:, 100:] = -1
+    msg = OccupancyGrid()
+    msg.header.frame_id = frame
+    msg.info.width, msg.info.height, msg.info.resolution = width, height, resolution
+    msg.info.origin.position.x, msg.info.origin.position.y = origin
+    msg.info.origin.orientation.w = 1.0
+    msg.data = array.array('b', v.tobytes())
+    return msg
+
+
+class Graph:
+    """The node under test and a probe node in one executor, in a private context."""
+
+    def __init__(self, ckpt, **params):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        overrides = [Parameter('checkpoint', value=str(ckpt))]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        self.node = LocalizerNode(context=self.context, parameter_overrides=overrides)
+        self.probe = rclpy.create_node('probe', context=self.context)
+        self.received: dict[str, list] = {name: [] for name in OUTPUTS}
+        for name, kind in OUTPUTS.items():
+            # Depth 10 so that turns applied in one callback (queued ones) all arrive.
+            qos = latched_qos() if name not in ('heatmap', 'heatmap_overlay') else \
+                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+            qos.depth = 10
+            self.probe.create_subscription(kind, f'/dialoc_localizer/{name}',
+                                           self.received[name].append, qos)
+        self.map_pub = self.probe.create_publisher(OccupancyGrid, 'map', latched_qos())
+        self.image_pub = self.probe.create_publisher(Image, 'map_image', latched_qos())
+        self.waypoint_pub = self.probe.create_publisher(PoseArray, 'waypoints', latched_qos())
+        self.dialog_pub = self.probe.create_publisher(String, 'dialog', QoSProfile(
+            depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.probe)
+        self.wait(lambda: self.dialog_pub.get_subscription_count() > 0 and
+                  all(p.get_subscription_count() > 0 for p in
+                      (self.map_pub, self.image_pub, self.waypoint_pub)))
+
+    def spin(self, seconds: float = 0.3) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait(self, condition, timeout: float = 10.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+    def say(self, text: str, expect_pose: bool = True) -> None:
+        before = len(self.received['pose'])
+        self.dialog_pub.publish(String(data=text))
+        if expect_pose:
+            assert self.wait(lambda: len(self.received['pose']) > before), 'no pose came'
+            self.wait(lambda: all(len(v) > before for v in self.received.values()), 3.0)
+        else:
+            self.spin(0.5)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.probe.destroy_node()
+        self.executor.shutdown()
+        self.context.try_shutdown()
+
+
+@pytest.fixture
+def graph(tiny_checkpoint):
+    """Start a graph with the default parameters."""
+    g = Graph(tiny_checkpoint)
+    yield g
+    g.close()
+
+
+def test_one_of_each_output_per_turn_in_the_map_frame(graph):
+    """Check a map, waypoints and three turns give exactly one of each output per turn."""
+    grid = occupancy_grid(frame='world')
+    graph.map_pub.publish(grid)
+    waypoints = PoseArray()
+    waypoints.header.frame_id = 'world'
+    for x, y in ((1.5, -1.5), (4.0, -0.5), (6.0, 1.0)):
+        pose = Pose()
+        pose.position.x, pose.position.y = x, y
+        waypoints.poses.append(pose)
+    graph.waypoint_pub.publish(waypoints)
+    assert graph.wait(lambda: graph.node.session.map is not None)
+    graph.spin(0.3)
+    for t in range(3):
+        graph.say(f'Locator: what do you see?\nObserver: a table, turn {t}')
+    graph.spin(0.5)
+    assert {k: len(v) for k, v in graph.received.items()} == dict.fromkeys(OUTPUTS, 3)
+    for messages in graph.received.values():
+        assert all(m.header.frame_id == 'world' for m in messages)
+    pose = graph.received['pose'][-1].pose.position
+    assert (round(pose.x, 6), round(pose.y, 6)) in {(1.5, -1.5), (4.0, -0.5), (6.0, 1.0)}
+    cov = np.array(graph.received['pose_with_covariance'][-1].pose.covariance).reshape(6, 6)
+    assert np.isfinite(cov).all() and cov[0, 0] > 0 and cov[5, 5] > 1.0
+    belief = graph.received['belief_grid'][-1]
+    assert (belief.info.width, belief.info.height) == (grid.info.width, grid.info.height)
+    assert belief.info.resolution == pytest.approx(grid.info.resolution)
+    assert (belief.info.origin.position.x, belief.info.origin.position.y) == (1.0, -2.0)
+    assert 0 <= min(belief.data) and max(belief.data) <= 98
+    heat = graph.received['heatmap'][-1]
+    assert heat.encoding == '32FC1' and (heat.width, heat.height) == (120, 80)
+    values = np.frombuffer(bytes(heat.data), np.float32)
+    assert values.max() == pytest.approx(1.0) and values.min() >= 0
+    assert graph.received['heatmap_overlay'][-1].encoding == 'rgb8'
+    assert len(graph.received['hypotheses'][-1].poses) <= 3
+
+
+def test_late_transient_local_subscriber_gets_the_last_pose(graph):
+    """Check a subscriber joining after the turn still receives the latched pose."""
+    graph.map_pub.publish(occupancy_grid())
+    assert graph.wait(lambda: graph.node.session.map is not None)
+    graph.say('Observer: a kitchen')
+    late = []
+    graph.probe.create_subscription(PoseStamped, '/dialoc_localizer/pose', late.append,
+                                    latched_qos())
+    assert graph.wait(lambda: len(late) == 1)
+
+
+def test_turns_before_the_map_are_queued_and_bounded(tiny_checkpoint):
+    """Check turns wait for the map (oldest dropped past max_pending_turns), then apply."""
+    g = Graph(tiny_checkpoint, max_pending_turns=2)
+    try:
+        for t in range(4):
+            g.say(f'Observer: turn {t}', expect_pose=False)
+        assert list(g.node._pending) == ['Observer: turn 2', 'Observer: turn 3']
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: len(g.received['pose']) == 2)
+        assert g.node.session.turns == 2
+    finally:
+        g.close()
+
+
+def test_bad_input_is_ignored_and_the_node_keeps_working(graph):
+    """Check each bad input is refused with the node still answering the next good turn."""
+    bad_grid = occupancy_grid()
+    bad_grid.data = array.array('b', [0] * 10)
+    graph.map_pub.publish(bad_grid)
+    empty = occupancy_grid()
+    empty.info.width = 0
+    empty.data = array.array('b', [])
+    graph.map_pub.publish(empty)
+    wrong_values = occupancy_grid(width=4, height=2)
+    wrong_values.data = array.array('b', [0, 0, 0, 0, 0, 0, 0, -5])
+    graph.map_pub.publish(wrong_values)
+    graph.image_pub.publish(Image(height=2, width=2, encoding='yuv422', step=4, data=[0] * 8))
+    graph.image_pub.publish(Image(height=2, width=2, encoding='rgb8', step=3, data=[0] * 6))
+    graph.spin(0.5)
+    assert graph.node.session.map is None
+    graph.map_pub.publish(occupancy_grid())
+    assert graph.wait(lambda: graph.node.session.map is not None)
+    graph.say('   \n\t ', expect_pose=False)
+    graph.say('\x00\x07\x1b', expect_pose=False)
+    assert graph.node._turns_ignored == 2 and not graph.received['pose']
+    graph.say('Observer: a bed \x00 with a \x1b[31mred\x1b[0m blanket \u200b\ufffd')
+    graph.say('Observer: ' + 'very long turn ' * 70000)             # about 1 MB
+    graph.say('Observer: 你好, je suis près du lit 🙂')
+    assert len(graph.received['pose']) == 3
+
+
+def test_waypoints_off_the_map_or_in_another_frame(graph):
+    """Check waypoints off the map are dropped and ones in another frame ignored."""
+    graph.map_pub.publish(occupancy_grid())
+    assert graph.wait(lambda: graph.node.session.map is not None)
+    waypoints = PoseArray()
+    waypoints.header.frame_id = 'map'
+    for x, y in ((2.0, -1.0), (500.0, 500.0), (float('nan'), 0.0)):
+        pose = Pose()
+        pose.position.x, pose.position.y = x, y
+        waypoints.poses.append(pose)
+    graph.waypoint_pub.publish(waypoints)
+    graph.spin(0.5)
+    assert graph.node.session.waypoints_xy.tolist() == [[2.0, -1.0]]
+    waypoints.header.frame_id = 'odom'
+    graph.waypoint_pub.publish(waypoints)
+    graph.spin(0.5)
+    assert len(graph.node.session.waypoints_xy) > 1, 'grid waypoints, not the odom ones'
+
+
+def test_new_map_resets_and_reset_service_clears(graph):
+    """Check a different map mid-dialog resets the state; the same map again does not."""
+    graph.map_pub.publish(occupancy_grid())
+    assert graph.wait(lambda: graph.node.session.map is not None)
+    graph.say('Observer: one')
+    graph.say('Observer: two')
+    assert graph.node.session.turns == 2
+    graph.map_pub.publish(occupancy_grid())                      # identical: kept
+    graph.spin(0.4)
+    assert graph.node.session.turns == 2
+    graph.map_pub.publish(occupancy_grid(width=90))
+    assert graph.wait(lambda: graph.node.session.map.cols == 90)
+    assert graph.node.session.turns == 0
+    graph.say('Observer: three')
+    client = graph.probe.create_client(Trigger, '/dialoc_localizer/reset')
+    assert client.wait_for_service(timeout_sec=5.0)
+    future = client.call_async(Trigger.Request())
+    assert graph.wait(future.done)
+    assert future.result().success and graph.node.session.turns == 0
+
+
+def test_map_image_input(tiny_checkpoint):
+    """Check a bgr8 floor plan with step padding and the map_image parameters."""
+    params = {'map_image.resolution': 0.1, 'map_image.origin': [2.0, 3.0, 0.0]}
+    g = Graph(tiny_checkpoint, map_source='image', **params)
+    try:
+        rows, cols, step = 40, 60, 60 * 3 + 4
+        data = np.zeros((rows, step), np.uint8)
+        data[:, :cols * 3] = 200
+        msg = Image(height=rows, width=cols, encoding='bgr8', step=step, data=data.tobytes())
+        msg.header.frame_id = 'map'
+        g.image_pub.publish(msg)
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.say('Observer: a sofa')
+        x, y = (g.received['pose'][-1].pose.position.x, g.received['pose'][-1].pose.position.y)
+        assert 2.0 <= x <= 8.0 and 3.0 <= y <= 7.0
+        assert g.received['belief_grid'][-1].info.resolution == pytest.approx(0.1)
+    finally:
+        g.close()
+
+
+def test_parameters_are_described_and_validated(graph):
+    """Check read-only parameters refuse changes and numeric ranges are enforced."""
+    node = graph.node
+    descriptor = node.describe_parameter('top_k')
+    assert descriptor.integer_range[0].from_value == 1
+    assert node.describe_parameter('checkpoint').read_only
+    assert not node.set_parameters([Parameter('checkpoint', value='x.pt')])[0].successful
+    assert not node.set_parameters([Parameter('top_k', value=0)])[0].successful
+    assert not node.set_parameters([Parameter('map_image.origin',
+                                              value=[0.0, 1.0])])[0].successful
+    assert node.set_parameters([Parameter('top_k', value=2)])[0].successful
+    assert node.session.top_k == 2
+
+
+def test_missing_or_incompatible_checkpoint_fails_at_start(tmp_path):
+    """Check start-up fails with the file named, and main() exits non-zero."""
+    import subprocess
+    import sys
+
+    bad = tmp_path / 'other.pt'
+    bad.write_bytes(b'junk')
+    code = ('import sys; from dialoc_ros.ros.localizer_node import main; '
+            'sys.exit(main(sys.argv))')
+    for path, expected in ((tmp_path / 'none.pt', 'file not found'),
+                           (bad, 'not a readable torch file')):
+        result = subprocess.run([sys.executable, '-c', code, '--ros-args', '-p',
+                                 f'checkpoint:={path}'], capture_output=True, text=True,
+                                timeout=120, env={**os.environ, 'ROS_DOMAIN_ID': str(DOMAIN)})
+        assert result.returncode == 1
+        assert str(path) in result.stderr + result.stdout
+        assert expected in result.stderr + result.stdout

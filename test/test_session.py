@@ -1,0 +1,107 @@
+"""The localizer session: one map encoding, one state update per turn, the belief's outputs."""
+
+from dialoc_ros.localizer.maps import from_occupancy
+from dialoc_ros.localizer.session import clean_turn, LocalizerSession, MAX_TURN_CHARS, TurnError
+from dialoc_ros.model.data import normalise, resize_map
+import numpy as np
+import pytest
+import torch
+
+
+def _grid():
+    values = np.zeros((60, 100), np.int8)
+    values[0, :] = values[-1, :] = values[:, 0] = values[:, -1] = 100
+    return from_occupancy(values.ravel(), 100, 60, 0.1, (-1.0, -2.0, 0.0))
+
+
+@pytest.fixture
+def session(tiny_checkpoint):
+    """Open a session on the untrained test checkpoint with a small map."""
+    s = LocalizerSession(str(tiny_checkpoint), top_k=4, waypoint_spacing_m=1.0,
+                         separation_m=1.5)
+    s.set_map(_grid())
+    return s
+
+
+def test_the_map_is_encoded_once(session, monkeypatch):
+    """Check turns reuse V: encode_map runs only on set_map."""
+    calls = []
+    original = session.model.encode_map
+    monkeypatch.setattr(session.model, 'encode_map', lambda x: calls.append(1) or original(x))
+    for t in range(3):
+        session.add_turn(f'Observer: turn {t}')
+    assert calls == []
+    session.set_map(_grid())
+    assert calls == [1] and session.turns == 0
+
+
+def test_iterative_belief_equals_the_model_over_the_dialog(session):
+    """Check three session turns give the model's heatmap after turn 3."""
+    turns = ['Locator: hi\nObserver: a bed', 'Observer: a red sofa', 'Observer: by the door']
+    for text in turns:
+        belief = session.add_turn(text)
+    features = [session.text([t], 100) for t in turns]
+    n = max(f.shape[1] for f, _ in features)
+    texts = torch.zeros(1, 3, n, features[0][0].shape[2])
+    masks = torch.zeros(1, 3, n, dtype=torch.bool)
+    for i, (f, m) in enumerate(features):
+        texts[0, i, :f.shape[1]], masks[0, i, :m.shape[1]] = f[0], m[0]
+    image = normalise(resize_map(session.map.rgb, session.model.input_hw)[None])
+    with torch.no_grad():
+        logits = session.model(image, texts, masks)[0, 2]
+    expected = torch.softmax(logits.flatten(), 0).view_as(logits).numpy()
+    assert np.allclose(belief.probabilities, expected, atol=1e-5)
+
+
+def test_belief_outputs(session):
+    """Check heatmap geometry, pose on a waypoint, distinct hypotheses, finite covariance."""
+    belief = session.add_turn('Observer: a kitchen')
+    assert belief.heatmap.shape == (60, 100) and belief.heatmap.max() == pytest.approx(1.0)
+    assert list(belief.pose_xy) in session.waypoints_xy.tolist()
+    assert len(belief.hypotheses) == 4
+    assert belief.hypotheses[0][:2] == pytest.approx(belief.pose_xy)
+    for i, a in enumerate(belief.hypotheses):
+        for b in belief.hypotheses[i + 1:]:
+            assert np.hypot(a[0] - b[0], a[1] - b[1]) >= 1.5
+    cov = belief.covariance_xy
+    assert np.isfinite(cov).all() and np.all(np.linalg.eigvalsh(cov) > 0)
+    x, y = session.waypoints_xy.T
+    assert x.min() >= -1.0 and x.max() <= 9.0 and y.min() >= -2.0 and y.max() <= 4.0
+
+
+def test_waypoints_given_and_dropped(session):
+    """Check given waypoints replace the grid and off-map ones are dropped."""
+    assert session.set_waypoints(np.array([[0.0, 0.0], [3.0, 1.0], [100.0, 0.0]])) == 1
+    assert session.waypoints_xy.tolist() == [[0.0, 0.0], [3.0, 1.0]]
+    belief = session.add_turn('Observer: hallway')
+    assert list(belief.pose_xy) in ([0.0, 0.0], [3.0, 1.0])
+    session.set_waypoints(np.array([[100.0, 100.0]]))
+    assert len(session.waypoints_xy) > 10, 'none left on the map: the grid is used'
+
+
+def test_reset_starts_a_new_belief(session):
+    """Check reset forgets the dialog: the first turn after it equals a first turn."""
+    first = session.add_turn('Observer: a bathroom')
+    session.add_turn('Observer: a bathtub')
+    session.reset()
+    again = session.add_turn('Observer: a bathroom')
+    assert session.turns == 1
+    assert np.allclose(first.probabilities, again.probabilities, atol=1e-6)
+
+
+def test_clean_turn():
+    """Check control characters, empty turns and very long turns."""
+    text, notes = clean_turn('Locator: hi\x00\nObserver:\t a \x1b[1mred\x1b[0m bed\u200b')
+    assert text == 'Locator: hi\nObserver: a [1mred [0m bed' and notes
+    with pytest.raises(TurnError):
+        clean_turn(' \n\t\x00 ')
+    long_text, notes = clean_turn('word ' * 100000)
+    assert len(long_text) <= MAX_TURN_CHARS and any('cut' in n for n in notes)
+
+
+def test_long_turn_warns_once(session):
+    """Check a turn past the token limit is truncated with one warning per session."""
+    first = session.add_turn('Observer: ' + 'bed ' * 400)
+    second = session.add_turn('Observer: ' + 'sofa ' * 400)
+    assert any('truncated' in w for w in first.warnings)
+    assert not any('truncated' in w for w in second.warnings)
