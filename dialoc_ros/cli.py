@@ -16,7 +16,9 @@ from typing import Callable, Sequence
 
 from dialoc_ros.data.way import SPLITS
 
-DEFAULT_DATA = Path('data/synth0')
+# The demo bags live beside the package in a checkout (bags/), else in the working folder.
+DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
+    if (Path(__file__).resolve().parents[1] / 'bags').is_dir() else Path('bags')
 
 
 class CliError(Exception):
@@ -172,31 +174,51 @@ def cmd_localize(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bag_convert(args: argparse.Namespace) -> int:
+    """Convert WAY episodes into MCAP rosbag2 bags, one per episode."""
+    from dialoc_ros.ros.bags import convert
+
+    paths = convert(args.data, args.split, args.out, limit=args.limit,
+                    map_style=args.map_style, progress=not args.quiet)
+    print(f'wrote {len(paths)} bags under {args.out}')
+    return 0
+
+
+def cmd_bag_replay(args: argparse.Namespace) -> int:
+    """Replay episode bags into the localizer node and score its answers."""
+    from dialoc_ros.ros.replay import format_summary, replay
+
+    bags = [Path(b) for b in args.bags]
+    payload = replay(bags, args.out, checkpoint=args.checkpoint, realtime=args.realtime,
+                     rate=args.rate, map_source=args.map_source, progress=not args.quiet)
+    print(format_summary(payload['summary']))
+    print(f'wrote {Path(args.out) / "results.json"}, output bags and strips')
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """
-    Run the main job on the embedded defaults.
+    Run the main job on the embedded defaults: the bundled checkpoint replays the bundled bags.
 
-    Generates the default synthetic benchmark (seed 0) unless it is there, then scores the chance
-    baselines on valSeen and valUnseen.
+    The bags are valUnseen episodes of the synthetic benchmark with seed 7 (buildings the
+    checkpoint never saw); the replay runs the real localizer node in-process, lock-step.
     """
-    from dialoc_ros.data.synth.generate import format_summary, generate
+    from dialoc_ros.model.checkpoint import BUNDLED
+    from dialoc_ros.ros.replay import format_summary, replay
 
-    data = Path(args.data)
-    if not (data / 'summary.json').is_file():
-        print(f'generating the synthetic WAY benchmark into {data} ...')
-        print(format_summary(generate(data, seed=0)))
-    else:
-        print(f'using the benchmark in {data}')
-    rows = []
-    for split in ('valSeen', 'valUnseen'):
-        for name in ('random', 'center'):
-            m = run_baseline(data, split, name, Path(args.out) / f'{name}_{split}')
-            rows.append((split, name, m['final']))
-    print('\nchance levels (floor given):')
-    print(f'{"split":<11}{"baseline":<10}{"LE (m)":>8}{"Acc@0":>8}{"Acc@3":>8}{"Acc@5":>8}')
-    for split, name, f in rows:
-        a = f['acc_pct']
-        print(f'{split:<11}{name:<10}{f["le_m"]:8.2f}{a["0"]:8.2f}{a["3"]:8.2f}{a["5"]:8.2f}')
+    folder = Path(args.bags)
+    bags = sorted(p for p in folder.glob('episode_*') if p.is_dir()) if folder.is_dir() else []
+    if not bags:
+        raise CliError(f'{folder}: no episode bags (episode_*/) here; make them with '
+                       'dialoc bag convert, or pass --bags')
+    checkpoint = BUNDLED if args.checkpoint == 'default' else args.checkpoint
+    print(f'replaying {len(bags)} bags from {folder} with {checkpoint}')
+    payload = replay(bags, args.out, checkpoint=args.checkpoint, progress=not args.quiet)
+    print(format_summary(payload['summary']))
+    for episode_id, e in payload['episodes'].items():
+        les = ' '.join(f'{t["geodesic_le_m"]:.1f}' for t in e['turns'])
+        print(f'  episode {episode_id} ({e["scan"]}): LE per turn (m) {les}')
+    print(f'wrote {Path(args.out) / "results.json"}, output bags and overlay strips')
     return 0
 
 
@@ -297,10 +319,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default='runs/localize', help='folder for the overlay PNGs')
     p.add_argument('--device', default='cpu', help='cpu or cuda')
 
-    p = add('demo', cmd_demo, 'the main job on the embedded defaults')
-    p.add_argument('--data', default=str(DEFAULT_DATA),
-                   help=f'benchmark root, generated if missing (default {DEFAULT_DATA})')
+    bag = sub.add_parser('bag', help='MCAP dialog bags: convert WAY episodes, replay them',
+                         description='MCAP rosbag2 bags of WAY episodes.')
+    bag_sub = bag.add_subparsers(dest='bag_command', required=True, metavar='BAGCOMMAND')
+    p = bag_sub.add_parser('convert', help='one bag per WAY episode',
+                           description=cmd_bag_convert.__doc__)
+    p.set_defaults(func=cmd_bag_convert)
+    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
+    p.add_argument('--split', required=True, help='train, valSeen or valUnseen')
+    p.add_argument('--out', required=True, help='folder for the bags')
+    p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
+    p.add_argument('--map-style', choices=('floorplan', 'occupancy', 'both'), default='both',
+                   help='record /map_image, /map or both (default both)')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p = bag_sub.add_parser('replay', help='play bags into the localizer node, score it',
+                           description=cmd_bag_replay.__doc__)
+    p.set_defaults(func=cmd_bag_replay)
+    p.add_argument('bags', nargs='+', help='episode bag folders')
+    p.add_argument('--out', required=True, help='folder for results, output bags, strips')
+    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
+    p.add_argument('--map-source', choices=('image', 'grid'), default='image',
+                   help='map the node uses when a bag has both (default image)')
+    p.add_argument('--realtime', action='store_true',
+                   help="publish with the bag's timing (and /clock) instead of lock-step")
+    p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+
+    p = add('demo', cmd_demo, 'the main job: the bundled checkpoint replays the bundled bags')
+    p.add_argument('--bags', default=str(DEFAULT_BAGS),
+                   help=f'folder of episode bags (default {DEFAULT_BAGS})')
+    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--out', default='runs/demo', help='output folder (default runs/demo)')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
     return parser
 
 

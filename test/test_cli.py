@@ -8,7 +8,8 @@ import sys
 from dialoc_ros.cli import build_parser, main
 import pytest
 
-SUBCOMMANDS = ('synth', 'score', 'baseline', 'show', 'demo')
+SUBCOMMANDS = ('synth', 'score', 'baseline', 'show', 'train', 'eval', 'tables', 'localize',
+               'bag', 'demo')
 
 
 def _dialoc() -> list[str]:
@@ -105,11 +106,44 @@ def test_show_draws_an_episode(tiny, tmp_path):
         assert image.width > 1000 and image.height > 350
 
 
-def test_demo_on_an_existing_benchmark(tiny, tmp_path, capsys):
-    """Check the main job scores the chance levels on valSeen and valUnseen."""
-    assert main(['demo', '--data', str(tiny), '--out', str(tmp_path / 'demo')]) == 0
-    printed = capsys.readouterr().out
-    assert 'chance levels' in printed
-    for split in ('valSeen', 'valUnseen'):
-        for name in ('random', 'center'):
-            assert (tmp_path / 'demo' / f'{name}_{split}' / 'metrics.json').is_file()
+def test_demo_replays_bags(tiny, tmp_path, tiny_checkpoint, capsys):
+    """Check the main job replays a folder of bags and refuses an empty one."""
+    from dialoc_ros.ros.bags import convert
+
+    convert(tiny, 'valSeen', tmp_path / 'bags', limit=1, progress=False)
+    assert main(['demo', '--bags', str(tmp_path / 'bags'), '--checkpoint', str(tiny_checkpoint),
+                 '--out', str(tmp_path / 'demo'), '--quiet']) == 0
+    assert 'after turn 1' in capsys.readouterr().out
+    assert (tmp_path / 'demo' / 'results.json').is_file()
+    (tmp_path / 'empty').mkdir()
+    assert main(['demo', '--bags', str(tmp_path / 'empty'), '--quiet']) == 2
+    assert 'no episode bags' in capsys.readouterr().err
+
+
+def test_localize_reads_turns_from_stdin(tiny, tmp_path, tiny_checkpoint):
+    """Check dialoc localize on a WAY floor plan and on a map_server YAML, turns on stdin."""
+    from dialoc_ros.data.way import WayDataset
+
+    ds = WayDataset(tiny)
+    scan = ds.scans[0]
+    plan = ds.map_path(scan, 0)
+    yaml_map = ds.map_path(scan, 0, 'occupancy').with_suffix('.yaml')
+    outputs = {}
+    for map_path in (plan, yaml_map):
+        out = tmp_path / map_path.suffix[1:]
+        result = subprocess.run(
+            _dialoc() + ['localize', '--map', str(map_path), '--checkpoint',
+                         str(tiny_checkpoint), '--out', str(out)],
+            input='Locator: hi\\nObserver: a bedroom\n\n   \nObserver: next to the bed\n',
+            capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0, result.stderr[-2000:]
+        assert 'turn 1: pose x=' in result.stdout and 'turn 2: pose' in result.stdout
+        assert 'skipped: empty turn' in result.stdout and '2 turns applied' in result.stdout
+        assert sorted(p.name for p in out.glob('*.png')) == ['turn_01.png', 'turn_02.png']
+        outputs[map_path.suffix] = result.stdout
+    # A WAY floor plan brings its scale and its navigation nodes as waypoints.
+    assert f'{len(ds.scan_nodes(scan).on_floor(0))} waypoints' in outputs['.png']
+    bad = subprocess.run(_dialoc() + ['localize', '--map', str(tmp_path / 'none.yaml'),
+                                      '--checkpoint', str(tiny_checkpoint)],
+                         input='', capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and 'map file not found' in bad.stderr

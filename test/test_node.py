@@ -285,3 +285,22 @@ def test_missing_or_incompatible_checkpoint_fails_at_start(tmp_path):
         assert result.returncode == 1
         assert str(path) in result.stderr + result.stdout
         assert expected in result.stderr + result.stdout
+
+
+def test_use_sim_time_stamps_outputs_with_the_clock(tiny_checkpoint):
+    """Check that with use_sim_time the outputs carry the /clock time."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    g = Graph(tiny_checkpoint, use_sim_time=True)
+    try:
+        clock_pub = g.probe.create_publisher(Clock, '/clock', 10)
+        g.wait(lambda: clock_pub.get_subscription_count() > 0)
+        clock_pub.publish(Clock(clock=Time(sec=1234, nanosec=5)))
+        g.spin(0.3)
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.say('Observer: a desk')
+        assert g.received['pose'][-1].header.stamp.sec == 1234
+    finally:
+        g.close()

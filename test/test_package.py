@@ -18,6 +18,7 @@ ROSDEP_KEYS = {
     'std_msgs': 'std_msgs', 'std_srvs': 'std_srvs', 'nav_msgs': 'nav_msgs',
     'geometry_msgs': 'geometry_msgs', 'sensor_msgs': 'sensor_msgs',
     'diagnostic_msgs': 'diagnostic_msgs', 'builtin_interfaces': 'builtin_interfaces',
+    'rcl_interfaces': 'rcl_interfaces', 'rosgraph_msgs': 'rosgraph_msgs',
 }
 
 

@@ -37,6 +37,17 @@ MAP_STYLES = ('floorplan', 'occupancy')
 _STYLE_FOLDERS = {'floorplan': 'floorplans', 'occupancy': 'occupancy'}
 
 
+def map_to_rgb(array: np.ndarray) -> np.ndarray:
+    """Turn a map (RGBA floor plan, RGB, or grey occupancy) into RGB uint8 on white."""
+    if array.ndim == 2:
+        return np.repeat(array[..., None], 3, axis=2)
+    if array.shape[2] == 4:
+        alpha = array[..., 3:4].astype(np.float32) / 255.0
+        rgb = array[..., :3].astype(np.float32) * alpha + 255.0 * (1.0 - alpha)
+        return rgb.round().astype(np.uint8)
+    return np.ascontiguousarray(array[..., :3])
+
+
 class WayFormatError(ValueError):
     """A WAY file is missing or does not follow the layout; the message names what and where."""
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
+from dialoc_ros.data.way import map_to_rgb
 import numpy as np
 
 OCC_FREE_PX, OCC_OCCUPIED_PX, OCC_UNKNOWN_PX = 254, 0, 205
@@ -126,18 +127,10 @@ def from_image(image: np.ndarray, resolution_m: float,
                source: str = 'map_image') -> GridMap:
     """Build a map from an RGB, RGBA or grey image (row 0 at the top) with its resolution."""
     a = np.asarray(image)
-    free = None
-    if a.ndim == 2:
-        rgb = np.repeat(a[..., None], 3, axis=2)
-    elif a.ndim == 3 and a.shape[2] == 4:
-        alpha = a[..., 3:4].astype(np.float32) / 255.0
-        rgb = (a[..., :3] * alpha + 255.0 * (1.0 - alpha)).round().astype(np.uint8)
-        free = a[..., 3] > 0
-    elif a.ndim == 3 and a.shape[2] == 3:
-        rgb = a
-    else:
+    if not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] in (3, 4))):
         raise MapError(f'{source}: expected a grey, RGB or RGBA image, got shape {a.shape}')
-    return GridMap(np.ascontiguousarray(rgb.astype(np.uint8)), float(resolution_m),
+    free = a[..., 3] > 0 if a.ndim == 3 and a.shape[2] == 4 else None
+    return GridMap(map_to_rgb(a.astype(np.uint8, copy=False)), float(resolution_m),
                    tuple(float(v) for v in origin), free, source)
 
 

@@ -165,15 +165,18 @@ def _parse(raw: str, current: Any) -> Any:
 
 PRESETS: dict[str, Config] = {
     # Trains to a useful model on a 2-core CPU in about an hour: a 6-layer ViT-tiny from
-    # scratch, MiniLM text, one fusion block, both map styles mixed.
+    # scratch, MiniLM text, one fusion block, both map styles mixed. The target is sharper
+    # than the paper's (1 m, Graph_LED's value): the synthetic rooms are 3-6 m wide and a 3 m
+    # Gaussian spans several of them, which left too little signal for this budget. Every
+    # turn is supervised (alpha = 1) for the same reason.
     'tiny-cpu': Config(
         model=ModelConfig(vit='vit_tiny_patch16_224', vit_depth=6, fusion_depth=1,
                           fusion_heads=3, head_channels=48,
                           lingunet_map_hw=(228, 390), lingunet_channels=48,
                           lingunet_lstm=128),
-        train=TrainConfig(epochs=8, batch_size=16, lr=5e-4, weight_decay=0.05,
-                          warmup_steps=100, alpha=0.5, beta=1.0, map_style='mixed',
-                          paraphrase_p=0.3, bf16=True, val_limit=300)),
+        train=TrainConfig(epochs=10, batch_size=16, lr=5e-4, weight_decay=0.05,
+                          warmup_steps=100, sigma_m=1.0, alpha=1.0, beta=1.0,
+                          map_style='mixed', paraphrase_p=0.3, bf16=True, val_limit=300)),
     # The paper's setting: ViT-B/16 (ImageNet-21k weights from a local file), BERT-base from
     # a local folder, depth 3, batch 16, 30 epochs, AdamW 2e-5, the paper's augmentations.
     'paper': Config(

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
-from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
+from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, map_to_rgb, MAP_WIDTH_PX, WayDataset
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.text import pad_features, TextCache
 import numpy as np
@@ -21,17 +21,6 @@ import torch
 import torch.nn.functional as F
 
 MAP_STYLES = ('floorplan', 'occupancy')
-
-
-def map_to_rgb(array: np.ndarray) -> np.ndarray:
-    """Turn a WAY map (RGBA floor plan or grey occupancy) into RGB uint8 on white."""
-    if array.ndim == 2:
-        return np.repeat(array[..., None], 3, axis=2)
-    if array.shape[2] == 4:
-        alpha = array[..., 3:4].astype(np.float32) / 255.0
-        rgb = array[..., :3].astype(np.float32) * alpha + 255.0 * (1.0 - alpha)
-        return rgb.round().astype(np.uint8)
-    return array[..., :3]
 
 
 def resize_map(rgb: np.ndarray, size_hw: tuple[int, int]) -> torch.Tensor:

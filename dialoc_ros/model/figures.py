@@ -5,8 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
-from dialoc_ros.data.way import WayDataset
-from dialoc_ros.model.data import map_to_rgb
+from dialoc_ros.data.way import map_to_rgb, WayDataset
 import numpy as np
 
 

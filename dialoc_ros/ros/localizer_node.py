@@ -104,6 +104,8 @@ class LocalizerNode(Node):
         self._turns_applied = 0
         self._turns_ignored = 0
         self._warned: set[str] = set()
+        self.maps_received = 0             # every map message, used or not (for replay)
+        self.waypoints_received = 0
 
         source = self.get_parameter('map_source').value
         map_qos = latched_qos(self.get_parameter('map_transient_local').value)
@@ -160,6 +162,7 @@ class LocalizerNode(Node):
     # -- inputs -------------------------------------------------------------------------------
 
     def _on_grid(self, msg: OccupancyGrid) -> None:
+        self.maps_received += 1
         try:
             grid = conversions.grid_from_occupancy(msg, source='map')
         except MapError as e:
@@ -168,6 +171,7 @@ class LocalizerNode(Node):
         self._use_map(grid, msg.header, bytes(msg.data) + repr(msg.info).encode())
 
     def _on_image(self, msg: Image) -> None:
+        self.maps_received += 1
         try:
             grid = conversions.grid_from_image(
                 msg, self.get_parameter('map_image.resolution').value,
@@ -196,6 +200,7 @@ class LocalizerNode(Node):
             self._apply_turn(self._pending.popleft())
 
     def _on_waypoints(self, msg: PoseArray) -> None:
+        self.waypoints_received += 1
         self._waypoints_msg = msg
         if self.session.map is not None:
             self._apply_waypoints(msg)

@@ -1,0 +1,206 @@
+"""
+WAY episodes as rosbag2 MCAP bags (metadata version 9, the Jazzy typestore), one per episode.
+
+A bag holds, in this order: ``/map`` (the occupancy-style render as nav_msgs/OccupancyGrid),
+``/map_image`` (the floor plan as rgb8 sensor_msgs/Image), ``/waypoints`` (the floor's
+navigation nodes as geometry_msgs/PoseArray), ``/episode`` (std_msgs/String, JSON: ids, scale,
+waypoint ids and the geodesic distances needed to score the episode without the dataset), then
+per turn ``/dialog`` (std_msgs/String) and ``/ground_truth/pose`` (PoseStamped). The latched
+topics are recorded with offered QoS reliable + transient_local so that ``ros2 bag play``
+latches them. Geometry: pixel (x=col, y=row) of a W x H map at ``px_per_m`` sits at
+``x = col / px_per_m``, ``y = (H - row) / px_per_m`` in frame ``map``. Times are fixed (a turn
+every ``TURN_PERIOD_NS``), so the same episode gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+from dialoc_ros.data.way import Episode, map_to_rgb, WayDataset
+import numpy as np
+
+START_NS = 1_700_000_000 * 10 ** 9          # bag time of the first message
+TURN_PERIOD_NS = 4 * 10 ** 9                # a turn every 4 s, like a spoken dialog
+FIRST_TURN_NS = 2 * 10 ** 9
+FRAME = 'map'
+MAP_STYLES = ('floorplan', 'occupancy', 'both')
+LATCHED = ('/map', '/map_image', '/waypoints', '/episode')
+TOPIC_TYPES = {
+    '/map': 'nav_msgs/msg/OccupancyGrid', '/map_image': 'sensor_msgs/msg/Image',
+    '/waypoints': 'geometry_msgs/msg/PoseArray', '/episode': 'std_msgs/msg/String',
+    '/dialog': 'std_msgs/msg/String', '/ground_truth/pose': 'geometry_msgs/msg/PoseStamped',
+}
+
+
+class BagError(ValueError):
+    """A bag that cannot be read or is not an episode bag; the message names the file."""
+
+
+def typestore():
+    """Return the ROS 2 Jazzy typestore of rosbags."""
+    from rosbags.typesys import get_typestore, Stores
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def qos(latched: bool):
+    """Offered QoS: reliable + transient_local depth 1 for latched topics, else volatile."""
+    from rosbags.interfaces import (
+        Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, 1 if latched else 50, QosReliability.RELIABLE,
+               QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+def occupancy_values(grey: np.ndarray) -> np.ndarray:
+    """Map a map_server-style grey render (254 free, 0 occupied, 205 unknown) to -1..100."""
+    values = np.round((254 - grey.astype(np.float32)) / 2.54).clip(0, 100).astype(np.int8)
+    values[grey == 205] = -1
+    return values
+
+
+class _Messages:
+    """Builds rosbags message objects for one episode."""
+
+    def __init__(self, store):
+        self.store = store
+        self.t = store.types
+
+    def header(self, ns: int):
+        stamp = self.t['builtin_interfaces/msg/Time'](sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
+        return self.t['std_msgs/msg/Header'](stamp=stamp, frame_id=FRAME)
+
+    def pose(self, x: float, y: float):
+        t = self.t
+        return t['geometry_msgs/msg/Pose'](
+            position=t['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=0.0),
+            orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
+
+    def grid(self, ns: int, values: np.ndarray, resolution: float):
+        t = self.t
+        rows, cols = values.shape
+        info = t['nav_msgs/msg/MapMetaData'](
+            map_load_time=self.header(ns).stamp, resolution=float(resolution), width=cols,
+            height=rows, origin=self.pose(0.0, 0.0))
+        return t['nav_msgs/msg/OccupancyGrid'](header=self.header(ns), info=info,
+                                               data=values[::-1].ravel().copy())
+
+    def image(self, ns: int, rgb: np.ndarray):
+        rows, cols, _ = rgb.shape
+        return self.t['sensor_msgs/msg/Image'](
+            header=self.header(ns), height=rows, width=cols, encoding='rgb8', is_bigendian=0,
+            step=cols * 3, data=np.ascontiguousarray(rgb).ravel())
+
+    def string(self, text: str):
+        return self.t['std_msgs/msg/String'](data=text)
+
+
+def episode_record(dataset: WayDataset, episode: Episode, viewpoints: Sequence[str]
+                   ) -> dict[str, Any]:
+    """Build the ``/episode`` JSON: what scoring the episode needs, without the dataset."""
+    nodes = dataset.scan_nodes(episode.scan)
+    index = [nodes.index[v] for v in viewpoints]
+    turns = [episode.turn_location(t).viewpoint for t in range(episode.num_turns)]
+    geodesic = [[round(float(nodes.geodesic_m[nodes.index[gt], j]), 3) for j in index]
+                for gt in turns]
+    return {'episodeId': episode.episode_id, 'scanName': episode.scan,
+            'floor': episode.final.floor,
+            'px_per_m': dataset.px_per_m(episode.scan, episode.final.floor),
+            'waypoint_ids': list(viewpoints), 'turn_viewpoints': turns,
+            'final_viewpoint': episode.final.viewpoint, 'num_turns': episode.num_turns,
+            'geodesic_m': geodesic}
+
+
+def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
+                      map_style: str = 'both') -> Path:
+    """Write one episode as an MCAP bag folder ``out`` (which must not exist)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    if episode.final is None:
+        raise BagError(f'episode {episode.episode_id} has no ground truth (test split): '
+                       'bags need it for /ground_truth/pose and /episode')
+    if map_style not in MAP_STYLES:
+        raise ValueError(f'map style {map_style!r}: expected one of {", ".join(MAP_STYLES)}')
+    store = typestore()
+    m = _Messages(store)
+    floor = episode.final.floor
+    px_per_m = dataset.px_per_m(episode.scan, floor)
+    nodes = dataset.scan_nodes(episode.scan)
+    on_floor = nodes.on_floor(floor)
+    viewpoints = [nodes.viewpoints[i] for i in on_floor]
+    height = None
+    messages: list[tuple[str, int, Any]] = []
+    t0 = START_NS
+    if map_style in ('occupancy', 'both'):
+        grey = dataset.load_map(episode.scan, floor, 'occupancy')
+        height = grey.shape[0]
+        messages.append(('/map', t0, m.grid(t0, occupancy_values(grey), 1.0 / px_per_m)))
+    if map_style in ('floorplan', 'both'):
+        rgb = map_to_rgb(dataset.load_map(episode.scan, floor, 'floorplan'))
+        height = rgb.shape[0]
+        messages.append(('/map_image', t0, m.image(t0, rgb)))
+
+    def to_map(pixel_xy) -> tuple[float, float]:
+        return pixel_xy[0] / px_per_m, (height - pixel_xy[1]) / px_per_m
+
+    poses = [m.pose(*to_map(nodes.pixels_xy[i])) for i in on_floor]
+    messages.append(('/waypoints', t0, store.types['geometry_msgs/msg/PoseArray'](
+        header=m.header(t0), poses=poses)))
+    record = episode_record(dataset, episode, viewpoints)
+    messages.append(('/episode', t0, m.string(json.dumps(record, sort_keys=True))))
+    for t, text in enumerate(episode.turn_texts()):
+        ns = t0 + FIRST_TURN_NS + t * TURN_PERIOD_NS
+        messages.append(('/dialog', ns, m.string(text)))
+        location = episode.turn_location(t)
+        messages.append(('/ground_truth/pose', ns, store.types['geometry_msgs/msg/PoseStamped'](
+            header=m.header(ns), pose=m.pose(*to_map(location.pixel_xy)))))
+    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {}
+        for topic, _, _ in messages:
+            if topic not in connections:
+                connections[topic] = writer.add_connection(
+                    topic, TOPIC_TYPES[topic], typestore=store,
+                    offered_qos_profiles=[qos(topic in LATCHED)])
+        for topic, ns, msg in messages:
+            writer.write(connections[topic], ns, store.serialize_cdr(msg, TOPIC_TYPES[topic]))
+    return out
+
+
+def convert(data: Path | str, split: str, out: Path | str, limit: int = 0,
+            map_style: str = 'both', progress: bool = True) -> list[Path]:
+    """Write one bag per episode of ``split`` under ``out`` (``episode_<id>``)."""
+    from tqdm import tqdm
+
+    dataset = WayDataset(data)
+    episodes = dataset.episodes(split)
+    if limit:
+        episodes = episodes[:limit]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for e in tqdm(episodes, desc='bags', unit='bag', disable=not progress):
+        path = out / f'episode_{e.episode_id}'
+        if path.exists():
+            raise BagError(f'{path} exists already; choose an empty --out')
+        paths.append(write_episode_bag(dataset, e, path, map_style))
+    return paths
+
+
+def read_bag(path: Path | str) -> Iterator[tuple[str, str, int, bytes]]:
+    """Yield (topic, msgtype, time ns, CDR bytes) of a rosbag2 bag in time order."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'{path}: bag not found')
+    try:
+        with Reader(path) as reader:
+            for connection, ns, raw in reader.messages():
+                yield connection.topic, connection.msgtype, ns, bytes(raw)
+    except (ReaderError, ValueError, KeyError, OSError) as e:
+        raise BagError(f'{path}: not a readable rosbag2 bag ({e})') from None

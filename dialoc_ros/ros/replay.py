@@ -1,0 +1,355 @@
+"""
+Replay episode bags into the localizer node, in-process, and score what it says.
+
+Lock-step (the default): for each bag, set ``/clock`` to the bag's time, reset the node, publish
+the latched map, map image and waypoints (their recorded CDR bytes), then for each turn set the
+clock, publish the turn and wait for the pose it causes. The node runs with ``use_sim_time``, so
+its outputs carry bag time and two replays give the same bytes. Everything the node publishes is
+recorded into ``OUT/episode_<id>/`` (MCAP); ``OUT/results.json`` has, per episode and per turn,
+the predicted waypoint, the Euclidean error to ``/ground_truth/pose``, the geodesic LE from the
+``/episode`` record and the latency; ``OUT/strips/`` has the overlay after each turn.
+``realtime=True`` plays the bags with their own timing instead (a demo for RViz or Foxglove).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+import math
+import os
+from pathlib import Path
+import time
+from typing import Any, Sequence
+
+from dialoc_ros.ros.bags import BagError, LATCHED, qos, read_bag, typestore
+import numpy as np
+
+OUTPUT_TOPICS = {
+    'pose': 'geometry_msgs/msg/PoseStamped',
+    'pose_with_covariance': 'geometry_msgs/msg/PoseWithCovarianceStamped',
+    'hypotheses': 'geometry_msgs/msg/PoseArray', 'heatmap': 'sensor_msgs/msg/Image',
+    'heatmap_overlay': 'sensor_msgs/msg/Image', 'belief_grid': 'nav_msgs/msg/OccupancyGrid',
+}
+ACC_M = (0, 3, 5)
+
+
+@dataclass
+class EpisodeBag:
+    """The messages of one episode bag, by role."""
+
+    path: Path
+    latched: list[tuple[str, str, int, bytes]]
+    turns: list[tuple[int, bytes]]                 # (time ns, dialog CDR)
+    ground_truth: list[tuple[float, float]]
+    episode: dict[str, Any]
+    waypoints: np.ndarray
+
+
+def load_episode_bag(path: Path) -> EpisodeBag:
+    """Read an episode bag written by ``dialoc bag convert`` and check its parts."""
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import PoseArray, PoseStamped
+    from std_msgs.msg import String
+
+    latched, turns, truth, episode, waypoints = [], [], [], None, None
+    for topic, msgtype, ns, raw in read_bag(path):
+        if topic in LATCHED:
+            latched.append((topic, msgtype, ns, raw))
+            if topic == '/episode':
+                try:
+                    episode = json.loads(deserialize_message(raw, String).data)
+                except (json.JSONDecodeError, ValueError) as e:
+                    raise BagError(f'{path}: /episode is not valid JSON ({e})') from None
+            if topic == '/waypoints':
+                msg = deserialize_message(raw, PoseArray)
+                waypoints = np.array([[p.position.x, p.position.y] for p in msg.poses])
+        elif topic == '/dialog':
+            turns.append((ns, raw))
+        elif topic == '/ground_truth/pose':
+            p = deserialize_message(raw, PoseStamped).pose.position
+            truth.append((p.x, p.y))
+    if episode is None or waypoints is None or not turns:
+        raise BagError(f'{path}: not an episode bag (needs /episode, /waypoints and /dialog)')
+    if len(truth) != len(turns) or len(episode.get('geodesic_m', [])) != len(turns):
+        raise BagError(f'{path}: {len(turns)} turns but {len(truth)} ground-truth poses and '
+                       f'{len(episode.get("geodesic_m", []))} geodesic rows')
+    return EpisodeBag(Path(path), latched, turns, truth, episode, waypoints)
+
+
+@dataclass
+class TurnResult:
+    """What the node said after one turn, and how far off it was."""
+
+    turn: int
+    waypoint: str
+    pose_xy: tuple[float, float]
+    euclidean_error_m: float
+    geodesic_le_m: float
+    latency_ms: float
+
+
+@dataclass
+class Recorder:
+    """Raw messages the node published: (topic, time ns, CDR bytes), in arrival order."""
+
+    messages: list[tuple[str, int, bytes]] = field(default_factory=list)
+    poses: int = 0
+
+
+class _Graph:
+    """A private context with the localizer node and a player node in one executor."""
+
+    def __init__(self, checkpoint: str, domain_id: int, map_source: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from std_srvs.srv import Trigger
+
+        from dialoc_ros.ros.localizer_node import latched_qos, LocalizerNode
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.node = LocalizerNode(context=self.context, parameter_overrides=[
+            Parameter('checkpoint', value=checkpoint), Parameter('use_sim_time', value=True),
+            Parameter('map_source', value=map_source)])
+        self.player = rclpy.create_node('dialoc_bag_player', context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.player)
+        self.clock_pub = self.player.create_publisher(Clock, '/clock', 10)
+        self.Clock = Clock
+        self.publishers: dict[str, Any] = {}
+        self.recorder = Recorder()
+        self.latched_qos = latched_qos
+        self.turn_qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.reset_client = self.player.create_client(Trigger, '/dialoc_localizer/reset')
+        self.Trigger = Trigger
+        self.now_ns = 0
+        self._subscribe_outputs()
+
+    def _subscribe_outputs(self) -> None:
+        from importlib import import_module
+
+        for name, msgtype in OUTPUT_TOPICS.items():
+            package, _, kind = msgtype.split('/')
+            cls = getattr(import_module(f'{package}.msg'), kind)
+            qos_profile = self.latched_qos() if name not in ('heatmap', 'heatmap_overlay') \
+                else self.turn_qos
+            qos_profile.depth = 50
+
+            def on_message(raw: bytes, topic: str = f'/dialoc_localizer/{name}') -> None:
+                self.recorder.messages.append((topic, self.now_ns, raw))
+                if topic.endswith('/pose'):
+                    self.recorder.poses += 1
+            self.player.create_subscription(cls, f'/dialoc_localizer/{name}', on_message,
+                                            qos_profile, raw=True)
+
+    def publisher(self, topic: str, msgtype: str):
+        if topic not in self.publishers:
+            from importlib import import_module
+
+            package, _, kind = msgtype.split('/')
+            cls = getattr(import_module(f'{package}.msg'), kind)
+            qos_profile = self.latched_qos() if topic in LATCHED else self.turn_qos
+            self.publishers[topic] = self.player.create_publisher(cls, topic, qos_profile)
+        return self.publishers[topic]
+
+    def spin_until(self, condition, timeout_s: float = 30.0) -> bool:
+        end = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > end:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def set_clock(self, ns: int) -> None:
+        from builtin_interfaces.msg import Time
+
+        self.now_ns = ns
+        self.clock_pub.publish(self.Clock(clock=Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)))
+        if not self.spin_until(lambda: self.node.get_clock().now().nanoseconds == ns, 10.0):
+            raise RuntimeError('the node did not follow /clock')
+
+    def reset(self) -> None:
+        if not self.reset_client.wait_for_service(timeout_sec=10.0):
+            raise RuntimeError('the node offers no ~/reset service')
+        future = self.reset_client.call_async(self.Trigger.Request())
+        self.spin_until(future.done, 10.0)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.player.destroy_node()
+        self.executor.shutdown()
+        self.context.try_shutdown()
+
+
+def _play_episode(graph: _Graph, bag: EpisodeBag, realtime: bool, rate: float
+                  ) -> list[TurnResult]:
+    graph.recorder.messages.clear()
+    start_ns = bag.latched[0][2] if bag.latched else bag.turns[0][0]
+    graph.set_clock(start_ns)
+    graph.reset()
+    before = graph.node.maps_received
+    for topic, msgtype, _, raw in bag.latched:
+        pub = graph.publisher(topic, msgtype)
+        if topic != '/episode':
+            graph.spin_until(lambda p=pub: p.get_subscription_count() > 0, 10.0)
+        pub.publish(raw)
+    expected_maps = sum(t in ('/map', '/map_image') for t, *_ in bag.latched)
+    source = graph.node.get_parameter('map_source').value
+    if source != 'auto':
+        expected_maps = sum(t == ('/map' if source == 'grid' else '/map_image')
+                            for t, *_ in bag.latched)
+    if not graph.spin_until(lambda: graph.node.maps_received >= before + expected_maps, 30.0):
+        raise RuntimeError(f'{bag.path}: the node did not take the map')
+    graph.spin_until(lambda: graph.node.waypoints_received > 0, 5.0)
+    dialog = graph.publisher('/dialog', 'std_msgs/msg/String')
+    graph.spin_until(lambda: dialog.get_subscription_count() > 0, 10.0)
+    results = []
+    wall_start = time.perf_counter()
+    for t, (ns, raw) in enumerate(bag.turns):
+        if realtime:
+            due = (ns - start_ns) / 1e9 / rate
+            while time.perf_counter() - wall_start < due:
+                graph.executor.spin_once(timeout_sec=0.01)
+        graph.set_clock(ns)
+        poses_before = graph.recorder.poses
+        sent = time.perf_counter()
+        dialog.publish(raw)
+        if not graph.spin_until(lambda: graph.recorder.poses > poses_before, 60.0):
+            raise RuntimeError(f'{bag.path}: no pose after turn {t + 1}')
+        latency_ms = (time.perf_counter() - sent) * 1000.0
+        graph.spin_until(lambda: sum(1 for m in graph.recorder.messages if m[1] == ns)
+                         >= len(OUTPUT_TOPICS), 5.0)
+        results.append(_score_turn(graph, bag, t, latency_ms))
+    return results
+
+
+def _score_turn(graph: _Graph, bag: EpisodeBag, t: int, latency_ms: float) -> TurnResult:
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message
+
+    raw = [r for topic, _, r in graph.recorder.messages if topic.endswith('/pose')][-1]
+    p = deserialize_message(raw, PoseStamped).pose.position
+    i = int(np.argmin(((bag.waypoints - [p.x, p.y]) ** 2).sum(1)))
+    gx, gy = bag.ground_truth[t]
+    return TurnResult(t + 1, bag.episode['waypoint_ids'][i], (round(p.x, 4), round(p.y, 4)),
+                      round(math.hypot(p.x - gx, p.y - gy), 4),
+                      float(bag.episode['geodesic_m'][t][i]), round(latency_ms, 2))
+
+
+def _write_outputs(bag: EpisodeBag, messages: Sequence[tuple[str, int, bytes]], out: Path
+                   ) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = typestore()
+    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {}
+        for name, msgtype in OUTPUT_TOPICS.items():
+            topic = f'/dialoc_localizer/{name}'
+            connections[topic] = writer.add_connection(
+                topic, msgtype, typestore=store,
+                offered_qos_profiles=[qos(name not in ('heatmap', 'heatmap_overlay'))])
+        for topic, ns, raw in messages:
+            writer.write(connections[topic], ns, raw)
+
+
+def _write_strip(messages: Sequence[tuple[str, int, bytes]], path: Path) -> None:
+    from PIL import Image as PILImage
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Image
+
+    tiles = []
+    for topic, _, raw in messages:
+        if topic.endswith('/heatmap_overlay'):
+            m = deserialize_message(raw, Image)
+            rgb = np.frombuffer(bytes(m.data), np.uint8).reshape(m.height, m.width, 3)
+            scale = 360.0 / max(m.width, 1)
+            tiles.append(PILImage.fromarray(rgb).resize((360, max(1, int(m.height * scale)))))
+    if tiles:
+        size = (sum(t.width + 6 for t in tiles), max(t.height for t in tiles))
+        strip = PILImage.new('RGB', size, (255, 255, 255))
+        x = 0
+        for tile in tiles:
+            strip.paste(tile, (x, 0))
+            x += tile.width + 6
+        strip.save(path)
+
+
+def summarize(episodes: dict[str, list[TurnResult]]) -> dict[str, Any]:
+    """LE and Acc@0/3/5 per turn index and after the last turn of each episode."""
+    def stats(values: list[float]) -> dict[str, Any]:
+        v = np.asarray(values, dtype=float)
+        return {'count': int(v.size), 'le_m': round(float(v.mean()), 4) if v.size else None,
+                'acc_pct': {str(k): round(100.0 * float((v <= k).mean()), 4) if v.size else None
+                            for k in ACC_M}}
+    longest = max((len(r) for r in episodes.values()), default=0)
+    per_turn = [{'turn': t + 1,
+                 **stats([r[t].geodesic_le_m for r in episodes.values() if len(r) > t])}
+                for t in range(longest)]
+    latencies = [x.latency_ms for r in episodes.values() for x in r]
+    return {'episodes': len(episodes), 'final': stats([r[-1].geodesic_le_m
+                                                       for r in episodes.values() if r]),
+            'per_turn': per_turn,
+            'latency_ms': {'median': round(float(np.median(latencies)), 2) if latencies
+                           else None}}
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """Format the replay summary as a table."""
+    lines = [f'{"":<14}{"n":>5}{"LE (m)":>9}' + ''.join(f'{"Acc@" + str(k):>8}' for k in ACC_M)]
+    rows = [('final', summary['final'])] + [(f'after turn {r["turn"]}', r)
+                                            for r in summary['per_turn']]
+    for name, s in rows:
+        if s['count']:
+            lines.append(f'{name:<14}{s["count"]:>5}{s["le_m"]:9.2f}'
+                         + ''.join(f'{s["acc_pct"][str(k)]:8.2f}' for k in ACC_M))
+    lines.append(f'median latency, turn published to pose received: '
+                 f'{summary["latency_ms"]["median"]} ms')
+    return '\n'.join(lines)
+
+
+def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'default',
+           realtime: bool = False, rate: float = 1.0, domain_id: int | None = None,
+           map_source: str = 'image', progress: bool = True) -> dict[str, Any]:
+    """
+    Replay ``bags`` into a localizer node; write output bags, results and strips.
+
+    ``map_source`` picks the node's map input when a bag has both: 'image' (the floor plan,
+    the default) or 'grid' (the occupancy map); the graph runs on its own DDS domain.
+    """
+    from tqdm import tqdm
+
+    out = Path(out)
+    paths = [Path(b) for b in bags]
+    loaded = [load_episode_bag(p) for p in paths]      # a bad bag fails before any work
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'strips').mkdir(exist_ok=True)
+    domain = domain_id if domain_id is not None else 100 + os.getpid() % 100
+    graph = _Graph(str(checkpoint), domain, map_source)
+    results: dict[str, list[TurnResult]] = {}
+    try:
+        for bag in tqdm(loaded, desc='replay', unit='bag', disable=not progress):
+            episode_id = str(bag.episode['episodeId'])
+            turns = _play_episode(graph, bag, realtime, rate)
+            results[episode_id] = turns
+            target = out / f'episode_{episode_id}'
+            if target.exists():
+                import shutil
+
+                shutil.rmtree(target)
+            _write_outputs(bag, graph.recorder.messages, target)
+            _write_strip(graph.recorder.messages, out / 'strips' / f'episode_{episode_id}.png')
+    finally:
+        graph.close()
+    summary = summarize(results)
+    payload = {'checkpoint': str(checkpoint), 'mode': 'realtime' if realtime else 'lock-step',
+               'map_source': map_source,
+               'summary': summary,
+               'episodes': {k: {'bag': str(b.path), 'scan': b.episode['scanName'],
+                                'turns': [vars(x) for x in v]}
+                            for (k, v), b in zip(results.items(), loaded)}}
+    (out / 'results.json').write_text(json.dumps(payload, indent=1) + '\n', encoding='utf-8')
+    return payload

@@ -1,0 +1,147 @@
+"""Episode bags: conversion, independent reading, determinism, replay into the node."""
+
+import json
+from pathlib import Path
+
+from dialoc_ros.cli import main
+from dialoc_ros.data.way import WayDataset
+from dialoc_ros.ros.bags import BagError, convert, read_bag
+from dialoc_ros.ros.replay import load_episode_bag, replay
+import pytest
+import yaml
+
+
+@pytest.fixture(scope='module')
+def bags(tiny_synth, tmp_path_factory) -> list[Path]:
+    """Convert the first two valSeen episodes of the tiny benchmark."""
+    return convert(tiny_synth, 'valSeen', tmp_path_factory.mktemp('bags'), limit=2,
+                   progress=False)
+
+
+def _mcap(bag: Path) -> Path:
+    return next(bag.glob('*.mcap'))
+
+
+def test_bag_layout_and_latched_qos(bags, tiny_synth):
+    """Check topics, order, counts, metadata version 9 and transient_local latched topics."""
+    episode = WayDataset(tiny_synth).episodes('valSeen')[0]
+    messages = list(read_bag(bags[0]))
+    topics = [m[0] for m in messages]
+    assert topics[:4] == ['/map', '/map_image', '/waypoints', '/episode']
+    assert topics.count('/dialog') == topics.count('/ground_truth/pose') == episode.num_turns
+    times = [m[2] for m in messages if m[0] == '/dialog']
+    assert all(b - a == 4 * 10 ** 9 for a, b in zip(times, times[1:]))
+    meta = yaml.safe_load((bags[0] / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
+    for entry in meta['topics_with_message_count']:
+        topic = entry['topic_metadata']
+        qos = topic['offered_qos_profiles'][0]
+        latched = topic['name'] in ('/map', '/map_image', '/waypoints', '/episode')
+        assert qos['reliability'] == 'reliable'
+        assert qos['durability'] == ('transient_local' if latched else 'volatile')
+
+
+def test_independent_reader_decodes_every_message(bags, tiny_synth):
+    """Check mcap + mcap-ros2-support decode the bag (not the project's reader)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    ds = WayDataset(tiny_synth)
+    episode = ds.episodes('valSeen')[0]
+    seen = {}
+    with _mcap(bags[0]).open('rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            seen.setdefault(channel.topic, []).append(decoded)
+    grid = seen['/map'][0]
+    assert (grid.info.width, grid.info.height) == (1200, 700)
+    px_per_m = ds.px_per_m(episode.scan, episode.final.floor)
+    assert grid.info.resolution == pytest.approx(1 / px_per_m)
+    assert set(grid.data) <= set(range(-1, 101))
+    image = seen['/map_image'][0]
+    assert (image.encoding, image.width, image.height, image.step) == ('rgb8', 1200, 700, 3600)
+    record = json.loads(seen['/episode'][0].data)
+    assert record['episodeId'] == episode.episode_id
+    assert len(record['waypoint_ids']) == len(seen['/waypoints'][0].poses)
+    assert len(record['geodesic_m']) == episode.num_turns
+    assert seen['/dialog'][0].data == episode.turn_texts()[0]
+    # The ground truth lies on its waypoint: geodesic 0 there.
+    gt = seen['/ground_truth/pose'][-1].pose.position
+    poses = seen['/waypoints'][0].poses
+    i = min(range(len(poses)), key=lambda k: (poses[k].position.x - gt.x) ** 2
+            + (poses[k].position.y - gt.y) ** 2)
+    assert record['geodesic_m'][-1][i] == 0.0
+
+
+def test_conversion_is_deterministic(tiny_synth, tmp_path):
+    """Check the same episode converts to the same bytes."""
+    a = convert(tiny_synth, 'valSeen', tmp_path / 'a', limit=1, progress=False)[0]
+    b = convert(tiny_synth, 'valSeen', tmp_path / 'b', limit=1, progress=False)[0]
+    assert _mcap(a).read_bytes() == _mcap(b).read_bytes()
+    assert (a / 'metadata.yaml').read_text() == (b / 'metadata.yaml').read_text()
+    with pytest.raises(BagError, match='exists already'):
+        convert(tiny_synth, 'valSeen', tmp_path / 'a', limit=1, progress=False)
+
+
+def test_bad_bags_fail_clearly(tmp_path, bags):
+    """Check a missing bag, a corrupt one and a bag that is no episode are refused."""
+    with pytest.raises(BagError, match='bag not found'):
+        list(read_bag(tmp_path / 'nothing'))
+    corrupt = tmp_path / 'corrupt'
+    corrupt.mkdir()
+    (corrupt / 'metadata.yaml').write_text('not: [a, bag')
+    with pytest.raises(BagError, match='not a readable rosbag2 bag'):
+        list(read_bag(corrupt))
+    truncated = tmp_path / 'truncated'
+    truncated.mkdir()
+    (truncated / 'metadata.yaml').write_text((bags[0] / 'metadata.yaml').read_text())
+    name = _mcap(bags[0]).name
+    (truncated / name).write_bytes(_mcap(bags[0]).read_bytes()[:5000])
+    with pytest.raises(BagError):
+        load_episode_bag(truncated)
+
+
+def _without_latency(results: dict) -> dict:
+    for episode in results['episodes'].values():
+        for turn in episode['turns']:
+            turn.pop('latency_ms')
+    results['summary'].pop('latency_ms')
+    return results
+
+
+def test_replay_is_deterministic_and_scored(bags, tiny_checkpoint, tmp_path):
+    """Check two lock-step replays give the same results and the same output payloads."""
+    first = replay(bags, tmp_path / 'one', checkpoint=str(tiny_checkpoint), progress=False)
+    second = replay(bags, tmp_path / 'two', checkpoint=str(tiny_checkpoint), progress=False)
+    episode = next(iter(first['episodes'].values()))
+    turn = episode['turns'][0]
+    assert set(turn) == {'turn', 'waypoint', 'pose_xy', 'euclidean_error_m', 'geodesic_le_m',
+                         'latency_ms'}
+    assert first['summary']['episodes'] == 2
+    assert _without_latency(first) == _without_latency(second)
+    for bag in bags:
+        name = bag.name
+        one = list(read_bag(tmp_path / 'one' / name))
+        two = list(read_bag(tmp_path / 'two' / name))
+        n_turns = sum(1 for m in read_bag(bag) if m[0] == '/dialog')
+        assert [m[0] for m in one].count('/dialoc_localizer/pose') == n_turns
+        assert one == two, 'identical topics, times and payloads'
+        assert (tmp_path / 'one' / 'strips' / f'{name}.png').is_file()
+
+
+def test_bag_commands(bags, tiny_synth, tiny_checkpoint, tmp_path, capsys):
+    """Check dialoc bag convert and replay from the command line, and their errors."""
+    assert main(['bag', 'convert', '--data', str(tiny_synth), '--split', 'valUnseen',
+                 '--out', str(tmp_path / 'b'), '--limit', '1', '--map-style', 'occupancy',
+                 '--quiet']) == 0
+    converted = next((tmp_path / 'b').iterdir())
+    assert '/map_image' not in {m[0] for m in read_bag(converted)}
+    assert main(['bag', 'replay', str(converted), '--out', str(tmp_path / 'r'),
+                 '--checkpoint', str(tiny_checkpoint), '--map-source', 'grid', '--quiet']) == 0
+    assert 'after turn 1' in capsys.readouterr().out
+    assert main(['bag', 'replay', str(tmp_path / 'missing'), '--out', str(tmp_path / 'r2'),
+                 '--quiet']) == 2
+    assert 'bag not found' in capsys.readouterr().err
+    assert main(['bag', 'convert', '--data', str(tiny_synth), '--split', 'test',
+                 '--out', str(tmp_path / 't'), '--quiet']) == 2
+    assert 'no ground truth' in capsys.readouterr().err
