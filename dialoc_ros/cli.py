@@ -179,21 +179,31 @@ def cmd_bag_convert(args: argparse.Namespace) -> int:
     from dialoc_ros.ros.bags import convert
 
     paths = convert(args.data, args.split, args.out, limit=args.limit,
-                    map_style=args.map_style, progress=not args.quiet)
+                    map_style=args.map_style, episode_ids=args.episodes or (),
+                    progress=not args.quiet)
     print(f'wrote {len(paths)} bags under {args.out}')
     return 0
 
 
 def cmd_bag_replay(args: argparse.Namespace) -> int:
     """Replay episode bags into the localizer node and score its answers."""
-    from dialoc_ros.ros.replay import format_summary, replay
+    from dialoc_ros.ros.replay import format_summary, play_realtime, replay
 
     bags = [Path(b) for b in args.bags]
-    payload = replay(bags, args.out, checkpoint=args.checkpoint, realtime=args.realtime,
-                     rate=args.rate, map_source=args.map_source, progress=not args.quiet)
-    print(format_summary(payload['summary']))
+    if args.realtime:
+        sent = play_realtime(bags, rate=args.rate, progress=not args.quiet)
+        print(f'published {sent} messages from {len(bags)} bags onto the live graph')
+        return 0
+    if not args.out:
+        raise CliError('lock-step replay needs --out (a folder for results and output bags)')
+    payload = replay(bags, args.out, checkpoint=args.checkpoint, map_source=args.map_source,
+                     progress=not args.quiet)
+    if payload['summary']['episodes']:
+        print(format_summary(payload['summary']))
     print(f'wrote {Path(args.out) / "results.json"}, output bags and strips')
-    return 0
+    for bag, error in payload['errors'].items():
+        print(f'dialoc bag replay: error: {error}', file=sys.stderr)
+    return 1 if payload['errors'] else 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -219,7 +229,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
         les = ' '.join(f'{t["geodesic_le_m"]:.1f}' for t in e['turns'])
         print(f'  episode {episode_id} ({e["scan"]}): LE per turn (m) {les}')
     print(f'wrote {Path(args.out) / "results.json"}, output bags and overlay strips')
-    return 0
+    for error in payload['errors'].values():
+        print(f'dialoc demo: error: {error}', file=sys.stderr)
+    return 1 if payload['errors'] else 0
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
@@ -329,6 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--split', required=True, help='train, valSeen or valUnseen')
     p.add_argument('--out', required=True, help='folder for the bags')
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
+    p.add_argument('--episodes', nargs='+', metavar='ID', help='only these episodeIds')
     p.add_argument('--map-style', choices=('floorplan', 'occupancy', 'both'), default='both',
                    help='record /map_image, /map or both (default both)')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
@@ -336,12 +349,13 @@ def build_parser() -> argparse.ArgumentParser:
                            description=cmd_bag_replay.__doc__)
     p.set_defaults(func=cmd_bag_replay)
     p.add_argument('bags', nargs='+', help='episode bag folders')
-    p.add_argument('--out', required=True, help='folder for results, output bags, strips')
+    p.add_argument('--out', help='folder for results, output bags, strips (lock-step)')
     p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--map-source', choices=('image', 'grid'), default='image',
                    help='map the node uses when a bag has both (default image)')
     p.add_argument('--realtime', action='store_true',
-                   help="publish with the bag's timing (and /clock) instead of lock-step")
+                   help="publish onto the live ROS graph with the bag's timing and /clock "
+                   '(for a running robot stack) instead of the in-process lock-step replay')
     p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
 

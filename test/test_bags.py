@@ -145,3 +145,95 @@ def test_bag_commands(bags, tiny_synth, tiny_checkpoint, tmp_path, capsys):
     assert main(['bag', 'convert', '--data', str(tiny_synth), '--split', 'test',
                  '--out', str(tmp_path / 't'), '--quiet']) == 2
     assert 'no ground truth' in capsys.readouterr().err
+
+
+def _write_bag(path: Path, topics: dict) -> Path:
+    """Write a bag with one message per topic: {topic: (msgtype, message or raw bytes)}."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from dialoc_ros.ros.bags import typestore
+
+    store = typestore()
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for i, (topic, (msgtype, msg)) in enumerate(topics.items()):
+            if isinstance(msg, bytes):
+                conn = writer.add_connection(topic, msgtype, msgdef='int32 x',
+                                             rihs01='RIHS01_' + '0' * 64)
+                writer.write(conn, i, msg)
+            else:
+                conn = writer.add_connection(topic, msgtype, typestore=store)
+                writer.write(conn, i, store.serialize_cdr(msg, msgtype))
+    return path
+
+
+def test_broken_bags_are_reported_and_the_rest_replayed(bags, tiny_checkpoint, tmp_path, capsys):
+    """Check missing topics and unknown types name the bag; good bags still replay; exit 1."""
+    from dialoc_ros.ros.bags import typestore
+
+    string = typestore().types['std_msgs/msg/String']
+    no_dialog = _write_bag(tmp_path / 'no_dialog', {
+        '/episode': ('std_msgs/msg/String', string(data='{}'))})
+    unknown = _write_bag(tmp_path / 'unknown', {'/foo': ('foo_msgs/msg/Bar', b'\x00' * 8)})
+    with pytest.raises(BagError, match=r'missing /dialog, .*/map or /map_image'):
+        load_episode_bag(no_dialog)
+    with pytest.raises(BagError, match='unknown message type foo_msgs/msg/Bar on /foo'):
+        load_episode_bag(unknown)
+    no_metadata = tmp_path / 'no_metadata'
+    no_metadata.mkdir()
+    code = main(['bag', 'replay', str(no_dialog), str(bags[0]), str(unknown), str(no_metadata),
+                 '--out', str(tmp_path / 'r'), '--checkpoint', str(tiny_checkpoint),
+                 '--quiet'])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert str(no_dialog) in err and str(unknown) in err and str(no_metadata) in err
+    results = json.loads((tmp_path / 'r' / 'results.json').read_text())
+    assert results['summary']['episodes'] == 1 and len(results['errors']) == 3
+
+
+def test_realtime_play_onto_a_live_graph(bags, tmp_path):
+    """Check --realtime publishes the bag's topics and /clock onto the environment's graph."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+    from test_node import DOMAIN
+
+    from dialoc_ros.ros.localizer_node import latched_qos
+    from nav_msgs.msg import OccupancyGrid
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    node = rclpy.create_node('live_listener', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    dialog, clock, maps = [], [], []
+    node.create_subscription(String, '/dialog', dialog.append, 50)
+    node.create_subscription(Clock, '/clock', clock.append, 50)
+    node.create_subscription(OccupancyGrid, '/map', maps.append, latched_qos())
+    proc = subprocess.Popen([sys.executable, '-m', 'dialoc_ros.cli', 'bag', 'replay',
+                             str(bags[0]), '--realtime', '--rate', '8', '--quiet'],
+                            env={**os.environ, 'ROS_DOMAIN_ID': str(DOMAIN)},
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 90
+        while proc.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.05)
+        output = proc.communicate(timeout=30)[0]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        node.destroy_node()
+        executor.shutdown()
+        context.try_shutdown()
+    assert proc.returncode == 0, output[-2000:]
+    n_turns = sum(1 for m in read_bag(bags[0]) if m[0] == '/dialog')
+    assert len(dialog) == n_turns and len(maps) == 1
+    stamps = [c.clock.sec + c.clock.nanosec * 1e-9 for c in clock]
+    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] >= 4 * (n_turns - 1) - 0.5

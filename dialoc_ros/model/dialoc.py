@@ -5,7 +5,7 @@ V = ViT(map) is M x C patch tokens (class token dropped), computed once per map.
 text tokens L_t come from the frozen text encoder, projected to C. A fusion block is
 self-attention over the M state tokens, cross-attention with the state as queries and the turn's
 tokens as keys and values (padding masked), and a feed-forward layer; Phi is ``fusion_depth`` of
-them. The state update is
+them followed by a LayerNorm (which keeps S at unit scale across turns). The state update is
 
 - DiaLoc-e (explicit): S_0 = 1, S_t = Phi(V * S_{t-1}, L_t)
 - DiaLoc-i (implicit): S_0 = V, S_t = Phi(S_{t-1}, L_t)
@@ -121,6 +121,9 @@ class DiaLoc(TurnByTurn):
         self.fusion = nn.ModuleList(
             FusionBlock(dim, config.fusion_heads, config.fusion_mlp_ratio, config.dropout)
             for _ in range(config.fusion_depth))
+        # Phi ends with a LayerNorm so that S keeps unit scale: without it V * S_{t-1}
+        # compounds and the state grew about 2x per turn, flattening later beliefs.
+        self.fusion_norm = nn.LayerNorm(dim)
         self.head = HeatmapHead(dim, config.head_channels)
 
     @property
@@ -144,7 +147,7 @@ class DiaLoc(TurnByTurn):
         t = self.text_proj(text)
         for block in self.fusion:
             x = block(x, t, text_mask)
-        return x
+        return self.fusion_norm(x)
 
     def heatmap(self, state: torch.Tensor) -> torch.Tensor:
         """Read a state as heatmap logits [B, H, W]."""

@@ -171,12 +171,19 @@ def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
 
 
 def convert(data: Path | str, split: str, out: Path | str, limit: int = 0,
-            map_style: str = 'both', progress: bool = True) -> list[Path]:
-    """Write one bag per episode of ``split`` under ``out`` (``episode_<id>``)."""
+            map_style: str = 'both', episode_ids: Sequence[str] = (),
+            progress: bool = True) -> list[Path]:
+    """Write one bag per episode of ``split`` (or of ``episode_ids``) as ``out/episode_<id>``."""
     from tqdm import tqdm
 
     dataset = WayDataset(data)
     episodes = dataset.episodes(split)
+    if episode_ids:
+        by_id = {e.episode_id: e for e in episodes}
+        missing = [i for i in episode_ids if i not in by_id]
+        if missing:
+            raise BagError(f'episodes {", ".join(missing)} are not in {split}')
+        episodes = [by_id[i] for i in episode_ids]
     if limit:
         episodes = episodes[:limit]
     out = Path(out)

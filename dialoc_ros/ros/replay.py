@@ -8,7 +8,8 @@ its outputs carry bag time and two replays give the same bytes. Everything the n
 recorded into ``OUT/episode_<id>/`` (MCAP); ``OUT/results.json`` has, per episode and per turn,
 the predicted waypoint, the Euclidean error to ``/ground_truth/pose``, the geodesic LE from the
 ``/episode`` record and the latency; ``OUT/strips/`` has the overlay after each turn.
-``realtime=True`` plays the bags with their own timing instead (a demo for RViz or Foxglove).
+:func:`play_realtime` instead publishes the bags with their own timing (and ``/clock``) onto
+the live ROS graph, for a localizer, RViz or Foxglove running elsewhere.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 import time
 from typing import Any, Sequence
 
-from dialoc_ros.ros.bags import BagError, LATCHED, qos, read_bag, typestore
+from dialoc_ros.ros.bags import BagError, LATCHED, qos, read_bag, TOPIC_TYPES, typestore
 import numpy as np
 
 OUTPUT_TOPICS = {
@@ -53,6 +54,11 @@ def load_episode_bag(path: Path) -> EpisodeBag:
 
     latched, turns, truth, episode, waypoints = [], [], [], None, None
     for topic, msgtype, ns, raw in read_bag(path):
+        expected = TOPIC_TYPES.get(topic)
+        if expected is not None and msgtype != expected:
+            raise BagError(f'{path}: {topic} has type {msgtype}, expected {expected}')
+        if expected is None and msgtype not in TOPIC_TYPES.values():
+            raise BagError(f'{path}: unknown message type {msgtype} on {topic}')
         if topic in LATCHED:
             latched.append((topic, msgtype, ns, raw))
             if topic == '/episode':
@@ -68,8 +74,13 @@ def load_episode_bag(path: Path) -> EpisodeBag:
         elif topic == '/ground_truth/pose':
             p = deserialize_message(raw, PoseStamped).pose.position
             truth.append((p.x, p.y))
-    if episode is None or waypoints is None or not turns:
-        raise BagError(f'{path}: not an episode bag (needs /episode, /waypoints and /dialog)')
+    missing = [name for name, ok in (('/dialog', turns), ('/episode', episode is not None),
+                                     ('/waypoints', waypoints is not None),
+                                     ('/map or /map_image',
+                                      any(t in ('/map', '/map_image') for t, *_ in latched)))
+               if not ok]
+    if missing:
+        raise BagError(f'{path}: not an episode bag, missing {", ".join(missing)}')
     if len(truth) != len(turns) or len(episode.get('geodesic_m', [])) != len(turns):
         raise BagError(f'{path}: {len(turns)} turns but {len(truth)} ground-truth poses and '
                        f'{len(episode.get("geodesic_m", []))} geodesic rows')
@@ -185,8 +196,7 @@ class _Graph:
         self.context.try_shutdown()
 
 
-def _play_episode(graph: _Graph, bag: EpisodeBag, realtime: bool, rate: float
-                  ) -> list[TurnResult]:
+def _play_episode(graph: _Graph, bag: EpisodeBag) -> list[TurnResult]:
     graph.recorder.messages.clear()
     start_ns = bag.latched[0][2] if bag.latched else bag.turns[0][0]
     graph.set_clock(start_ns)
@@ -208,12 +218,7 @@ def _play_episode(graph: _Graph, bag: EpisodeBag, realtime: bool, rate: float
     dialog = graph.publisher('/dialog', 'std_msgs/msg/String')
     graph.spin_until(lambda: dialog.get_subscription_count() > 0, 10.0)
     results = []
-    wall_start = time.perf_counter()
     for t, (ns, raw) in enumerate(bag.turns):
-        if realtime:
-            due = (ns - start_ns) / 1e9 / rate
-            while time.perf_counter() - wall_start < due:
-                graph.executor.spin_once(timeout_sec=0.01)
         graph.set_clock(ns)
         poses_before = graph.recorder.poses
         sent = time.perf_counter()
@@ -312,8 +317,8 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 
 def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'default',
-           realtime: bool = False, rate: float = 1.0, domain_id: int | None = None,
-           map_source: str = 'image', progress: bool = True) -> dict[str, Any]:
+           domain_id: int | None = None, map_source: str = 'image',
+           progress: bool = True) -> dict[str, Any]:
     """
     Replay ``bags`` into a localizer node; write output bags, results and strips.
 
@@ -323,8 +328,12 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
     from tqdm import tqdm
 
     out = Path(out)
-    paths = [Path(b) for b in bags]
-    loaded = [load_episode_bag(p) for p in paths]      # a bad bag fails before any work
+    loaded, errors = [], {}
+    for path in (Path(b) for b in bags):                # a bad bag is reported, not fatal
+        try:
+            loaded.append(load_episode_bag(path))
+        except BagError as e:
+            errors[str(path)] = str(e)
     out.mkdir(parents=True, exist_ok=True)
     (out / 'strips').mkdir(exist_ok=True)
     domain = domain_id if domain_id is not None else 100 + os.getpid() % 100
@@ -333,7 +342,7 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
     try:
         for bag in tqdm(loaded, desc='replay', unit='bag', disable=not progress):
             episode_id = str(bag.episode['episodeId'])
-            turns = _play_episode(graph, bag, realtime, rate)
+            turns = _play_episode(graph, bag)
             results[episode_id] = turns
             target = out / f'episode_{episode_id}'
             if target.exists():
@@ -345,11 +354,75 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
     finally:
         graph.close()
     summary = summarize(results)
-    payload = {'checkpoint': str(checkpoint), 'mode': 'realtime' if realtime else 'lock-step',
-               'map_source': map_source,
+    payload = {'checkpoint': str(checkpoint), 'mode': 'lock-step', 'map_source': map_source,
+               'errors': errors,
                'summary': summary,
                'episodes': {k: {'bag': str(b.path), 'scan': b.episode['scanName'],
                                 'turns': [vars(x) for x in v]}
                             for (k, v), b in zip(results.items(), loaded)}}
     (out / 'results.json').write_text(json.dumps(payload, indent=1) + '\n', encoding='utf-8')
     return payload
+
+
+def play_realtime(bags: Sequence[Path | str], rate: float = 1.0, clock_hz: float = 20.0,
+                  wait_s: float = 5.0, progress: bool = True) -> int:
+    """
+    Publish episode bags onto the live ROS graph with their own timing; return messages sent.
+
+    Topics keep their recorded names and offered QoS (latched ones transient_local);
+    ``/clock`` ticks at ``clock_hz`` in bag time, so nodes with ``use_sim_time`` follow the
+    bag. The domain is the environment's (``ROS_DOMAIN_ID``). Playing starts once something
+    subscribes to ``/dialog``, or after ``wait_s`` seconds (discovery takes a moment).
+    """
+    import rclpy
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    from dialoc_ros.ros.localizer_node import latched_qos
+
+    if rate <= 0:
+        raise ValueError(f'--rate must be positive, got {rate}')
+    loaded = [(Path(b), list(read_bag(b))) for b in bags]
+    rclpy.init()
+    node = rclpy.create_node('dialoc_bag_player')
+    clock = node.create_publisher(Clock, '/clock', 10)
+    publishers: dict[str, Any] = {}
+    sent = 0
+    offset_ns = 0                                   # episodes follow one another in bag time
+    try:
+        for _, messages in loaded:                  # publishers first, so discovery can start
+            for topic, msgtype, _, _ in messages:
+                if topic not in publishers:
+                    from importlib import import_module
+
+                    package, _, kind = msgtype.split('/')
+                    cls = getattr(import_module(f'{package}.msg'), kind)
+                    qos_profile = latched_qos() if topic in LATCHED else 10
+                    publishers[topic] = node.create_publisher(cls, topic, qos_profile)
+        deadline = time.monotonic() + wait_s
+        dialog = publishers.get('/dialog')
+        while time.monotonic() < deadline and (dialog is None
+                                               or dialog.get_subscription_count() == 0):
+            time.sleep(0.05)
+        for path, messages in loaded:
+            if progress:
+                print(f'playing {path} ({len(messages)} messages)', flush=True)
+            start = messages[0][2]
+            wall0 = time.perf_counter()
+            for topic, msgtype, ns, raw in messages:
+                due = (ns - start) / 1e9 / rate
+                while True:
+                    elapsed = time.perf_counter() - wall0
+                    now_ns = offset_ns + start + int(min(elapsed, due) * rate * 1e9)
+                    clock.publish(Clock(clock=Time(sec=now_ns // 10 ** 9,
+                                                   nanosec=now_ns % 10 ** 9)))
+                    if elapsed >= due:
+                        break
+                    time.sleep(min(1.0 / clock_hz, due - elapsed))
+                publishers[topic].publish(raw)
+                sent += 1
+            offset_ns += messages[-1][2] - start + 2 * 10 ** 9
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return sent
