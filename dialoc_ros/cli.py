@@ -206,6 +206,19 @@ def cmd_bag_replay(args: argparse.Namespace) -> int:
     return 1 if payload['errors'] else 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Time the per-turn update against recomputation, the node end to end, memory."""
+    from dialoc_ros.bench import bench, format_bench
+
+    figures = bench(args.checkpoint, Path(args.data) if args.data else None,
+                    node_turns=args.node_turns, repeats=args.repeats,
+                    out=Path(args.json) if args.json else None)
+    print(format_bench(figures))
+    if args.json:
+        print(f'wrote {args.json}')
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """
     Run the main job on the embedded defaults: the bundled checkpoint replays the bundled bags.
@@ -358,6 +371,13 @@ def build_parser() -> argparse.ArgumentParser:
                    '(for a running robot stack) instead of the in-process lock-step replay')
     p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
+
+    p = add('bench', cmd_bench, 'per-turn cost against recomputation, node latency, memory')
+    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
+    p.add_argument('--data', help='dataset root for the evaluation throughput (optional)')
+    p.add_argument('--node-turns', type=int, default=200, help='turns through the node')
+    p.add_argument('--repeats', type=int, default=5, help='repeats per timing')
+    p.add_argument('--json', help='write the figures to this JSON file')
 
     p = add('demo', cmd_demo, 'the main job: the bundled checkpoint replays the bundled bags')
     p.add_argument('--bags', default=str(DEFAULT_BAGS),

@@ -237,3 +237,26 @@ def test_realtime_play_onto_a_live_graph(bags, tmp_path):
     assert len(dialog) == n_turns and len(maps) == 1
     stamps = [c.clock.sec + c.clock.nanosec * 1e-9 for c in clock]
     assert stamps == sorted(stamps) and stamps[-1] - stamps[0] >= 4 * (n_turns - 1) - 0.5
+
+
+def test_bundled_bags_read_independently():
+    """Check the demo bags in bags/ decode with mcap-ros2-support and with rosbags alone."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+
+    folder = Path(__file__).resolve().parents[1] / 'bags'
+    bundled = sorted(folder.glob('episode_*'))
+    assert len(bundled) >= 3
+    for bag in bundled:
+        with next(bag.glob('*.mcap')).open('rb') as f:
+            topics = [channel.topic for _, channel, _, _ in
+                      make_reader(f, decoder_factories=[DecoderFactory()])
+                      .iter_decoded_messages()]
+        assert {'/map', '/map_image', '/waypoints', '/episode', '/dialog'} <= set(topics)
+        with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            decoded = {c.topic: reader.deserialize(raw, c.msgtype)
+                       for c, _, raw in reader.messages()}
+        assert set(decoded) == set(topics)
+        assert json.loads(decoded['/episode'].data)['episodeId'] == bag.name.split('_')[1]

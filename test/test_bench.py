@@ -1,0 +1,33 @@
+"""The benchmark command runs end to end on a tiny model (figures, not timed assertions)."""
+
+import json
+
+from dialoc_ros.bench import bench_model, format_bench
+from dialoc_ros.cli import main
+
+
+def test_bench_model_shapes(tiny_checkpoint, text_encoder):
+    """Check every dialog length gets an incremental and a recompute timing."""
+    from dialoc_ros.model import checkpoint
+
+    model, _, _ = checkpoint.load(tiny_checkpoint)
+    figures = bench_model(model, text_encoder, max_turns=3, repeats=1)
+    assert [r['turns'] for r in figures['per_length']] == [1, 2, 3]
+    assert all(r['incremental']['median_ms'] > 0 and r['ratio'] > 0
+               for r in figures['per_length'])
+
+
+def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
+    """Check dialoc bench prints the tables and writes the JSON."""
+    import dialoc_ros.bench as bench_module
+
+    real = bench_module.bench_model
+    monkeypatch.setattr(bench_module, 'bench_model',
+                        lambda m, t, max_turns=12, repeats=5: real(m, t, 2, 1))
+    out = tmp_path / 'bench.json'
+    assert main(['bench', '--checkpoint', str(tiny_checkpoint), '--node-turns', '5',
+                 '--repeats', '1', '--json', str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert figures['node']['turns'] == 5 and figures['peak_rss_mb'] > 0
+    assert 'node end to end' in capsys.readouterr().out
+    assert 'incremental' in format_bench(figures)
