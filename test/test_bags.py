@@ -112,6 +112,13 @@ def _without_latency(results: dict) -> dict:
 def test_replay_is_deterministic_and_scored(bags, tiny_checkpoint, tmp_path):
     """Check two lock-step replays give the same results and the same output payloads."""
     first = replay(bags, tmp_path / 'one', checkpoint=str(tiny_checkpoint), progress=False)
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import String
+
+    for e in first['episodes'].values():              # the floor plan at the bag's scale
+        raw = next(m for m in read_bag(e['bag']) if m[0] == '/episode')[3]
+        record = json.loads(deserialize_message(raw, String).data)
+        assert e['map']['resolution_m'] == pytest.approx(1 / record['px_per_m'], rel=1e-5)
     second = replay(bags, tmp_path / 'two', checkpoint=str(tiny_checkpoint), progress=False)
     episode = next(iter(first['episodes'].values()))
     turn = episode['turns'][0]
@@ -140,7 +147,7 @@ def test_bag_commands(bags, tiny_synth, tiny_checkpoint, tmp_path, capsys):
                  '--checkpoint', str(tiny_checkpoint), '--map-source', 'grid', '--quiet']) == 0
     assert 'after turn 1' in capsys.readouterr().out
     assert main(['bag', 'replay', str(tmp_path / 'missing'), '--out', str(tmp_path / 'r2'),
-                 '--quiet']) == 2
+                 '--quiet']) == 1
     assert 'bag not found' in capsys.readouterr().err
     assert main(['bag', 'convert', '--data', str(tiny_synth), '--split', 'test',
                  '--out', str(tmp_path / 't'), '--quiet']) == 2

@@ -201,6 +201,12 @@ def _play_episode(graph: _Graph, bag: EpisodeBag) -> list[TurnResult]:
     start_ns = bag.latched[0][2] if bag.latched else bag.turns[0][0]
     graph.set_clock(start_ns)
     graph.reset()
+    # An Image carries no scale: give the node the episode's, as a user would by parameter.
+    from rclpy.parameter import Parameter
+
+    graph.node.set_parameters([
+        Parameter('map_image.resolution', value=1.0 / float(bag.episode['px_per_m'])),
+        Parameter('map_image.origin', value=[0.0, 0.0, 0.0])])
     before = graph.node.maps_received
     for topic, msgtype, _, raw in bag.latched:
         pub = graph.publisher(topic, msgtype)
@@ -339,11 +345,15 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
     domain = domain_id if domain_id is not None else 100 + os.getpid() % 100
     graph = _Graph(str(checkpoint), domain, map_source)
     results: dict[str, list[TurnResult]] = {}
+    maps_used: dict[str, dict[str, Any]] = {}
     try:
         for bag in tqdm(loaded, desc='replay', unit='bag', disable=not progress):
             episode_id = str(bag.episode['episodeId'])
             turns = _play_episode(graph, bag)
             results[episode_id] = turns
+            used = graph.node.session.map
+            maps_used[episode_id] = {'cols': used.cols, 'rows': used.rows,
+                                     'resolution_m': round(used.resolution_m, 9)}
             target = out / f'episode_{episode_id}'
             if target.exists():
                 import shutil
@@ -358,7 +368,7 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
                'errors': errors,
                'summary': summary,
                'episodes': {k: {'bag': str(b.path), 'scan': b.episode['scanName'],
-                                'turns': [vars(x) for x in v]}
+                                'map': maps_used[k], 'turns': [vars(x) for x in v]}
                             for (k, v), b in zip(results.items(), loaded)}}
     (out / 'results.json').write_text(json.dumps(payload, indent=1) + '\n', encoding='utf-8')
     return payload
