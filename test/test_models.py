@@ -120,6 +120,26 @@ def test_vit_weights_load_from_a_local_file(tmp_path):
         build_model(replace(TEST.model, vit_weights=str(tmp_path / 'missing.pth')))
 
 
+def test_conv_stem_keeps_the_token_grid(tmp_path):
+    """Check the conv stem gives the patch stem's grid, and loads ViT weights but the stem."""
+    patch = build_model(TEST.model).eval()
+    conv = build_model(replace(TEST.model, vit_stem='conv')).eval()
+    maps, texts, masks = _inputs(conv)
+    with torch.no_grad():
+        assert conv.encode_map(maps).shape == patch.encode_map(maps).shape
+        assert conv(maps, texts, masks).shape == patch(maps, texts, masks).shape
+    path = tmp_path / 'vit.pth'
+    torch.save(patch.vit.state_dict(), path)
+    loaded = build_model(replace(TEST.model, vit_stem='conv', vit_weights=str(path)))
+    assert torch.equal(loaded.vit.blocks[0].attn.qkv.weight, patch.vit.blocks[0].attn.qkv.weight)
+    saved = tmp_path / 'patch.pt'
+    checkpoint.save(saved, patch, TEST)
+    with pytest.raises(checkpoint.CheckpointError, match='vit_stem'):
+        checkpoint.load(saved, expected=replace(TEST.model, vit_stem='conv'))
+    with pytest.raises(ValueError, match='vit_stem'):
+        replace(TEST.model, vit_stem='resnet')
+
+
 def test_text_encoder_and_cache(text_encoder, tmp_path):
     """Check MiniLM encodes offline, truncates at N tokens, and the cache round-trips."""
     features, mask = text_encoder(['Locator: hi\nObserver: a red sofa', 'word ' * 300], 100)

@@ -21,9 +21,9 @@ import torch
 FORMAT = 'dialoc_ros.checkpoint/1'
 BUNDLED = Path(__file__).resolve().parents[1] / 'checkpoints' / 'dialoc_e_tiny_cpu.pt'
 # Fields that make weights incompatible; the rest (weights file, dropout) may differ.
-ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'map_size', 'text_dim', 'fusion_depth',
-               'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels',
-               'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
+ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'text_dim',
+               'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size',
+               'head_channels', 'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
 class CheckpointError(ValueError):

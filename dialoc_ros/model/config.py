@@ -23,6 +23,7 @@ class ModelConfig:
     # Map encoder (DiaLoc): a timm ViT; depth/width override the named variant.
     vit: str = 'vit_tiny_patch16_224'
     vit_depth: int = 0                   # 0 keeps the variant's depth
+    vit_stem: str = 'patch'              # 'patch' (16 x 16 linear) or 'conv' (conv stem)
     vit_weights: str = ''                # a local .pth/.safetensors/.npz file, or '' (scratch)
     map_size: int = 224                  # DiaLoc input, square (anisotropic resize)
     # Text encoder: frozen, a transformers folder; '' = all-MiniLM-L6-v2 from its package.
@@ -48,6 +49,8 @@ class ModelConfig:
             raise ValueError(f'model.arch {self.arch!r}: expected one of {ARCHITECTURES}')
         if self.mode not in MODES:
             raise ValueError(f'model.mode {self.mode!r}: expected one of {MODES}')
+        if self.vit_stem not in ('patch', 'conv'):
+            raise ValueError(f'model.vit_stem {self.vit_stem!r}: expected patch or conv')
         if self.map_size % 16:
             raise ValueError(f'model.map_size must be a multiple of 16, got {self.map_size}')
         if self.heatmap_size != 4 * (self.map_size // 16):

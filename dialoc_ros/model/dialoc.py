@@ -32,9 +32,27 @@ def build_vit(config: ModelConfig) -> nn.Module:
     if config.vit_depth:
         kwargs['depth'] = config.vit_depth
     vit = timm.create_model(config.vit, **kwargs)
+    if config.vit_stem == 'conv':
+        vit.patch_embed.proj = conv_stem(vit.embed_dim)
     if config.vit_weights:
         load_vit_weights(vit, Path(config.vit_weights))
     return vit
+
+
+def conv_stem(dim: int) -> nn.Sequential:
+    """
+    Build a convolutional stem to replace the 16 x 16 patch projection (Xiao et al., 2021).
+
+    Four 3 x 3 stride-2 convolutions (BatchNorm, ReLU) and a 1 x 1 projection give the same
+    14 x 14 x C grid. Early convolutions make a ViT trained from scratch on few maps learn far
+    faster; pre-trained ViT weights load for every layer but this stem.
+    """
+    widths = [3, dim // 8, dim // 4, dim // 2, dim]
+    layers: list[nn.Module] = []
+    for c_in, c_out in zip(widths[:-1], widths[1:]):
+        layers += [nn.Conv2d(c_in, c_out, 3, stride=2, padding=1, bias=False),
+                   nn.BatchNorm2d(c_out), nn.ReLU(inplace=True)]
+    return nn.Sequential(*layers, nn.Conv2d(dim, dim, 1))
 
 
 def load_vit_weights(vit: nn.Module, path: Path) -> None:
@@ -51,7 +69,9 @@ def load_vit_weights(vit: nn.Module, path: Path) -> None:
     else:
         state = torch.load(path, map_location='cpu', weights_only=True)
         state = state.get('state_dict', state.get('model', state))
-    state = {k: v for k, v in state.items() if not k.startswith('head.')}
+    conv = isinstance(vit.patch_embed.proj, nn.Sequential)
+    state = {k: v for k, v in state.items() if not k.startswith('head.') and
+             not (conv and k.startswith('patch_embed.proj.'))}
     if 'pos_embed' in state and state['pos_embed'].shape != vit.pos_embed.shape:
         from timm.layers import resample_abs_pos_embed
 
@@ -59,9 +79,11 @@ def load_vit_weights(vit: nn.Module, path: Path) -> None:
             state['pos_embed'], vit.patch_embed.grid_size,
             num_prefix_tokens=vit.num_prefix_tokens)
     result = vit.load_state_dict(state, strict=False)
-    if result.missing_keys:
-        raise ValueError(f'model.vit_weights: {path} lacks {len(result.missing_keys)} weights '
-                         f'of {type(vit).__name__} (first: {result.missing_keys[0]}); is it a '
+    missing = [k for k in result.missing_keys
+               if not (conv and k.startswith('patch_embed.proj.'))]
+    if missing:
+        raise ValueError(f'model.vit_weights: {path} lacks {len(missing)} weights '
+                         f'of {type(vit).__name__} (first: {missing[0]}); is it a '
                          'checkpoint of the same ViT variant?')
 
 
