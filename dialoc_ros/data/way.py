@@ -26,6 +26,7 @@ import functools
 import json
 import math
 from pathlib import Path
+import re
 from typing import Any, Iterator
 
 import numpy as np
@@ -203,7 +204,7 @@ def _floor(value: Any, where: str) -> int:
     # Floors are whole numbers, stored as ints in episodes and as strings in table keys.
     if isinstance(value, int) and not isinstance(value, bool):
         return value
-    if isinstance(value, str) and value.lstrip('-').isdigit():
+    if isinstance(value, str) and re.fullmatch(r'-?[0-9]+', value):
         return int(value)
     raise WayFormatError(f'{where}: expected a floor number, got {value!r}')
 
@@ -221,6 +222,8 @@ def parse_episode(obj: Any, where: str) -> Episode:
     where = f'{where} (episode {episode_id})'
     fields = _Field(obj, where)
     scan = fields.get('scanName', str)
+    if not scan.strip():
+        raise WayFormatError(f"{where}: field 'scanName' is empty")
     dialog = _strings(fields.get('dialogArray', list), f"{where}: field 'dialogArray'")
     if len(dialog) < 2:
         raise WayFormatError(f"{where}: field 'dialogArray' needs at least one Locator and one "
