@@ -75,63 +75,70 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
     return {'map_encoding': _stats_ms(encode), 'per_length': rows}
 
 
-def bench_node(checkpoint: str, turns: int = 200) -> dict[str, Any]:
-    """Time a turn published to the pose received over a real graph, and the node's memory."""
+def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73) -> dict[str, Any]:
+    """
+    Time a turn published to the pose received, with the node in its own process.
+
+    The node is what ``ros2 run dialoc_ros localizer`` starts; the map is a 600 x 400
+    OccupancyGrid at 5 cm (a 30 m x 20 m floor), and the dialog restarts every 10 turns. The
+    node's peak resident memory (``VmHWM``) is read from ``/proc``.
+    """
     import array
+    import tempfile
 
-    import rclpy
-    from geometry_msgs.msg import PoseStamped
-    from nav_msgs.msg import OccupancyGrid
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import String
+    from dialoc_ros.ros.soak import Driver, start_node, stop_node, vm_rss_mb
 
-    from dialoc_ros.ros.localizer_node import latched_qos, LocalizerNode
+    driver = Driver(domain_id, '/bench')
+    with tempfile.TemporaryFile('w+') as log:
+        proc = start_node(checkpoint, domain_id, '/bench', log)
+        try:
+            driver.wait_for_node(proc, 120.0)
+            grid = driver.OccupancyGrid()
+            grid.header.frame_id = 'map'
+            grid.info.width, grid.info.height, grid.info.resolution = 600, 400, 0.05
+            values = np.zeros((400, 600), np.int8)
+            values[::50, :] = 100
+            values[:, ::60] = 100
+            grid.data = array.array('b', values.tobytes())
+            driver.map_pub.publish(grid)
+            if not driver.spin_until(lambda: driver.maps_taken > 0, 60.0):
+                raise RuntimeError('the node did not take the benchmark map')
+            latencies = []
+            for t in range(turns):
+                if t % 10 == 0:
+                    driver.reset()
+                n = len(driver.pose_times)
+                sent = time.perf_counter()
+                driver.dialog_pub.publish(driver.String(data=TURN))
+                if not driver.spin_until(lambda: len(driver.pose_times) > n, 60.0):
+                    raise RuntimeError(f'no pose after benchmark turn {t + 1}')
+                latencies.append(driver.pose_times[n] - sent)
+            peak = vm_rss_mb(proc.pid, 'VmHWM')
+            rss = vm_rss_mb(proc.pid)
+        finally:
+            driver.close()
+            stop_node(proc)
+    return {'turns': turns, **_stats_ms(latencies), 'node_peak_rss_mb': peak,
+            'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)'}
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=99)
-    executor = SingleThreadedExecutor(context=context)
-    node = LocalizerNode(context=context,
-                         parameter_overrides=[Parameter('checkpoint', value=checkpoint)])
-    probe = rclpy.create_node('bench_probe', context=context)
-    received = []
-    probe.create_subscription(PoseStamped, '/dialoc_localizer/pose',
-                              lambda m: received.append(time.perf_counter()), latched_qos())
-    map_pub = probe.create_publisher(OccupancyGrid, 'map', latched_qos())
-    dialog = probe.create_publisher(String, 'dialog', QoSProfile(
-        depth=50, reliability=ReliabilityPolicy.RELIABLE))
-    executor.add_node(node)
-    executor.add_node(probe)
+
+def machine() -> dict[str, Any]:
+    """Describe what the figures depend on: CPU, cores, torch threads and version, precision."""
+    import os
+    import platform
+
+    import torch
+
+    cpu = platform.processor() or platform.machine()
     try:
-        while dialog.get_subscription_count() == 0:
-            executor.spin_once(timeout_sec=0.05)
-        grid = OccupancyGrid()
-        grid.header.frame_id = 'map'
-        grid.info.width, grid.info.height, grid.info.resolution = 600, 400, 0.05
-        values = np.zeros((400, 600), np.int8)
-        values[::50, :] = 100
-        grid.data = array.array('b', values.tobytes())
-        map_pub.publish(grid)
-        while node.session.map is None:
-            executor.spin_once(timeout_sec=0.05)
-        latencies = []
-        for t in range(turns):
-            if t % 10 == 0:
-                node.session.reset()
-            n = len(received)
-            sent = time.perf_counter()
-            dialog.publish(String(data=TURN))
-            while len(received) == n:
-                executor.spin_once(timeout_sec=0.01)
-            latencies.append(received[-1] - sent)
-    finally:
-        node.destroy_node()
-        probe.destroy_node()
-        executor.shutdown()
-        context.try_shutdown()
-    return {'turns': turns, **_stats_ms(latencies),
-            'peak_rss_mb': round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                cpu = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {'cpu': cpu, 'cores': os.cpu_count(), 'threads': torch.get_num_threads(),
+            'torch': torch.__version__, 'bf16': False, 'device': 'cpu'}
 
 
 def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int = 200,
@@ -149,8 +156,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     model, config, _ = ckpt.load(checkpoint)
     text = TextEncoder.shared(config.model.text_encoder)
     figures: dict[str, Any] = {
-        'machine': {'torch': torch.__version__, 'threads': torch.get_num_threads(),
-                    'bf16': False, 'device': 'cpu'},
+        'machine': machine(),
         'checkpoint': str(ckpt.resolve(checkpoint)),
         'bundled': bench_model(model, text, repeats=repeats)}
     paper = preset('paper').model
@@ -179,8 +185,9 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
 
 def format_bench(figures: dict[str, Any]) -> str:
     """Format the figures as tables."""
-    lines = [f'torch {figures["machine"]["torch"]}, {figures["machine"]["threads"]} threads, '
-             f'bf16 {figures["machine"]["bf16"]}, {figures["machine"]["device"]}']
+    m = figures['machine']
+    lines = [f'{m.get("cpu", "?")}, {m.get("cores", "?")} cores; torch {m["torch"]}, '
+             f'{m["threads"]} threads, bf16 {m["bf16"]}, {m["device"]}']
     for name in ('bundled', 'paper_architecture'):
         f = figures[name]
         lines.append(f'{name}: map encoding median {f["map_encoding"]["median_ms"]} ms')
@@ -192,8 +199,9 @@ def format_bench(figures: dict[str, Any]) -> str:
                          f'({r["recompute"]["p95_ms"]:>7}) {r["ratio"]:>6}')
     n = figures['node']
     lines.append(f'node end to end over {n["turns"]} turns: median {n["median_ms"]} ms, '
-                 f'p95 {n["p95_ms"]} ms')
+                 f'p95 {n["p95_ms"]} ms; node peak RSS {n["node_peak_rss_mb"]} MB')
     if 'eval_episodes_per_s' in figures:
         lines.append(f'evaluation: {figures["eval_episodes_per_s"]} episodes/s')
-    lines.append(f'peak resident memory: {figures["peak_rss_mb"]} MB')
+    lines.append(f'peak resident memory of this process (models, evaluation): '
+                 f'{figures["peak_rss_mb"]} MB')
     return '\n'.join(lines)

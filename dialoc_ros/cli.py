@@ -219,6 +219,22 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_soak(args: argparse.Namespace) -> int:
+    """Play many episodes through one node process; exit 1 if a soak rule was broken."""
+    from dialoc_ros.ros.soak import format_soak, soak, SoakError, write_soak
+
+    try:
+        result = soak(Path(args.data) if args.data else None, args.episodes, args.checkpoint,
+                      warmup=args.warmup, domain_id=args.domain_id, progress=not args.quiet)
+    except SoakError as e:
+        raise CliError(str(e)) from None
+    print(format_soak(result))
+    if args.json:
+        write_soak(result, args.json)
+        print(f'wrote {args.json}')
+    return 0 if result.ok else 1
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """
     Run the main job on the embedded defaults: the bundled checkpoint replays the bundled bags.
@@ -378,6 +394,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--node-turns', type=int, default=200, help='turns through the node')
     p.add_argument('--repeats', type=int, default=5, help='repeats per timing')
     p.add_argument('--json', help='write the figures to this JSON file')
+
+    p = add('soak', cmd_soak, 'endurance: one node process serves many episodes back to back')
+    p.add_argument('--episodes', type=int, default=300, help='episodes to play (default 300)')
+    p.add_argument('--data', help='dataset root (WAY layout); default: a small synthetic '
+                   'benchmark generated for the run')
+    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
+    p.add_argument('--warmup', type=int, default=20,
+                   help='episodes before the reference memory sample (default 20)')
+    p.add_argument('--domain-id', type=int, default=71, help='ROS domain of the run')
+    p.add_argument('--json', help='write the result to this JSON file')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
 
     p = add('demo', cmd_demo, 'the main job: the bundled checkpoint replays the bundled bags')
     p.add_argument('--bags', default=str(DEFAULT_BAGS),

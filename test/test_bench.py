@@ -28,6 +28,6 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
     assert main(['bench', '--checkpoint', str(tiny_checkpoint), '--node-turns', '5',
                  '--repeats', '1', '--json', str(out)]) == 0
     figures = json.loads(out.read_text())
-    assert figures['node']['turns'] == 5 and figures['peak_rss_mb'] > 0
+    assert figures['node']['turns'] == 5 and figures['node']['node_peak_rss_mb'] > 50
     assert 'node end to end' in capsys.readouterr().out
     assert 'incremental' in format_bench(figures)

@@ -253,15 +253,20 @@ class LocalizerNode(Node):
     # -- outputs ------------------------------------------------------------------------------
 
     def _publish(self, belief) -> None:
+        # The pose first: it is what a robot stack waits for. The latched outputs always go
+        # out (a late subscriber gets them); the two images, volatile and the costliest to
+        # build on a large map, only when someone listens.
         header = Header(frame_id=self.map_frame, stamp=self.get_clock().now().to_msg())
         grid = self.session.map
-        self.pub_heatmap.publish(conversions.heatmap_image(header, belief.heatmap))
-        self.pub_overlay.publish(conversions.overlay_image(header, grid.rgb, belief.heatmap))
-        self.pub_grid.publish(conversions.belief_grid(header, belief.heatmap, grid))
-        self.pub_hypotheses.publish(conversions.pose_array(header, belief.hypotheses))
+        self.pub_pose.publish(conversions.pose_stamped(header, belief.pose_xy))
         self.pub_pose_cov.publish(conversions.pose_with_covariance(
             header, belief.pose_xy, belief.covariance_xy))
-        self.pub_pose.publish(conversions.pose_stamped(header, belief.pose_xy))
+        self.pub_hypotheses.publish(conversions.pose_array(header, belief.hypotheses))
+        self.pub_grid.publish(conversions.belief_grid(header, belief.heatmap, grid))
+        if self.pub_heatmap.get_subscription_count():
+            self.pub_heatmap.publish(conversions.heatmap_image(header, belief.heatmap))
+        if self.pub_overlay.get_subscription_count():
+            self.pub_overlay.publish(conversions.overlay_image(header, grid.rgb, belief.heatmap))
 
     def _publish_diagnostics(self) -> None:
         s = self.session

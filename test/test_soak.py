@@ -1,0 +1,46 @@
+"""
+The soak run: one node process, episodes back to back, one pose per turn, bounded memory.
+
+The full run (300 episodes with the bundled checkpoint) is marked slow and left out of the
+default test run: ``pytest -m slow test/test_soak.py`` or ``dialoc soak``.
+"""
+
+from dialoc_ros.cli import main
+from dialoc_ros.ros.soak import soak, SoakResult
+import pytest
+
+
+def test_soak_short_run(tiny_synth, tiny_checkpoint):
+    """Check a short soak plays every turn, once, through a separate node process."""
+    result = soak(tiny_synth, episodes=6, checkpoint=str(tiny_checkpoint), warmup=2,
+                  domain_id=72, progress=False)
+    assert result.episodes == 6 and result.turns > 6
+    assert result.poses == result.turns and result.extra_poses == 0
+    assert result.node_errors == [] and result.exit_code == 0
+    assert len(result.rss_mb) == 6 and all(r > 50 for r in result.rss_mb)
+    assert result.ok
+
+
+def test_soak_rules():
+    """Check the pass rule: a missing or extra pose, an error or memory growth fail."""
+    good = SoakResult(episodes=30, turns=90, poses=90, rss_mb=[400.0] * 30, exit_code=0)
+    assert good.ok and good.rss_growth_mb == 0.0
+    assert not SoakResult(turns=90, poses=89, rss_mb=[1.0], exit_code=0).ok
+    assert not SoakResult(turns=90, poses=90, extra_poses=1, rss_mb=[1.0], exit_code=0).ok
+    assert not SoakResult(turns=1, poses=1, node_errors=['x'], rss_mb=[1.0], exit_code=0).ok
+    grown = SoakResult(turns=1, poses=1, rss_mb=[400.0] * 20 + [520.0], exit_code=0)
+    assert grown.rss_growth_mb == 120.0 and not grown.ok
+    assert not SoakResult(turns=1, poses=1, rss_mb=[1.0], exit_code=-9).ok
+
+
+def test_soak_command_names_bad_data(tmp_path, capsys):
+    """Check dialoc soak on a folder that is no dataset fails with a clear error."""
+    assert main(['soak', '--data', str(tmp_path), '--episodes', '1', '--quiet']) == 2
+    assert str(tmp_path) in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_soak_300_episodes(tmp_path):
+    """Check the bundled checkpoint serves 300 episodes: one pose per turn, RSS within 100 MB."""
+    assert main(['soak', '--episodes', '300', '--json', str(tmp_path / 'soak.json'),
+                 '--quiet']) == 0
