@@ -197,7 +197,7 @@ def cmd_bag_replay(args: argparse.Namespace) -> int:
     if not args.out:
         raise CliError('lock-step replay needs --out (a folder for results and output bags)')
     payload = replay(bags, args.out, checkpoint=args.checkpoint, map_source=args.map_source,
-                     progress=not args.quiet)
+                     progress=not args.quiet, images=args.images)
     if payload['summary']['episodes']:
         print(format_summary(payload['summary']))
     print(f'wrote {Path(args.out) / "results.json"}, output bags and strips')
@@ -382,6 +382,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--map-source', choices=('image', 'grid'), default='image',
                    help='map the node uses when a bag has both (default image)')
+    p.add_argument('--images', action='store_true',
+                   help='also record the full-resolution heatmap and overlay images (slower)')
     p.add_argument('--realtime', action='store_true',
                    help="publish onto the live ROS graph with the bag's timing and /clock "
                    '(for a running robot stack) instead of the in-process lock-step replay')

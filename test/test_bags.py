@@ -134,6 +134,23 @@ def test_replay_is_deterministic_and_scored(bags, tiny_checkpoint, tmp_path):
         assert [m[0] for m in one].count('/dialoc_localizer/pose') == n_turns
         assert one == two, 'identical topics, times and payloads'
         assert (tmp_path / 'one' / 'strips' / f'{name}.png').is_file()
+        assert {m[0] for m in one} == {f'/dialoc_localizer/{t}' for t in (
+            'pose', 'pose_with_covariance', 'hypotheses', 'belief_grid')}
+
+
+def test_replay_records_images_on_request(bags, tiny_checkpoint, tmp_path):
+    """Check --images records one heatmap and one overlay per turn, and the same poses."""
+    from dialoc_ros.ros.replay import OUTPUT_TOPICS
+
+    plain = replay(bags[:1], tmp_path / 'plain', checkpoint=str(tiny_checkpoint),
+                   progress=False)
+    full = replay(bags[:1], tmp_path / 'full', checkpoint=str(tiny_checkpoint), progress=False,
+                  images=True)
+    assert _without_latency(plain)['summary'] == _without_latency(full)['summary']
+    messages = list(read_bag(tmp_path / 'full' / bags[0].name))
+    n_turns = sum(1 for m in read_bag(bags[0]) if m[0] == '/dialog')
+    for name in OUTPUT_TOPICS:
+        assert [m[0] for m in messages].count(f'/dialoc_localizer/{name}') == n_turns, name
 
 
 def test_bag_commands(bags, tiny_synth, tiny_checkpoint, tmp_path, capsys):

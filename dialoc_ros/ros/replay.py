@@ -4,10 +4,12 @@ Replay episode bags into the localizer node, in-process, and score what it says.
 Lock-step (the default): for each bag, set ``/clock`` to the bag's time, reset the node, publish
 the latched map, map image and waypoints (their recorded CDR bytes), then for each turn set the
 clock, publish the turn and wait for the pose it causes. The node runs with ``use_sim_time``, so
-its outputs carry bag time and two replays give the same bytes. Everything the node publishes is
-recorded into ``OUT/episode_<id>/`` (MCAP); ``OUT/results.json`` has, per episode and per turn,
-the predicted waypoint, the Euclidean error to ``/ground_truth/pose``, the geodesic LE from the
-``/episode`` record and the latency; ``OUT/strips/`` has the overlay after each turn.
+its outputs carry bag time and two replays give the same bytes. The node's pose, pose with
+covariance, hypotheses and belief grid (and with ``images`` its heatmap and overlay, which it
+builds only for subscribers) are recorded into ``OUT/episode_<id>/`` (MCAP);
+``OUT/results.json`` has, per episode and per turn, the predicted waypoint, the Euclidean error
+to ``/ground_truth/pose``, the geodesic LE from the ``/episode`` record and the latency;
+``OUT/strips/`` has the belief over the map after each turn.
 :func:`play_realtime` instead publishes the bags with their own timing (and ``/clock``) onto
 the live ROS graph, for a localizer, RViz or Foxglove running elsewhere.
 """
@@ -31,6 +33,7 @@ OUTPUT_TOPICS = {
     'hypotheses': 'geometry_msgs/msg/PoseArray', 'heatmap': 'sensor_msgs/msg/Image',
     'heatmap_overlay': 'sensor_msgs/msg/Image', 'belief_grid': 'nav_msgs/msg/OccupancyGrid',
 }
+IMAGE_OUTPUTS = ('heatmap', 'heatmap_overlay')
 ACC_M = (0, 3, 5)
 
 
@@ -110,7 +113,7 @@ class Recorder:
 class _Graph:
     """A private context with the localizer node and a player node in one executor."""
 
-    def __init__(self, checkpoint: str, domain_id: int, map_source: str):
+    def __init__(self, checkpoint: str, domain_id: int, map_source: str, images: bool):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
@@ -133,6 +136,10 @@ class _Graph:
         self.Clock = Clock
         self.publishers: dict[str, Any] = {}
         self.recorder = Recorder()
+        # The node builds its two full-resolution images only for subscribers: without
+        # ``images`` the replay records the pose, hypotheses and belief grid, and is fast.
+        self.outputs = {k: v for k, v in OUTPUT_TOPICS.items()
+                        if images or k not in IMAGE_OUTPUTS}
         self.latched_qos = latched_qos
         self.turn_qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.reset_client = self.player.create_client(Trigger, '/dialoc_localizer/reset')
@@ -143,7 +150,7 @@ class _Graph:
     def _subscribe_outputs(self) -> None:
         from importlib import import_module
 
-        for name, msgtype in OUTPUT_TOPICS.items():
+        for name, msgtype in self.outputs.items():
             package, _, kind = msgtype.split('/')
             cls = getattr(import_module(f'{package}.msg'), kind)
             qos_profile = self.latched_qos() if name not in ('heatmap', 'heatmap_overlay') \
@@ -233,7 +240,7 @@ def _play_episode(graph: _Graph, bag: EpisodeBag) -> list[TurnResult]:
             raise RuntimeError(f'{bag.path}: no pose after turn {t + 1}')
         latency_ms = (time.perf_counter() - sent) * 1000.0
         graph.spin_until(lambda: sum(1 for m in graph.recorder.messages if m[1] == ns)
-                         >= len(OUTPUT_TOPICS), 5.0)
+                         >= len(graph.outputs), 5.0)
         results.append(_score_turn(graph, bag, t, latency_ms))
     return results
 
@@ -258,8 +265,11 @@ def _write_outputs(bag: EpisodeBag, messages: Sequence[tuple[str, int, bytes]], 
     store = typestore()
     with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         connections = {}
+        recorded = {topic for topic, _, _ in messages}
         for name, msgtype in OUTPUT_TOPICS.items():
             topic = f'/dialoc_localizer/{name}'
+            if topic not in recorded:
+                continue
             connections[topic] = writer.add_connection(
                 topic, msgtype, typestore=store,
                 offered_qos_profiles=[qos(name not in ('heatmap', 'heatmap_overlay'))])
@@ -267,18 +277,33 @@ def _write_outputs(bag: EpisodeBag, messages: Sequence[tuple[str, int, bytes]], 
             writer.write(connections[topic], ns, raw)
 
 
-def _write_strip(messages: Sequence[tuple[str, int, bytes]], path: Path) -> None:
+def _write_strip(messages: Sequence[tuple[str, int, bytes]], path: Path,
+                 map_rgb: np.ndarray) -> None:
+    """One tile per turn: the node's overlay, or its belief grid drawn over ``map_rgb``."""
     from PIL import Image as PILImage
     from rclpy.serialization import deserialize_message
+
+    from dialoc_ros.localizer.maps import overlay_rgb
+    from nav_msgs.msg import OccupancyGrid
     from sensor_msgs.msg import Image
 
+    overlays = [raw for topic, _, raw in messages if topic.endswith('/heatmap_overlay')]
+    frames = []
+    for raw in overlays:
+        m = deserialize_message(raw, Image)
+        frames.append(np.frombuffer(bytes(m.data), np.uint8).reshape(m.height, m.width, 3))
+    if not overlays:
+        for topic, _, raw in messages:
+            if topic.endswith('/belief_grid'):
+                g = deserialize_message(raw, OccupancyGrid)
+                values = np.frombuffer(bytes(g.data), np.int8).reshape(g.info.height,
+                                                                       g.info.width)[::-1]
+                heat = np.where(values > 0, (values.astype(np.float32) - 1) / 97, 0.0)
+                frames.append(overlay_rgb(map_rgb, heat))
     tiles = []
-    for topic, _, raw in messages:
-        if topic.endswith('/heatmap_overlay'):
-            m = deserialize_message(raw, Image)
-            rgb = np.frombuffer(bytes(m.data), np.uint8).reshape(m.height, m.width, 3)
-            scale = 360.0 / max(m.width, 1)
-            tiles.append(PILImage.fromarray(rgb).resize((360, max(1, int(m.height * scale)))))
+    for rgb in frames:
+        scale = 360.0 / max(rgb.shape[1], 1)
+        tiles.append(PILImage.fromarray(rgb).resize((360, max(1, int(rgb.shape[0] * scale)))))
     if tiles:
         size = (sum(t.width + 6 for t in tiles), max(t.height for t in tiles))
         strip = PILImage.new('RGB', size, (255, 255, 255))
@@ -324,12 +349,13 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'default',
            domain_id: int | None = None, map_source: str = 'image',
-           progress: bool = True) -> dict[str, Any]:
+           progress: bool = True, images: bool = False) -> dict[str, Any]:
     """
     Replay ``bags`` into a localizer node; write output bags, results and strips.
 
     ``map_source`` picks the node's map input when a bag has both: 'image' (the floor plan,
     the default) or 'grid' (the occupancy map); the graph runs on its own DDS domain.
+    ``images`` also records the node's full-resolution heatmap and overlay images.
     """
     from tqdm import tqdm
 
@@ -343,7 +369,7 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
     out.mkdir(parents=True, exist_ok=True)
     (out / 'strips').mkdir(exist_ok=True)
     domain = domain_id if domain_id is not None else 100 + os.getpid() % 100
-    graph = _Graph(str(checkpoint), domain, map_source)
+    graph = _Graph(str(checkpoint), domain, map_source, images)
     results: dict[str, list[TurnResult]] = {}
     maps_used: dict[str, dict[str, Any]] = {}
     try:
@@ -360,11 +386,13 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
 
                 shutil.rmtree(target)
             _write_outputs(bag, graph.recorder.messages, target)
-            _write_strip(graph.recorder.messages, out / 'strips' / f'episode_{episode_id}.png')
+            _write_strip(graph.recorder.messages, out / 'strips' / f'episode_{episode_id}.png',
+                         used.rgb)
     finally:
         graph.close()
     summary = summarize(results)
     payload = {'checkpoint': str(checkpoint), 'mode': 'lock-step', 'map_source': map_source,
+               'images': images,
                'errors': errors,
                'summary': summary,
                'episodes': {k: {'bag': str(b.path), 'scan': b.episode['scanName'],
