@@ -34,16 +34,24 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
     """Return (and cache in the run) the metrics of ``run``'s best checkpoint on ``split``."""
     from dialoc_ros.model import checkpoint
 
+    import hashlib
+
     config = checkpoint.config_of(run / 'best.pt')
     mode = 'single' if config.model.mode == 'single' else 'multi'
     out = run / 'eval' / f'{split}_{mode}_{style}'
-    if (out / 'metrics.json').is_file():
-        return json.loads((out / 'metrics.json').read_text())
+    digest = hashlib.sha256((run / 'best.pt').read_bytes()).hexdigest()[:16]
+    if (out / 'metrics.json').is_file():          # reused while best.pt is the same file
+        cached = json.loads((out / 'metrics.json').read_text())
+        if cached.get('checkpoint_sha256') == digest and cached.get('data') == str(data):
+            return cached
     from dialoc_ros.model.evaluate import evaluate
 
     model, config, _ = checkpoint.load(run / 'best.pt', device=device)
-    return evaluate(model, config, data, split, out, mode=mode, style=style, device=device,
-                    figures=False, cache_dir=Path('cache'), progress=progress)
+    metrics = evaluate(model, config, data, split, out, mode=mode, style=style, device=device,
+                       figures=False, cache_dir=Path('cache'), progress=progress)
+    metrics.update(checkpoint_sha256=digest, data=str(data))
+    (out / 'metrics.json').write_text(json.dumps(metrics, indent=1) + '\n')
+    return metrics
 
 
 def _cells(metrics: dict[str, Any]) -> list[str]:

@@ -25,6 +25,7 @@ import time
 from typing import Any, Sequence
 
 from dialoc_ros.ros.bags import BagError, LATCHED, qos, read_bag, TOPIC_TYPES, typestore
+from dialoc_ros.ros.spin import spin_until
 import numpy as np
 
 OUTPUT_TOPICS = {
@@ -175,12 +176,7 @@ class _Graph:
         return self.publishers[topic]
 
     def spin_until(self, condition, timeout_s: float = 30.0) -> bool:
-        end = time.monotonic() + timeout_s
-        while not condition():
-            if time.monotonic() > end:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
+        return spin_until(self.executor, condition, timeout_s)
 
     def set_clock(self, ns: int) -> None:
         from builtin_interfaces.msg import Time

@@ -25,6 +25,7 @@ import time
 from typing import Any, Iterator
 
 from dialoc_ros.data.way import Episode, WayDataset
+from dialoc_ros.ros.spin import spin_until
 import numpy as np
 
 
@@ -153,12 +154,7 @@ class Driver:
             self.maps_taken += 1
 
     def spin_until(self, condition, timeout_s: float) -> bool:
-        end = time.monotonic() + timeout_s
-        while not condition():
-            if time.monotonic() > end:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
+        return spin_until(self.executor, condition, timeout_s)
 
     def wait_for_node(self, proc: subprocess.Popen, timeout_s: float) -> None:
         def up() -> bool:
