@@ -20,7 +20,8 @@ from dialoc_ros.data.way import WayDataset
 SPLITS = ('valSeen', 'valUnseen')
 ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs i'),
              ('train', 'alpha', 'decay alpha'), ('train', 'beta', 'auxiliary beta'),
-             ('train', 'paraphrase_p', 'paraphrase augmentation'))
+             ('train', 'paraphrase_p', 'paraphrase augmentation'),
+             ('model', 'vit_stem', 'ViT stem (patch projection or convolutional)'))
 
 
 def run_name(config) -> str:

@@ -438,6 +438,9 @@ def play_realtime(bags: Sequence[Path | str], rate: float = 1.0, clock_hz: float
         while time.monotonic() < deadline and (dialog is None
                                                or dialog.get_subscription_count() == 0):
             time.sleep(0.05)
+        # Matching is seen here before the subscriber's side has always finished it (DDS
+        # discovery is not symmetric): a moment more so that the first turn is not lost.
+        time.sleep(0.5)
         for path, messages in loaded:
             if progress:
                 print(f'playing {path} ({len(messages)} messages)', flush=True)
