@@ -14,6 +14,7 @@ Measured on the machine it runs on, with the threads torch uses; prints a table 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 import resource
 import statistics
@@ -35,10 +36,15 @@ def _timed(fn: Callable[[], Any], repeats: int) -> list[float]:
     return out
 
 
-def _stats_ms(values: list[float]) -> dict[str, float]:
+def percentile(values, q: float) -> float:
+    """Return the nearest-rank percentile ``q`` of the values (the largest when there are few)."""
     v = sorted(values)
-    return {'median_ms': round(1000 * statistics.median(v), 2),
-            'p95_ms': round(1000 * v[max(0, int(0.95 * len(v)) - 1)], 2)}
+    return float(v[min(len(v) - 1, max(0, math.ceil(q / 100.0 * len(v)) - 1))])
+
+
+def _stats_ms(values: list[float]) -> dict[str, float]:
+    return {'median_ms': round(1000 * statistics.median(values), 2),
+            'p95_ms': round(1000 * percentile(values, 95), 2)}
 
 
 def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> dict[str, Any]:

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Rebuild the bundled DiaLoc-e checkpoint from scratch (about an hour on a 2-core CPU):
+# Rebuild the bundled DiaLoc-e checkpoint from scratch (about 40 minutes on a 2-core CPU):
 # the default synthetic benchmark with seed 0, the tiny-cpu preset (both map styles mixed),
 # then copy the best checkpoint (selected on valUnseen Acc@5) into the package.
 set -euo pipefail

@@ -31,3 +31,12 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
     assert figures['node']['turns'] == 5 and figures['node']['node_peak_rss_mb'] > 50
     assert 'node end to end' in capsys.readouterr().out
     assert 'incremental' in format_bench(figures)
+
+
+def test_percentile_is_nearest_rank():
+    """Check p95 is an observed value, the largest of a few, never below the median."""
+    from dialoc_ros.bench import percentile
+
+    assert percentile([3.0, 1.0], 95) == 3.0
+    assert percentile(list(range(1, 201)), 95) == 190
+    assert percentile([5.0], 50) == 5.0

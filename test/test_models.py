@@ -138,6 +138,10 @@ def test_conv_stem_keeps_the_token_grid(tmp_path):
         checkpoint.load(saved, expected=replace(TEST.model, vit_stem='conv'))
     with pytest.raises(ValueError, match='vit_stem'):
         replace(TEST.model, vit_stem='resnet')
+    # LingUNet has no ViT: its stem setting does not stand between a checkpoint and a config.
+    lingunet = replace(TEST.model, arch='lingunet')
+    assert checkpoint.arch_differences(lingunet, replace(lingunet, vit_stem='conv')) == []
+    assert checkpoint.arch_differences(TEST.model, replace(TEST.model, lingunet_lstm=7)) == []
 
 
 def test_text_encoder_and_cache(text_encoder, tmp_path):

@@ -26,6 +26,11 @@ ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'text
                'head_channels', 'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
+DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'fusion_depth', 'fusion_heads',
+               'fusion_mlp_ratio', 'heatmap_size', 'head_channels')
+LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
+
+
 class CheckpointError(ValueError):
     """A checkpoint is missing, unreadable, or does not fit; the message names the file."""
 
@@ -85,9 +90,12 @@ def config_of(path: str | Path) -> Config:
 
 
 def arch_differences(a: ModelConfig, b: ModelConfig) -> list[str]:
-    """Describe the architecture fields where ``a`` and ``b`` differ."""
+    """Describe the architecture fields where ``a`` and ``b`` differ (those the arch uses)."""
     da, db = asdict(a), asdict(b)
-    return [f'{k}: {da[k]!r} vs {db[k]!r}' for k in ARCH_FIELDS if da[k] != db[k]]
+    unused = LINGUNET_ONLY if a.arch == b.arch == 'dialoc' else \
+        DIALOC_ONLY if a.arch == b.arch == 'lingunet' else ()
+    return [f'{k}: {da[k]!r} vs {db[k]!r}' for k in ARCH_FIELDS
+            if da[k] != db[k] and k not in unused]
 
 
 def load(path: str | Path, expected: ModelConfig | None = None,

@@ -167,14 +167,15 @@ def _parse(raw: str, current: Any) -> Any:
 
 
 PRESETS: dict[str, Config] = {
-    # Trains to a useful model on a 2-core CPU in about an hour: a 6-layer ViT-tiny from
-    # scratch, MiniLM text, one fusion block, both map styles mixed. The target is sharper
-    # than the paper's (1 m, Graph_LED's value): the synthetic rooms are 3-6 m wide and a 3 m
-    # Gaussian spans several of them, which left too little signal for this budget. Every
-    # turn is supervised (alpha = 1) for the same reason.
+    # Trains to a useful model on a 2-core CPU in about 40 minutes: a 6-layer ViT-tiny from
+    # scratch behind a convolutional stem (with the plain patch projection the same budget
+    # learnt the hallway but hardly any room type), MiniLM text, one fusion block, both map
+    # styles mixed. The target is sharper than the paper's (1 m, Graph_LED's value): the
+    # synthetic rooms are 3-6 m wide and a 3 m Gaussian spans several of them, which left too
+    # little signal for this budget. Every turn is supervised (alpha = 1) for the same reason.
     'tiny-cpu': Config(
-        model=ModelConfig(vit='vit_tiny_patch16_224', vit_depth=6, fusion_depth=1,
-                          fusion_heads=3, head_channels=48,
+        model=ModelConfig(vit='vit_tiny_patch16_224', vit_depth=6, vit_stem='conv',
+                          fusion_depth=1, fusion_heads=3, head_channels=48,
                           lingunet_map_hw=(228, 390), lingunet_channels=48,
                           lingunet_lstm=128),
         train=TrainConfig(epochs=10, batch_size=16, lr=5e-4, weight_decay=0.05,

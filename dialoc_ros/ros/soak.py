@@ -276,9 +276,11 @@ def soak(data: Path | str | None = None, episodes: int = 300, checkpoint: str = 
             result.node_errors.append(text[text.index('Traceback'):][:2000])
         tmp.cleanup()
     if latencies:
-        v = np.sort(np.array(latencies) * 1000.0)
-        result.latency_ms = {'median': round(float(np.median(v)), 2),
-                             'p95': round(float(v[max(0, int(0.95 * len(v)) - 1)]), 2)}
+        from dialoc_ros.bench import percentile
+
+        ms = [1000.0 * x for x in latencies]
+        result.latency_ms = {'median': round(float(np.median(ms)), 2),
+                             'p95': round(percentile(ms, 95), 2)}
     return result
 
 
