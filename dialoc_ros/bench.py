@@ -81,19 +81,40 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
     return {'map_encoding': _stats_ms(encode), 'per_length': rows}
 
 
-def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73) -> dict[str, Any]:
+def benchmark_grid(map_path: Path | str | None = None) -> tuple[np.ndarray, float, tuple]:
+    """
+    Return the occupancy values (row 0 at the top), resolution and origin the node is timed on.
+
+    Without ``map_path``: a 600 x 400 grid at 5 cm (a 30 m x 20 m floor with walls). With a
+    map_server YAML (or an image and its resolution in the YAML): that map.
+    """
+    if map_path is None:
+        values = np.zeros((400, 600), np.int8)
+        values[::50, :] = 100
+        values[:, ::60] = 100
+        return values, 0.05, (0.0, 0.0, 0.0)
+    from dialoc_ros.localizer.maps import load_map_file
+    from dialoc_ros.ros.bags import occupancy_values
+
+    grid = load_map_file(map_path)
+    return occupancy_values(grid.rgb[..., 0]), grid.resolution_m, grid.origin
+
+
+def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
+               map_path: Path | str | None = None) -> dict[str, Any]:
     """
     Time a turn published to the pose received, with the node in its own process.
 
-    The node is what ``ros2 run dialoc_ros localizer`` starts; the map is a 600 x 400
-    OccupancyGrid at 5 cm (a 30 m x 20 m floor), and the dialog restarts every 10 turns. The
-    node's peak resident memory (``VmHWM``) is read from ``/proc``.
+    The node is what ``ros2 run dialoc_ros localizer`` starts; the map is
+    :func:`benchmark_grid`'s, and the dialog restarts every 10 turns. The node's peak resident
+    memory (``VmHWM``) is read from ``/proc``.
     """
     import array
     import tempfile
 
     from dialoc_ros.ros.soak import Driver, start_node, stop_node, vm_rss_mb
 
+    values, resolution, origin = benchmark_grid(map_path)
     driver = Driver(domain_id, '/bench')
     with tempfile.TemporaryFile('w+') as log:
         proc = start_node(checkpoint, domain_id, '/bench', log)
@@ -101,11 +122,12 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73) -> dict[s
             driver.wait_for_node(proc, 120.0)
             grid = driver.OccupancyGrid()
             grid.header.frame_id = 'map'
-            grid.info.width, grid.info.height, grid.info.resolution = 600, 400, 0.05
-            values = np.zeros((400, 600), np.int8)
-            values[::50, :] = 100
-            values[:, ::60] = 100
-            grid.data = array.array('b', values.tobytes())
+            rows, cols = values.shape
+            grid.info.width, grid.info.height, grid.info.resolution = cols, rows, resolution
+            grid.info.origin.position.x, grid.info.origin.position.y = origin[0], origin[1]
+            grid.info.origin.orientation.z = math.sin(origin[2] / 2)
+            grid.info.origin.orientation.w = math.cos(origin[2] / 2)
+            grid.data = array.array('b', values[::-1].tobytes())
             driver.map_pub.publish(grid)
             if not driver.spin_until(lambda: driver.maps_taken > 0, 60.0):
                 raise RuntimeError('the node did not take the benchmark map')
@@ -125,6 +147,8 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73) -> dict[s
             driver.close()
             stop_node(proc)
     return {'turns': turns, **_stats_ms(latencies), 'node_peak_rss_mb': peak,
+            'map': str(map_path) if map_path else 'synthetic 600 x 400 at 0.05 m',
+            'map_cells': [int(cols), int(rows)],
             'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)'}
 
 
@@ -148,7 +172,8 @@ def machine() -> dict[str, Any]:
 
 
 def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int = 200,
-          repeats: int = 5, out: Path | None = None) -> dict[str, Any]:
+          repeats: int = 5, out: Path | None = None, map_path: Path | None = None
+          ) -> dict[str, Any]:
     """Run every measurement and return (and write) the figures."""
     from dataclasses import replace
 
@@ -170,7 +195,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     # projection to the paper's width, so the fusion, head and ViT-B/16 are the paper's.
     paper_model = build_model(replace(paper, text_encoder='', text_dim=text.dim)).eval()
     figures['paper_architecture'] = bench_model(paper_model, text, max_turns=6, repeats=2)
-    figures['node'] = bench_node(str(ckpt.resolve(checkpoint)), node_turns)
+    figures['node'] = bench_node(str(ckpt.resolve(checkpoint)), node_turns, map_path=map_path)
     if data is not None:
         from dialoc_ros.model.evaluate import build_eval_data, predict
 
@@ -204,8 +229,9 @@ def format_bench(figures: dict[str, Any]) -> str:
                          f'({r["incremental"]["p95_ms"]:>7}) {r["recompute"]["median_ms"]:>10} '
                          f'({r["recompute"]["p95_ms"]:>7}) {r["ratio"]:>6}')
     n = figures['node']
-    lines.append(f'node end to end over {n["turns"]} turns: median {n["median_ms"]} ms, '
-                 f'p95 {n["p95_ms"]} ms; node peak RSS {n["node_peak_rss_mb"]} MB')
+    lines.append(f'node end to end over {n["turns"]} turns on {n.get("map", "?")}: median '
+                 f'{n["median_ms"]} ms, p95 {n["p95_ms"]} ms; node peak RSS '
+                 f'{n["node_peak_rss_mb"]} MB')
     if 'eval_episodes_per_s' in figures:
         lines.append(f'evaluation: {figures["eval_episodes_per_s"]} episodes/s')
     lines.append(f'peak resident memory of this process (models, evaluation): '

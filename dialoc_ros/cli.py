@@ -212,7 +212,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     figures = bench(args.checkpoint, Path(args.data) if args.data else None,
                     node_turns=args.node_turns, repeats=args.repeats,
-                    out=Path(args.json) if args.json else None)
+                    out=Path(args.json) if args.json else None,
+                    map_path=Path(args.map) if args.map else None)
     print(format_bench(figures))
     if args.json:
         print(f'wrote {args.json}')
@@ -394,6 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--data', help='dataset root for the evaluation throughput (optional)')
     p.add_argument('--node-turns', type=int, default=200, help='turns through the node')
+    p.add_argument('--map', help='time the node on this map_server YAML (default: a synthetic '
+                   '600 x 400 grid)')
     p.add_argument('--repeats', type=int, default=5, help='repeats per timing')
     p.add_argument('--json', help='write the figures to this JSON file')
 

@@ -40,3 +40,23 @@ def test_percentile_is_nearest_rank():
     assert percentile([3.0, 1.0], 95) == 3.0
     assert percentile(list(range(1, 201)), 95) == 190
     assert percentile([5.0], 50) == 5.0
+
+
+def test_benchmark_grid_from_a_map_server_yaml(tmp_path):
+    """Check --map reads a map_server map: its cells, resolution and origin, row 0 on top."""
+    import numpy as np
+    from PIL import Image
+
+    from dialoc_ros.bench import benchmark_grid
+
+    grey = np.full((30, 40), 254, np.uint8)
+    grey[0, :] = 0                                   # an occupied top row
+    grey[-1, :] = 205                                # an unknown bottom row
+    Image.fromarray(grey).save(tmp_path / 'map.pgm')
+    (tmp_path / 'map.yaml').write_text('image: map.pgm\nresolution: 0.05\n'
+                                       'origin: [-1.0, 2.0, 0.0]\nnegate: 0\n')
+    values, resolution, origin = benchmark_grid(tmp_path / 'map.yaml')
+    assert values.shape == (30, 40) and resolution == 0.05 and origin[:2] == (-1.0, 2.0)
+    assert (values[0] == 100).all() and (values[-1] == -1).all() and (values[15] == 0).all()
+    synthetic, res, _ = benchmark_grid()
+    assert synthetic.shape == (400, 600) and res == 0.05
