@@ -109,10 +109,11 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
     :func:`benchmark_grid`'s, and the dialog restarts every 10 turns. The node's peak resident
     memory (``VmHWM``) is read from ``/proc``.
     """
-    import array
     import tempfile
 
+    from dialoc_ros.ros.conversions import occupancy_grid
     from dialoc_ros.ros.soak import Driver, start_node, stop_node, vm_rss_mb
+    from std_msgs.msg import Header
 
     values, resolution, origin = benchmark_grid(map_path)
     driver = Driver(domain_id, '/bench')
@@ -120,15 +121,8 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
         proc = start_node(checkpoint, domain_id, '/bench', log)
         try:
             driver.wait_for_node(proc, 120.0)
-            grid = driver.OccupancyGrid()
-            grid.header.frame_id = 'map'
-            rows, cols = values.shape
-            grid.info.width, grid.info.height, grid.info.resolution = cols, rows, resolution
-            grid.info.origin.position.x, grid.info.origin.position.y = origin[0], origin[1]
-            grid.info.origin.orientation.z = math.sin(origin[2] / 2)
-            grid.info.origin.orientation.w = math.cos(origin[2] / 2)
-            grid.data = array.array('b', values[::-1].tobytes())
-            driver.map_pub.publish(grid)
+            driver.map_pub.publish(occupancy_grid(Header(frame_id='map'), values, resolution,
+                                                  origin))
             if not driver.spin_until(lambda: driver.maps_taken > 0, 60.0):
                 raise RuntimeError('the node did not take the benchmark map')
             latencies = []
@@ -148,7 +142,7 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
             stop_node(proc)
     return {'turns': turns, **_stats_ms(latencies), 'node_peak_rss_mb': peak,
             'map': str(map_path) if map_path else 'synthetic 600 x 400 at 0.05 m',
-            'map_cells': [int(cols), int(rows)],
+            'map_cells': [int(values.shape[1]), int(values.shape[0])],
             'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)'}
 
 

@@ -166,3 +166,16 @@ def test_grid_waypoints_are_free_cells():
     px = grid.metres_to_pixels(xy).astype(int)
     assert len(xy) and grid.free[px[:, 1], px[:, 0]].all()
     assert isinstance(from_image(np.zeros((4, 4, 4), np.uint8), 0.1), GridMap)
+
+
+def test_occupancy_grid_round_trips_through_the_reader():
+    """Check occupancy_grid writes what grid_from_occupancy reads back: rows, origin, yaw."""
+    values = np.zeros((3, 4), np.int8)
+    values[0, :] = 100                                # the top row occupied
+    values[2, 1] = -1
+    msg = conversions.occupancy_grid(Header(frame_id='map'), values, 0.1, (1.0, -2.0, math.pi / 2))
+    assert (msg.info.width, msg.info.height) == (4, 3)
+    assert list(msg.data[:4]) == [0, -1, 0, 0]        # the message starts at the bottom row
+    grid = conversions.grid_from_occupancy(msg)
+    assert grid.origin == pytest.approx((1.0, -2.0, math.pi / 2))
+    assert (grid.rgb[0, :, 0] == 0).all() and grid.rgb[2, 1, 0] == 205

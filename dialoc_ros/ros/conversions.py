@@ -126,22 +126,33 @@ def overlay_image(header: Header, rgb: np.ndarray, heatmap: np.ndarray) -> Image
                  is_bigendian=0, step=out.shape[1] * 3, data=out.tobytes())
 
 
+def occupancy_grid(header: Header, values: np.ndarray, resolution_m: float,
+                   origin: Sequence[float]) -> OccupancyGrid:
+    """
+    Make an OccupancyGrid of int8 ``values`` [rows, cols] given with row 0 at the top.
+
+    The inverse of :func:`grid_from_occupancy`: the rows flip to the grid's bottom-up order and
+    ``origin`` (x, y, yaw) becomes the pose of cell (0, 0).
+    """
+    rows, cols = values.shape
+    msg = OccupancyGrid(header=header)
+    msg.info.resolution = float(resolution_m)
+    msg.info.width, msg.info.height = cols, rows
+    msg.info.origin.position.x, msg.info.origin.position.y = float(origin[0]), float(origin[1])
+    yaw = float(origin[2])
+    msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(yaw / 2), \
+        math.cos(yaw / 2)
+    msg.data = array.array('b', np.ascontiguousarray(values[::-1], dtype=np.int8).tobytes())
+    return msg
+
+
 def belief_grid(header: Header, heatmap: np.ndarray, grid: GridMap,
                 negligible: float = 0.01) -> OccupancyGrid:
     """
     Make the belief an OccupancyGrid on the input map's geometry: 1..98, 0 if negligible.
 
-    RViz's "costmap" colour scheme draws it over the map. The image rows flip back to the
-    grid's bottom-up order.
+    RViz's "costmap" colour scheme draws it over the map.
     """
-    msg = OccupancyGrid(header=header)
-    msg.info.resolution = float(grid.resolution_m)
-    msg.info.width, msg.info.height = grid.cols, grid.rows
-    msg.info.origin.position.x, msg.info.origin.position.y = grid.origin[0], grid.origin[1]
-    yaw = grid.origin[2]
-    msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(yaw / 2), \
-        math.cos(yaw / 2)
     h = np.clip(heatmap, 0.0, 1.0)
     values = np.where(h < negligible, 0, np.round(1 + h * 97)).astype(np.int8)
-    msg.data = array.array('b', values[::-1].tobytes())
-    return msg
+    return occupancy_grid(header, values, grid.resolution_m, grid.origin)

@@ -12,7 +12,6 @@ episode: the figure that matters is the growth from episode ``warmup`` to the en
 
 from __future__ import annotations
 
-import array
 from dataclasses import asdict, dataclass, field
 import json
 import os
@@ -143,7 +142,6 @@ class Driver:
             depth=50, reliability=ReliabilityPolicy.RELIABLE))
         self.reset_client = self.node.create_client(Trigger, 'dialoc_localizer/reset')
         self.Trigger, self.String = Trigger, String
-        self.OccupancyGrid, self.PoseArray = OccupancyGrid, PoseArray
 
     def _on_log(self, msg) -> None:
         if not msg.name.endswith('dialoc_localizer'):
@@ -177,33 +175,22 @@ class Driver:
         self.context.try_shutdown()
 
 
-def _map_message(driver: Driver, dataset: WayDataset, episode: Episode):
+def _map_message(dataset: WayDataset, episode: Episode):
     """Build the episode's floor as an OccupancyGrid, and its waypoints, in frame ``map``."""
-    from dialoc_ros.ros import bags
-    from geometry_msgs.msg import Pose
+    from dialoc_ros.ros import bags, conversions
+    from std_msgs.msg import Header
 
     floor = episode.final.floor
     px_per_m = dataset.px_per_m(episode.scan, floor)
     grey = dataset.load_map(episode.scan, floor, 'occupancy')
     grey = grey[..., 0] if grey.ndim == 3 else grey
-    values = bags.occupancy_values(grey)
-    grid = driver.OccupancyGrid()
-    grid.header.frame_id = 'map'
-    grid.info.resolution = 1.0 / px_per_m
-    grid.info.height, grid.info.width = values.shape
-    grid.data = array.array('b', values[::-1].tobytes())
+    header = Header(frame_id='map')
+    grid = conversions.occupancy_grid(header, bags.occupancy_values(grey), 1.0 / px_per_m,
+                                      (0.0, 0.0, 0.0))
     nodes = dataset.scan_nodes(episode.scan)
-    rows = grey.shape[0]
-    poses = []
-    for i in nodes.on_floor(floor):
-        p = Pose()
-        p.position.x = float(nodes.pixels_xy[i][0]) / px_per_m
-        p.position.y = float(rows - nodes.pixels_xy[i][1]) / px_per_m
-        p.orientation.w = 1.0
-        poses.append(p)
-    waypoints = driver.PoseArray(poses=poses)
-    waypoints.header.frame_id = 'map'
-    return grid, waypoints
+    px = nodes.pixels_xy[nodes.on_floor(floor)]
+    xy = np.stack([px[:, 0], grey.shape[0] - px[:, 1]], 1) / px_per_m
+    return grid, conversions.pose_array(header, xy)
 
 
 def soak(data: Path | str | None = None, episodes: int = 300, checkpoint: str = 'default',
@@ -236,7 +223,7 @@ def soak(data: Path | str | None = None, episodes: int = 300, checkpoint: str = 
             driver.reset()
             key = (episode.scan, episode.final.floor)
             if key != current_map:
-                grid, waypoints = _map_message(driver, dataset, episode)
+                grid, waypoints = _map_message(dataset, episode)
                 taken = driver.maps_taken
                 driver.waypoints_pub.publish(waypoints)
                 driver.map_pub.publish(grid)
