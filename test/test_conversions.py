@@ -179,3 +179,14 @@ def test_occupancy_grid_round_trips_through_the_reader():
     grid = conversions.grid_from_occupancy(msg)
     assert grid.origin == pytest.approx((1.0, -2.0, math.pi / 2))
     assert (grid.rgb[0, :, 0] == 0).all() and grid.rgb[2, 1, 0] == 205
+
+
+def test_belief_grid_reads_back_within_one_level():
+    """Check heatmap_from_belief_grid inverts belief_grid to within its 1/97 quantisation."""
+    grid = from_occupancy(np.zeros(12, np.int8), 4, 3, 0.1, (0.0, 0.0, 0.0))
+    heat = np.linspace(0.0, 1.0, 12, dtype=np.float32).reshape(3, 4)
+    back = conversions.heatmap_from_belief_grid(
+        conversions.belief_grid(Header(frame_id='map'), heat, grid))
+    kept = heat >= 0.01
+    assert np.abs(back[kept] - heat[kept]).max() <= 0.5 / 97 + 1e-6
+    assert (back[~kept] == 0).all()

@@ -156,3 +156,10 @@ def belief_grid(header: Header, heatmap: np.ndarray, grid: GridMap,
     h = np.clip(heatmap, 0.0, 1.0)
     values = np.where(h < negligible, 0, np.round(1 + h * 97)).astype(np.int8)
     return occupancy_grid(header, values, grid.resolution_m, grid.origin)
+
+
+def heatmap_from_belief_grid(msg: OccupancyGrid) -> np.ndarray:
+    """Read a :func:`belief_grid` back as a [0, 1] float32 heatmap, row 0 at the top."""
+    values = np.frombuffer(bytes(msg.data), np.int8).reshape(msg.info.height, msg.info.width)
+    values = values[::-1].astype(np.float32)
+    return np.where(values > 0, (values - 1) / 97, 0.0).astype(np.float32)

@@ -154,7 +154,7 @@ class _Graph:
         for name, msgtype in self.outputs.items():
             package, _, kind = msgtype.split('/')
             cls = getattr(import_module(f'{package}.msg'), kind)
-            qos_profile = self.latched_qos() if name not in ('heatmap', 'heatmap_overlay') \
+            qos_profile = self.latched_qos() if name not in IMAGE_OUTPUTS \
                 else self.turn_qos
             qos_profile.depth = 50
 
@@ -268,7 +268,7 @@ def _write_outputs(bag: EpisodeBag, messages: Sequence[tuple[str, int, bytes]], 
                 continue
             connections[topic] = writer.add_connection(
                 topic, msgtype, typestore=store,
-                offered_qos_profiles=[qos(name not in ('heatmap', 'heatmap_overlay'))])
+                offered_qos_profiles=[qos(name not in IMAGE_OUTPUTS)])
         for topic, ns, raw in messages:
             writer.write(connections[topic], ns, raw)
 
@@ -280,6 +280,7 @@ def _write_strip(messages: Sequence[tuple[str, int, bytes]], path: Path,
     from rclpy.serialization import deserialize_message
 
     from dialoc_ros.localizer.maps import overlay_rgb
+    from dialoc_ros.ros.conversions import heatmap_from_belief_grid
     from nav_msgs.msg import OccupancyGrid
     from sensor_msgs.msg import Image
 
@@ -291,10 +292,7 @@ def _write_strip(messages: Sequence[tuple[str, int, bytes]], path: Path,
     if not overlays:
         for topic, _, raw in messages:
             if topic.endswith('/belief_grid'):
-                g = deserialize_message(raw, OccupancyGrid)
-                values = np.frombuffer(bytes(g.data), np.int8).reshape(g.info.height,
-                                                                       g.info.width)[::-1]
-                heat = np.where(values > 0, (values.astype(np.float32) - 1) / 97, 0.0)
+                heat = heatmap_from_belief_grid(deserialize_message(raw, OccupancyGrid))
                 frames.append(overlay_rgb(map_rgb, heat))
     tiles = []
     for rgb in frames:
