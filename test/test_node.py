@@ -207,10 +207,32 @@ def test_waypoints_off_the_map_or_in_another_frame(graph):
     graph.waypoint_pub.publish(waypoints)
     graph.spin(0.5)
     assert graph.node.session.waypoints_xy.tolist() == [[2.0, -1.0]]
+    assert 'waypoints_outside' not in graph.node._warned, 'said at the next turn'
+    graph.say('Observer: a sofa')
+    assert 'waypoints_outside' in graph.node._warned
     waypoints.header.frame_id = 'odom'
     graph.waypoint_pub.publish(waypoints)
     graph.spin(0.5)
     assert len(graph.node.session.waypoints_xy) > 1, 'grid waypoints, not the odom ones'
+
+
+def test_waypoints_ahead_of_their_map_give_no_warning(graph):
+    """Check waypoints that arrive just before their (larger) map are kept without a warning."""
+    graph.map_pub.publish(occupancy_grid())
+    assert graph.wait(lambda: graph.node.session.map is not None)
+    waypoints = PoseArray()
+    waypoints.header.frame_id = 'map'
+    for x in (2.0, 9.0):                          # 9 m lies beyond the first 6 m wide map
+        pose = Pose()
+        pose.position.x, pose.position.y = x, -1.0
+        waypoints.poses.append(pose)
+    graph.waypoint_pub.publish(waypoints)
+    assert graph.wait(lambda: graph.node.waypoints_received == 1)
+    graph.map_pub.publish(occupancy_grid(width=240))
+    assert graph.wait(lambda: graph.node.session.map.cols == 240)
+    assert graph.node.session.waypoints_xy.tolist() == [[2.0, -1.0], [9.0, -1.0]]
+    graph.say('Observer: a desk')
+    assert 'waypoints_outside' not in graph.node._warned
 
 
 def test_new_map_resets_and_reset_service_clears(graph):

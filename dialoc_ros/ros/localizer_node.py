@@ -99,6 +99,7 @@ class LocalizerNode(Node):
         self.map_frame = ''
         self._map_digest = ''
         self._waypoints_msg: PoseArray | None = None
+        self._waypoints_dropped = (0, 0)                 # (dropped, given), not yet reported
         self._pending: deque[str] = deque()
         self._last_latency_s = 0.0
         self._turns_applied = 0
@@ -210,11 +211,12 @@ class LocalizerNode(Node):
             self._warn('waypoints_frame', f'ignoring waypoints in frame '
                        f'{msg.header.frame_id!r}: the map is in {self.map_frame!r}')
             self.session.set_waypoints(None)
+            self._waypoints_dropped = (0, 0)
             return
         dropped = self.session.set_waypoints(conversions.waypoints_from_pose_array(msg))
-        if dropped:
-            self._warn('waypoints_outside', f'{dropped} of {len(msg.poses)} waypoints lie off '
-                       'the map (or are not finite) and are ignored')
+        # Said at the next answered turn, not now: a new map and its waypoints often arrive
+        # together, and waypoints applied to the old map for a moment are re-applied.
+        self._waypoints_dropped = (dropped, len(msg.poses))
 
     def _on_dialog(self, msg: String) -> None:
         if self.session.map is None:
@@ -238,6 +240,11 @@ class LocalizerNode(Node):
             return
         for note in belief.warnings:
             self._warn('turn', f'turn {belief.turn}: {note}')
+        dropped, given = self._waypoints_dropped
+        if dropped:
+            self._warn('waypoints_outside', f'{dropped} of {given} waypoints lie off the map '
+                       '(or are not finite) and are ignored')
+        self._waypoints_dropped = (0, 0)
         self._turns_applied += 1
         self._last_latency_s = belief.latency_s
         self._publish(belief)
