@@ -211,9 +211,12 @@ def _play_episode(graph: _Graph, bag: EpisodeBag) -> list[TurnResult]:
         Parameter('map_image.resolution', value=1.0 / float(bag.episode['px_per_m'])),
         Parameter('map_image.origin', value=[0.0, 0.0, 0.0])])
     before = graph.node.maps_received
+    # Wait for matching only on what the node listens to (with map_source 'image' it has no
+    # /map subscription, and waiting for one cost the full timeout per bag).
+    listened = {s.topic_name for s in graph.node.subscriptions}
     for topic, msgtype, _, raw in bag.latched:
         pub = graph.publisher(topic, msgtype)
-        if topic != '/episode':
+        if topic in listened:
             graph.spin_until(lambda p=pub: p.get_subscription_count() > 0, 10.0)
         pub.publish(raw)
     expected_maps = sum(t in ('/map', '/map_image') for t, *_ in bag.latched)
