@@ -21,6 +21,7 @@ SPLITS = ('valSeen', 'valUnseen')
 ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs i'),
              ('train', 'alpha', 'decay alpha'), ('train', 'beta', 'auxiliary beta'),
              ('train', 'paraphrase_p', 'paraphrase augmentation'),
+             ('train', 'sigma_m', 'target sigma (m)'),
              ('model', 'vit_stem', 'ViT stem (patch projection or convolutional)'))
 
 
