@@ -326,3 +326,16 @@ def test_use_sim_time_stamps_outputs_with_the_clock(tiny_checkpoint):
         assert g.received['pose'][-1].header.stamp.sec == 1234
     finally:
         g.close()
+
+
+def test_a_turn_in_flight_at_shutdown_ends_quietly(tiny_checkpoint):
+    """Check a turn being published when SIGINT shuts the context down raises nothing."""
+    g = Graph(tiny_checkpoint)
+    try:
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.context.try_shutdown()                  # what rclpy's SIGINT handler does
+        g.node._apply_turn('Observer: a desk')    # the callback that was running
+        g.node._publish_diagnostics()
+    finally:
+        g.close()

@@ -13,6 +13,7 @@ clears the dialog. The node only translates messages: the work is in
 from __future__ import annotations
 
 from collections import deque
+import contextlib
 import hashlib
 import math
 from typing import Any
@@ -259,7 +260,20 @@ class LocalizerNode(Node):
 
     # -- outputs ------------------------------------------------------------------------------
 
+    @contextlib.contextmanager
+    def _unless_shut_down(self):
+        """Let a publish fail quietly once the context is shut down (SIGINT mid-callback)."""
+        try:
+            yield
+        except RuntimeError:                       # rclpy's RCLError: the context is invalid
+            if self.context.ok():
+                raise
+
     def _publish(self, belief) -> None:
+        with self._unless_shut_down():
+            self._publish_outputs(belief)
+
+    def _publish_outputs(self, belief) -> None:
         # The pose first: it is what a robot stack waits for. The latched outputs always go
         # out (a late subscriber gets them); the two images, volatile and the costliest to
         # build on a large map, only when someone listens.
@@ -291,7 +305,8 @@ class LocalizerNode(Node):
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diagnostics.publish(msg)
+        with self._unless_shut_down():
+            self.pub_diagnostics.publish(msg)
 
 
 def main(args: list[str] | None = None) -> int:
