@@ -219,11 +219,7 @@ def _play_episode(graph: _Graph, bag: EpisodeBag) -> list[TurnResult]:
         if topic in listened:
             graph.spin_until(lambda p=pub: p.get_subscription_count() > 0, 10.0)
         pub.publish(raw)
-    expected_maps = sum(t in ('/map', '/map_image') for t, *_ in bag.latched)
-    source = graph.node.get_parameter('map_source').value
-    if source != 'auto':
-        expected_maps = sum(t == ('/map' if source == 'grid' else '/map_image')
-                            for t, *_ in bag.latched)
+    expected_maps = sum(t in ('/map', '/map_image') and t in listened for t, *_ in bag.latched)
     if not graph.spin_until(lambda: graph.node.maps_received >= before + expected_maps, 30.0):
         raise RuntimeError(f'{bag.path}: the node did not take the map')
     graph.spin_until(lambda: graph.node.waypoints_received > 0, 5.0)
