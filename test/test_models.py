@@ -144,6 +144,29 @@ def test_conv_stem_keeps_the_token_grid(tmp_path):
     assert checkpoint.arch_differences(TEST.model, replace(TEST.model, lingunet_lstm=7)) == []
 
 
+def test_wide_map_keeps_its_aspect(tmp_path):
+    """Check model.map_width: a G x G' token grid, a 4G x 4G' heatmap, square weights load."""
+    wide = build_model(replace(TEST.model, map_width=96, vit_stem='conv')).eval()
+    assert wide.input_hw == (64, 96)
+    maps, texts, masks = _inputs(wide)
+    with torch.no_grad():
+        assert wide.encode_map(maps).shape[1] == 4 * 6
+        assert wide(maps, texts, masks).shape == (2, 3, 16, 24)
+    square = build_model(TEST.model)
+    path = tmp_path / 'vit.pth'
+    torch.save(square.vit.state_dict(), path)
+    loaded = build_model(replace(TEST.model, map_width=96, vit_weights=str(path)))
+    assert loaded.vit.pos_embed.shape[1] == 1 + 4 * 6, 'position embedding resampled'
+    saved = tmp_path / 'square.pt'
+    checkpoint.save(saved, square, TEST)
+    with pytest.raises(checkpoint.CheckpointError, match='map_width'):
+        checkpoint.load(saved, expected=replace(TEST.model, map_width=96))
+    with pytest.raises(ValueError, match='map_width'):
+        replace(TEST.model, map_width=100)
+
+
+
+
 def test_text_encoder_and_cache(text_encoder, tmp_path):
     """Check MiniLM encodes offline, truncates at N tokens, and the cache round-trips."""
     features, mask = text_encoder(['Locator: hi\nObserver: a red sofa', 'word ' * 300], 100)

@@ -21,13 +21,13 @@ import torch
 FORMAT = 'dialoc_ros.checkpoint/1'
 BUNDLED = Path(__file__).resolve().parents[1] / 'checkpoints' / 'dialoc_e_tiny_cpu.pt'
 # Fields that make weights incompatible; the rest (weights file, dropout) may differ.
-ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'text_dim',
-               'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size',
+ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width',
+               'text_dim', 'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size',
                'head_channels', 'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
-DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'fusion_depth', 'fusion_heads',
-               'fusion_mlp_ratio', 'heatmap_size', 'head_channels')
+DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'fusion_depth',
+               'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels')
 LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 

@@ -25,7 +25,8 @@ class ModelConfig:
     vit_depth: int = 0                   # 0 keeps the variant's depth
     vit_stem: str = 'patch'              # 'patch' (16 x 16 linear) or 'conv' (conv stem)
     vit_weights: str = ''                # a local .pth/.safetensors/.npz file, or '' (scratch)
-    map_size: int = 224                  # DiaLoc input, square (anisotropic resize)
+    map_size: int = 224                  # DiaLoc input rows (anisotropic resize)
+    map_width: int = 0                   # DiaLoc input columns; 0 = square (map_size)
     # Text encoder: frozen, a transformers folder; '' = all-MiniLM-L6-v2 from its package.
     text_encoder: str = ''
     text_dim: int = 384                  # hidden size of the text encoder
@@ -36,13 +37,21 @@ class ModelConfig:
     fusion_heads: int = 3
     fusion_mlp_ratio: float = 2.0
     dropout: float = 0.0
-    # Head: 14x14xC tokens to a heatmap_size x heatmap_size map of logits.
+    # Head: the G x G' token grid (14 x 14 at 224) to a 4G x 4G' map of logits; heatmap_size
+    # is its rows (56 at 224).
     heatmap_size: int = 56
     head_channels: int = 64
     # LingUNet baselines.
     lingunet_map_hw: tuple[int, int] = (455, 780)   # (rows, cols) of the map input
     lingunet_channels: int = 64
     lingunet_lstm: int = 300             # BiLSTM hidden size per direction
+
+    @property
+    def input_hw(self) -> tuple[int, int]:
+        """(rows, cols) of the map this architecture takes."""
+        if self.arch == 'lingunet':
+            return tuple(self.lingunet_map_hw)  # type: ignore[return-value]
+        return self.map_size, self.map_width or self.map_size
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -53,6 +62,9 @@ class ModelConfig:
             raise ValueError(f'model.vit_stem {self.vit_stem!r}: expected patch or conv')
         if self.map_size % 16:
             raise ValueError(f'model.map_size must be a multiple of 16, got {self.map_size}')
+        if self.map_width % 16 or self.map_width < 0:
+            raise ValueError('model.map_width must be 0 (square) or a multiple of 16, '
+                             f'got {self.map_width}')
         if self.heatmap_size != 4 * (self.map_size // 16):
             raise ValueError('model.heatmap_size must be 4x the patch grid '
                              f'({4 * (self.map_size // 16)}), got {self.heatmap_size}')

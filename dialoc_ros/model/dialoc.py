@@ -11,7 +11,8 @@ them followed by a LayerNorm (which keeps S at unit scale across turns). The sta
 - DiaLoc-i (implicit): S_0 = V, S_t = Phi(S_{t-1}, L_t)
 - single-shot: one step with the whole dialog as L.
 
-The head reads S as a 14 x 14 x C map and upsamples it to a 56 x 56 heatmap of logits.
+The head reads S as a 14 x 14 x C map and upsamples it to a 56 x 56 heatmap of logits (at the
+paper's square 224 input; ``map_width`` keeps more of a wide map's columns).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ def build_vit(config: ModelConfig) -> nn.Module:
     """Create the timm ViT map encoder, loading local weights when ``vit_weights`` is set."""
     import timm
 
-    kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.map_size}
+    kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.input_hw}
     if config.vit_depth:
         kwargs['depth'] = config.vit_depth
     vit = timm.create_model(config.vit, **kwargs)
@@ -113,7 +114,7 @@ class FusionBlock(nn.Module):
 
 
 class HeatmapHead(nn.Module):
-    """Conv and transposed conv from the G x G token grid to a 4G x 4G map of logits."""
+    """Conv and transposed conv from the G x G' token grid to a 4G x 4G' map of logits."""
 
     def __init__(self, dim: int, channels: int):
         super().__init__()
@@ -124,11 +125,10 @@ class HeatmapHead(nn.Module):
             nn.GELU(),
             nn.Conv2d(max(channels // 2, 4), 1, 1))
 
-    def forward(self, state: torch.Tensor) -> torch.Tensor:
-        """Map state tokens [B, M, C] to logits [B, 4G, 4G] (M = G * G)."""
-        b, m, c = state.shape
-        g = int(round(m ** 0.5))
-        return self.net(state.transpose(1, 2).reshape(b, c, g, g)).squeeze(1)
+    def forward(self, state: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
+        """Map state tokens [B, M, C] to logits [B, 4G, 4G'] (M = G * G', ``grid`` (G, G'))."""
+        b, _, c = state.shape
+        return self.net(state.transpose(1, 2).reshape(b, c, *grid)).squeeze(1)
 
 
 class DiaLoc(TurnByTurn):
@@ -151,7 +151,7 @@ class DiaLoc(TurnByTurn):
     @property
     def input_hw(self) -> tuple[int, int]:
         """(rows, cols) of the map the model takes."""
-        return self.config.map_size, self.config.map_size
+        return self.config.input_hw
 
     def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
         """Encode maps [B, 3, S, S] (normalised) to patch tokens V [B, M, C]."""
@@ -173,4 +173,4 @@ class DiaLoc(TurnByTurn):
 
     def heatmap(self, state: torch.Tensor) -> torch.Tensor:
         """Read a state as heatmap logits [B, H, W]."""
-        return self.head(state)
+        return self.head(state, self.vit.patch_embed.grid_size)

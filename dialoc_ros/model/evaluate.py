@@ -133,7 +133,7 @@ def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: Te
     episodes = dataset.episodes(split)
     if limit:
         episodes = episodes[:limit]
-    maps = maps or MapStore(dataset, _input_hw(config))
+    maps = maps or MapStore(dataset, config.model.input_hw)
     texts = TextCache(encoder, cache_path)
     data = EpisodeDataset(dataset, episodes, config, texts, maps, style,
                           text_form_for(config.model.mode, multi))
@@ -141,11 +141,6 @@ def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: Te
     for limit_tokens in sorted({k[1] for k in keys}):
         texts.fill([k[0] for k in keys if k[1] == limit_tokens], limit_tokens, progress=progress)
     return data
-
-
-def _input_hw(config: Config) -> tuple[int, int]:
-    m = config.model
-    return (m.map_size, m.map_size) if m.arch == 'dialoc' else tuple(m.lingunet_map_hw)
 
 
 def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: str,

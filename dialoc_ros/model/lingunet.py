@@ -99,7 +99,7 @@ class LingUNet(TurnByTurn):
     @property
     def input_hw(self) -> tuple[int, int]:
         """(rows, cols) of the map the model takes."""
-        return tuple(self.config.lingunet_map_hw)  # type: ignore[return-value]
+        return self.config.input_hw
 
     def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
         """Return the image features F [B, 128, h/8, w/8] (computed once per map)."""
