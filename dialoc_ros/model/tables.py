@@ -22,7 +22,8 @@ ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs 
              ('train', 'alpha', 'decay alpha'), ('train', 'beta', 'auxiliary beta'),
              ('train', 'paraphrase_p', 'paraphrase augmentation'),
              ('train', 'sigma_m', 'target sigma (m)'),
-             ('model', 'vit_stem', 'ViT stem (patch projection or convolutional)'))
+             ('model', 'vit_stem', 'ViT stem (patch projection or convolutional)'),
+             ('model', 'map_width', 'map columns (0 = square, map_size)'))
 
 
 def run_name(config) -> str:
