@@ -167,6 +167,19 @@ def test_wide_map_keeps_its_aspect(tmp_path):
 
 
 
+def test_vit_drop_path_is_training_only():
+    """Check model.vit_drop_path: stochastic depth while training, deterministic in eval."""
+    torch.manual_seed(0)
+    model = build_model(replace(TEST.model, vit_depth=2, vit_drop_path=0.5))
+    maps = torch.randn(4, 3, 64, 64)
+    with torch.no_grad():
+        assert not torch.equal(model.encode_map(maps), model.encode_map(maps))
+        model.eval()
+        assert torch.equal(model.encode_map(maps), model.encode_map(maps))
+    with pytest.raises(ValueError, match='vit_drop_path'):
+        replace(TEST.model, vit_drop_path=1.0)
+
+
 def test_text_encoder_and_cache(text_encoder, tmp_path):
     """Check MiniLM encodes offline, truncates at N tokens, and the cache round-trips."""
     features, mask = text_encoder(['Locator: hi\nObserver: a red sofa', 'word ' * 300], 100)

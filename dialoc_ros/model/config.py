@@ -25,6 +25,7 @@ class ModelConfig:
     vit_depth: int = 0                   # 0 keeps the variant's depth
     vit_stem: str = 'patch'              # 'patch' (16 x 16 linear) or 'conv' (conv stem)
     vit_weights: str = ''                # a local .pth/.safetensors/.npz file, or '' (scratch)
+    vit_drop_path: float = 0.0           # stochastic depth in the ViT blocks (training only)
     map_size: int = 224                  # DiaLoc input rows (anisotropic resize)
     map_width: int = 0                   # DiaLoc input columns; 0 = square (map_size)
     # Text encoder: frozen, a transformers folder; '' = all-MiniLM-L6-v2 from its package.
@@ -60,6 +61,8 @@ class ModelConfig:
             raise ValueError(f'model.mode {self.mode!r}: expected one of {MODES}')
         if self.vit_stem not in ('patch', 'conv'):
             raise ValueError(f'model.vit_stem {self.vit_stem!r}: expected patch or conv')
+        if not 0.0 <= self.vit_drop_path < 1.0:
+            raise ValueError(f'model.vit_drop_path must be in [0, 1), got {self.vit_drop_path}')
         if self.map_size % 16:
             raise ValueError(f'model.map_size must be a multiple of 16, got {self.map_size}')
         if self.map_width % 16 or self.map_width < 0:

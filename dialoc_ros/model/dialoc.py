@@ -29,7 +29,8 @@ def build_vit(config: ModelConfig) -> nn.Module:
     """Create the timm ViT map encoder, loading local weights when ``vit_weights`` is set."""
     import timm
 
-    kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.input_hw}
+    kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.input_hw,
+              'drop_path_rate': config.vit_drop_path}
     if config.vit_depth:
         kwargs['depth'] = config.vit_depth
     vit = timm.create_model(config.vit, **kwargs)
