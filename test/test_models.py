@@ -165,8 +165,6 @@ def test_wide_map_keeps_its_aspect(tmp_path):
         replace(TEST.model, map_width=100)
 
 
-
-
 def test_vit_drop_path_is_training_only():
     """Check model.vit_drop_path: stochastic depth while training, deterministic in eval."""
     torch.manual_seed(0)
