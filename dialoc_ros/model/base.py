@@ -20,8 +20,8 @@ class TurnByTurn(nn.Module):
 
     @property
     def input_hw(self) -> tuple[int, int]:
-        """(rows, cols) of the map the model takes."""
-        raise NotImplementedError
+        """(rows, cols) of the map the model takes, from its config."""
+        return self.config.input_hw
 
     def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
         """Encode maps [B, 3, rows, cols]; computed once per map."""

@@ -149,13 +149,8 @@ class DiaLoc(TurnByTurn):
         self.fusion_norm = nn.LayerNorm(dim)
         self.head = HeatmapHead(dim, config.head_channels)
 
-    @property
-    def input_hw(self) -> tuple[int, int]:
-        """(rows, cols) of the map the model takes."""
-        return self.config.input_hw
-
     def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
-        """Encode maps [B, 3, S, S] (normalised) to patch tokens V [B, M, C]."""
+        """Encode maps [B, 3, rows, cols] (normalised) to patch tokens V [B, M, C]."""
         tokens = self.vit.forward_features(maps)
         return tokens[:, self.vit.num_prefix_tokens:]
 

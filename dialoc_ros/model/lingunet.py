@@ -96,11 +96,6 @@ class LingUNet(TurnByTurn):
         self.core = LingUNetCore(128, config.lingunet_channels, 2 * config.lingunet_lstm)
         self.out = nn.Conv2d(128, 1, 1)
 
-    @property
-    def input_hw(self) -> tuple[int, int]:
-        """(rows, cols) of the map the model takes."""
-        return self.config.input_hw
-
     def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
         """Return the image features F [B, 128, h/8, w/8] (computed once per map)."""
         return self.image(maps)
