@@ -120,24 +120,25 @@ def test_vit_weights_load_from_a_local_file(tmp_path):
         build_model(replace(TEST.model, vit_weights=str(tmp_path / 'missing.pth')))
 
 
-def test_conv_stem_keeps_the_token_grid(tmp_path):
-    """Check the conv stem gives the patch stem's grid, and loads ViT weights but the stem."""
+@pytest.mark.parametrize('stem', ['conv', 'resnet'])
+def test_conv_stems_keep_the_token_grid(tmp_path, stem):
+    """Check the conv and ResNet stems give the patch grid, and load ViT weights but the stem."""
     patch = build_model(TEST.model).eval()
-    conv = build_model(replace(TEST.model, vit_stem='conv')).eval()
+    conv = build_model(replace(TEST.model, vit_stem=stem)).eval()
     maps, texts, masks = _inputs(conv)
     with torch.no_grad():
         assert conv.encode_map(maps).shape == patch.encode_map(maps).shape
         assert conv(maps, texts, masks).shape == patch(maps, texts, masks).shape
     path = tmp_path / 'vit.pth'
     torch.save(patch.vit.state_dict(), path)
-    loaded = build_model(replace(TEST.model, vit_stem='conv', vit_weights=str(path)))
+    loaded = build_model(replace(TEST.model, vit_stem=stem, vit_weights=str(path)))
     assert torch.equal(loaded.vit.blocks[0].attn.qkv.weight, patch.vit.blocks[0].attn.qkv.weight)
     saved = tmp_path / 'patch.pt'
     checkpoint.save(saved, patch, TEST)
     with pytest.raises(checkpoint.CheckpointError, match='vit_stem'):
-        checkpoint.load(saved, expected=replace(TEST.model, vit_stem='conv'))
+        checkpoint.load(saved, expected=replace(TEST.model, vit_stem=stem))
     with pytest.raises(ValueError, match='vit_stem'):
-        replace(TEST.model, vit_stem='resnet')
+        replace(TEST.model, vit_stem='hybrid')
     # LingUNet has no ViT: its stem setting does not stand between a checkpoint and a config.
     lingunet = replace(TEST.model, arch='lingunet')
     assert checkpoint.arch_differences(lingunet, replace(lingunet, vit_stem='conv')) == []

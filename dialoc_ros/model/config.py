@@ -12,6 +12,7 @@ from typing import Any
 
 ARCHITECTURES = ('dialoc', 'lingunet')
 MODES = ('e', 'i', 'single')
+VIT_STEMS = ('patch', 'conv', 'resnet')
 
 
 @dataclass(frozen=True)
@@ -23,7 +24,7 @@ class ModelConfig:
     # Map encoder (DiaLoc): a timm ViT; depth/width override the named variant.
     vit: str = 'vit_tiny_patch16_224'
     vit_depth: int = 0                   # 0 keeps the variant's depth
-    vit_stem: str = 'patch'              # 'patch' (16 x 16 linear) or 'conv' (conv stem)
+    vit_stem: str = 'patch'              # 'patch' (16 x 16 linear), 'conv' or 'resnet' (hybrid)
     vit_weights: str = ''                # a local .pth/.safetensors/.npz file, or '' (scratch)
     vit_drop_path: float = 0.0           # stochastic depth in the ViT blocks (training only)
     map_size: int = 224                  # DiaLoc input rows (anisotropic resize)
@@ -59,8 +60,8 @@ class ModelConfig:
             raise ValueError(f'model.arch {self.arch!r}: expected one of {ARCHITECTURES}')
         if self.mode not in MODES:
             raise ValueError(f'model.mode {self.mode!r}: expected one of {MODES}')
-        if self.vit_stem not in ('patch', 'conv'):
-            raise ValueError(f'model.vit_stem {self.vit_stem!r}: expected patch or conv')
+        if self.vit_stem not in VIT_STEMS:
+            raise ValueError(f'model.vit_stem {self.vit_stem!r}: expected one of {VIT_STEMS}')
         if not 0.0 <= self.vit_drop_path < 1.0:
             raise ValueError(f'model.vit_drop_path must be in [0, 1), got {self.vit_drop_path}')
         if self.map_size % 16:

@@ -36,6 +36,8 @@ def build_vit(config: ModelConfig) -> nn.Module:
     vit = timm.create_model(config.vit, **kwargs)
     if config.vit_stem == 'conv':
         vit.patch_embed.proj = conv_stem(vit.embed_dim)
+    elif config.vit_stem == 'resnet':
+        vit.patch_embed.proj = resnet_stem(vit.embed_dim)
     if config.vit_weights:
         load_vit_weights(vit, Path(config.vit_weights))
     return vit
@@ -57,6 +59,21 @@ def conv_stem(dim: int) -> nn.Sequential:
     return nn.Sequential(*layers, nn.Conv2d(dim, dim, 1))
 
 
+def resnet_stem(dim: int) -> nn.Sequential:
+    """
+    Build a hybrid ViT's stem: ResNet18 up to layer2 (1/8, 128 channels), then a stride-2 conv.
+
+    This is LingUNet's image encoder followed by one 3 x 3 stride-2 convolution to the ViT width,
+    so the 14 x 14 x C token grid starts from the same convolutional features as the baseline
+    (the hybrid R+ViT of Dosovitskiy et al., 2021, with a shallower ResNet).
+    """
+    from torchvision.models import resnet18
+
+    r = resnet18(weights=None)
+    return nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2,
+                         nn.Conv2d(128, dim, 3, stride=2, padding=1))
+
+
 def load_vit_weights(vit: nn.Module, path: Path) -> None:
     """Load ViT weights from a local .npz (original ViT), .safetensors or torch file."""
     if not path.is_file():
@@ -71,7 +88,7 @@ def load_vit_weights(vit: nn.Module, path: Path) -> None:
     else:
         state = torch.load(path, map_location='cpu', weights_only=True)
         state = state.get('state_dict', state.get('model', state))
-    conv = isinstance(vit.patch_embed.proj, nn.Sequential)
+    conv = isinstance(vit.patch_embed.proj, nn.Sequential)   # a conv or ResNet stem
     state = {k: v for k, v in state.items() if not k.startswith('head.') and
              not (conv and k.startswith('patch_embed.proj.'))}
     if 'pos_embed' in state and state['pos_embed'].shape != vit.pos_embed.shape:
