@@ -14,6 +14,7 @@ from pathlib import Path
 import sys
 from typing import Callable, Sequence
 
+from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import SPLITS
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
@@ -147,7 +148,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     model, config, _ = checkpoint.load(args.checkpoint, device=device)
     evaluate(model, config, args.data, args.split, args.out, mode=args.mode,
              style=args.map_style, device=device, limit=args.limit, cache_dir=Path(args.cache),
-             progress=not args.quiet)
+             progress=not args.quiet, decode=args.decode)
     print(f'wrote {args.out}/predictions.json, metrics.json and figures')
     return 0
 
@@ -157,7 +158,7 @@ def cmd_tables(args: argparse.Namespace) -> int:
     from dialoc_ros.model.tables import make_tables
 
     print(make_tables([Path(r) for r in args.runs], Path(args.data), Path(args.out),
-                      device=args.device, progress=not args.quiet))
+                      device=args.device, progress=not args.quiet, decode=args.decode))
     print(f'wrote {Path(args.out) / "tables.md"}')
     return 0
 
@@ -339,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='multi: a prediction after every turn; single: one from the dialog')
     p.add_argument('--map-style', choices=('floorplan', 'occupancy'), default='floorplan',
                    help='which render of the maps to use')
+    p.add_argument('--decode', choices=DECODERS, default='argmax',
+                   help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
+                        'within 5 m) or le (least expected error)')
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
     p.add_argument('--device', default='auto', help='auto, cpu or cuda')
     p.add_argument('--cache', default='cache', help='folder for cached text features')
@@ -348,6 +352,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--runs', nargs='+', required=True, help='run folders (with best.pt)')
     p.add_argument('--data', required=True, help='dataset root (WAY layout)')
     p.add_argument('--out', required=True, help='folder for tables.md')
+    p.add_argument('--decode', choices=DECODERS, default='argmax',
+                   help='belief to waypoint, as in dialoc eval (default: argmax)')
     p.add_argument('--device', default='cpu', help='cpu or cuda')
     p.add_argument('--quiet', action='store_true', help='no progress bars')
 

@@ -8,7 +8,7 @@ from typing import Any
 
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.scoring import (
-    cmc_curve, format_metrics, heatmap_argmax, Prediction, probability_at_pixel,
+    BeliefDecoder, cmc_curve, format_metrics, heatmap_argmax, Prediction, probability_at_pixel,
     read_predictions, score_predictions, snap_heatmap, snap_to_node, summarize_errors,
     upsample_heatmap, write_metrics, write_predictions)
 from dialoc_ros.data.way import ScanNodes, WayDataset, WayFormatError
@@ -187,6 +187,44 @@ def test_snap_heatmap_end_to_end(way: dict[str, Any], ds: WayDataset) -> None:
     # The same at the LingUNet resolution, with a peak at native pixel ~(560, 300): B4.
     lingunet = _peak(455, 780, int(300 * 455 / 700), int(560 * 780 / 1200))
     assert snap_heatmap(nodes, 1, lingunet) == vp['B4']
+
+
+def _line_of_nodes() -> ScanNodes:
+    """Four nodes on floor 0 along y = 350 at x = 100, 600, 700, 800; 1 m per 100 px."""
+    x = np.array([100.0, 600.0, 700.0, 800.0])
+    return ScanNodes('line', ('A', 'B', 'C', 'D'), np.stack([x, np.full(4, 350.0)], 1),
+                     np.zeros(4, dtype=int), np.abs(x[:, None] - x[None, :]) / 100)
+
+
+def test_belief_decoders_on_hand_computed_beliefs() -> None:
+    """
+    Decide by the paper's argmax, the most belief within 5 m, or the least expected error.
+
+    Beliefs A 0.36, B 0.10, C 0.34, D 0.20 (A-B 5 m, B-C 1 m, C-D 1 m). The argmax is A. Within
+    5 m: A 0.46, B 1.0, C 0.64, D 0.64, so B. Expected error: A 3.94, B 2.54, C 2.46, D 3.06 m,
+    so C.
+    """
+    nodes = _line_of_nodes()
+    heatmap = np.zeros((70, 120))
+    for (x, _), p in zip(nodes.pixels_xy, (0.36, 0.10, 0.34, 0.20)):
+        heatmap[35, int(x) // 10] = p
+    assert BeliefDecoder('argmax')(nodes, 0, heatmap) == 'A'
+    assert BeliefDecoder('acc5')(nodes, 0, heatmap) == 'B'
+    assert BeliefDecoder('le')(nodes, 0, heatmap) == 'C'
+    decoder = BeliefDecoder('le')
+    candidates, mass = decoder.node_belief(nodes, 0, heatmap)
+    assert list(candidates) == [0, 1, 2, 3]
+    assert mass == pytest.approx([0.36, 0.10, 0.34, 0.20])
+    # An empty belief is uniform; a node cut off from the rest is a far choice, not a crash.
+    assert decoder.node_belief(nodes, 0, np.zeros((70, 120)))[1] == pytest.approx([0.25] * 4)
+    cut = ScanNodes('cut', nodes.viewpoints, nodes.pixels_xy, nodes.floors,
+                    np.where(np.eye(4, dtype=bool) | (np.arange(4) < 3)[:, None]
+                             & (np.arange(4) < 3)[None], nodes.geodesic_m, np.inf))
+    assert decoder(cut, 0, heatmap) == 'B'       # D is 12 m (twice the longest) from all
+    with pytest.raises(WayFormatError, match='floor 2'):
+        decoder(nodes, 2, heatmap)
+    with pytest.raises(ValueError, match='mode'):
+        BeliefDecoder('mode')
 
 
 def test_probability_at_pixel() -> None:

@@ -104,7 +104,7 @@ def test_augment_moves_the_ground_truth_with_the_map():
 
 
 def test_eval_writes_predictions_metrics_and_figures(run_e, tiny_synth, tmp_path):
-    """Check dialoc eval on both map styles and in single-shot mode."""
+    """Check dialoc eval on both map styles, in single-shot mode and with another decoder."""
     cache = str(run_e.parent / 'cache')
     out = tmp_path / 'ev'
     assert main(['eval', '--checkpoint', str(run_e / 'best.pt'), '--data', str(tiny_synth),
@@ -121,9 +121,10 @@ def test_eval_writes_predictions_metrics_and_figures(run_e, tiny_synth, tmp_path
     occ = tmp_path / 'occ'
     assert main(['eval', '--checkpoint', str(run_e / 'best.pt'), '--data', str(tiny_synth),
                  '--split', 'valSeen', '--out', str(occ), '--map-style', 'occupancy',
-                 '--mode', 'single', '--cache', cache, '--quiet']) == 0
+                 '--mode', 'single', '--decode', 'le', '--cache', cache, '--quiet']) == 0
     single = json.loads((occ / 'metrics.json').read_text())
     assert single['map_style'] == 'occupancy' and 'per_turn' not in single
+    assert metrics['decode'] == 'argmax' and single['decode'] == 'le'
 
 
 def test_eval_errors(run_e, tiny_synth, tmp_path, capsys):
@@ -155,6 +156,13 @@ def test_tables_from_runs(run_e, tiny_synth, tmp_path):
     ablation = text.split('## Ablation: e vs i')[1].split('##')[0]
     assert 'DiaLoc-i (i)' in ablation
     assert (run_e / 'eval' / 'valUnseen_multi_floorplan' / 'metrics.json').is_file()
+    assert main(['tables', '--runs', str(run_e), '--data', str(tiny_synth), '--out',
+                 str(tmp_path / 'acc5'), '--decode', 'acc5', '--quiet']) == 0
+    assert '## Comparison (floor given, decoded by acc5)' in (tmp_path / 'acc5' / 'tables.md'
+                                                              ).read_text()
+    decoded = json.loads((run_e / 'eval' / 'valUnseen_multi_floorplan_acc5' / 'metrics.json'
+                          ).read_text())
+    assert decoded['decode'] == 'acc5'
 
 
 def test_torchrun_two_processes(tiny_synth, tmp_path):

@@ -4,7 +4,8 @@ Scoring of WAY localization, the Graph_LED definition that DiaLoc uses (floor gi
 A prediction is a viewpoint per episode (and optionally one per turn). Heatmap predictions are
 turned into viewpoints with :func:`snap_heatmap`: upsample to the native 700 x 1200 map, take the
 argmax on the true floor, snap to the nearest node (Euclidean, in pixels) of that floor that has
-geodesic distances. The localization error LE is the geodesic distance in metres between the
+geodesic distances (:class:`BeliefDecoder` also has two decision rules that use the whole
+belief). The localization error LE is the geodesic distance in metres between the
 ground-truth node and the predicted one; Acc@k is the share of episodes with LE <= k.
 """
 
@@ -72,6 +73,74 @@ def snap_heatmap(nodes: ScanNodes, floor: int, heatmap: np.ndarray,
     """Upsample ``heatmap`` to the native map ``shape``, take its argmax and snap it to a node."""
     row, col = heatmap_argmax(upsample_heatmap(heatmap, shape))
     return snap_to_node(nodes, floor, (col, row))
+
+
+DECODERS = ('argmax', 'acc5', 'le')
+
+
+class BeliefDecoder:
+    """
+    Turn a heatmap into a viewpoint of a floor by one of the ``DECODERS`` rules.
+
+    - ``argmax`` (the paper's, :func:`snap_heatmap`): the node nearest the heatmap's maximum.
+    - ``acc5``: the node with the most belief within 5 m of it along the graph, which maximises
+      the expected Acc@5.
+    - ``le``: the node with the least expected geodesic distance to the belief, which minimises
+      the expected LE.
+
+    For the last two the belief of a node is the heatmap's mass over the map cells nearest to it
+    (cells of ``cell_px`` pixels of the native map). Those assignments are kept per floor.
+    """
+
+    def __init__(self, rule: str = 'argmax', cell_px: int = 4,
+                 shape: tuple[int, int] = (MAP_HEIGHT_PX, MAP_WIDTH_PX)):
+        if rule not in DECODERS:
+            raise ValueError(f'decoder {rule!r}: expected one of {", ".join(DECODERS)}')
+        self.rule, self.shape = rule, shape
+        self.grid = (max(1, shape[0] // cell_px), max(1, shape[1] // cell_px))
+        self._floors: dict[tuple[str, int], tuple[ScanNodes, np.ndarray, np.ndarray]] = {}
+
+    def _floor(self, nodes: ScanNodes, floor: int) -> tuple[np.ndarray, np.ndarray]:
+        """Return the floor's node indices and, per grid cell, the position of its nearest."""
+        key = (nodes.scan, floor)
+        if key not in self._floors or self._floors[key][0] is not nodes:
+            candidates = nodes.on_floor(floor)
+            if candidates.size == 0:
+                raise WayFormatError(f'scan {nodes.scan}: no node with geodesic distances on '
+                                     f'floor {floor}')
+            (rows, cols), (h, w) = self.grid, self.shape
+            y, x = np.mgrid[0:rows, 0:cols]
+            centres = np.stack([(x.ravel() + 0.5) * w / cols, (y.ravel() + 0.5) * h / rows], 1)
+            nearest = np.empty(len(centres), dtype=np.int64)
+            for start in range(0, len(centres), 8192):      # bounded memory on big floors
+                d2 = ((centres[start:start + 8192, None, :]
+                       - nodes.pixels_xy[candidates][None]) ** 2).sum(-1)
+                nearest[start:start + 8192] = d2.argmin(1)
+            self._floors[key] = (nodes, candidates, nearest)
+        return self._floors[key][1], self._floors[key][2]
+
+    def node_belief(self, nodes: ScanNodes, floor: int, heatmap: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Return the floor's node indices and the share of ``heatmap``'s mass of each."""
+        candidates, nearest = self._floor(nodes, floor)
+        cells = np.clip(upsample_heatmap(heatmap, self.grid), 0, None).ravel()
+        mass = np.bincount(nearest, weights=cells, minlength=candidates.size)
+        total = mass.sum()
+        return candidates, mass / total if total > 0 else np.full(mass.shape, 1 / mass.size)
+
+    def __call__(self, nodes: ScanNodes, floor: int, heatmap: np.ndarray) -> str:
+        """Return the viewpoint of ``floor`` that ``heatmap`` decodes to."""
+        if self.rule == 'argmax':
+            return snap_heatmap(nodes, floor, heatmap, self.shape)
+        candidates, mass = self.node_belief(nodes, floor, heatmap)
+        geo = nodes.geodesic_m[np.ix_(candidates, candidates)]
+        if self.rule == 'acc5':
+            best = int(np.argmax((geo <= 5.0) @ mass))
+        else:
+            finite = np.isfinite(geo)
+            penalty = 2 * geo[finite].max() if finite.any() else 1.0   # unreachable: far
+            best = int(np.argmin(np.where(finite, geo, penalty) @ mass))
+        return nodes.viewpoints[int(candidates[best])]
 
 
 def probability_at_pixel(probabilities: np.ndarray, pixel_xy: tuple[float, float],

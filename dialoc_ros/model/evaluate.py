@@ -17,8 +17,8 @@ import time
 from typing import Any
 
 from dialoc_ros.data.scoring import (
-    format_metrics, Prediction, probability_at_pixel, score_predictions, snap_to_node,
-    write_metrics, write_predictions)
+    BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_predictions,
+    snap_to_node, write_metrics, write_predictions)
 from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
 from dialoc_ros.model.base import TurnByTurn
 from dialoc_ros.model.config import Config
@@ -41,8 +41,17 @@ class EpisodeBelief:
 
 
 def snap_batch(probs: torch.Tensor, episodes: list[Episode], floors: list[list[int]],
-               dataset: WayDataset) -> list[list[str]]:
-    """Upsample [B, T, h, w] beliefs to 700 x 1200, take the argmax, snap per floor given."""
+               dataset: WayDataset, decoder: BeliefDecoder | None = None) -> list[list[str]]:
+    """
+    Turn [B, T, h, w] beliefs into viewpoints, per floor given.
+
+    The paper's rule (no ``decoder``, or an argmax one): upsample to 700 x 1200, take the
+    argmax, snap it to the nearest node. Another ``decoder`` rule decides from each belief.
+    """
+    if decoder is not None and decoder.rule != 'argmax':
+        beliefs = probs.float().cpu().numpy()
+        return [[decoder(dataset.scan_nodes(e.scan), floor, beliefs[i, k])
+                 for k, floor in enumerate(floors[i])] for i, e in enumerate(episodes)]
     b, t, h, w = probs.shape
     up = F.interpolate(probs.reshape(b * t, 1, h, w).float(),
                        size=(MAP_HEIGHT_PX, MAP_WIDTH_PX), mode='bilinear',
@@ -61,9 +70,9 @@ def snap_batch(probs: torch.Tensor, episodes: list[Episode], floors: list[list[i
 
 @torch.no_grad()
 def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
-            batch_size: int = 16, progress: bool = True, bf16: bool = False
-            ) -> list[EpisodeBelief]:
-    """Run ``model`` over ``data`` and snap each turn's belief to a waypoint."""
+            batch_size: int = 16, progress: bool = True, bf16: bool = False,
+            decode: str = 'argmax') -> list[EpisodeBelief]:
+    """Run ``model`` over ``data`` and decode each turn's belief to a waypoint (``decode``)."""
     from tqdm import tqdm
 
     model.eval()
@@ -71,6 +80,7 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                                          collate_fn=collate)
     autocast = torch.autocast('cpu', dtype=torch.bfloat16) if bf16 and device.type == 'cpu' \
         else nullcontext()
+    decoder = BeliefDecoder(decode)
     beliefs = []
     for batch in tqdm(loader, desc='evaluating', unit='batch', disable=not progress,
                       leave=False):
@@ -87,7 +97,7 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
         samples = [data[int(i)] for i in batch.index]
         episodes = [data.episodes[int(i)] for i in batch.index]
         floors = [s.floors for s in samples]
-        snapped = snap_batch(probs, episodes, floors, data.dataset)
+        snapped = snap_batch(probs, episodes, floors, data.dataset, decoder)
         probs_np = probs.cpu().numpy()
         for i, (e, s) in enumerate(zip(episodes, samples)):
             n = len(s.floors)
@@ -146,8 +156,14 @@ def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: Te
 def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: str,
              out: Path | str, mode: str = 'multi', style: str = 'floorplan',
              device: str = 'cpu', limit: int = 0, figures: bool = True,
-             cache_dir: Path | None = None, progress: bool = True) -> dict[str, Any]:
-    """Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``."""
+             cache_dir: Path | None = None, progress: bool = True, decode: str = 'argmax'
+             ) -> dict[str, Any]:
+    """
+    Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
+
+    ``decode`` is the decision rule from belief to waypoint (``scoring.DECODERS``); the paper's
+    is ``argmax``.
+    """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
     encoder = TextEncoder(config.model.text_encoder, dev)
@@ -155,11 +171,12 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
                            cache, progress=progress)
     started = time.perf_counter()
-    beliefs = predict(model.to(dev), data, dev, progress=progress)
+    beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decode)
     seconds = time.perf_counter() - started
     per_turn = mode == 'multi'
     metrics = score_beliefs(dataset, beliefs, per_turn)
-    metrics.update(split=split, mode=mode, map_style=style, arch=config.model.arch,
+    metrics.update(split=split, mode=mode, map_style=style, decode=decode,
+                   arch=config.model.arch,
                    model_mode=config.model.mode,
                    seconds_per_episode=round(seconds / max(len(beliefs), 1), 4))
     out = Path(out)

@@ -22,7 +22,7 @@ ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs 
              ('train', 'alpha', 'decay alpha'), ('train', 'beta', 'auxiliary beta'),
              ('train', 'paraphrase_p', 'paraphrase augmentation'),
              ('train', 'sigma_m', 'target sigma (m)'),
-             ('model', 'vit_stem', 'ViT stem (patch projection or convolutional)'),
+             ('model', 'vit_stem', 'ViT stem (patch projection, convolutional or ResNet)'),
              ('model', 'map_width', 'map columns (0 = square, map_size)'))
 
 
@@ -33,7 +33,8 @@ def run_name(config) -> str:
 
 
 def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
-                device: str = 'cpu', progress: bool = True) -> dict[str, Any]:
+                device: str = 'cpu', progress: bool = True, decode: str = 'argmax'
+                ) -> dict[str, Any]:
     """Return (and cache in the run) the metrics of ``run``'s best checkpoint on ``split``."""
     from dialoc_ros.model import checkpoint
 
@@ -41,17 +42,20 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
 
     config = checkpoint.config_of(run / 'best.pt')
     mode = 'single' if config.model.mode == 'single' else 'multi'
-    out = run / 'eval' / f'{split}_{mode}_{style}'
+    out = run / 'eval' / (f'{split}_{mode}_{style}' + ('' if decode == 'argmax' else
+                                                      f'_{decode}'))
     digest = hashlib.sha256((run / 'best.pt').read_bytes()).hexdigest()[:16]
     if (out / 'metrics.json').is_file():          # reused while best.pt is the same file
         cached = json.loads((out / 'metrics.json').read_text())
-        if cached.get('checkpoint_sha256') == digest and cached.get('data') == str(data):
+        if cached.get('checkpoint_sha256') == digest and cached.get('data') == str(data) \
+                and cached.get('decode', 'argmax') == decode:
             return cached
     from dialoc_ros.model.evaluate import evaluate
 
     model, config, _ = checkpoint.load(run / 'best.pt', device=device)
     metrics = evaluate(model, config, data, split, out, mode=mode, style=style, device=device,
-                       figures=False, cache_dir=Path('cache'), progress=progress)
+                       figures=False, cache_dir=Path('cache'), progress=progress,
+                       decode=decode)
     metrics.update(checkpoint_sha256=digest, data=str(data))
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=1) + '\n')
     return metrics
@@ -87,8 +91,13 @@ def chance_rows(data: Path) -> list[list[str]]:
 
 
 def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu',
-                progress: bool = True) -> str:
-    """Write ``tables.md`` (and ``tables.json``) under ``out``; return the Markdown."""
+                progress: bool = True, decode: str = 'argmax') -> str:
+    """
+    Write ``tables.md`` (and ``tables.json``) under ``out``; return the Markdown.
+
+    The models' beliefs become waypoints by ``decode`` (the paper's argmax by default); the
+    chance rows predict waypoints directly.
+    """
     from dialoc_ros.model import checkpoint
 
     header = ['setting', 'model'] + [f'{s} {c}' for s in SPLITS for c in ('LE', 'Acc0', 'Acc5')]
@@ -96,15 +105,16 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
     for run in runs:
         run = Path(run)
         config = checkpoint.config_of(run / 'best.pt')
-        metrics = {s: run_metrics(run, data, s, device=device, progress=progress)
-                   for s in SPLITS}
+        metrics = {s: run_metrics(run, data, s, device=device, progress=progress,
+                                  decode=decode) for s in SPLITS}
         entries.append((run, config, metrics))
     rows = chance_rows(data)
     for run, config, metrics in sorted(entries, key=lambda e: e[1].model.mode != 'single'):
         setting = 'single-shot' if config.model.mode == 'single' else 'multi-shot'
         rows.append([setting, f'{run_name(config)} ({run.name})']
                     + [c for s in SPLITS for c in _cells(metrics[s])])
-    parts = ['## Comparison (floor given)', '', _table(header, rows)]
+    title = 'floor given' + ('' if decode == 'argmax' else f', decoded by {decode}')
+    parts = [f'## Comparison ({title})', '', _table(header, rows)]
 
     dialoc_runs = [e for e in entries if e[1].model.arch == 'dialoc'
                    and e[1].model.mode != 'single']
