@@ -42,8 +42,8 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
 
     config = checkpoint.config_of(run / 'best.pt')
     mode = 'single' if config.model.mode == 'single' else 'multi'
-    out = run / 'eval' / (f'{split}_{mode}_{style}' + ('' if decode == 'argmax' else
-                                                      f'_{decode}'))
+    suffix = '' if decode == 'argmax' else f'_{decode}'
+    out = run / 'eval' / f'{split}_{mode}_{style}{suffix}'
     digest = hashlib.sha256((run / 'best.pt').read_bytes()).hexdigest()[:16]
     if (out / 'metrics.json').is_file():          # reused while best.pt is the same file
         cached = json.loads((out / 'metrics.json').read_text())
