@@ -309,6 +309,34 @@ def test_missing_or_incompatible_checkpoint_fails_at_start(tmp_path):
         assert expected in result.stderr + result.stdout
 
 
+def test_sigint_between_waits_ends_main_quietly(tiny_checkpoint):
+    """
+    Check main() exits 0 when SIGINT shuts the context down between the executor's waits.
+
+    rclpy's spin checks ``context.ok()``, then builds a wait set; a shutdown in between raises
+    RCLError instead of ExternalShutdownException (seen once in CI under load). The patched
+    spin puts the shutdown exactly there.
+    """
+    import subprocess
+    import sys
+
+    code = ('import sys, rclpy\n'
+            'from rclpy.executors import SingleThreadedExecutor\n'
+            'from dialoc_ros.ros import localizer_node\n'
+            'def spin(node):\n'
+            '    executor = SingleThreadedExecutor(context=node.context)\n'
+            '    executor.add_node(node)\n'
+            '    rclpy.shutdown(context=node.context)\n'
+            '    executor.spin_once(timeout_sec=0.1)\n'
+            'localizer_node.rclpy.spin = spin\n'
+            'sys.exit(localizer_node.main(sys.argv))\n')
+    result = subprocess.run([sys.executable, '-c', code, '--ros-args', '-p',
+                             f'checkpoint:={tiny_checkpoint}'], capture_output=True, text=True,
+                            timeout=120, env={**os.environ, 'ROS_DOMAIN_ID': str(DOMAIN)})
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert 'Traceback' not in result.stderr
+
+
 def test_use_sim_time_stamps_outputs_with_the_clock(tiny_checkpoint):
     """Check that with use_sim_time the outputs carry the /clock time."""
     from builtin_interfaces.msg import Time

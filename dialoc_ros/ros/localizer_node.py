@@ -321,6 +321,11 @@ def main(args: list[str] | None = None) -> int:
     except (CheckpointError, FileNotFoundError) as e:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {e}')
         return 1
+    except RuntimeError:
+        # rclpy's RCLError: SIGINT shut the context down between spin's ok() check and its
+        # next wait set. Anything else while the context is still valid is a real failure.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
