@@ -58,12 +58,18 @@ def heatmap_argmax(heatmap: np.ndarray) -> tuple[int, int]:
     return int(row), int(col)
 
 
-def snap_to_node(nodes: ScanNodes, floor: int, pixel_xy: tuple[float, float]) -> str:
-    """Return the node of ``floor`` nearest (Euclidean, pixels) to ``pixel_xy`` [x, y]."""
+def scored_nodes_on(nodes: ScanNodes, floor: int) -> np.ndarray:
+    """Return the indices of ``floor``'s nodes; a floor without any is a format error."""
     candidates = nodes.on_floor(floor)
     if candidates.size == 0:
         raise WayFormatError(f'scan {nodes.scan}: no node with geodesic distances on floor '
                              f'{floor}')
+    return candidates
+
+
+def snap_to_node(nodes: ScanNodes, floor: int, pixel_xy: tuple[float, float]) -> str:
+    """Return the node of ``floor`` nearest (Euclidean, pixels) to ``pixel_xy`` [x, y]."""
+    candidates = scored_nodes_on(nodes, floor)
     d2 = ((nodes.pixels_xy[candidates] - np.asarray(pixel_xy, dtype=float)) ** 2).sum(axis=1)
     return nodes.viewpoints[int(candidates[int(np.argmin(d2))])]
 
@@ -104,10 +110,7 @@ class BeliefDecoder:
         """Return the floor's node indices and, per grid cell, the position of its nearest."""
         key = (nodes.scan, floor)
         if key not in self._floors or self._floors[key][0] is not nodes:
-            candidates = nodes.on_floor(floor)
-            if candidates.size == 0:
-                raise WayFormatError(f'scan {nodes.scan}: no node with geodesic distances on '
-                                     f'floor {floor}')
+            candidates = scored_nodes_on(nodes, floor)
             (rows, cols), (h, w) = self.grid, self.shape
             y, x = np.mgrid[0:rows, 0:cols]
             centres = np.stack([(x.ravel() + 0.5) * w / cols, (y.ravel() + 0.5) * h / rows], 1)
