@@ -260,17 +260,8 @@ class LocalizerNode(Node):
 
     # -- outputs ------------------------------------------------------------------------------
 
-    @contextlib.contextmanager
-    def _unless_shut_down(self):
-        """Let a publish fail quietly once the context is shut down (SIGINT mid-callback)."""
-        try:
-            yield
-        except RuntimeError:                       # rclpy's RCLError: the context is invalid
-            if self.context.ok():
-                raise
-
     def _publish(self, belief) -> None:
-        with self._unless_shut_down():
+        with unless_shut_down(self.context):
             self._publish_outputs(belief)
 
     def _publish_outputs(self, belief) -> None:
@@ -305,8 +296,23 @@ class LocalizerNode(Node):
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
-        with self._unless_shut_down():
+        with unless_shut_down(self.context):
             self.pub_diagnostics.publish(msg)
+
+
+@contextlib.contextmanager
+def unless_shut_down(context):
+    """
+    Let rclpy calls fail quietly once ``context`` is shut down, and only then.
+
+    SIGINT shuts the context down from its handler, so a publish in a callback, or the
+    executor building its next wait set after its ok() check, raises rclpy's RCLError.
+    """
+    try:
+        yield
+    except RuntimeError:                           # rclpy's RCLError: the context is invalid
+        if context.ok():
+            raise
 
 
 def main(args: list[str] | None = None) -> int:
@@ -315,17 +321,13 @@ def main(args: list[str] | None = None) -> int:
     node = None
     try:
         node = LocalizerNode()
-        rclpy.spin(node)
+        with unless_shut_down(node.context):
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (CheckpointError, FileNotFoundError) as e:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {e}')
         return 1
-    except RuntimeError:
-        # rclpy's RCLError: SIGINT shut the context down between spin's ok() check and its
-        # next wait set. Anything else while the context is still valid is a real failure.
-        if rclpy.ok():
-            raise
     finally:
         if node is not None:
             node.destroy_node()
