@@ -151,7 +151,10 @@ def test_tables_from_runs(run_e, tiny_synth, tmp_path):
     assert main(['tables', '--runs', str(run_e), str(run_i), str(lingunet), '--data',
                  str(tiny_synth), '--out', str(out), '--quiet']) == 0
     text = (out / 'tables.md').read_text()
-    assert '| single-shot | LingUNet (lingunet) |' in text
+    minutes = sum(json.loads(line)['epoch_seconds'] for line in
+                  (lingunet / 'log.jsonl').read_text().splitlines()) / 60
+    assert f'| single-shot | LingUNet (lingunet) | 1 | {minutes:.0f} |' in text
+    assert '| chance | random node | - | - |' in text
     assert 'DiaLoc-e (e)' in text and 'DiaLoc-i (i)' in text and 'random node' in text
     ablation = text.split('## Ablation: e vs i')[1].split('##')[0]
     assert 'DiaLoc-i (i)' in ablation

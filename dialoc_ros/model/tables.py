@@ -4,7 +4,9 @@ The paper's tables from trained runs: the comparison table and the ablations, as
 Each run folder holds ``config.json`` and ``best.pt``. Its evaluation on valSeen and valUnseen
 is read from ``RUN/eval/<split>_<mode>_<style>/metrics.json`` when present and made otherwise
 (by :func:`dialoc_ros.model.evaluate.evaluate`). Multi-shot models are scored after the last
-turn of the iterative run, single-shot models on the whole dialog. Ablation tables compare runs
+turn of the iterative run, single-shot models on the whole dialog. Each row gives the budget the
+run was trained with: its epochs and the training minutes its ``log.jsonl`` records (validation
+excluded; wall-clock, so they depend on the machine and its load). Ablation tables compare runs
 that differ from the first DiaLoc run in exactly one of the ablated settings.
 """
 
@@ -23,7 +25,8 @@ ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs 
              ('train', 'paraphrase_p', 'paraphrase augmentation'),
              ('train', 'sigma_m', 'target sigma (m)'),
              ('model', 'vit_stem', 'ViT stem (patch projection, convolutional or ResNet)'),
-             ('model', 'map_width', 'map columns (0 = square, map_size)'))
+             ('model', 'map_width', 'map columns (0 = square, map_size)'),
+             ('train', 'epochs', 'training epochs'))
 
 
 def run_name(config) -> str:
@@ -61,6 +64,21 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
     return metrics
 
 
+def train_seconds(run: Path) -> float | None:
+    """Return the training time logged in ``RUN/log.jsonl`` (validation excluded), if any."""
+    log = run / 'log.jsonl'
+    if not log.is_file():
+        return None
+    seconds = [json.loads(line).get('epoch_seconds') for line in
+               log.read_text(encoding='utf-8').splitlines() if line.strip()]
+    return sum(s for s in seconds if s is not None) or None
+
+
+def _budget(run: Path, config) -> list[str]:
+    seconds = train_seconds(run)
+    return [str(config.train.epochs), '-' if seconds is None else f'{seconds / 60:.0f}']
+
+
 def _cells(metrics: dict[str, Any]) -> list[str]:
     f = metrics['final']
     return [f'{f["le_m"]:.2f}', f'{f["acc_pct"]["0"]:.2f}', f'{f["acc_pct"]["5"]:.2f}']
@@ -80,7 +98,7 @@ def chance_rows(data: Path) -> list[list[str]]:
     dataset = WayDataset(data)
     rows = []
     for name, label in (('random', 'random node'), ('center', 'map centre')):
-        row = ['chance', label]
+        row = ['chance', label, '-', '-']
         for split in SPLITS:
             episodes = dataset.episodes(split)
             m = score_predictions(dataset, episodes, baseline_predictions(dataset, episodes,
@@ -100,7 +118,8 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
     """
     from dialoc_ros.model import checkpoint
 
-    header = ['setting', 'model'] + [f'{s} {c}' for s in SPLITS for c in ('LE', 'Acc0', 'Acc5')]
+    header = ['setting', 'model', 'epochs', 'train min'] + [
+        f'{s} {c}' for s in SPLITS for c in ('LE', 'Acc0', 'Acc5')]
     entries = []
     for run in runs:
         run = Path(run)
@@ -111,7 +130,7 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
     rows = chance_rows(data)
     for run, config, metrics in sorted(entries, key=lambda e: e[1].model.mode != 'single'):
         setting = 'single-shot' if config.model.mode == 'single' else 'multi-shot'
-        rows.append([setting, f'{run_name(config)} ({run.name})']
+        rows.append([setting, f'{run_name(config)} ({run.name})', *_budget(run, config)]
                     + [c for s in SPLITS for c in _cells(metrics[s])])
     title = 'floor given' + ('' if decode == 'argmax' else f', decoded by {decode}')
     parts = [f'## Comparison ({title})', '', _table(header, rows)]
@@ -130,8 +149,9 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
                 diff = {k for k in flat if flat[k] != ref_flat[k]}
                 if diff == {(section, name)}:
                     group.append(e)
-            rows = [[str(getattr(getattr(c, section), name)), f'{run_name(c)} ({r.name})']
-                    + [x for s in SPLITS for x in _cells(m[s])] for r, c, m in group]
+            rows = [[str(getattr(getattr(c, section), name)), f'{run_name(c)} ({r.name})',
+                     *_budget(r, c)] + [x for s in SPLITS for x in _cells(m[s])]
+                    for r, c, m in group]
             parts += ['', f'## Ablation: {title}', '']
             if len(group) > 1:
                 parts.append(_table([name] + header[1:], rows))
@@ -142,5 +162,6 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
     (out / 'tables.md').write_text(text, encoding='utf-8')
     (out / 'tables.json').write_text(json.dumps(
         [{'run': str(r), 'name': run_name(c), 'config': c.to_dict(),
+          'train_seconds': train_seconds(r),
           **{s: m[s]['final'] for s in SPLITS}} for r, c, m in entries], indent=1) + '\n')
     return text
