@@ -157,7 +157,7 @@ def test_tables_from_runs(run_e, tiny_synth, tmp_path):
     assert '| chance | random node | - | - |' in text
     assert 'DiaLoc-e (e)' in text and 'DiaLoc-i (i)' in text and 'random node' in text
     ablation = text.split('## Ablation: e vs i')[1].split('##')[0]
-    assert 'DiaLoc-i (i)' in ablation
+    assert 'DiaLoc-i (i)' in ablation and '| model.mode | model | epochs |' in ablation
     assert (run_e / 'eval' / 'valUnseen_multi_floorplan' / 'metrics.json').is_file()
     assert main(['tables', '--runs', str(run_e), '--data', str(tiny_synth), '--out',
                  str(tmp_path / 'acc5'), '--decode', 'acc5', '--quiet']) == 0

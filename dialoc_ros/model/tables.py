@@ -154,7 +154,7 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
                     for r, c, m in group]
             parts += ['', f'## Ablation: {title}', '']
             if len(group) > 1:
-                parts.append(_table([name] + header[1:], rows))
+                parts.append(_table([f'{section}.{name}'] + header[1:], rows))
             else:
                 parts.append(f'(no run differs from {ref[0].name} in {section}.{name} alone)')
     text = '\n'.join(parts) + '\n'
