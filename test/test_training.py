@@ -168,6 +168,22 @@ def test_tables_from_runs(run_e, tiny_synth, tmp_path):
     assert decoded['decode'] == 'acc5'
 
 
+def test_train_seconds_sums_every_logged_epoch(tmp_path):
+    """Sum the epochs of a resumed log, skip records without a time; name a corrupt line."""
+    from dialoc_ros.model.tables import train_seconds
+
+    assert train_seconds(tmp_path) is None
+    log = tmp_path / 'log.jsonl'
+    log.write_text('{"epoch": 1, "epoch_seconds": 30.5}\n\n{"epoch": 2}\n'
+                   '{"epoch": 2, "epoch_seconds": 12.0}\n')
+    assert train_seconds(tmp_path) == 42.5
+    log.write_text('{"epoch": 1}\n')
+    assert train_seconds(tmp_path) is None
+    log.write_text('{"epoch": 1, "epoch_seconds": 30.5}\n{"epoch": 2, "epo\n')
+    with pytest.raises(ValueError, match=r'log\.jsonl:2: not a JSON record'):
+        train_seconds(tmp_path)
+
+
 def test_torchrun_two_processes(tiny_synth, tmp_path):
     """Check DistributedDataParallel training on 2 CPU processes (gloo) with torchrun."""
     out = tmp_path / 'ddp'

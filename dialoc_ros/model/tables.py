@@ -65,13 +65,26 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
 
 
 def train_seconds(run: Path) -> float | None:
-    """Return the training time logged in ``RUN/log.jsonl`` (validation excluded), if any."""
+    """
+    Return the training seconds logged in ``RUN/log.jsonl`` (validation excluded).
+
+    None when the run has no log or no epoch in it records its time. A resumed run appends to
+    the same log, so the sum covers every session; an epoch stopped part-way is not logged.
+    """
     log = run / 'log.jsonl'
     if not log.is_file():
         return None
-    seconds = [json.loads(line).get('epoch_seconds') for line in
-               log.read_text(encoding='utf-8').splitlines() if line.strip()]
-    return sum(s for s in seconds if s is not None) or None
+    seconds = []
+    for number, line in enumerate(log.read_text(encoding='utf-8').splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as e:
+            raise ValueError(f'{log}:{number}: not a JSON record ({e.msg})') from None
+        if isinstance(record, dict) and record.get('epoch_seconds') is not None:
+            seconds.append(float(record['epoch_seconds']))
+    return sum(seconds) if seconds else None
 
 
 def _budget(run: Path, config) -> list[str]:
