@@ -87,9 +87,14 @@ def train_seconds(run: Path) -> float | None:
     return sum(seconds) if seconds else None
 
 
-def _budget(run: Path, config) -> list[str]:
-    seconds = train_seconds(run)
+def _budget(config, seconds: float | None) -> list[str]:
     return [str(config.train.epochs), '-' if seconds is None else f'{seconds / 60:.0f}']
+
+
+def _flat(config) -> dict[tuple[str, str], Any]:
+    """Return every setting of ``config`` keyed by (section, name)."""
+    return {(section, k): v for section in ('model', 'train')
+            for k, v in asdict(getattr(config, section)).items()}
 
 
 def _cells(metrics: dict[str, Any]) -> list[str]:
@@ -139,11 +144,12 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
         config = checkpoint.config_of(run / 'best.pt')
         metrics = {s: run_metrics(run, data, s, device=device, progress=progress,
                                   decode=decode) for s in SPLITS}
-        entries.append((run, config, metrics))
+        entries.append((run, config, metrics, train_seconds(run)))
     rows = chance_rows(data)
-    for run, config, metrics in sorted(entries, key=lambda e: e[1].model.mode != 'single'):
+    for run, config, metrics, seconds in sorted(entries,
+                                                key=lambda e: e[1].model.mode != 'single'):
         setting = 'single-shot' if config.model.mode == 'single' else 'multi-shot'
-        rows.append([setting, f'{run_name(config)} ({run.name})', *_budget(run, config)]
+        rows.append([setting, f'{run_name(config)} ({run.name})', *_budget(config, seconds)]
                     + [c for s in SPLITS for c in _cells(metrics[s])])
     title = 'floor given' + ('' if decode == 'argmax' else f', decoded by {decode}')
     parts = [f'## Comparison ({title})', '', _table(header, rows)]
@@ -152,19 +158,14 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
                    and e[1].model.mode != 'single']
     if dialoc_runs:
         ref = dialoc_runs[0]
-        ref_flat = {**{('model', k): v for k, v in asdict(ref[1].model).items()},
-                    **{('train', k): v for k, v in asdict(ref[1].train).items()}}
+        ref_flat = _flat(ref[1])
+        diffs = [(e, {k for k, v in _flat(e[1]).items() if v != ref_flat[k]})
+                 for e in dialoc_runs[1:]]
         for section, name, title in ABLATIONS:
-            group = [ref]
-            for e in dialoc_runs[1:]:
-                flat = {**{('model', k): v for k, v in asdict(e[1].model).items()},
-                        **{('train', k): v for k, v in asdict(e[1].train).items()}}
-                diff = {k for k in flat if flat[k] != ref_flat[k]}
-                if diff == {(section, name)}:
-                    group.append(e)
+            group = [ref] + [e for e, diff in diffs if diff == {(section, name)}]
             rows = [[str(getattr(getattr(c, section), name)), f'{run_name(c)} ({r.name})',
-                     *_budget(r, c)] + [x for s in SPLITS for x in _cells(m[s])]
-                    for r, c, m in group]
+                     *_budget(c, seconds)] + [x for s in SPLITS for x in _cells(m[s])]
+                    for r, c, m, seconds in group]
             parts += ['', f'## Ablation: {title}', '']
             if len(group) > 1:
                 parts.append(_table([f'{section}.{name}'] + header[1:], rows))
@@ -175,6 +176,6 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
     (out / 'tables.md').write_text(text, encoding='utf-8')
     (out / 'tables.json').write_text(json.dumps(
         [{'run': str(r), 'name': run_name(c), 'config': c.to_dict(),
-          'train_seconds': train_seconds(r),
-          **{s: m[s]['final'] for s in SPLITS}} for r, c, m in entries], indent=1) + '\n')
+          'train_seconds': seconds, **{s: m[s]['final'] for s in SPLITS}}
+         for r, c, m, seconds in entries], indent=1) + '\n')
     return text
