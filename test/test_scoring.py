@@ -8,9 +8,9 @@ from typing import Any
 
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.scoring import (
-    BeliefDecoder, cmc_curve, format_metrics, heatmap_argmax, Prediction, probability_at_pixel,
-    read_predictions, score_predictions, snap_heatmap, snap_to_node, summarize_errors,
-    upsample_heatmap, write_metrics, write_predictions)
+    BeliefDecoder, cmc_curve, format_metrics, heatmap_argmax, paired_difference, Prediction,
+    probability_at_pixel, read_predictions, score_predictions, snap_heatmap, snap_to_node,
+    summarize_errors, upsample_heatmap, write_metrics, write_predictions)
 from dialoc_ros.data.way import ScanNodes, WayDataset, WayFormatError
 import numpy as np
 import pytest
@@ -277,6 +277,35 @@ def test_cmc_curve_has_21_monotone_thresholds() -> None:
     for k in (0, 3, 5, 10):
         assert curve['acc_pct'][k] == summarize_errors([0, 2, 4, 6, 12])['acc_pct'][str(k)]
     assert cmc_curve([])['acc_pct'] == [0.0] * 21
+
+
+def test_paired_difference_on_hand_lists() -> None:
+    """Give b minus a per measure; a constant per-episode shift has a zero-width interval."""
+    same = paired_difference([3, 6, 8, 11], [3, 6, 8, 11])
+    assert same['le_m'] == {'mean': 0.0, 'low': 0.0, 'high': 0.0}
+    shifted = paired_difference([3, 6, 8, 11], [1, 4, 6, 9])
+    assert shifted['count'] == 4
+    assert shifted['le_m'] == {'mean': -2.0, 'low': -2.0, 'high': -2.0}
+    assert shifted['acc_pct']['5']['mean'] == 25.0          # 1 of 4 within 5 m, then 2 of 4
+    assert shifted['acc_pct']['10']['mean'] == 25.0         # 3 of 4, then 4 of 4
+    assert shifted['acc_pct']['0']['mean'] == 0.0
+
+
+def test_paired_difference_interval_is_seeded_and_excludes_a_real_gain() -> None:
+    """Cover the mean, repeat under a seed, and leave out 0 when b gains on half the episodes."""
+    a = np.random.default_rng(1).uniform(0, 20, 200)
+    b = a - np.tile([1.0, 0.0], 100)
+    d = paired_difference(a, b)
+    assert d['le_m']['mean'] == -0.5
+    assert d['le_m']['low'] < -0.5 < d['le_m']['high'] < 0.0
+    assert paired_difference(a, b) == d
+
+
+@pytest.mark.parametrize('a, b', [([1.0, 2.0], [1.0]), ([], [])])
+def test_paired_difference_rejects_unpaired_lists(a: list[float], b: list[float]) -> None:
+    """Refuse lists of different lengths, or empty ones."""
+    with pytest.raises(ValueError, match='paired errors'):
+        paired_difference(a, b)
 
 
 # -- predictions files ----------------------------------------------------------------------

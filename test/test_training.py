@@ -159,6 +159,15 @@ def test_tables_from_runs(run_e, tiny_synth, tmp_path):
     ablation = text.split('## Ablation: e vs i')[1].split('##')[0]
     assert 'DiaLoc-i (i)' in ablation and '| model.mode | model | epochs |' in ablation
     assert (run_e / 'eval' / 'valUnseen_multi_floorplan' / 'metrics.json').is_file()
+    paired = text.split('## Paired differences against LingUNet (lingunet)')[1].split('##')[0]
+    assert '| DiaLoc-e (e) |' in paired and '| DiaLoc-i (i) |' in paired
+    entries = {Path(e['run']).name: e for e in json.loads((out / 'tables.json').read_text())}
+    assert 'paired' not in entries['lingunet']
+    for split in ('valSeen', 'valUnseen'):
+        diff = entries['e']['paired'][split]
+        assert diff['le_m']['mean'] == pytest.approx(
+            entries['e'][split]['le_m'] - entries['lingunet'][split]['le_m'], abs=1e-3)
+        assert diff['le_m']['low'] <= diff['le_m']['mean'] <= diff['le_m']['high']
     assert main(['tables', '--runs', str(run_e), '--data', str(tiny_synth), '--out',
                  str(tmp_path / 'acc5'), '--decode', 'acc5', '--quiet']) == 0
     assert '## Comparison (floor given, decoded by acc5)' in (tmp_path / 'acc5' / 'tables.md'

@@ -227,6 +227,36 @@ def cmc_curve(errors_m: Sequence[float]) -> dict[str, list[float]]:
                         for k in CMC_THRESHOLDS_M]}
 
 
+def paired_difference(errors_a: Sequence[float], errors_b: Sequence[float],
+                      rounds: int = 2000, seed: int = 0, level_pct: float = 95.0
+                      ) -> dict[str, Any]:
+    """
+    LE and Acc@k of ``b`` minus those of ``a`` on the same episodes, with bootstrap intervals.
+
+    ``errors_a[i]`` and ``errors_b[i]`` are two models' errors (metres) on episode i. Episodes
+    are resampled with replacement ``rounds`` times, the same draw for both models, and the
+    interval is the central ``level_pct`` of the resampled differences. A negative LE and a
+    positive Acc favour ``b``.
+    """
+    a = np.asarray(errors_a, dtype=float)
+    b = np.asarray(errors_b, dtype=float)
+    if a.ndim != 1 or a.shape != b.shape or a.size == 0:
+        raise ValueError(f'paired errors need two equal, non-empty lists; got {a.shape} and '
+                         f'{b.shape}')
+    draws = np.random.default_rng(seed).integers(0, a.size, size=(rounds, a.size))
+    tail = (100.0 - level_pct) / 2
+
+    def summary(per_episode: np.ndarray) -> dict[str, float]:
+        low, high = np.percentile(per_episode[draws].mean(axis=1), [tail, 100.0 - tail])
+        return {'mean': round(float(per_episode.mean()), 4), 'low': round(float(low), 4),
+                'high': round(float(high), 4)}
+
+    return {'count': int(a.size), 'rounds': rounds, 'level_pct': level_pct,
+            'le_m': summary(b - a),
+            'acc_pct': {str(k): summary(100.0 * ((b <= k).astype(float) - (a <= k)))
+                        for k in ACC_THRESHOLDS_M}}
+
+
 @dataclass
 class EpisodeScore:
     """Errors of one episode: the final prediction, and per turn when turns were given."""

@@ -35,6 +35,18 @@ def run_name(config) -> str:
     return base if config.model.mode == 'single' else f'{base}-{config.model.mode}'
 
 
+def eval_dir(run: Path, config, split: str, style: str = 'floorplan', decode: str = 'argmax'
+             ) -> Path:
+    """Return the folder under ``run`` that caches its evaluation on ``split``."""
+    suffix = '' if decode == 'argmax' else f'_{decode}'
+    return run / 'eval' / f'{split}_{_eval_mode(config)}_{style}{suffix}'
+
+
+def _eval_mode(config) -> str:
+    """Single-shot models are scored on the whole dialog, the others turn by turn."""
+    return 'single' if config.model.mode == 'single' else 'multi'
+
+
 def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
                 device: str = 'cpu', progress: bool = True, decode: str = 'argmax'
                 ) -> dict[str, Any]:
@@ -44,9 +56,7 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
     import hashlib
 
     config = checkpoint.config_of(run / 'best.pt')
-    mode = 'single' if config.model.mode == 'single' else 'multi'
-    suffix = '' if decode == 'argmax' else f'_{decode}'
-    out = run / 'eval' / f'{split}_{mode}_{style}{suffix}'
+    out = eval_dir(run, config, split, style, decode)
     digest = hashlib.sha256((run / 'best.pt').read_bytes()).hexdigest()[:16]
     if (out / 'metrics.json').is_file():          # reused while best.pt is the same file
         cached = json.loads((out / 'metrics.json').read_text())
@@ -56,9 +66,9 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
     from dialoc_ros.model.evaluate import evaluate
 
     model, config, _ = checkpoint.load(run / 'best.pt', device=device)
-    metrics = evaluate(model, config, data, split, out, mode=mode, style=style, device=device,
-                       figures=False, cache_dir=Path('cache'), progress=progress,
-                       decode=decode)
+    metrics = evaluate(model, config, data, split, out, mode=_eval_mode(config), style=style,
+                       device=device, figures=False, cache_dir=Path('cache'),
+                       progress=progress, decode=decode)
     metrics.update(checkpoint_sha256=digest, data=str(data))
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=1) + '\n')
     return metrics
@@ -87,6 +97,61 @@ def train_seconds(run: Path) -> float | None:
     return sum(seconds) if seconds else None
 
 
+def episode_errors(run: Path, config, dataset: WayDataset, split: str,
+                   decode: str = 'argmax') -> list[float]:
+    """Return the final errors (m) of ``run``'s cached predictions on ``split``, in order."""
+    from dialoc_ros.data.scoring import Scorer, read_predictions
+    from dialoc_ros.data.way import WayFormatError
+
+    path = eval_dir(run, config, split, decode=decode) / 'predictions.json'
+    predictions = read_predictions(path)
+    episodes = dataset.episodes(split)
+    missing = [e.episode_id for e in episodes if e.episode_id not in predictions]
+    if missing:
+        raise WayFormatError(f'{path}: no prediction for {len(missing)} of {len(episodes)} '
+                             f'episodes of {split} (first: {missing[0]})')
+    scorer = Scorer(dataset)
+    return [scorer.score_episode(e, predictions[e.episode_id], str(path)).error_m
+            for e in episodes]
+
+
+def _paired_cell(summary: dict[str, float]) -> str:
+    return f'{summary["mean"]:+.2f} [{summary["low"]:+.2f}, {summary["high"]:+.2f}]'
+
+
+def paired_section(reference, others, dataset: WayDataset, decode: str = 'argmax'
+                   ) -> tuple[str, dict[str, dict[str, Any]]]:
+    """
+    Return the paired comparison of ``others`` against ``reference``: Markdown and figures.
+
+    Each run's LE and Acc@5 minus ``reference``'s on the same episodes, with 95 % bootstrap
+    intervals, as a Markdown section, and the differences themselves keyed by run folder.
+    ``reference`` and ``others`` are entries of :func:`make_tables` (run, config, ...).
+    """
+    from dialoc_ros.data.scoring import paired_difference
+
+    def errors(entry) -> dict[str, list[float]]:
+        return {s: episode_errors(entry[0], entry[1], dataset, s, decode) for s in SPLITS}
+
+    base = errors(reference)
+    diffs, rows = {}, []
+    for entry in others:
+        mine = errors(entry)
+        diffs[str(entry[0])] = {s: paired_difference(base[s], mine[s]) for s in SPLITS}
+        rows.append([f'{run_name(entry[1])} ({entry[0].name})'] + [
+            _paired_cell(cell) for d in (diffs[str(entry[0])][s] for s in SPLITS)
+            for cell in (d['le_m'], d['acc_pct']['5'])])
+    header = ['model'] + [f'{s} {c}' for s in SPLITS for c in ('LE diff (m)', 'Acc5 diff')]
+    name = f'{run_name(reference[1])} ({reference[0].name})'
+    text = '\n'.join([
+        f'## Paired differences against {name}', '',
+        f'Each run minus {name} on the same episodes: the mean, and in brackets the central '
+        '95 % of 2000 bootstrap resamples of the episodes. LE below 0 and Acc5 above 0 favour '
+        'the run; an interval that holds 0 is within the noise of this many episodes.', '',
+        _table(header, rows)])
+    return text, diffs
+
+
 def _budget(config, seconds: float | None) -> list[str]:
     return [str(config.train.epochs), '-' if seconds is None else f'{seconds / 60:.0f}']
 
@@ -108,12 +173,11 @@ def _table(header: Sequence[str], rows: list[list[str]]) -> str:
     return '\n'.join(lines)
 
 
-def chance_rows(data: Path) -> list[list[str]]:
+def chance_rows(dataset: WayDataset) -> list[list[str]]:
     """Rows of the random-node and map-centre baselines."""
     from dialoc_ros.data.baselines import baseline_predictions
     from dialoc_ros.data.scoring import score_predictions
 
-    dataset = WayDataset(data)
     rows = []
     for name, label in (('random', 'random node'), ('center', 'map centre')):
         row = ['chance', label, '-', '-']
@@ -145,7 +209,8 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
         metrics = {s: run_metrics(run, data, s, device=device, progress=progress,
                                   decode=decode) for s in SPLITS}
         entries.append((run, config, metrics, train_seconds(run)))
-    rows = chance_rows(data)
+    dataset = WayDataset(data)
+    rows = chance_rows(dataset)
     for run, config, metrics, seconds in sorted(entries,
                                                 key=lambda e: e[1].model.mode != 'single'):
         setting = 'single-shot' if config.model.mode == 'single' else 'multi-shot'
@@ -153,6 +218,12 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
                     + [c for s in SPLITS for c in _cells(metrics[s])])
     title = 'floor given' + ('' if decode == 'argmax' else f', decoded by {decode}')
     parts = [f'## Comparison ({title})', '', _table(header, rows)]
+    paired: dict[str, dict[str, Any]] = {}
+    singles = [e for e in entries if e[1].model.mode == 'single']
+    if singles and len(entries) > 1:
+        paired_text, paired = paired_section(
+            singles[0], [e for e in entries if e is not singles[0]], dataset, decode)
+        parts += ['', paired_text]
 
     dialoc_runs = [e for e in entries if e[1].model.arch == 'dialoc'
                    and e[1].model.mode != 'single']
@@ -176,6 +247,7 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
     (out / 'tables.md').write_text(text, encoding='utf-8')
     (out / 'tables.json').write_text(json.dumps(
         [{'run': str(r), 'name': run_name(c), 'config': c.to_dict(),
-          'train_seconds': seconds, **{s: m[s]['final'] for s in SPLITS}}
+          'train_seconds': seconds, **{s: m[s]['final'] for s in SPLITS},
+          **({'paired': paired[str(r)]} if str(r) in paired else {})}
          for r, c, m, seconds in entries], indent=1) + '\n')
     return text
