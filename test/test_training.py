@@ -168,6 +168,11 @@ def test_tables_from_runs(run_e, tiny_synth, tmp_path):
         assert diff['le_m']['mean'] == pytest.approx(
             entries['e'][split]['le_m'] - entries['lingunet'][split]['le_m'], abs=1e-3)
         assert diff['le_m']['low'] <= diff['le_m']['mean'] <= diff['le_m']['high']
+    (run_e / 'eval' / 'valUnseen_multi_floorplan' / 'metrics.json').write_text('{"final": ')
+    (lingunet / 'eval' / 'valSeen_single_floorplan' / 'predictions.json').unlink()
+    assert main(['tables', '--runs', str(run_e), str(run_i), str(lingunet), '--data',
+                 str(tiny_synth), '--out', str(out), '--quiet']) == 0      # stale caches redone
+    assert (out / 'tables.md').read_text() == text
     assert main(['tables', '--runs', str(run_e), '--data', str(tiny_synth), '--out',
                  str(tmp_path / 'acc5'), '--decode', 'acc5', '--quiet']) == 0
     assert '## Comparison (floor given, decoded by acc5)' in (tmp_path / 'acc5' / 'tables.md'

@@ -58,9 +58,12 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
     config = checkpoint.config_of(run / 'best.pt')
     out = eval_dir(run, config, split, style, decode)
     digest = hashlib.sha256((run / 'best.pt').read_bytes()).hexdigest()[:16]
-    if (out / 'metrics.json').is_file():          # reused while best.pt is the same file
-        cached = json.loads((out / 'metrics.json').read_text())
-        if cached.get('checkpoint_sha256') == digest and cached.get('data') == str(data) \
+    if (out / 'metrics.json').is_file() and (out / 'predictions.json').is_file():
+        try:                                      # reused while best.pt is the same file
+            cached = json.loads((out / 'metrics.json').read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            cached = {}                           # a cut-off write: evaluate again
+        if isinstance(cached, dict) and cached.get('checkpoint_sha256') == digest and cached.get('data') == str(data) \
                 and cached.get('decode', 'argmax') == decode:
             return cached
     from dialoc_ros.model.evaluate import evaluate
