@@ -63,8 +63,8 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
             cached = json.loads((out / 'metrics.json').read_text())
         except (json.JSONDecodeError, UnicodeDecodeError):
             cached = {}                           # a cut-off write: evaluate again
-        if isinstance(cached, dict) and cached.get('checkpoint_sha256') == digest and cached.get('data') == str(data) \
-                and cached.get('decode', 'argmax') == decode:
+        if isinstance(cached, dict) and cached.get('checkpoint_sha256') == digest \
+                and cached.get('data') == str(data) and cached.get('decode', 'argmax') == decode:
             return cached
     from dialoc_ros.model.evaluate import evaluate
 
