@@ -26,7 +26,8 @@ ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs 
              ('train', 'sigma_m', 'target sigma (m)'),
              ('model', 'vit_stem', 'ViT stem (patch projection, convolutional or ResNet)'),
              ('model', 'map_width', 'map columns (0 = square, map_size)'),
-             ('train', 'epochs', 'training epochs'))
+             ('train', 'epochs', 'training epochs'),
+             ('train', 'seed', 'training seed (run-to-run noise)'))
 
 
 def run_name(config) -> str:
