@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any, Sequence
 
-from dialoc_ros.data.way import WayDataset
+from dialoc_ros.data.way import WayDataset, WayFormatError
 
 SPLITS = ('valSeen', 'valUnseen')
 ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs i'),
@@ -105,7 +105,6 @@ def episode_errors(run: Path, config, dataset: WayDataset, split: str,
                    decode: str = 'argmax') -> list[float]:
     """Return the final errors (m) of ``run``'s cached predictions on ``split``, in order."""
     from dialoc_ros.data.scoring import Scorer, read_predictions
-    from dialoc_ros.data.way import WayFormatError
 
     path = eval_dir(run, config, split, decode=decode) / 'predictions.json'
     predictions = read_predictions(path)
