@@ -319,17 +319,14 @@ class Scorer:
         return score
 
 
-def score_predictions(dataset: WayDataset, episodes: Sequence[Episode],
-                      predictions: Mapping[str, Prediction],
-                      where: str = 'predictions',
-                      confidences: Mapping[str, Sequence[float]] | None = None
-                      ) -> dict[str, Any]:
+def score_episodes(dataset: WayDataset, episodes: Sequence[Episode],
+                   predictions: Mapping[str, Prediction], where: str = 'predictions'
+                   ) -> list[EpisodeScore]:
     """
-    Score a split's predictions: the dictionary written to ``metrics.json``.
+    Score each episode of a split, in order.
 
     Every episode of the split needs a prediction; predictions for unknown episodes are an error
-    too, since they mean the wrong split or file. ``confidences`` (episodeId to the probability
-    at the ground-truth pixel per turn) is added per turn when given.
+    too, since they mean the wrong split or file.
     """
     known = {e.episode_id for e in episodes}
     missing = [e.episode_id for e in episodes if e.episode_id not in predictions]
@@ -341,7 +338,21 @@ def score_predictions(dataset: WayDataset, episodes: Sequence[Episode],
         raise WayFormatError(f'{where}: {len(extra)} predictions for episodes not in the split '
                              f'(first: {", ".join(extra[:5])}); is it the right split?')
     scorer = Scorer(dataset)
-    scores = [scorer.score_episode(e, predictions[e.episode_id], where) for e in episodes]
+    return [scorer.score_episode(e, predictions[e.episode_id], where) for e in episodes]
+
+
+def score_predictions(dataset: WayDataset, episodes: Sequence[Episode],
+                      predictions: Mapping[str, Prediction],
+                      where: str = 'predictions',
+                      confidences: Mapping[str, Sequence[float]] | None = None
+                      ) -> dict[str, Any]:
+    """
+    Score a split's predictions: the dictionary written to ``metrics.json``.
+
+    The predictions are checked as by :func:`score_episodes`. ``confidences`` (episodeId to the
+    probability at the ground-truth pixel per turn) is added per turn when given.
+    """
+    scores = score_episodes(dataset, episodes, predictions, where)
     if confidences is not None:
         for s in scores:
             values = list(confidences.get(s.episode_id, []))

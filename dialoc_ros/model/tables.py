@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any, Sequence
 
-from dialoc_ros.data.way import WayDataset, WayFormatError
+from dialoc_ros.data.way import WayDataset
 
 SPLITS = ('valSeen', 'valUnseen')
 ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs i'),
@@ -104,18 +104,11 @@ def train_seconds(run: Path) -> float | None:
 def episode_errors(run: Path, config, dataset: WayDataset, split: str,
                    decode: str = 'argmax') -> list[float]:
     """Return the final errors (m) of ``run``'s cached predictions on ``split``, in order."""
-    from dialoc_ros.data.scoring import Scorer, read_predictions
+    from dialoc_ros.data.scoring import read_predictions, score_episodes
 
     path = eval_dir(run, config, split, decode=decode) / 'predictions.json'
-    predictions = read_predictions(path)
-    episodes = dataset.episodes(split)
-    missing = [e.episode_id for e in episodes if e.episode_id not in predictions]
-    if missing:
-        raise WayFormatError(f'{path}: no prediction for {len(missing)} of {len(episodes)} '
-                             f'episodes of {split} (first: {missing[0]})')
-    scorer = Scorer(dataset)
-    return [scorer.score_episode(e, predictions[e.episode_id], str(path)).error_m
-            for e in episodes]
+    return [s.error_m for s in score_episodes(dataset, dataset.episodes(split),
+                                              read_predictions(path), str(path))]
 
 
 def _paired_cell(summary: dict[str, float]) -> str:
