@@ -6,7 +6,7 @@ from pathlib import Path
 
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.scoring import score_predictions
-from dialoc_ros.data.synth.buildings import make_building
+from dialoc_ros.data.synth.buildings import _split_band, make_building, scan_name
 from dialoc_ros.data.synth.dialogs import plan_episode, room_holds, Scene
 from dialoc_ros.data.synth.generate import generate, PRESETS, SynthConfig
 from dialoc_ros.data.synth.graph import build_graph
@@ -163,6 +163,23 @@ def test_occupancy_render_marks_rugs_free():
             assert value == (OCC_OCCUPIED if item.obstacle else OCC_FREE), item.kind
             checked += 1
     assert checked > 10
+
+
+def test_narrow_rooms_are_joined():
+    """
+    Check no band leaves a room too narrow for its door, and that such buildings now build.
+
+    Streams 66 and 370 of seed 1000 once failed: a last room 1.5 m wide had no room for its
+    hallway door, one under 1.8 m none for a window.
+    """
+    for k in range(2000):
+        rng = np.random.default_rng([5, k])
+        cuts = _split_band(rng, 0.0, float(rng.uniform(8.0, 30.0)))
+        assert min(np.diff(cuts)) >= 1.6, cuts
+    for index in (66, 370):
+        rng = np.random.default_rng([1000, 100, index])
+        name = scan_name(rng)
+        assert make_building(rng, name, 2 if rng.random() < 0.4 else 1).floors
 
 
 def test_config_validation():

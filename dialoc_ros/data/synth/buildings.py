@@ -235,6 +235,8 @@ def _split_band(rng: np.random.Generator, x0: float, x1: float) -> list[float]:
     cuts = [x0]
     while x1 - cuts[-1] > 8.0:
         cuts.append(cuts[-1] + float(rng.uniform(3.0, 6.5)))
+    if len(cuts) > 1 and x1 - cuts[-1] < 1.6:     # no room for a door: join the last two
+        cuts.pop()
     if x1 - cuts[-1] > 6.0 and rng.random() < 0.6:
         cuts.append(cuts[-1] + (x1 - cuts[-1]) * float(rng.uniform(0.4, 0.6)))
     cuts.append(x1)
@@ -286,8 +288,9 @@ def _floor_layout(rng: np.random.Generator, plate: Rect, hall_y: tuple[float, fl
             hi_x = min(xb - 0.8, plate.x1 - clear_m) if stairs_end == 'right' else xb - 0.8
             dx = float(rng.uniform(lo_x, hi_x))
             doors.append(Door(0, front.index, (dx, y_near), True))
-            if rng.random() < 0.7:          # a window in the exterior wall
-                half = float(rng.uniform(0.5, min(1.2, (xb - xa) / 2 - 0.4)))
+            widest = min(1.2, (xb - xa) / 2 - 0.4)
+            if rng.random() < 0.7 and widest >= 0.5:   # a window in the exterior wall
+                half = float(rng.uniform(0.5, widest))
                 cx = float(rng.uniform(xa + half + 0.3, xb - half - 0.3))
                 windows.append(Window(far_room.index, (cx - half, y_far), (cx + half, y_far)))
         for left, right in zip(band_rooms[:-1], band_rooms[1:]):
