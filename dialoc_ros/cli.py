@@ -136,6 +136,24 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_pretrain(args: argparse.Namespace) -> int:
+    """Pre-train DiaLoc's ViT on the maps of new synthetic buildings (room, furniture, colour)."""
+    from dialoc_ros.model.config import override, preset, PretrainConfig
+    from dialoc_ros.model.pretrain import config_from_args, pretrain
+
+    try:
+        model = override(preset(args.preset), args.overrides).model
+        config = config_from_args({f.name: getattr(args, f.name)
+                                   for f in fields(PretrainConfig)})
+        summary = pretrain(model, config, args.out, progress=not args.quiet)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    print(f'pre-trained on {summary["maps"]} maps in {summary["seconds"]} s; held out: '
+          f'{summary["final"]["held_out"]}; weights {summary["weights"]} '
+          f'(dialoc train --set model.vit_weights={summary["weights"]})')
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     """Evaluate a checkpoint: predictions, metrics, figures."""
     from dialoc_ros.data.way import WayDataset
@@ -283,6 +301,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``dialoc`` and its subcommands."""
     from dialoc_ros.data.synth.generate import PRESETS, SynthConfig
+    from dialoc_ros.model.config import PretrainConfig
 
     parser = argparse.ArgumentParser(
         prog='dialoc', description='Dialog-based localization (DiaLoc) tools: the WAY dataset, '
@@ -329,6 +348,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add('train', cmd_train, 'train DiaLoc-e/-i, single-shot DiaLoc or LingUNet(-e/-i)')
     add_train_arguments(p)
+
+    p = add('pretrain', cmd_pretrain, "pre-train DiaLoc's ViT on maps of new synthetic buildings")
+    p.add_argument('--preset', default='tiny-cpu', help='model preset whose ViT to pre-train')
+    p.add_argument('--set', dest='overrides', action='append', default=[],
+                   metavar='model.NAME=VALUE', help='override a model setting (repeatable)')
+    p.add_argument('--out', required=True, help='folder for vit.pt, log.jsonl, summary.json')
+    for f in fields(PretrainConfig):
+        p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name,
+                       type=(lambda v: v.lower() in ('1', 'true', 'yes', 'on'))
+                       if f.type in (bool, 'bool') else
+                       float if f.type in (float, 'float') else int,
+                       help=f'(default {f.default})')
+    p.add_argument('--quiet', action='store_true', help='no progress bars')
 
     p = add('eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)')
     p.add_argument('--checkpoint', default='default',

@@ -119,6 +119,31 @@ class TrainConfig:
 
 
 @dataclass(frozen=True)
+class PretrainConfig:
+    """Map-only pre-training of the ViT (``dialoc pretrain``): the buildings and the schedule."""
+
+    buildings: int = 800
+    held_out: int = 40                   # buildings kept out of training, for the accuracies
+    epochs: int = 6
+    batch_size: int = 32
+    lr: float = 5e-4
+    weight_decay: float = 0.05
+    warmup_steps: int = 100
+    two_floor_share: float = 0.4
+    seed: int = 1000
+    bf16: bool = False
+    threads: int = 0
+
+    def __post_init__(self) -> None:
+        if self.buildings < 2 or not 1 <= self.held_out < self.buildings:
+            raise ValueError('pretrain: need at least 2 buildings and 1 <= held_out < '
+                             f'buildings, got buildings={self.buildings}, '
+                             f'held_out={self.held_out}')
+        if self.epochs < 1 or self.batch_size < 1:
+            raise ValueError('pretrain: epochs and batch_size must be at least 1')
+
+
+@dataclass(frozen=True)
 class Config:
     """A whole run: the model and its training."""
 

@@ -203,12 +203,17 @@ def augment(image: torch.Tensor, center: torch.Tensor, sigma: torch.Tensor,
     if rng.random() < 0.5:
         image = image.flip(1, 2)
         center = 1.0 - center
+    return colour_jitter(image, rng), center, sigma
+
+
+def colour_jitter(image: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
+    """Jitter a uint8 map [3, rows, cols]: per-channel gain, contrast and brightness."""
     gain = torch.tensor(rng.uniform(0.8, 1.2, size=3), dtype=torch.float32)[:, None, None]
     contrast = float(rng.uniform(0.8, 1.2))
     x = image.float()
     mean = x.mean()
     x = ((x - mean) * contrast + mean) * gain * float(rng.uniform(0.85, 1.15))
-    return x.round().clamp(0, 255).to(torch.uint8), center, sigma
+    return x.round().clamp(0, 255).to(torch.uint8)
 
 
 @dataclass

@@ -88,9 +88,14 @@ def load_vit_weights(vit: nn.Module, path: Path) -> None:
     else:
         state = torch.load(path, map_location='cpu', weights_only=True)
         state = state.get('state_dict', state.get('model', state))
-    conv = isinstance(vit.patch_embed.proj, nn.Sequential)   # a conv or ResNet stem
+    # A conv or ResNet stem keeps its weights only from a file made for the same stem (such as
+    # `dialoc pretrain`'s); an original ViT's 16 x 16 patch projection does not fit it.
+    own = vit.state_dict()
+    stem = [k for k in own if k.startswith('patch_embed.proj.')]
+    conv = isinstance(vit.patch_embed.proj, nn.Sequential)
+    keep_stem = not conv or all(k in state and state[k].shape == own[k].shape for k in stem)
     state = {k: v for k, v in state.items() if not k.startswith('head.') and
-             not (conv and k.startswith('patch_embed.proj.'))}
+             (keep_stem or not k.startswith('patch_embed.proj.'))}
     if 'pos_embed' in state and state['pos_embed'].shape != vit.pos_embed.shape:
         from timm.layers import resample_abs_pos_embed
 
@@ -98,8 +103,7 @@ def load_vit_weights(vit: nn.Module, path: Path) -> None:
             state['pos_embed'], vit.patch_embed.grid_size,
             num_prefix_tokens=vit.num_prefix_tokens)
     result = vit.load_state_dict(state, strict=False)
-    missing = [k for k in result.missing_keys
-               if not (conv and k.startswith('patch_embed.proj.'))]
+    missing = [k for k in result.missing_keys if keep_stem or k not in stem]
     if missing:
         raise ValueError(f'model.vit_weights: {path} lacks {len(missing)} weights '
                          f'of {type(vit).__name__} (first: {missing[0]}); is it a '

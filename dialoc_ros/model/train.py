@@ -47,7 +47,8 @@ def _selection_score(metrics: dict[str, Any], name: str) -> float:
     return final['acc_pct']['5' if name == 'acc5' else '0']
 
 
-def _lr_lambda(warmup: int, total: int):
+def warmup_cosine(warmup: int, total: int):
+    """Make the per-step learning-rate factor: a linear warm-up, then a cosine to 0."""
     def f(step: int) -> float:
         if step < warmup:
             return (step + 1) / warmup
@@ -130,7 +131,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     optimizer = opt_cls(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     total_steps = cfg.epochs * max(1, len(loader))
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer,
-                                                  _lr_lambda(cfg.warmup_steps, total_steps))
+                                                  warmup_cosine(cfg.warmup_steps, total_steps))
     start_epoch, best, step = 0, -math.inf, 0
     if resume and (out / 'last.pt').is_file():
         state = torch.load(out / 'last.pt', map_location='cpu', weights_only=False)

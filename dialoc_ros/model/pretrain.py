@@ -1,0 +1,218 @@
+"""
+Map-only pre-training of DiaLoc's ViT on extra synthetic buildings.
+
+The paper fine-tunes a ViT pre-trained on ImageNet-21k, and its ablation found that encoder
+mattered most. No such weights exist on this machine, so this is the nearest thing the project
+can make: the generator draws buildings that no benchmark holds (no dialogs, only maps), renders
+each floor in both styles, and labels every cell of the heatmap grid (4G x 4G', 56 x 56 at 224)
+with what the generator put there: the room type, the furniture kind, and its colour. The ViT
+and a linear read-out per token (its 4 x 4 cells times the classes) learn the three labels with
+cross-entropy. The colour is not learnt from occupancy maps (they hold none) nor where there is
+no furniture.
+
+``dialoc pretrain --preset tiny-cpu --out DIR`` writes ``DIR/vit.pt`` (the ViT's state dict,
+stem included), which ``dialoc train --set model.vit_weights=DIR/vit.pt`` loads, and
+``DIR/log.jsonl`` (loss and held-out accuracies per epoch).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, replace
+import json
+import math
+from pathlib import Path
+import time
+from typing import Any
+
+from dialoc_ros.data.synth.buildings import Building, Floor, KINDS, make_building, \
+    ROOM_FURNITURE, scan_name
+from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
+from dialoc_ros.data.way import MAP_HEIGHT_PX, map_to_rgb, MAP_WIDTH_PX
+from dialoc_ros.model.config import ModelConfig, PretrainConfig
+from dialoc_ros.model.data import colour_jitter, normalise, resize_map
+from dialoc_ros.model.dialoc import build_vit
+from dialoc_ros.model.train import warmup_cosine
+import numpy as np
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+ROOM_CLASSES = ('outside',) + tuple(sorted(ROOM_FURNITURE))
+ITEM_CLASSES = ('none',) + tuple(sorted(KINDS))
+COLOUR_CLASSES = ('none',) + tuple(sorted({c for k in KINDS.values() for c in k.colours}))
+IGNORE = -1
+# The generator's stream for pre-training buildings; the benchmark's buildings use 0.
+_STREAM = 100
+
+
+def floor_labels(building: Building, floor: Floor, grid_hw: tuple[int, int]) -> np.ndarray:
+    """
+    Label the cell centres of a ``grid_hw`` grid over the 700 x 1200 map of ``floor``.
+
+    Returns int64 [3, rows, cols]: room type (``ROOM_CLASSES``), furniture kind
+    (``ITEM_CLASSES``) and its colour (``COLOUR_CLASSES``). Furniture stands on rugs, as drawn.
+    """
+    rows, cols = grid_hw
+    y = (np.arange(rows) + 0.5) * (MAP_HEIGHT_PX / rows) / building.px_per_m
+    x = (np.arange(cols) + 0.5) * (MAP_WIDTH_PX / cols) / building.px_per_m
+    xx, yy = np.meshgrid(x, y)
+    labels = np.zeros((3, rows, cols), np.int64)
+
+    def inside(r) -> np.ndarray:
+        return (xx >= r.x0) & (xx < r.x1) & (yy >= r.y0) & (yy < r.y1)
+
+    for room in floor.rooms:
+        labels[0][inside(room.rect)] = ROOM_CLASSES.index(room.room_type)
+    for room in floor.rooms:
+        for item in sorted(room.items, key=lambda i: i.obstacle):
+            cells = inside(item.rect)
+            labels[1][cells] = ITEM_CLASSES.index(item.kind)
+            labels[2][cells] = COLOUR_CLASSES.index(item.colour)
+    return labels
+
+
+def make_maps(config: PretrainConfig, input_hw: tuple[int, int], grid_hw: tuple[int, int],
+              first: int, count: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """
+    Render buildings ``first`` .. ``first + count - 1`` of the pre-training stream.
+
+    Every floor comes in both styles: uint8 maps [K, 3, *input_hw] and int64 labels
+    [K, 3, *grid_hw], the occupancy maps' colours set to ``IGNORE``.
+    """
+    # Filled in place: keeping each small result among the renders' large freed buffers
+    # fragmented the heap (24 GB resident for 1500 buildings, where the maps take 1 GB).
+    maps = torch.empty(4 * count, 3, *input_hw, dtype=torch.uint8)
+    labels = torch.empty(4 * count, 3, *grid_hw, dtype=torch.int64)
+    k = 0
+    for index in range(first, first + count):
+        rng = np.random.default_rng([config.seed, _STREAM, index])
+        name = scan_name(rng)
+        building = make_building(rng, name, 2 if rng.random() < config.two_floor_share else 1)
+        for floor in building.floors:
+            label = torch.from_numpy(floor_labels(building, floor, grid_hw))
+            for render in (render_floorplan, render_occupancy):
+                maps[k] = resize_map(map_to_rgb(render(building, floor)), input_hw)
+                labels[k] = label
+                k += 1
+            labels[k - 1, 2] = IGNORE                     # the occupancy map has no colours
+    return maps[:k].clone(), labels[:k].clone()
+
+
+class MapPretrainer(nn.Module):
+    """The DiaLoc ViT and a linear read-out of each token's 4 x 4 cells, for three labels."""
+
+    def __init__(self, model: ModelConfig):
+        super().__init__()
+        self.vit = build_vit(model)
+        self.sizes = (len(ROOM_CLASSES), len(ITEM_CLASSES), len(COLOUR_CLASSES))
+        self.readout = nn.Linear(self.vit.embed_dim, 16 * sum(self.sizes))
+
+    def forward(self, maps: torch.Tensor) -> list[torch.Tensor]:
+        """Logits [B, classes, 4G, 4G'] for room type, furniture kind and colour."""
+        tokens = self.vit.forward_features(maps)[:, self.vit.num_prefix_tokens:]
+        b, m, _ = tokens.shape
+        g = self.vit.patch_embed.grid_size
+        x = self.readout(tokens).transpose(1, 2).reshape(b, -1, *g)
+        return list(F.pixel_shuffle(x, 4).split(self.sizes, dim=1))
+
+
+def pretrain_loss(logits: list[torch.Tensor], labels: torch.Tensor) -> torch.Tensor:
+    """Sum of the three cross-entropies; colour only where there is furniture."""
+    colour = labels[:, 2].masked_fill(labels[:, 1] == 0, IGNORE)
+    targets = (labels[:, 0], labels[:, 1], colour)
+    # A term with no cell to learn from (a batch of occupancy maps has no colour) adds 0.
+    return sum(F.cross_entropy(x.float(), t, ignore_index=IGNORE) if (t != IGNORE).any()
+               else x.sum() * 0.0 for x, t in zip(logits, targets))
+
+
+@torch.no_grad()
+def held_out_accuracy(model: MapPretrainer, maps: torch.Tensor, labels: torch.Tensor,
+                      batch_size: int) -> dict[str, float]:
+    """Cell accuracy (%) of room type, of furniture kind on furniture cells, and of colour."""
+    model.eval()
+    hits, counts = np.zeros(3), np.zeros(3)
+    for i in range(0, len(maps), batch_size):
+        lab = labels[i:i + batch_size]
+        preds = [x.argmax(1) for x in model(normalise(maps[i:i + batch_size]))]
+        furniture = lab[:, 1] > 0
+        where = (torch.ones_like(furniture), furniture, furniture & (lab[:, 2] != IGNORE))
+        for k in range(3):
+            hits[k] += int(((preds[k] == lab[:, k]) & where[k]).sum())
+            counts[k] += int(where[k].sum())
+    model.train()
+    acc = 100.0 * hits / np.maximum(counts, 1)
+    return {'room_pct': round(float(acc[0]), 2), 'furniture_pct': round(float(acc[1]), 2),
+            'colour_pct': round(float(acc[2]), 2)}
+
+
+def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
+             progress: bool = True) -> dict[str, Any]:
+    """Pre-train the ViT of ``model`` on maps of new buildings into ``out``; return a summary."""
+    from tqdm import tqdm
+
+    if model.arch != 'dialoc':
+        raise ValueError(f'pretrain: model.arch is {model.arch!r}; only DiaLoc has a ViT')
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    start = time.time()
+    net = MapPretrainer(model)
+    grid = tuple(4 * g for g in net.vit.patch_embed.grid_size)
+    train_maps, train_labels = make_maps(config, model.input_hw, grid, config.held_out,
+                                         config.buildings - config.held_out)
+    test_maps, test_labels = make_maps(config, model.input_hw, grid, 0, config.held_out)
+    render_s = time.time() - start
+    (out / 'config.json').write_text(json.dumps(
+        {'model': asdict(model), 'pretrain': asdict(config)}, indent=1) + '\n')
+
+    steps = config.epochs * math.ceil(len(train_maps) / config.batch_size)
+    optim = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(optim, warmup_cosine(config.warmup_steps, steps))
+    rng = np.random.default_rng(config.seed)
+    log = (out / 'log.jsonl').open('w', encoding='utf-8')
+    record: dict[str, Any] = {}
+    for epoch in range(1, config.epochs + 1):
+        t0 = time.time()
+        order = torch.from_numpy(rng.permutation(len(train_maps)))
+        total, batches = 0.0, 0
+        bar = tqdm(range(0, len(order), config.batch_size), desc=f'pretrain {epoch}',
+                   disable=not progress, leave=False)
+        for i in bar:
+            idx = order[i:i + config.batch_size]
+            maps, labels = train_maps[idx].clone(), train_labels[idx].clone()
+            for k in range(len(idx)):
+                if rng.random() < 0.5:                    # the 180-degree rotation
+                    maps[k], labels[k] = maps[k].flip(1, 2), labels[k].flip(1, 2)
+                maps[k] = colour_jitter(maps[k], rng)
+            autocast = torch.autocast('cpu', dtype=torch.bfloat16, enabled=config.bf16)
+            with autocast:
+                loss = pretrain_loss(net(normalise(maps)), labels)
+            optim.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+            optim.step()
+            sched.step()
+            total, batches = total + float(loss.detach()), batches + 1
+            bar.set_postfix(loss=f'{total / batches:.3f}')
+        record = {'epoch': epoch, 'loss': round(total / batches, 5),
+                  'held_out': held_out_accuracy(net, test_maps, test_labels, config.batch_size),
+                  'epoch_seconds': round(time.time() - t0, 1)}
+        log.write(json.dumps(record) + '\n')
+        log.flush()
+        if progress:
+            print(f'epoch {epoch}: loss {record["loss"]:.4f}, held out {record["held_out"]}')
+    log.close()
+    torch.save(net.vit.state_dict(), out / 'vit.pt')
+    summary = {'maps': len(train_maps), 'held_out_maps': len(test_maps),
+               'render_seconds': round(render_s, 1),
+               'seconds': round(time.time() - start, 1), 'final': record,
+               'weights': str(out / 'vit.pt')}
+    (out / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n')
+    return summary
+
+
+def config_from_args(values: dict[str, Any]) -> PretrainConfig:
+    """Build a :class:`PretrainConfig` from the values given (None keeps the default)."""
+    return replace(PretrainConfig(), **{k: v for k, v in values.items() if v is not None})

@@ -1,0 +1,88 @@
+"""Map-only pre-training of the ViT: labels, the run, and loading its weights into DiaLoc."""
+
+from dataclasses import replace
+import json
+
+from dialoc_ros.cli import main
+from dialoc_ros.data.synth.buildings import Building, Floor, Item, Rect, Room
+from dialoc_ros.model.base import build_model
+from dialoc_ros.model.config import preset, PretrainConfig
+from dialoc_ros.model.pretrain import (
+    COLOUR_CLASSES, floor_labels, IGNORE, ITEM_CLASSES, make_maps, MapPretrainer,
+    pretrain, pretrain_loss, ROOM_CLASSES)
+import numpy as np
+import pytest
+import torch
+
+TEST = replace(preset('test').model, vit_stem='conv')
+
+
+def test_floor_labels_by_hand():
+    """Check room, furniture and colour labels on a 12 x 7 m floor drawn at 1 cell per metre."""
+    bed = Item('bed', 'red', Rect(1.0, 1.0, 3.0, 3.0), 'n')
+    rug = Item('rug', 'blue', Rect(0.0, 2.0, 4.0, 4.0), 'n')
+    rooms = [Room(0, Rect(0.0, 0.0, 6.0, 4.0), 'bedroom', [bed, rug]),
+             Room(1, Rect(6.0, 0.0, 12.0, 4.0), 'kitchen')]
+    floor = Floor(0, Rect(0.0, 0.0, 12.0, 4.0), rooms, [], [], {})
+    labels = floor_labels(Building('scan', 100.0, [floor]), floor, (7, 12))
+    room, item, colour = labels
+    assert room[0, 0] == ROOM_CLASSES.index('bedroom')
+    assert room[3, 11] == ROOM_CLASSES.index('kitchen')
+    assert (room[4:] == 0).all() and ROOM_CLASSES[0] == 'outside'
+    # The bed covers cells (1..2, 1..2) and stands on the rug, which covers rows 2..3.
+    assert item[1, 1] == item[2, 2] == ITEM_CLASSES.index('bed')
+    assert colour[2, 2] == COLOUR_CLASSES.index('red')
+    assert item[3, 0] == ITEM_CLASSES.index('rug') and colour[3, 3] == COLOUR_CLASSES.index('blue')
+    assert item[0, 0] == colour[0, 0] == 0
+    assert int((item == ITEM_CLASSES.index('bed')).sum()) == 4
+
+
+def test_maps_come_in_both_styles_without_occupancy_colours():
+    """Check each floor gives a floor plan and an occupancy map; the latter has no colours."""
+    config = PretrainConfig(buildings=3, held_out=1, two_floor_share=0.0)
+    maps, labels = make_maps(config, (64, 64), (16, 16), 0, 2)
+    assert maps.shape == (4, 3, 64, 64) and maps.dtype == torch.uint8
+    assert labels.shape == (4, 3, 16, 16)
+    assert (labels[1::2, 2] == IGNORE).all() and (labels[0::2, 2] >= 0).all()
+    assert torch.equal(labels[0, :2], labels[1, :2])
+    assert not torch.equal(maps[0], maps[1])
+    again, _ = make_maps(config, (64, 64), (16, 16), 0, 2)
+    assert torch.equal(maps, again)
+
+
+def test_loss_ignores_colour_off_furniture():
+    """Check the colour term counts furniture cells only (and occupancy maps not at all)."""
+    net = MapPretrainer(TEST)
+    labels = torch.zeros(1, 3, 16, 16, dtype=torch.long)
+    logits = [torch.zeros(1, n, 16, 16) for n in net.sizes]
+    expected = np.log(net.sizes[0]) + np.log(net.sizes[1])
+    assert float(pretrain_loss(logits, labels)) == pytest.approx(expected, rel=1e-5)
+    labels[0, 1, 0, 0], labels[0, 2, 0, 0] = 1, 2
+    expected += np.log(net.sizes[2])
+    assert float(pretrain_loss(logits, labels)) == pytest.approx(expected, rel=1e-5)
+
+
+def test_pretrain_writes_weights_that_dialoc_loads(tmp_path):
+    """Run a tiny pre-training; its vit.pt loads into DiaLoc's ViT, the conv stem included."""
+    config = PretrainConfig(buildings=4, held_out=1, epochs=2, batch_size=4, warmup_steps=1)
+    summary = pretrain(TEST, config, tmp_path / 'pre', progress=False)
+    log = [json.loads(line) for line in (tmp_path / 'pre' / 'log.jsonl').read_text().splitlines()]
+    assert [r['epoch'] for r in log] == [1, 2]
+    assert set(log[-1]['held_out']) == {'room_pct', 'furniture_pct', 'colour_pct'}
+    assert summary['maps'] >= 6 and summary['held_out_maps'] >= 2
+    saved = torch.load(tmp_path / 'pre' / 'vit.pt', weights_only=True)
+    model = build_model(replace(TEST, vit_weights=summary['weights']))
+    for key, value in model.vit.state_dict().items():
+        assert torch.equal(value, saved[key]), key
+    assert any(k.startswith('patch_embed.proj.0.') for k in saved)
+
+
+def test_pretrain_refuses_bad_settings(tmp_path, capsys):
+    """Check the settings are checked and errors name them, through the command line too."""
+    with pytest.raises(ValueError, match='held_out'):
+        PretrainConfig(buildings=3, held_out=3)
+    with pytest.raises(ValueError, match='only DiaLoc'):
+        pretrain(replace(TEST, arch='lingunet'), PretrainConfig(), tmp_path, progress=False)
+    assert main(['pretrain', '--preset', 'test', '--out', str(tmp_path / 'x'),
+                 '--buildings', '2', '--held-out', '5', '--quiet']) == 2
+    assert 'held_out' in capsys.readouterr().err
