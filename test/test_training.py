@@ -198,6 +198,23 @@ def test_train_seconds_sums_every_logged_epoch(tmp_path):
         train_seconds(tmp_path)
 
 
+def test_budget_counts_pretraining(tmp_path):
+    """Check the budget cell adds the pre-training minutes from ``dialoc pretrain``'s summary."""
+    from dialoc_ros.model.tables import _budget, pretraining
+
+    config = preset('test')
+    assert pretraining(config) is None and _budget(config, 120.0) == ['1', '2']
+    weights = tmp_path / 'pre' / 'vit.pt'
+    weights.parent.mkdir()
+    weights.write_bytes(b'')
+    pre = override(config, [f'model.vit_weights={weights}'])
+    assert pretraining(pre) == {'weights': str(weights), 'seconds': None}
+    assert _budget(pre, 120.0) == ['1', '2 + pre-trained']
+    (weights.parent / 'summary.json').write_text('{"seconds": 600.0}')
+    assert pretraining(pre) == {'weights': str(weights), 'seconds': 600.0}
+    assert _budget(pre, 120.0) == ['1', '2 + 10 pre-training']
+
+
 def test_torchrun_two_processes(tiny_synth, tmp_path):
     """Check DistributedDataParallel training on 2 CPU processes (gloo) with torchrun."""
     out = tmp_path / 'ddp'

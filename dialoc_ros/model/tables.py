@@ -27,7 +27,8 @@ ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs 
              ('model', 'vit_stem', 'ViT stem (patch projection, convolutional or ResNet)'),
              ('model', 'map_width', 'map columns (0 = square, map_size)'),
              ('train', 'epochs', 'training epochs'),
-             ('train', 'seed', 'training seed (run-to-run noise)'))
+             ('train', 'seed', 'training seed (run-to-run noise)'),
+             ('model', 'vit_weights', 'ViT weights (none: from scratch)'))
 
 
 def run_name(config) -> str:
@@ -101,6 +102,24 @@ def train_seconds(run: Path) -> float | None:
     return sum(seconds) if seconds else None
 
 
+def pretraining(config) -> dict[str, Any] | None:
+    """
+    Describe the ViT weights a run started from: None when it trained from scratch.
+
+    Otherwise ``{'weights': PATH, 'seconds': S}``, S from the ``summary.json`` that
+    ``dialoc pretrain`` wrote beside the weights (None when the weights came from elsewhere).
+    """
+    weights = getattr(config.model, 'vit_weights', '')
+    if not weights:
+        return None
+    try:
+        summary = json.loads((Path(weights).parent / 'summary.json').read_text(encoding='utf-8'))
+        seconds = float(summary['seconds'])
+    except (OSError, ValueError, KeyError, TypeError):
+        seconds = None
+    return {'weights': weights, 'seconds': seconds}
+
+
 def episode_errors(run: Path, config, dataset: WayDataset, split: str,
                    decode: str = 'argmax') -> list[float]:
     """Return the final errors (m) of ``run``'s cached predictions on ``split``, in order."""
@@ -149,7 +168,12 @@ def paired_section(reference, others, dataset: WayDataset, decode: str = 'argmax
 
 
 def _budget(config, seconds: float | None) -> list[str]:
-    return [str(config.train.epochs), '-' if seconds is None else f'{seconds / 60:.0f}']
+    minutes = '-' if seconds is None else f'{seconds / 60:.0f}'
+    pre = pretraining(config)
+    if pre is not None:
+        minutes += ' + pre-trained' if pre['seconds'] is None else \
+            f' + {pre["seconds"] / 60:.0f} pre-training'
+    return [str(config.train.epochs), minutes]
 
 
 def _flat(config) -> dict[tuple[str, str], Any]:
@@ -230,7 +254,8 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
                  for e in dialoc_runs[1:]]
         for section, name, title in ABLATIONS:
             group = [ref] + [e for e, diff in diffs if diff == {(section, name)}]
-            rows = [[str(getattr(getattr(c, section), name)), f'{run_name(c)} ({r.name})',
+            rows = [[str(getattr(getattr(c, section), name)) or 'none',
+                     f'{run_name(c)} ({r.name})',
                      *_budget(c, seconds)] + [x for s in SPLITS for x in _cells(m[s])]
                     for r, c, m, seconds in group]
             parts += ['', f'## Ablation: {title}', '']
@@ -243,7 +268,8 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
     (out / 'tables.md').write_text(text, encoding='utf-8')
     (out / 'tables.json').write_text(json.dumps(
         [{'run': str(r), 'name': run_name(c), 'config': c.to_dict(),
-          'train_seconds': seconds, **{s: m[s]['final'] for s in SPLITS},
+          'train_seconds': seconds, 'pretraining': pretraining(c),
+          **{s: m[s]['final'] for s in SPLITS},
           **({'paired': paired[str(r)]} if str(r) in paired else {})}
          for r, c, m, seconds in entries], indent=1) + '\n')
     return text
