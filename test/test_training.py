@@ -198,6 +198,21 @@ def test_train_seconds_sums_every_logged_epoch(tmp_path):
         train_seconds(tmp_path)
 
 
+def test_encoder_lr_scale_zero_keeps_the_loaded_vit(run_e, tiny_synth, tmp_path):
+    """Check train.encoder_lr_scale: at 0 the loaded ViT leaves training as it came."""
+    source = build_model(preset('test').model)
+    weights = tmp_path / 'vit.pt'
+    torch.save(source.vit.state_dict(), weights)
+    out = tmp_path / 'frozen'
+    assert _train(tiny_synth, out, run_e.parent / 'cache', f'model.vit_weights={weights}',
+                  'train.encoder_lr_scale=0') == 0
+    model, _, _ = checkpoint.load(out / 'best.pt')
+    for key, value in model.vit.state_dict().items():
+        assert torch.equal(value, source.vit.state_dict()[key]), key
+    with pytest.raises(ValueError, match='encoder_lr_scale'):
+        override(preset('test'), ['train.encoder_lr_scale=2'])
+
+
 def test_budget_counts_pretraining(tmp_path):
     """Check the budget cell adds the pre-training minutes from ``dialoc pretrain``'s summary."""
     from dialoc_ros.model.tables import _budget, pretraining

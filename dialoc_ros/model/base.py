@@ -27,6 +27,10 @@ class TurnByTurn(nn.Module):
         """Encode maps [B, 3, rows, cols]; computed once per map."""
         raise NotImplementedError
 
+    def map_encoder(self) -> nn.Module:
+        """Return the module that ``encode_map`` runs (DiaLoc's ViT, LingUNet's ResNet)."""
+        raise NotImplementedError
+
     def initial_state(self, encoded: torch.Tensor) -> torch.Tensor:
         """Return the state before the first turn."""
         raise NotImplementedError

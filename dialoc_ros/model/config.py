@@ -81,6 +81,7 @@ class TrainConfig:
     epochs: int = 30
     batch_size: int = 16
     lr: float = 2e-5
+    encoder_lr_scale: float = 1.0        # the map encoder's lr, as a share of lr
     weight_decay: float = 0.01
     optimizer: str = 'adamw'             # 'adamw' or 'adam'
     warmup_steps: int = 0
@@ -112,6 +113,9 @@ class TrainConfig:
             raise ValueError(f'train.alpha must be in [0, 1], got {self.alpha}')
         if self.select_metric not in ('acc5', 'acc0', 'le'):
             raise ValueError(f'train.select_metric {self.select_metric!r}: acc5, acc0 or le')
+        if not 0.0 <= self.encoder_lr_scale <= 1.0:
+            raise ValueError('train.encoder_lr_scale must be in [0, 1], '
+                             f'got {self.encoder_lr_scale}')
         if self.optimizer not in ('adamw', 'adam'):
             raise ValueError(f'train.optimizer {self.optimizer!r}: adamw or adam')
         if self.epochs < 1 or self.batch_size < 1:

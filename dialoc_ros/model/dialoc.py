@@ -175,6 +175,10 @@ class DiaLoc(TurnByTurn):
         tokens = self.vit.forward_features(maps)
         return tokens[:, self.vit.num_prefix_tokens:]
 
+    def map_encoder(self) -> nn.Module:
+        """Return the ViT."""
+        return self.vit
+
     def initial_state(self, v: torch.Tensor) -> torch.Tensor:
         """Return S_0: ones for DiaLoc-e, V itself for DiaLoc-i and single-shot."""
         return torch.ones_like(v) if self.config.mode == 'e' else v

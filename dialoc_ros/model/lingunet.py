@@ -100,6 +100,10 @@ class LingUNet(TurnByTurn):
         """Return the image features F [B, 128, h/8, w/8] (computed once per map)."""
         return self.image(maps)
 
+    def map_encoder(self) -> nn.Module:
+        """Return the ResNet18 stages."""
+        return self.image
+
     def initial_state(self, f: torch.Tensor) -> torch.Tensor:
         """Return H1_0: ones for LingUNet-e, F for LingUNet-i and single-shot."""
         return torch.ones_like(f) if self.config.mode == 'e' else f

@@ -128,7 +128,13 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
     opt_cls = torch.optim.AdamW if cfg.optimizer == 'adamw' else torch.optim.Adam
     params = [p for p in model.parameters() if p.requires_grad]
-    optimizer = opt_cls(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    groups: list[dict[str, Any]] = [{'params': params}]
+    if cfg.encoder_lr_scale != 1.0:       # a pre-trained map encoder learns more slowly
+        encoder = {id(p) for p in model.map_encoder().parameters()}
+        groups = [{'params': [p for p in params if id(p) not in encoder]},
+                  {'params': [p for p in params if id(p) in encoder],
+                   'lr': cfg.lr * cfg.encoder_lr_scale}]
+    optimizer = opt_cls(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
     total_steps = cfg.epochs * max(1, len(loader))
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer,
                                                   warmup_cosine(cfg.warmup_steps, total_steps))
