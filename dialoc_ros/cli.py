@@ -142,9 +142,12 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     from dialoc_ros.model.pretrain import config_from_args, pretrain
 
     try:
-        model = override(preset(args.preset), args.overrides).model
-        config = config_from_args({f.name: getattr(args, f.name)
-                                   for f in fields(PretrainConfig)})
+        run = override(preset(args.preset), args.overrides)
+        values = {f.name: getattr(args, f.name) for f in fields(PretrainConfig)}
+        if values['bf16'] is None:
+            values['bf16'] = run.train.bf16
+        config = config_from_args(values)
+        model = run.model
         summary = pretrain(model, config, args.out, progress=not args.quiet)
     except ValueError as e:
         raise CliError(str(e)) from None
@@ -359,7 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
                        type=(lambda v: v.lower() in ('1', 'true', 'yes', 'on'))
                        if f.type in (bool, 'bool') else
                        float if f.type in (float, 'float') else int,
-                       help=f'(default {f.default})')
+                       help="(default: the preset's train.bf16)" if f.name == 'bf16'
+                       else f'(default {f.default})')
     p.add_argument('--quiet', action='store_true', help='no progress bars')
 
     p = add('eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)')

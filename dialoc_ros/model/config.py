@@ -126,16 +126,16 @@ class TrainConfig:
 class PretrainConfig:
     """Map-only pre-training of the ViT (``dialoc pretrain``): the buildings and the schedule."""
 
-    buildings: int = 800
-    held_out: int = 40                   # buildings kept out of training, for the accuracies
-    epochs: int = 6
+    buildings: int = 1500
+    held_out: int = 60                   # buildings kept out of training, for the accuracies
+    epochs: int = 8
     batch_size: int = 32
     lr: float = 5e-4
     weight_decay: float = 0.05
     warmup_steps: int = 100
     two_floor_share: float = 0.4
     seed: int = 1000
-    bf16: bool = False
+    bf16: bool = False                   # `dialoc pretrain` takes the preset's train.bf16
     threads: int = 0
 
     def __post_init__(self) -> None:
