@@ -301,6 +301,15 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--quiet', action='store_true', help='no progress bars')
 
 
+def _flag(text: str) -> bool:
+    """Read a yes/no option value (true/false, 1/0, yes/no, on/off)."""
+    if text.lower() in ('1', 'true', 'yes', 'on'):
+        return True
+    if text.lower() in ('0', 'false', 'no', 'off'):
+        return False
+    raise argparse.ArgumentTypeError(f'expected true or false, got {text!r}')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of ``dialoc`` and its subcommands."""
     from dialoc_ros.data.synth.generate import PRESETS, SynthConfig
@@ -359,8 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, help='folder for vit.pt, log.jsonl, summary.json')
     for f in fields(PretrainConfig):
         p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name,
-                       type=(lambda v: v.lower() in ('1', 'true', 'yes', 'on'))
-                       if f.type in (bool, 'bool') else
+                       type=_flag if f.type in (bool, 'bool') else
                        float if f.type in (float, 'float') else int,
                        help="(default: the preset's train.bf16)" if f.name == 'bf16'
                        else f'(default {f.default})')
