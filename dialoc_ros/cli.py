@@ -302,12 +302,13 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _flag(text: str) -> bool:
-    """Read a yes/no option value (true/false, 1/0, yes/no, on/off)."""
-    if text.lower() in ('1', 'true', 'yes', 'on'):
-        return True
-    if text.lower() in ('0', 'false', 'no', 'off'):
-        return False
-    raise argparse.ArgumentTypeError(f'expected true or false, got {text!r}')
+    """Read a yes/no option value as ``--set`` does (``config.parse_flag``)."""
+    from dialoc_ros.model.config import parse_flag
+
+    try:
+        return parse_flag(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -197,13 +197,18 @@ def override(config: Config, assignments: list[str]) -> Config:
     return config
 
 
+def parse_flag(raw: str) -> bool:
+    """Read a yes/no value: 1, true, yes, on or 0, false, no, off (any case)."""
+    if raw.lower() in ('1', 'true', 'yes', 'on'):
+        return True
+    if raw.lower() in ('0', 'false', 'no', 'off'):
+        return False
+    raise ValueError(f'expected true or false, got {raw!r}')
+
+
 def _parse(raw: str, current: Any) -> Any:
     if isinstance(current, bool):
-        if raw.lower() in ('1', 'true', 'yes', 'on'):
-            return True
-        if raw.lower() in ('0', 'false', 'no', 'off'):
-            return False
-        raise ValueError(raw)
+        return parse_flag(raw)
     if isinstance(current, tuple):
         parts = [p for p in raw.strip('()[] ').split(',') if p.strip()]
         kind = type(current[0]) if current else float

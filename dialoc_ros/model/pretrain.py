@@ -110,9 +110,8 @@ class MapPretrainer(nn.Module):
     def forward(self, maps: torch.Tensor) -> list[torch.Tensor]:
         """Logits [B, classes, 4G, 4G'] for room type, furniture kind and colour."""
         tokens = self.vit.forward_features(maps)[:, self.vit.num_prefix_tokens:]
-        b, m, _ = tokens.shape
         g = self.vit.patch_embed.grid_size
-        x = self.readout(tokens).transpose(1, 2).reshape(b, -1, *g)
+        x = self.readout(tokens).transpose(1, 2).reshape(len(tokens), -1, *g)
         return list(F.pixel_shuffle(x, 4).split(self.sizes, dim=1))
 
 

@@ -109,7 +109,7 @@ def pretraining(config) -> dict[str, Any] | None:
     Otherwise ``{'weights': PATH, 'seconds': S}``, S from the ``summary.json`` that
     ``dialoc pretrain`` wrote beside the weights (None when the weights came from elsewhere).
     """
-    weights = getattr(config.model, 'vit_weights', '')
+    weights = config.model.vit_weights
     if not weights:
         return None
     try:
