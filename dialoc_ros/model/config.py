@@ -81,7 +81,9 @@ class TrainConfig:
     epochs: int = 30
     batch_size: int = 16
     lr: float = 2e-5
-    encoder_lr_scale: float = 1.0        # the map encoder's lr, as a share of lr
+    # The map encoder's lr, as a share of lr. At 0 its weights stay as loaded; the BatchNorm
+    # statistics of a conv or ResNet stem still follow the training maps.
+    encoder_lr_scale: float = 1.0
     weight_decay: float = 0.01
     optimizer: str = 'adamw'             # 'adamw' or 'adam'
     warmup_steps: int = 0

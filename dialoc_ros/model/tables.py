@@ -28,7 +28,9 @@ ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs 
              ('model', 'map_width', 'map columns (0 = square, map_size)'),
              ('train', 'epochs', 'training epochs'),
              ('train', 'seed', 'training seed (run-to-run noise)'),
-             ('model', 'vit_weights', 'ViT weights (none: from scratch)'))
+             ('model', 'vit_weights', 'ViT weights (none: from scratch)'),
+             ('train', 'encoder_lr_scale', 'map encoder learning rate (share of train.lr; '
+              '0: frozen)'))
 
 
 def run_name(config) -> str:
