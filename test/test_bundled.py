@@ -2,19 +2,16 @@
 
 from dataclasses import replace
 
-from dialoc_ros.data.synth.buildings import make_building, scan_name
-from dialoc_ros.data.synth.render import render_floorplan
-from dialoc_ros.data.way import map_to_rgb
 from dialoc_ros.model import checkpoint
-from dialoc_ros.model.config import preset
-from dialoc_ros.model.data import normalise, resize_map
-from dialoc_ros.model.pretrain import floor_labels, ROOM_CLASSES
+from dialoc_ros.model.config import preset, PretrainConfig
+from dialoc_ros.model.data import normalise
+from dialoc_ros.model.pretrain import make_maps, ROOM_CLASSES
 import numpy as np
 import pytest
 import torch
 
-# Buildings of the generator's stream 200: neither benchmark (0) nor pre-training (100) has them.
-_STREAM = 200
+# Pre-training's stream under seed 7: the benchmarks use stream 0, `dialoc pretrain` seed 1000.
+_BUILDINGS = PretrainConfig(seed=7, two_floor_share=0.0)
 
 
 @pytest.fixture(scope='module')
@@ -41,14 +38,11 @@ def room_name_lift(model, text_encoder, buildings: int = 6) -> np.ndarray:
     of the building's cells: 1 is a belief that ignores the room's name.
     """
     lifts = []
-    for index in range(buildings):
-        rng = np.random.default_rng([7, _STREAM, index])
-        building = make_building(rng, scan_name(rng), 1)
-        floor = building.floors[0]
-        rooms = floor_labels(building, floor, (56, 56))[0]
-        image = normalise(resize_map(map_to_rgb(render_floorplan(building, floor)),
-                                     model.input_hw)[None])
-        encoded = model.encode_map(image)
+    grid = tuple(4 * g for g in model.vit.patch_embed.grid_size)      # the heatmap's cells
+    maps, labels = make_maps(_BUILDINGS, model.input_hw, grid, 0, buildings)
+    for image, label in zip(maps[::2], labels[::2]):   # the floor plans; occupancy between
+        encoded = model.encode_map(normalise(image[None]))
+        rooms = label[0].numpy()
         inside = rooms > 0
         names = sorted({ROOM_CLASSES[i] for i in np.unique(rooms[inside])} - {'hallway'})
         for name in names:
@@ -56,7 +50,8 @@ def room_name_lift(model, text_encoder, buildings: int = 6) -> np.ndarray:
                     f'Observer: pretty sure this is a {name}')
             features, mask = text_encoder([turn], model.config.max_turn_tokens)
             state = model.step(encoded, model.initial_state(encoded), features, mask)
-            belief = torch.softmax(model.heatmap(state).flatten(), 0).view(56, 56).numpy()
+            logits = model.heatmap(state)[0]
+            belief = torch.softmax(logits.flatten(), 0).view_as(logits).numpy()
             match = rooms == ROOM_CLASSES.index(name)
             lifts.append(belief[match].sum() / (match.sum() / inside.sum()))
     return np.array(lifts)
