@@ -8,6 +8,9 @@ Measured on the machine it runs on, with the threads torch uses; prints a table 
   encoding, the dialog as one text, one fusion pass, head), which a non-iterative model must do;
 - the same for the ``paper`` preset's architecture with random weights (timing only);
 - the node end to end: a turn published to the pose received, over a real rclpy graph;
+- a training step of the same architecture (forward, loss, backward, AdamW) at batch 16, with
+  the map encoder fine-tuned and frozen (``train.encoder_lr_scale=0``), in fp32 and, on a CPU
+  with native bf16, under bf16 autocast;
 - evaluation throughput (episodes per second) and the peak resident memory of the process.
 """
 
@@ -79,6 +82,42 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
                          'recompute': _stats_ms(rec),
                          'ratio': round(statistics.median(rec) / statistics.median(inc), 2)})
     return {'map_encoding': _stats_ms(encode), 'per_length': rows}
+
+
+def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 24,
+                   repeats: int = 3) -> dict[str, Any]:
+    """Time a training step on random inputs: encoder fine-tuned or frozen, fp32 or bf16."""
+    import torch
+
+    from dialoc_ros.model.base import build_model, cpu_has_bf16
+    from dialoc_ros.model.losses import dialoc_loss, gaussian_target
+    from dialoc_ros.model.train import param_groups
+
+    precisions = ['fp32'] + (['bf16'] if cpu_has_bf16() else [])
+    rows = []
+    for encoder, scale in (('fine-tuned', 1.0), ('frozen', 0.0)):
+        torch.manual_seed(0)
+        model = build_model(model_config).train()
+        optimizer = torch.optim.AdamW(param_groups(model, 1e-4, scale), lr=1e-4)
+        maps = torch.randn(batch, 3, *model.input_hw)
+        texts = torch.randn(batch, turns, tokens, model_config.text_dim)
+        masks = torch.ones(batch, turns, tokens, dtype=torch.bool)
+        num_turns = torch.full((batch,), turns)
+        centres = torch.rand(batch * turns, 2)
+        for precision in precisions:
+            def step() -> None:
+                with torch.autocast('cpu', dtype=torch.bfloat16, enabled=precision == 'bf16'):
+                    logits = model(maps, texts, masks)
+                targets = gaussian_target(centres, torch.full_like(centres, 0.05),
+                                          logits.shape[-2:]).view(logits.shape)
+                loss, _ = dialoc_loss(logits.float(), targets, num_turns, 1.0, 1.0)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+            step()                                       # warm-up: allocations, AdamW state
+            rows.append({'encoder': encoder, 'precision': precision,
+                         **_stats_ms(_timed(step, repeats))})
+    return {'batch': batch, 'turns': turns, 'steps': rows}
 
 
 def benchmark_grid(map_path: Path | str | None = None) -> tuple[np.ndarray, float, tuple]:
@@ -161,8 +200,12 @@ def machine() -> dict[str, Any]:
                 break
     except OSError:
         pass
+    from dialoc_ros.model.base import cpu_has_bf16
+
     return {'cpu': cpu, 'cores': os.cpu_count(), 'threads': torch.get_num_threads(),
-            'torch': torch.__version__, 'bf16': False, 'device': 'cpu'}
+            'torch': torch.__version__, 'bf16': False, 'device': 'cpu',
+            'cpu_capability': torch.backends.cpu.get_cpu_capability(),
+            'native_bf16': cpu_has_bf16()}
 
 
 def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int = 200,
@@ -189,6 +232,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     # projection to the paper's width, so the fusion, head and ViT-B/16 are the paper's.
     paper_model = build_model(replace(paper, text_encoder='', text_dim=text.dim)).eval()
     figures['paper_architecture'] = bench_model(paper_model, text, max_turns=6, repeats=2)
+    figures['training_step'] = bench_training(config.model)
     figures['node'] = bench_node(str(ckpt.resolve(checkpoint)), node_turns, map_path=map_path)
     if data is not None:
         from dialoc_ros.model.evaluate import build_eval_data, predict
@@ -222,6 +266,13 @@ def format_bench(figures: dict[str, Any]) -> str:
             lines.append(f'  {r["turns"]:>5} {r["incremental"]["median_ms"]:>12} '
                          f'({r["incremental"]["p95_ms"]:>7}) {r["recompute"]["median_ms"]:>10} '
                          f'({r["recompute"]["p95_ms"]:>7}) {r["ratio"]:>6}')
+    t = figures.get('training_step')
+    if t:
+        lines.append(f'training step of the same architecture, batch {t["batch"]}, '
+                     f'{t["turns"]} turns:')
+        for r in t['steps']:
+            lines.append(f'  map encoder {r["encoder"]:<10} {r["precision"]}: median '
+                         f'{r["median_ms"]} ms (p95 {r["p95_ms"]})')
     n = figures['node']
     lines.append(f'node end to end over {n["turns"]} turns on {n.get("map", "?")}: median '
                  f'{n["median_ms"]} ms, p95 {n["p95_ms"]} ms; node peak RSS '

@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Rebuild the bundled DiaLoc-e checkpoint from scratch (about 50 minutes on a 2-core CPU):
+# Rebuild the bundled DiaLoc-e checkpoint from scratch (about 50 minutes on a 2-core CPU with
+# native bf16; on an AVX2-only CPU it runs in fp32, and a frozen-encoder epoch takes about
+# 7 minutes instead of 3.6):
 #   1. the default synthetic benchmark with seed 0 (skipped when data/synth0 exists);
 #   2. map-only pre-training of the ViT on 1500 other synthetic buildings (12 minutes);
 #   3. tiny-cpu training from those weights, both map styles mixed, the ViT's weights frozen

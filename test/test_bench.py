@@ -29,7 +29,13 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
                  '--repeats', '1', '--json', str(out)]) == 0
     figures = json.loads(out.read_text())
     assert figures['node']['turns'] == 5 and figures['node']['node_peak_rss_mb'] > 50
-    assert 'node end to end' in capsys.readouterr().out
+    steps = figures['training_step']['steps']
+    precisions = ['fp32', 'bf16'] if figures['machine']['native_bf16'] else ['fp32']
+    assert [(r['encoder'], r['precision']) for r in steps] == [
+        (e, p) for e in ('fine-tuned', 'frozen') for p in precisions]
+    assert all(r['median_ms'] > 0 for r in steps)
+    printed = capsys.readouterr().out
+    assert 'node end to end' in printed and 'map encoder frozen' in printed
     assert 'incremental' in format_bench(figures)
 
 

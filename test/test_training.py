@@ -213,6 +213,51 @@ def test_encoder_lr_scale_zero_keeps_the_loaded_vit(run_e, tiny_synth, tmp_path)
         override(preset('test'), ['train.encoder_lr_scale=2'])
 
 
+@pytest.mark.parametrize('arch', ['dialoc', 'lingunet'])
+def test_param_groups_follow_encoder_lr_scale(arch):
+    """Check the optimiser groups: one at 1, the encoder slower at 0.2, frozen at 0."""
+    from dialoc_ros.model.train import param_groups
+
+    config = override(preset('test'), [f'model.arch={arch}']).model
+    for scale in (1.0, 0.2, 0.0):
+        model = build_model(config)
+        encoder = {id(p) for p in model.map_encoder().parameters()}
+        trainable = {id(p) for p in model.parameters() if p.requires_grad}
+        groups = param_groups(model, 1e-3, scale)
+        grouped = [{id(p) for p in g['params']} for g in groups]
+        if scale == 1.0:
+            assert grouped == [trainable] and 'lr' not in groups[0]
+        elif scale == 0.2:
+            assert grouped == [trainable - encoder, encoder]
+            assert groups[1]['lr'] == pytest.approx(2e-4) and 'lr' not in groups[0]
+        else:
+            assert grouped == [trainable - encoder] and encoder
+            assert not any(p.requires_grad for p in model.map_encoder().parameters())
+    # The frozen encoder gets no gradients from a training step; the rest still does.
+    maps = torch.rand(2, 3, *model.input_hw)
+    texts, masks = torch.randn(2, 2, 4, config.text_dim), torch.ones(2, 2, 4, dtype=torch.bool)
+    model(maps, texts, masks).logsumexp((-2, -1)).sum().backward()
+    assert all(p.grad is None for p in model.map_encoder().parameters())
+    assert all(p.grad is not None for g in groups for p in g['params'])
+
+
+def test_bf16_autocast_only_where_the_cpu_has_bf16(monkeypatch, capsys):
+    """Check ``bf16_autocast``: off unless wanted, and fp32 with a note on a CPU without bf16."""
+    from dialoc_ros.model import base
+
+    base._warn_no_bf16.cache_clear()
+    cpu, cuda = torch.device('cpu'), torch.device('cuda')
+    cases = [(False, True, cpu, False), (True, True, cpu, True), (True, False, cpu, False),
+             (True, True, cuda, False)]
+    for wanted, native, device, expected in cases:
+        monkeypatch.setattr(base, 'cpu_has_bf16', lambda native=native: native)
+        with base.bf16_autocast(wanted, device):
+            assert torch.is_autocast_enabled('cpu') == expected, (wanted, native, device)
+    assert capsys.readouterr().err.count('no native bf16') == 1
+    monkeypatch.undo()
+    assert isinstance(base.cpu_has_bf16(), bool)
+
+
 def test_budget_counts_pretraining(tmp_path):
     """Check the budget cell adds the pre-training minutes from ``dialoc pretrain``'s summary."""
     from dialoc_ros.model.tables import _budget, pretraining

@@ -8,9 +8,44 @@ calls the four pieces one turn at a time.
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager, nullcontext
+import functools
+import sys
+
 from dialoc_ros.model.config import ModelConfig
 import torch
 from torch import nn
+
+
+@functools.cache
+def cpu_has_bf16() -> bool:
+    """Tell whether this CPU runs bf16 natively (AVX-512 BF16 or AMX, as oneDNN sees it)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+@functools.cache
+def _warn_no_bf16() -> None:
+    print(f'bf16 autocast: this CPU ({torch.backends.cpu.get_cpu_capability()}) has no native '
+          'bf16, where autocast runs about 10 times slower than fp32; running in fp32',
+          file=sys.stderr)
+
+
+def bf16_autocast(wanted: bool, device: torch.device) -> AbstractContextManager:
+    """
+    Return bf16 autocast for a CPU run when ``wanted``, else a no-op context.
+
+    On a CPU without native bf16 (AVX2 only, say) bf16 is emulated and a training step takes
+    about ten times as long as in fp32, so there the run stays in fp32 and says so once.
+    """
+    if not wanted or device.type != 'cpu':
+        return nullcontext()
+    if not cpu_has_bf16():
+        _warn_no_bf16()
+        return nullcontext()
+    return torch.autocast('cpu', dtype=torch.bfloat16)
 
 
 class TurnByTurn(nn.Module):

@@ -81,8 +81,10 @@ class TrainConfig:
     epochs: int = 30
     batch_size: int = 16
     lr: float = 2e-5
-    # The map encoder's lr, as a share of lr. At 0 its weights stay as loaded; the BatchNorm
-    # statistics of a conv or ResNet stem still follow the training maps.
+    # The map encoder's lr, as a share of lr. At 0 the encoder is frozen: it gets no
+    # gradients (so it costs no backward pass and takes no part in grad_clip's norm) and its
+    # weights stay as loaded; the BatchNorm statistics of a conv or ResNet stem still follow
+    # the training maps.
     encoder_lr_scale: float = 1.0
     weight_decay: float = 0.01
     optimizer: str = 'adamw'             # 'adamw' or 'adam'
@@ -219,7 +221,8 @@ def _parse(raw: str, current: Any) -> Any:
 
 
 PRESETS: dict[str, Config] = {
-    # Trains to a useful model on a 2-core CPU in about 40 minutes: a 6-layer ViT-tiny from
+    # Trains to a useful model in about 40 minutes on a 2-core CPU with native bf16 (on an
+    # AVX2-only CPU it trains in fp32, two to three times as long): a 6-layer ViT-tiny from
     # scratch behind a convolutional stem (with the plain patch projection the same budget
     # learnt the hallway but hardly any room type), MiniLM text, one fusion block, both map
     # styles mixed. The target is sharper than the paper's (1 m, Graph_LED's value): the

@@ -9,7 +9,6 @@ viewpoints), ``metrics.json`` (as ``dialoc score``, plus per-turn confidence) an
 
 from __future__ import annotations
 
-from contextlib import nullcontext
 from dataclasses import dataclass
 import json
 from pathlib import Path
@@ -20,7 +19,7 @@ from dialoc_ros.data.scoring import (
     BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_predictions,
     snap_to_node, write_metrics, write_predictions)
 from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
-from dialoc_ros.model.base import TurnByTurn
+from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.data import (
     collate, EpisodeDataset, MapStore, normalise, text_form_for)
@@ -78,8 +77,7 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
     model.eval()
     loader = torch.utils.data.DataLoader(data, batch_size=batch_size, shuffle=False,
                                          collate_fn=collate)
-    autocast = torch.autocast('cpu', dtype=torch.bfloat16) if bf16 and device.type == 'cpu' \
-        else nullcontext()
+    autocast = bf16_autocast(bf16, device)
     decoder = BeliefDecoder(decode)
     beliefs = []
     for batch in tqdm(loader, desc='evaluating', unit='batch', disable=not progress,

@@ -28,6 +28,7 @@ from dialoc_ros.data.synth.buildings import Building, Floor, KINDS, make_buildin
     ROOM_FURNITURE, scan_name
 from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
 from dialoc_ros.data.way import MAP_HEIGHT_PX, map_to_rgb, MAP_WIDTH_PX
+from dialoc_ros.model.base import bf16_autocast
 from dialoc_ros.model.config import ModelConfig, PretrainConfig
 from dialoc_ros.model.data import colour_jitter, normalise, resize_map
 from dialoc_ros.model.dialoc import build_vit
@@ -185,8 +186,7 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
                 if rng.random() < 0.5:                    # the 180-degree rotation
                     maps[k], labels[k] = maps[k].flip(1, 2), labels[k].flip(1, 2)
                 maps[k] = colour_jitter(maps[k], rng)
-            autocast = torch.autocast('cpu', dtype=torch.bfloat16, enabled=config.bf16)
-            with autocast:
+            with bf16_autocast(config.bf16, torch.device('cpu')):
                 loss = pretrain_loss(net(normalise(maps)), labels)
             optim.zero_grad(set_to_none=True)
             loss.backward()

@@ -10,7 +10,6 @@ Run it as ``dialoc train --preset tiny-cpu --data ROOT --out RUN`` or, on severa
 
 from __future__ import annotations
 
-from contextlib import nullcontext
 import json
 import math
 import os
@@ -20,7 +19,7 @@ from typing import Any, Sequence
 
 from dialoc_ros.data.way import WayDataset, WayFormatError
 from dialoc_ros.model import checkpoint
-from dialoc_ros.model.base import build_model
+from dialoc_ros.model.base import bf16_autocast, build_model, TurnByTurn
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.data import (
     collate, EpisodeDataset, MapStore, normalise, text_form_for)
@@ -55,6 +54,25 @@ def warmup_cosine(warmup: int, total: int):
         progress = (step - warmup) / max(1, total - warmup)
         return 0.5 * (1.0 + math.cos(math.pi * min(1.0, progress)))
     return f
+
+
+def param_groups(model: TurnByTurn, lr: float, encoder_lr_scale: float
+                 ) -> list[dict[str, Any]]:
+    """
+    Split the trainable weights into optimiser groups by ``train.encoder_lr_scale``.
+
+    At 1 there is one group. Between 0 and 1 the map encoder gets its own group at
+    ``lr * encoder_lr_scale``. At 0 the encoder is frozen: its weights stop requiring
+    gradients, so the backward pass skips it and gradient clipping leaves it out.
+    """
+    if encoder_lr_scale == 0.0:
+        model.map_encoder().requires_grad_(False)
+    params = [p for p in model.parameters() if p.requires_grad]
+    if not 0.0 < encoder_lr_scale < 1.0:
+        return [{'params': params}]
+    encoder = {id(p) for p in model.map_encoder().parameters()}
+    return [{'params': [p for p in params if id(p) not in encoder]},
+            {'params': [p for p in params if id(p) in encoder], 'lr': lr * encoder_lr_scale}]
 
 
 def train(config: Config, data_root: Path | str, out: Path | str, resume: bool = False,
@@ -127,13 +145,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     model.to(dev)
     net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
     opt_cls = torch.optim.AdamW if cfg.optimizer == 'adamw' else torch.optim.Adam
-    params = [p for p in model.parameters() if p.requires_grad]
-    groups: list[dict[str, Any]] = [{'params': params}]
-    if cfg.encoder_lr_scale != 1.0:       # a pre-trained map encoder learns more slowly
-        encoder = {id(p) for p in model.map_encoder().parameters()}
-        groups = [{'params': [p for p in params if id(p) not in encoder]},
-                  {'params': [p for p in params if id(p) in encoder],
-                   'lr': cfg.lr * cfg.encoder_lr_scale}]
+    groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale)
+    params = [p for group in groups for p in group['params']]
     optimizer = opt_cls(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
     total_steps = cfg.epochs * max(1, len(loader))
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer,
@@ -155,8 +168,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     if main:
         out.mkdir(parents=True, exist_ok=True)
         (out / 'config.json').write_text(json.dumps(config.to_dict(), indent=1) + '\n')
-    autocast = torch.autocast('cpu', dtype=torch.bfloat16) \
-        if cfg.bf16 and dev.type == 'cpu' else nullcontext()
+    autocast = bf16_autocast(cfg.bf16, dev)
 
     # -- epochs ----------------------------------------------------------------------------
     started = time.perf_counter()
