@@ -275,14 +275,15 @@ def test_budget_counts_pretraining(tmp_path):
     assert _budget(pre, 120.0) == ['1', '2 + 10 pre-training']
 
 
-def test_torchrun_two_processes(tiny_synth, tmp_path):
+@pytest.mark.parametrize('sets', [[], ['train.encoder_lr_scale=0']], ids=['full', 'frozen'])
+def test_torchrun_two_processes(tiny_synth, tmp_path, sets):
     """Check DistributedDataParallel training on 2 CPU processes (gloo) with torchrun."""
     out = tmp_path / 'ddp'
     env = {**os.environ, 'OMP_NUM_THREADS': '1'}
     cmd = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node',
            '2', '-m', 'dialoc_ros.model.train', '--preset', 'test', '--data', str(tiny_synth),
            '--out', str(out), '--cache', str(tmp_path / 'cache'), '--quiet', '--device', 'cpu',
-           '--set', 'train.epochs=1']
+           '--set', 'train.epochs=1'] + [a for s in sets for a in ('--set', s)]
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT,
                             timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]

@@ -143,10 +143,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
 
     # -- model, optimiser, schedule --------------------------------------------------------
     model.to(dev)
+    groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale)   # before DDP sees the weights
+    params = [p for group in groups for p in group['params']]
     net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
     opt_cls = torch.optim.AdamW if cfg.optimizer == 'adamw' else torch.optim.Adam
-    groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale)
-    params = [p for group in groups for p in group['params']]
     optimizer = opt_cls(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
     total_steps = cfg.epochs * max(1, len(loader))
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer,
