@@ -86,7 +86,14 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
 
 def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 24,
                    repeats: int = 3) -> dict[str, Any]:
-    """Time a training step on random inputs: encoder fine-tuned or frozen, fp32 or bf16."""
+    """
+    Time a training step on random inputs: encoder fine-tuned or frozen, fp32 or bf16.
+
+    The model starts from random weights: a checkpoint's ``model.vit_weights`` names the file
+    its ViT started from, which a timing does not need (and a bare clone does not have).
+    """
+    from dataclasses import replace
+
     import torch
 
     from dialoc_ros.model.base import build_model, cpu_has_bf16
@@ -97,7 +104,7 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
     rows = []
     for encoder, scale in (('fine-tuned', 1.0), ('frozen', 0.0)):
         torch.manual_seed(0)
-        model = build_model(model_config).train()
+        model = build_model(replace(model_config, vit_weights='')).train()
         optimizer = torch.optim.AdamW(param_groups(model, 1e-4, scale), lr=1e-4)
         maps = torch.randn(batch, 3, *model.input_hw)
         texts = torch.randn(batch, turns, tokens, model_config.text_dim)

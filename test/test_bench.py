@@ -39,6 +39,18 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
     assert 'incremental' in format_bench(figures)
 
 
+def test_bench_training_needs_no_weights_file(tmp_path):
+    """Check the training-step timing ignores the ViT weights file a checkpoint names."""
+    from dataclasses import replace
+
+    from dialoc_ros.bench import bench_training
+    from dialoc_ros.model.config import preset
+
+    config = replace(preset('test').model, vit_weights=str(tmp_path / 'gone' / 'vit.pt'))
+    figures = bench_training(config, batch=2, turns=2, tokens=4, repeats=1)
+    assert {r['encoder'] for r in figures['steps']} == {'fine-tuned', 'frozen'}
+
+
 def test_percentile_is_nearest_rank():
     """Check p95 is an observed value, the largest of a few, never below the median."""
     from dialoc_ros.bench import percentile
