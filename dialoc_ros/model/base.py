@@ -19,7 +19,7 @@ from torch import nn
 
 @functools.cache
 def cpu_has_bf16() -> bool:
-    """Tell whether this CPU runs bf16 natively (AVX-512 BF16 or AMX, as oneDNN sees it)."""
+    """Tell whether oneDNN runs bf16 on this CPU in hardware (AVX-512 or newer), not emulated."""
     try:
         return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
     except (AttributeError, RuntimeError):
