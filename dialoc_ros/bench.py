@@ -96,7 +96,7 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
 
     import torch
 
-    from dialoc_ros.model.base import build_model, cpu_has_bf16
+    from dialoc_ros.model.base import bf16_autocast, build_model, cpu_has_bf16
     from dialoc_ros.model.losses import dialoc_loss, gaussian_target
     from dialoc_ros.model.train import param_groups
 
@@ -113,7 +113,7 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
         centres = torch.rand(batch * turns, 2)
         for precision in precisions:
             def step() -> None:
-                with torch.autocast('cpu', dtype=torch.bfloat16, enabled=precision == 'bf16'):
+                with bf16_autocast(precision == 'bf16', torch.device('cpu')):
                     logits = model(maps, texts, masks)
                 targets = gaussian_target(centres, torch.full_like(centres, 0.05),
                                           logits.shape[-2:]).view(logits.shape)
