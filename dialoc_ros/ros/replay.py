@@ -21,6 +21,7 @@ import json
 import math
 import os
 from pathlib import Path
+import sys
 import time
 from typing import Any, Sequence
 
@@ -403,10 +404,13 @@ def play_realtime(bags: Sequence[Path | str], rate: float = 1.0, clock_hz: float
     Topics keep their recorded names and offered QoS (latched ones transient_local);
     ``/clock`` ticks at ``clock_hz`` in bag time, so nodes with ``use_sim_time`` follow the
     bag. The domain is the environment's (``ROS_DOMAIN_ID``). Playing starts once something
-    subscribes to ``/dialog``, or after ``wait_s`` seconds (discovery takes a moment).
+    subscribes to ``/dialog``, or after ``wait_s`` seconds (discovery takes a moment). Before
+    it leaves the graph it waits, again up to ``wait_s``, for subscribers to acknowledge the
+    last messages.
     """
     import rclpy
     from builtin_interfaces.msg import Time
+    from rclpy.duration import Duration
     from rosgraph_msgs.msg import Clock
 
     from dialoc_ros.ros.localizer_node import latched_qos
@@ -456,6 +460,12 @@ def play_realtime(bags: Sequence[Path | str], rate: float = 1.0, clock_hz: float
                 publishers[topic].publish(raw)
                 sent += 1
             offset_ns += messages[-1][2] - start + 2 * 10 ** 9
+        # Publishing is asynchronous: leaving now could drop the last turn on its way out.
+        # Reliable topics wait until every subscriber has acknowledged what was sent.
+        for topic, publisher in publishers.items():
+            if not publisher.wait_for_all_acked(Duration(seconds=wait_s)):
+                print(f'warning: {topic}: not every subscriber acknowledged within {wait_s} s',
+                      file=sys.stderr, flush=True)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
