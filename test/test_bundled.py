@@ -26,7 +26,9 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
     assert (config.model.arch, config.model.mode) == ('dialoc', 'e')
     tiny = preset('tiny-cpu')
     assert replace(config.model, vit_weights='') == tiny.model
-    assert config.train.map_style == 'mixed' and config.train.epochs == tiny.train.epochs
+    # scripts/rebuild_checkpoint.sh's overrides of the preset: a frozen ViT, 15 epochs, seed 0.
+    assert config.train.map_style == 'mixed' and config.train.encoder_lr_scale == 0
+    assert (config.train.epochs, config.train.seed) == (15, 0)
     assert not model.training and {'epoch', 'metrics', 'versions'} <= set(meta)
 
 
