@@ -461,9 +461,12 @@ def play_realtime(bags: Sequence[Path | str], rate: float = 1.0, clock_hz: float
                 sent += 1
             offset_ns += messages[-1][2] - start + 2 * 10 ** 9
         # Publishing is asynchronous: leaving now could drop the last turn on its way out.
-        # Reliable topics wait until every subscriber has acknowledged what was sent.
+        # Reliable topics wait until every subscriber has acknowledged what was sent, all of
+        # them within one wait_s.
+        deadline = time.monotonic() + wait_s
         for topic, publisher in publishers.items():
-            if not publisher.wait_for_all_acked(Duration(seconds=wait_s)):
+            left_s = max(0.0, deadline - time.monotonic())
+            if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left_s * 1e9))):
                 print(f'warning: {topic}: not every subscriber acknowledged within {wait_s} s',
                       file=sys.stderr, flush=True)
     finally:
