@@ -14,6 +14,7 @@ from pathlib import Path
 import sys
 from typing import Callable, Sequence
 
+from dialoc_ros.data.baselines import BASELINES
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import SPLITS
 
@@ -72,13 +73,17 @@ def run_baseline(data: Path | str, split: str, name: str, out: Path | str, seed:
                  title: str = '') -> dict:
     """Predict with a chance baseline, write predictions.json and metrics.json, print the table."""
     from dialoc_ros.data.baselines import baseline_predictions
+    from dialoc_ros.data.facts import FactsMissing
     from dialoc_ros.data.scoring import (
         format_metrics, score_predictions, write_metrics, write_predictions)
     from dialoc_ros.data.way import WayDataset
 
     dataset = WayDataset(data)
     episodes = _episodes(dataset, split)
-    predictions = baseline_predictions(dataset, episodes, name, seed=seed)
+    try:
+        predictions = baseline_predictions(dataset, episodes, name, seed=seed, split=split)
+    except FactsMissing as e:
+        raise CliError(f'baseline oracle: {e}') from None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_predictions(out / 'predictions.json', predictions)
@@ -347,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, help='folder for metrics.json')
 
     p = add('baseline', cmd_baseline, 'chance-level baselines (random or map-centre node)')
-    p.add_argument('name', choices=('random', 'center'))
+    p.add_argument('name', choices=BASELINES)
     p.add_argument('--data', required=True, help='dataset root (WAY layout)')
     p.add_argument('--split', required=True, help='train, valSeen, valUnseen or test')
     p.add_argument('--out', required=True, help='folder for predictions.json and metrics.json')

@@ -93,3 +93,24 @@ def test_total_loss_adds_beta_times_aux():
     aux = aux_loss(logits, targets, n)
     assert total.item() == pytest.approx((ms + 2.0 * aux).item(), rel=1e-6)
     assert parts['ms'] == pytest.approx(ms.item()) and parts['aux'] == pytest.approx(aux.item())
+
+
+def test_consistent_target_gives_each_point_the_same_mass():
+    """Check the posterior target: two far points half the mass each, padding ignored."""
+    from dialoc_ros.model.losses import belief_target, consistent_target
+
+    points = torch.tensor([[[0.25, 0.25], [0.75, 0.75], [0.0, 0.0]]])
+    mask = torch.tensor([[True, True, False]])
+    t = consistent_target(points, mask, torch.tensor([[0.05, 0.05]]), (40, 40))
+    assert t.sum().item() == pytest.approx(1.0, abs=1e-5)
+    assert t[0, :20, :20].sum().item() == pytest.approx(0.5, abs=1e-4)
+    assert t[0, 20:, 20:].sum().item() == pytest.approx(0.5, abs=1e-4)
+    assert t[0, :3, :3].sum().item() == 0.0            # the masked point at (0, 0) adds none
+    # Mixed with the truth at the first point: 0.25 + 0.75 / 2 there, 0.75 / 2 at the other.
+    mixed = belief_target(points[:, 0], torch.tensor([[0.05, 0.05]]), (40, 40),
+                          points, mask, truth_weight=0.25)
+    assert mixed[0, :20, :20].sum().item() == pytest.approx(0.625, abs=1e-4)
+    # Without consistent points the target is the truth's Gaussian alone.
+    alone = belief_target(points[:, 0], torch.tensor([[0.05, 0.05]]), (40, 40),
+                          points, torch.zeros_like(mask), truth_weight=0.25)
+    assert alone[0, :20, :20].sum().item() == pytest.approx(1.0, abs=1e-5)

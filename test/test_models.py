@@ -20,11 +20,13 @@ def _inputs(model, batch=2, turns=3, tokens=5, dim=384):
     return torch.randn(batch, 3, h, w), torch.randn(batch, turns, tokens, dim), masks
 
 
-@pytest.mark.parametrize('arch', ['dialoc', 'lingunet'])
-@pytest.mark.parametrize('mode', ['e', 'i', 'single'])
-def test_forward_shapes_and_turn_by_turn_equivalence(arch, mode):
+@pytest.mark.parametrize('arch,mode,accumulate', [
+    (a, m, 'state') for a in ('dialoc', 'lingunet') for m in ('e', 'i', 'single')] + [
+    ('dialoc', 'e', 'bayes'), ('dialoc', 'i', 'bayes')])
+def test_forward_shapes_and_turn_by_turn_equivalence(arch, mode, accumulate):
     """Check one heatmap per turn, and that stepping by hand gives the same beliefs."""
-    model = build_model(replace(TEST.model, arch=arch, mode=mode)).eval()
+    model = build_model(replace(TEST.model, arch=arch, mode=mode,
+                                accumulate=accumulate)).eval()
     maps, texts, masks = _inputs(model)
     with torch.no_grad():
         out = model(maps, texts, masks)
@@ -54,6 +56,31 @@ def test_dialoc_state_updates_follow_the_paper():
         s2i = i.step(v, s1, texts[:, 1], masks[:, 1])
         assert not torch.allclose(s2e, s2i), 'e multiplies by V again, i does not'
     assert v.shape[1] == (TEST.model.map_size // 16) ** 2, 'class token dropped'
+
+
+def test_bayes_accumulation_adds_each_turns_evidence():
+    """Check accumulate='bayes': B_t = motion(B_{t-1}) + E_t, with E_t DiaLoc-e's head on S_t."""
+    model = build_model(replace(TEST.model, accumulate='bayes', motion_kernel=3)).eval()
+    maps, texts, masks = _inputs(model)
+    with torch.no_grad():
+        v = model.encode_map(maps)
+        s0, b0 = model.initial_state(v)
+        assert torch.equal(s0, torch.ones_like(v)) and not b0.any()
+        s1, b1 = model.step(v, (s0, b0), texts[:, 0], masks[:, 0])
+        evidence = model.head(s1, model.vit.patch_embed.grid_size)
+        centred0 = b0 - b0.flatten(1).logsumexp(-1)[:, None, None]
+        keep = torch.sigmoid(torch.tensor(4.0))          # the untrained gate: keep ~ 0.98
+        assert torch.allclose(b1, keep * centred0 + evidence, atol=1e-4)
+        s2, b2 = model.step(v, (s1, b1), texts[:, 1], masks[:, 1])
+        centred1 = b1 - b1.flatten(1).logsumexp(-1)[:, None, None]
+        e2 = model.head(s2, model.vit.patch_embed.grid_size)
+        spread = torch.sigmoid(torch.tensor(-4.0))
+        dilated = torch.nn.functional.max_pool2d(centred1[:, None], 3, 1, 1)[:, 0]
+        expected = keep * ((1 - spread) * centred1 + spread * dilated) + e2
+        assert torch.allclose(b2, expected, atol=1e-4)
+        assert torch.equal(model.heatmap((s2, b2)), b2)
+    with pytest.raises(ValueError, match="accumulate='bayes' needs"):
+        replace(TEST.model, accumulate='bayes', mode='single')
 
 
 def test_text_changes_the_belief():

@@ -87,6 +87,55 @@ def test_a_few_steps_learn_a_batch(tiny_synth, text_encoder):
     assert losses[-1] < 0.6 * losses[0]
 
 
+def test_turn_buckets_cover_every_episode_once_with_one_length_per_batch():
+    """Check the bucketed batches: a permutation, one turn count each, seeded."""
+    from dialoc_ros.model.data import TurnBuckets
+
+    lengths = [1, 2, 3, 4, 2, 3, 3, 1, 2, 6, 5, 2, 3, 3, 4] * 7
+    buckets = TurnBuckets(lengths, batch_size=4, seed=3, chunk=2)
+    batches = list(buckets)
+    assert sorted(i for b in batches for i in b) == list(range(len(lengths)))
+    assert all(len({lengths[i] for i in b}) == 1 and len(b) <= 4 for b in batches)
+    assert batches == list(TurnBuckets(lengths, 4, 3, 2)) and len(buckets) == len(batches)
+    buckets.set_epoch(1)
+    assert list(buckets) != batches
+
+
+def test_bayes_posterior_recipe_trains_with_cached_maps(tiny_synth, tmp_path, monkeypatch):
+    """Check the frozen-encoder recipe: V computed once per map, posterior targets, a best.pt."""
+    from dialoc_ros.model import train as train_module
+
+    calls = []
+    original = train_module.EncodedMaps.__call__
+
+    def counting(self, batch):
+        calls.append(len(self.features))
+        return original(self, batch)
+
+    monkeypatch.setattr(train_module.EncodedMaps, '__call__', counting)
+    out = tmp_path / 'bayes'
+    assert _train(tiny_synth, out, tmp_path / 'cache', 'train.epochs=2',
+                  'model.accumulate=bayes', 'model.motion_kernel=3', 'train.target=posterior',
+                  'train.encoder_lr_scale=0', 'train.augment=false', 'train.beta=0',
+                  'train.select_decode=acc5', f'train.select_root={tiny_synth}') == 0
+    assert calls, 'the cached path ran'
+    maps = {(e.scan, e.final.floor) for e in WayDataset(tiny_synth).episodes('train')}
+    assert calls[-1] <= len(maps), 'each map encoded once (one style: floorplan)'
+    log = [json.loads(x) for x in (out / 'log.jsonl').read_text().splitlines()]
+    assert log[-1]['val']['decode'] == 'acc5'
+    model, config, _ = checkpoint.load(out / 'best.pt')
+    assert config.model.accumulate == 'bayes' and config.train.target == 'posterior'
+
+
+def test_posterior_target_needs_facts(tiny_synth, tmp_path):
+    """Check train.target=posterior on a root without facts/ ends in one line, exit 2."""
+    import shutil
+
+    bare = tmp_path / 'bare'
+    shutil.copytree(tiny_synth, bare, ignore=shutil.ignore_patterns('facts'))
+    assert _train(bare, tmp_path / 'run', tmp_path / 'cache', 'train.target=posterior') == 2
+
+
 def test_augment_moves_the_ground_truth_with_the_map():
     """Check the 180-degree turn and the crop keep the marked pixel under the target."""
     image = torch.zeros(3, 32, 64, dtype=torch.uint8)
@@ -94,8 +143,9 @@ def test_augment_moves_the_ground_truth_with_the_map():
     center = torch.tensor([[16.5 / 64, 8.5 / 32]])
     sigma = torch.tensor([[0.01, 0.01]])
     for seed in range(20):
-        out, c, s = augment(image, center, sigma, np.random.default_rng(seed),
-                            (0.75, 1.0), (0.9, 1.0))
+        out, move = augment(image, center, np.random.default_rng(seed), (0.75, 1.0),
+                            (0.9, 1.0))
+        c, s = move(center), move.scale(sigma)
         assert out.shape == image.shape
         assert ((c >= 0) & (c <= 1)).all() and (s >= sigma).all()
         row, col = divmod(int(out.float().sum(0).argmax()), 64)

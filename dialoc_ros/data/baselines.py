@@ -1,4 +1,10 @@
-"""Chance-level baselines: a random node and the node nearest the map centre (floor given)."""
+"""
+Baselines, floor given: chance level and the synthetic benchmark's ceiling.
+
+The chance level is a random node and the node nearest the map centre; the ceiling is the
+synthetic benchmark's ceiling, the medoid of the waypoints consistent with the dialog so far
+(:mod:`dialoc_ros.data.ceiling`; it reads the benchmark's facts, which a real WAY root lacks).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +14,7 @@ from dialoc_ros.data.scoring import Prediction, snap_to_node
 from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, ScanNodes, WayDataset
 import numpy as np
 
-BASELINES = ('random', 'center')
+BASELINES = ('random', 'center', 'oracle')
 
 
 def _floors(episode: Episode, dataset: WayDataset, rng: np.random.Generator
@@ -25,16 +31,24 @@ def _floors(episode: Episode, dataset: WayDataset, rng: np.random.Generator
 
 
 def baseline_predictions(dataset: WayDataset, episodes: Sequence[Episode], name: str,
-                         seed: int = 0) -> dict[str, Prediction]:
+                         seed: int = 0, split: str = '') -> dict[str, Prediction]:
     """
-    Predict with baseline ``name`` (random or center), one viewpoint per turn as well.
+    Predict with baseline ``name`` (random, center or oracle), one viewpoint per turn as well.
 
     ``random`` draws a node of the given floor uniformly at every turn (seeded); ``center``
     snaps the centre of the 1200 x 700 map to the nearest node of the given floor. The floor
-    given is the ground truth's at that turn, as in the scoring.
+    given is the ground truth's at that turn, as in the scoring. ``oracle`` answers the medoid
+    of the consistent set after each turn, read from the facts of ``split``.
     """
     if name not in BASELINES:
         raise ValueError(f'baseline {name!r}: expected one of {", ".join(BASELINES)}')
+    if name == 'oracle':
+        from dialoc_ros.data.ceiling import oracle_predictions
+        from dialoc_ros.data.facts import BenchmarkFacts
+
+        if not split:
+            raise ValueError('the oracle baseline needs the split, to read its facts')
+        return oracle_predictions(dataset, episodes, BenchmarkFacts(dataset.root, split))
     rng = np.random.default_rng(seed)
     centre_xy = (MAP_WIDTH_PX / 2, MAP_HEIGHT_PX / 2)
 

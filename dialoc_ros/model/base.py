@@ -88,7 +88,11 @@ class TurnByTurn(nn.Module):
         one True token so that attention stays defined. In single-shot mode T is 1 and the one
         "turn" is the whole dialog.
         """
-        encoded = self.encode_map(maps)
+        return self.run(self.encode_map(maps), texts, text_masks)
+
+    def run(self, encoded: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor
+            ) -> torch.Tensor:
+        """:meth:`forward` on maps already encoded (a frozen encoder's cached output)."""
         state = self.initial_state(encoded)
         out = []
         for t in range(texts.shape[1]):

@@ -12,6 +12,8 @@ from typing import Any
 
 ARCHITECTURES = ('dialoc', 'lingunet')
 MODES = ('e', 'i', 'single')
+ACCUMULATIONS = ('state', 'bayes')
+TARGETS = ('gaussian', 'posterior')
 VIT_STEMS = ('patch', 'conv', 'resnet')
 
 
@@ -39,6 +41,13 @@ class ModelConfig:
     fusion_heads: int = 3
     fusion_mlp_ratio: float = 2.0
     dropout: float = 0.0
+    # How turns add up. 'state': the heatmap is read from S_t alone (the paper). 'bayes': the
+    # head reads each S_t as that turn's evidence, and the belief is a Bayes filter over turns
+    # in log space, B_t = motion_t(B_{t-1}) + E_t, whose motion step (a learnt, text-gated
+    # max-pool dilation and decay of B_{t-1}) lets a walk spread the old belief. The state
+    # update S_t = Phi(V * S_{t-1}, L_t) is DiaLoc-e's either way.
+    accumulate: str = 'state'
+    motion_kernel: int = 9               # 'bayes': dilation window, heatmap cells (odd)
     # Head: the G x G' token grid (14 x 14 at 224) to a 4G x 4G' map of logits; heatmap_size
     # is its rows (56 at 224).
     heatmap_size: int = 56
@@ -60,6 +69,15 @@ class ModelConfig:
             raise ValueError(f'model.arch {self.arch!r}: expected one of {ARCHITECTURES}')
         if self.mode not in MODES:
             raise ValueError(f'model.mode {self.mode!r}: expected one of {MODES}')
+        if self.accumulate not in ACCUMULATIONS:
+            raise ValueError(f'model.accumulate {self.accumulate!r}: expected one of '
+                             f'{ACCUMULATIONS}')
+        if self.accumulate == 'bayes' and (self.arch != 'dialoc' or self.mode == 'single'):
+            raise ValueError("model.accumulate='bayes' needs model.arch=dialoc and a "
+                             "multi-shot model.mode ('e' or 'i')")
+        if self.motion_kernel < 1 or self.motion_kernel % 2 == 0:
+            raise ValueError(f'model.motion_kernel must be odd and positive, '
+                             f'got {self.motion_kernel}')
         if self.vit_stem not in VIT_STEMS:
             raise ValueError(f'model.vit_stem {self.vit_stem!r}: expected one of {VIT_STEMS}')
         if not 0.0 <= self.vit_drop_path < 1.0:
@@ -91,16 +109,29 @@ class TrainConfig:
     warmup_steps: int = 0
     grad_clip: float = 1.0
     sigma_m: float = 3.0                 # Gaussian target, metres
+    # What the heatmap after each turn is trained towards. 'gaussian': a Gaussian at the true
+    # spot (the paper). 'posterior': the benchmark's consistent set after that turn (the
+    # waypoints where everything said so far holds, from facts/), each a Gaussian of sigma_m,
+    # mixed with the true spot's Gaussian by target_truth_weight. Needs a synthetic root.
+    target: str = 'gaussian'
+    target_truth_weight: float = 0.25
     alpha: float = 0.0                   # multi-shot decay
     beta: float = 1.0                    # auxiliary loss weight
     map_style: str = 'floorplan'         # 'floorplan', 'occupancy' or 'mixed'
     paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog
     max_turns: int = 6                   # longer dialogs keep their last turns
     augment: bool = True                 # colour jitter, resized crop, 180-degree rotation
+    # Batches of dialogs of the same length (shuffled within chunks of 64 batches), so that
+    # short dialogs are not padded to the longest of a random batch.
+    bucket_turns: bool = True
     crop_scale: tuple[float, float] = (0.75, 1.0)
     crop_ratio: tuple[float, float] = (0.9, 1.0)
     select_metric: str = 'acc5'          # best checkpoint on valUnseen: acc5, acc0 or le
     select_split: str = 'valUnseen'
+    # Where that split is read: '' is the training root; another benchmark root keeps the
+    # selection seed apart from the training seed.
+    select_root: str = ''
+    select_decode: str = 'argmax'        # the decode rule the selection scores (scoring.DECODERS)
     eval_every: int = 1                  # epochs between validations
     val_limit: int = 0                   # episodes per validation (0 = all)
     train_limit: int = 0                 # episodes of train used (0 = all)
@@ -115,6 +146,13 @@ class TrainConfig:
                              'occupancy or mixed')
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f'train.alpha must be in [0, 1], got {self.alpha}')
+        if self.select_decode not in ('argmax', 'acc5', 'le'):
+            raise ValueError(f'train.select_decode {self.select_decode!r}: argmax, acc5 or le')
+        if self.target not in TARGETS:
+            raise ValueError(f'train.target {self.target!r}: expected one of {TARGETS}')
+        if not 0.0 <= self.target_truth_weight <= 1.0:
+            raise ValueError('train.target_truth_weight must be in [0, 1], '
+                             f'got {self.target_truth_weight}')
         if self.select_metric not in ('acc5', 'acc0', 'le'):
             raise ValueError(f'train.select_metric {self.select_metric!r}: acc5, acc0 or le')
         if not 0.0 <= self.encoder_lr_scale <= 1.0:
@@ -236,6 +274,22 @@ PRESETS: dict[str, Config] = {
         train=TrainConfig(epochs=10, batch_size=16, lr=5e-4, weight_decay=0.05,
                           warmup_steps=100, sigma_m=1.0, alpha=1.0, beta=1.0,
                           map_style='mixed', paraphrase_p=0.3, bf16=True, val_limit=300)),
+    # The recipe of issue 18's quality work, for 2 CPU cores: tiny-cpu's architecture with
+    # the map-pre-trained ViT frozen (model.vit_weights) and its output cached per map (no map
+    # augmentation: many generated buildings instead), turns bucketed by dialog length, the
+    # per-turn evidence added up in log space (accumulate='bayes'), each turn trained towards
+    # the benchmark's consistent set (target='posterior'), no auxiliary loss (the posterior
+    # already keeps early beliefs spread), epochs selected by Acc@5 under the acc5 decode.
+    'tiny-cpu-bayes': Config(
+        model=ModelConfig(vit='vit_tiny_patch16_224', vit_depth=6, vit_stem='conv',
+                          fusion_depth=1, fusion_heads=3, head_channels=48,
+                          accumulate='bayes', lingunet_map_hw=(228, 390),
+                          lingunet_channels=48, lingunet_lstm=128),
+        train=TrainConfig(epochs=4, batch_size=16, lr=5e-4, encoder_lr_scale=0.0,
+                          weight_decay=0.05, warmup_steps=200, sigma_m=1.0, alpha=1.0,
+                          beta=0.0, target='posterior', target_truth_weight=0.25,
+                          map_style='mixed', paraphrase_p=0.3, augment=False,
+                          bucket_turns=True, select_decode='acc5', val_limit=300)),
     # The paper's setting: ViT-B/16 (ImageNet-21k weights from a local file), BERT-base from
     # a local folder, depth 3, batch 16, 30 epochs, AdamW 2e-5, the paper's augmentations.
     'paper': Config(

@@ -1,9 +1,12 @@
 """
 Episodes as tensors: maps resized for the model, cached text features, per-turn targets.
 
-A sample holds the map (uint8, the model's input size), each turn's text features (or the whole
+A sample holds the map (uint8, the model's input size, and its id in the :class:`MapStore`, so
+that a frozen encoder's output can be cached per map), each turn's text features (or the whole
 dialog's for single-shot), and each turn's ground truth in normalised coordinates with the
-target's sigma, so that the Gaussian target is made after the augmentations, on the device.
+target's sigma, so that the target is made after the augmentations, on the device. With the
+benchmark's facts, a sample also holds each turn's consistent waypoints (normalised), for the
+posterior target.
 Augmentations (training only) transform the map and the ground truth together: colour jitter,
 random resized crop that keeps every turn's location, and a random 180-degree rotation.
 """
@@ -13,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+from dialoc_ros.data.facts import BenchmarkFacts
 from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, map_to_rgb, MAP_WIDTH_PX, WayDataset
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.text import pad_features, TextCache
@@ -42,6 +46,7 @@ class MapStore:
         self.dataset = dataset
         self.size_hw = size_hw
         self.maps: dict[tuple[str, int, str], torch.Tensor] = {}
+        self.ids: dict[tuple[str, int, str], int] = {}
 
     def get(self, scan: str, floor: int, style: str) -> torch.Tensor:
         """Return the map of ``scan`` at ``floor`` in ``style`` as uint8 [3, rows, cols]."""
@@ -49,7 +54,12 @@ class MapStore:
         if key not in self.maps:
             rgb = map_to_rgb(self.dataset.load_map(scan, floor, style))
             self.maps[key] = resize_map(rgb, self.size_hw)
+            self.ids[key] = len(self.ids)
         return self.maps[key]
+
+    def id_of(self, scan: str, floor: int, style: str) -> int:
+        """Return the store's number of a map it has loaded (stable for the store's life)."""
+        return self.ids[(scan, floor, style)]
 
 
 @dataclass
@@ -62,6 +72,8 @@ class Sample:
     center_uv: torch.Tensor          # [T, 2] ground truth after each turn, normalised
     sigma_uv: torch.Tensor           # [T, 2] the target's sigma, normalised
     floors: list[int]                # floor given at each turn
+    map_id: int = -1                 # the map's number in the MapStore
+    consistent_uv: list[torch.Tensor] | None = None   # per turn [K_t, 2], with facts
 
 
 def turn_texts(episode: Episode, paraphrased: bool, max_turns: int) -> list[str]:
@@ -101,8 +113,10 @@ class EpisodeDataset(torch.utils.data.Dataset):
 
     def __init__(self, dataset: WayDataset, episodes: Sequence[Episode], config: Config,
                  texts: TextCache, maps: MapStore, style: str, text_form: str,
-                 augment: bool = False, paraphrases: dict[str, Episode] | None = None):
+                 augment: bool = False, paraphrases: dict[str, Episode] | None = None,
+                 facts: BenchmarkFacts | None = None):
         self.dataset = dataset
+        self.facts = facts
         self.episodes = list(episodes)
         self.config = config
         self.texts = texts
@@ -163,21 +177,61 @@ class EpisodeDataset(torch.utils.data.Dataset):
         sigma_px = cfg.sigma_m * px_per_m
         sigma = torch.stack([sigma_px / MAP_WIDTH_PX, sigma_px / MAP_HEIGHT_PX], 1).float()
         image = self.maps.get(e.scan, e.final.floor, style)
+        consistent = self._consistent(e, first) if self.facts is not None else None
         if self.augment and cfg.augment:
-            image, center, sigma = augment(image, center, sigma, rng, cfg.crop_scale,
-                                           cfg.crop_ratio)
-        return Sample(index, image, texts, center, sigma, [loc.floor for loc in locations])
+            image, move = augment(image, center, rng, cfg.crop_scale, cfg.crop_ratio)
+            center, sigma = move(center), move.scale(sigma)
+            if consistent is not None:
+                consistent = [move(c) for c in consistent]
+        return Sample(index, image, texts, center, sigma, [loc.floor for loc in locations],
+                      self.maps.id_of(e.scan, e.final.floor, style), consistent)
+
+    def _consistent(self, e: Episode, first: int) -> list[torch.Tensor]:
+        """Each kept turn's consistent waypoints on the floor given, normalised [K, 2]."""
+        assert self.facts is not None
+        if e.episode_id not in self.facts:
+            raise ValueError(f'episode {e.episode_id} has no facts in {self.facts.root}')
+        pixels = self.dataset.node_pixels(e.scan)
+        out = []
+        for t in range(first, e.num_turns):
+            floor = e.turn_location(t).floor
+            vps = self.facts.consistent_on_floor(e.episode_id, t, floor) or \
+                [e.turn_location(t).viewpoint]
+            out.append(torch.tensor([[pixels[vp].pixel_xy[0] / MAP_WIDTH_PX,
+                                      pixels[vp].pixel_xy[1] / MAP_HEIGHT_PX] for vp in vps],
+                                    dtype=torch.float32))
+        return out
 
 
-def augment(image: torch.Tensor, center: torch.Tensor, sigma: torch.Tensor,
-            rng: np.random.Generator, scale: tuple[float, float], ratio: tuple[float, float]
-            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+@dataclass
+class Move:
+    """Where normalised map points go under an augmentation: a crop window, then a flip."""
+
+    origin: torch.Tensor = torch.zeros(2)
+    size: torch.Tensor = torch.ones(2)
+    flipped: bool = False
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        """Move points [..., 2] (u, v)."""
+        points = (points - self.origin) / self.size
+        return 1.0 - points if self.flipped else points
+
+    def scale(self, lengths: torch.Tensor) -> torch.Tensor:
+        """Scale lengths [..., 2] (sigmas) with the crop."""
+        return lengths / self.size
+
+
+def augment(image: torch.Tensor, keep: torch.Tensor, rng: np.random.Generator,
+            scale: tuple[float, float], ratio: tuple[float, float]
+            ) -> tuple[torch.Tensor, Move]:
     """
-    Colour jitter, a resized crop that keeps every ground-truth point, a 180-degree rotation.
+    Colour jitter, a resized crop that keeps every ``keep`` point, a 180-degree rotation.
 
-    ``center`` and ``sigma`` are [T, 2] in normalised coordinates and move with the map.
+    ``keep`` [T, 2] (the ground truth, normalised) must stay inside the crop. Returns the new
+    image and the :class:`Move` that takes normalised points of the old map to the new one.
     """
     _, rows, cols = image.shape
+    move = Move()
     for _ in range(10):
         area = rng.uniform(*scale)
         aspect = rng.uniform(*ratio)
@@ -187,23 +241,22 @@ def augment(image: torch.Tensor, center: torch.Tensor, sigma: torch.Tensor,
         h = min(1.0, float(np.sqrt(area / aspect)))
         u0 = rng.uniform(0.0, 1.0 - w)
         v0 = rng.uniform(0.0, 1.0 - h)
-        inside = ((center[:, 0] >= u0) & (center[:, 0] <= u0 + w) &
-                  (center[:, 1] >= v0) & (center[:, 1] <= v0 + h)).all()
+        inside = ((keep[:, 0] >= u0) & (keep[:, 0] <= u0 + w) &
+                  (keep[:, 1] >= v0) & (keep[:, 1] <= v0 + h)).all()
         if inside:
             c0, c1 = int(round(u0 * cols)), int(round((u0 + w) * cols))
             r0, r1 = int(round(v0 * rows)), int(round((v0 + h) * rows))
-            crop = image[:, r0:max(r1, r0 + 1), c0:max(c1, c0 + 1)][None].float()
+            c1, r1 = max(c1, c0 + 1), max(r1, r0 + 1)
+            crop = image[:, r0:r1, c0:c1][None].float()
             image = F.interpolate(crop, size=(rows, cols), mode='bilinear',
                                   align_corners=False)[0].round().clamp(0, 255).to(torch.uint8)
-            center = (center - torch.tensor([c0 / cols, r0 / rows])) / torch.tensor(
-                [(max(c1, c0 + 1) - c0) / cols, (max(r1, r0 + 1) - r0) / rows])
-            sigma = sigma / torch.tensor([(max(c1, c0 + 1) - c0) / cols,
-                                          (max(r1, r0 + 1) - r0) / rows])
+            move = Move(torch.tensor([c0 / cols, r0 / rows]),
+                        torch.tensor([(c1 - c0) / cols, (r1 - r0) / rows]))
             break
     if rng.random() < 0.5:
         image = image.flip(1, 2)
-        center = 1.0 - center
-    return colour_jitter(image, rng), center, sigma
+        move.flipped = True
+    return colour_jitter(image, rng), move
 
 
 def colour_jitter(image: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
@@ -227,6 +280,9 @@ class Batch:
     num_turns: torch.Tensor
     center_uv: torch.Tensor          # [B, T, 2]
     sigma_uv: torch.Tensor           # [B, T, 2]
+    map_ids: torch.Tensor            # [B] the maps' numbers in the MapStore
+    consistent_uv: torch.Tensor      # [B, T, K, 2] consistent waypoints (K = 0 without facts)
+    consistent_mask: torch.Tensor    # [B, T, K]
 
     def to(self, device: torch.device) -> 'Batch':
         """Move every tensor to ``device``."""
@@ -249,6 +305,53 @@ def collate(samples: Sequence[Sample]) -> Batch:
     for i, s in enumerate(samples):
         center[i, :len(s.texts)] = s.center_uv
         sigma[i, :len(s.texts)] = s.sigma_uv
+    k = max((len(c) for s in samples for c in (s.consistent_uv or [])), default=0)
+    points = torch.zeros(len(samples), turns, k, 2)
+    point_mask = torch.zeros(len(samples), turns, k, dtype=torch.bool)
+    for i, s in enumerate(samples):
+        for t, c in enumerate(s.consistent_uv or []):
+            points[i, t, :len(c)] = c
+            point_mask[i, t, :len(c)] = True
     return Batch(torch.tensor([s.index for s in samples]),
                  torch.stack([s.map_u8 for s in samples]),
-                 texts, masks, torch.tensor([len(s.texts) for s in samples]), center, sigma)
+                 texts, masks, torch.tensor([len(s.texts) for s in samples]), center, sigma,
+                 torch.tensor([s.map_id for s in samples]), points, point_mask)
+
+
+class TurnBuckets(torch.utils.data.Sampler):
+    """
+    Batches of episodes with the same number of kept turns, in a seeded random order.
+
+    Episodes are shuffled, cut into chunks of ``chunk`` batches, sorted by turn count within a
+    chunk and cut into batches; the batches are then shuffled. Every episode is in one batch
+    per epoch (the last of a length may be short).
+    """
+
+    def __init__(self, lengths: Sequence[int], batch_size: int, seed: int, chunk: int = 64):
+        self.lengths = np.asarray(lengths)
+        self.batch_size, self.seed, self.chunk = batch_size, seed, chunk
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Draw another order for ``epoch``."""
+        self.epoch = epoch
+
+    def _batches(self) -> list[list[int]]:
+        rng = np.random.default_rng([self.seed, self.epoch, 7])
+        order = rng.permutation(len(self.lengths))
+        size = self.batch_size * self.chunk
+        batches = []
+        for start in range(0, len(order), size):
+            part = order[start:start + size]
+            part = part[np.argsort(self.lengths[part], kind='stable')]
+            for length in np.unique(self.lengths[part]):
+                same = part[self.lengths[part] == length]
+                batches += [same[i:i + self.batch_size].tolist()
+                            for i in range(0, len(same), self.batch_size)]
+        return [batches[i] for i in rng.permutation(len(batches))]
+
+    def __iter__(self):
+        return iter(self._batches())
+
+    def __len__(self) -> int:
+        return len(self._batches())

@@ -11,6 +11,13 @@ them followed by a LayerNorm (which keeps S at unit scale across turns). The sta
 - DiaLoc-i (implicit): S_0 = V, S_t = Phi(S_{t-1}, L_t)
 - single-shot: one step with the whole dialog as L.
 
+With ``accumulate='bayes'`` the head reads each S_t as the evidence E_t of turn t, and the
+heatmap is a Bayes filter over turns in log space: B_0 = 0, B_t = motion_t(B_{t-1}) + E_t. The
+motion step is gated by the turn's text: a decay keep_t in (0, 1) of the old belief (facts of a
+room left behind stop holding) and a share spread_t of it replaced by its max-pool dilation (the
+observer walked somewhere near). Intersecting what each turn allows is then the default, not
+something the state has to learn. The state is the pair (S_t, B_t).
+
 The head reads S as a 14 x 14 x C map and upsamples it to a 56 x 56 heatmap of logits (at the
 paper's square 224 input; ``map_width`` keeps more of a wide map's columns).
 """
@@ -23,6 +30,7 @@ from dialoc_ros.model.base import TurnByTurn
 from dialoc_ros.model.config import ModelConfig
 import torch
 from torch import nn
+import torch.nn.functional as F
 
 
 def build_vit(config: ModelConfig) -> nn.Module:
@@ -75,7 +83,11 @@ def resnet_stem(dim: int) -> nn.Sequential:
 
 
 def load_vit_weights(vit: nn.Module, path: Path) -> None:
-    """Load ViT weights from a local .npz (original ViT), .safetensors or torch file."""
+    """
+    Load ViT weights from a local .npz (original ViT), .safetensors or torch file.
+
+    A dialoc_ros checkpoint works too: its ViT's weights are taken (``vit.`` keys).
+    """
     if not path.is_file():
         raise FileNotFoundError(f'model.vit_weights: {path} not found')
     if path.suffix == '.npz':
@@ -86,8 +98,11 @@ def load_vit_weights(vit: nn.Module, path: Path) -> None:
 
         state = load_file(str(path))
     else:
-        state = torch.load(path, map_location='cpu', weights_only=True)
+        with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
+            state = torch.load(path, map_location='cpu', weights_only=True)
         state = state.get('state_dict', state.get('model', state))
+        if any(k.startswith('vit.') for k in state):   # a dialoc_ros checkpoint: its ViT
+            state = {k[4:]: v for k, v in state.items() if k.startswith('vit.')}
     # A conv or ResNet stem keeps its weights only from a file made for the same stem (such as
     # `dialoc pretrain`'s); an original ViT's 16 x 16 patch projection does not fit it.
     own = vit.state_dict()
@@ -169,6 +184,8 @@ class DiaLoc(TurnByTurn):
         # compounds and the state grew about 2x per turn, flattening later beliefs.
         self.fusion_norm = nn.LayerNorm(dim)
         self.head = HeatmapHead(dim, config.head_channels)
+        if config.accumulate == 'bayes':
+            self.motion = MotionGate(dim, config.motion_kernel)
 
     def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
         """Encode maps [B, 3, rows, cols] (normalised) to patch tokens V [B, M, C]."""
@@ -179,19 +196,59 @@ class DiaLoc(TurnByTurn):
         """Return the ViT."""
         return self.vit
 
-    def initial_state(self, v: torch.Tensor) -> torch.Tensor:
-        """Return S_0: ones for DiaLoc-e, V itself for DiaLoc-i and single-shot."""
-        return torch.ones_like(v) if self.config.mode == 'e' else v
+    def initial_state(self, v: torch.Tensor):
+        """Return S_0 (ones for DiaLoc-e, V for DiaLoc-i and single-shot), with B_0 if Bayes."""
+        s0 = torch.ones_like(v) if self.config.mode == 'e' else v
+        if self.config.accumulate != 'bayes':
+            return s0
+        rows, cols = self.vit.patch_embed.grid_size
+        return s0, v.new_zeros(v.shape[0], 4 * rows, 4 * cols)
 
-    def step(self, v: torch.Tensor, state: torch.Tensor, text: torch.Tensor,
-             text_mask: torch.Tensor) -> torch.Tensor:
+    def step(self, v: torch.Tensor, state, text: torch.Tensor, text_mask: torch.Tensor):
         """Advance the state by one turn; ``text`` [B, N, text_dim] are encoder features."""
-        x = v * state if self.config.mode == 'e' else state
+        s, belief = state if self.config.accumulate == 'bayes' else (state, None)
+        x = v * s if self.config.mode == 'e' else s
         t = self.text_proj(text)
         for block in self.fusion:
             x = block(x, t, text_mask)
-        return self.fusion_norm(x)
+        s = self.fusion_norm(x)
+        if belief is None:
+            return s
+        evidence = self.head(s, self.vit.patch_embed.grid_size)
+        return s, self.motion(belief, t, text_mask) + evidence
 
-    def heatmap(self, state: torch.Tensor) -> torch.Tensor:
+    def heatmap(self, state) -> torch.Tensor:
         """Read a state as heatmap logits [B, H, W]."""
+        if self.config.accumulate == 'bayes':
+            return state[1]
         return self.head(state, self.vit.patch_embed.grid_size)
+
+
+class MotionGate(nn.Module):
+    """
+    The Bayes filter's motion step: B -> keep * ((1 - spread) * B + spread * dilate(B)).
+
+    keep and spread come from the turn's mean text token. They start near keep = 1, spread = 0
+    (no motion), so an untrained gate multiplies the turns' evidence as a static filter does.
+    """
+
+    def __init__(self, dim: int, kernel: int):
+        super().__init__()
+        self.kernel = kernel
+        self.gate = nn.Linear(dim, 2)
+        nn.init.zeros_(self.gate.weight)
+        with torch.no_grad():
+            self.gate.bias.copy_(torch.tensor([4.0, -4.0]))
+
+    def forward(self, belief: torch.Tensor, text: torch.Tensor, text_mask: torch.Tensor
+                ) -> torch.Tensor:
+        """Move ``belief`` [B, H, W] (log space) by the turn ``text`` [B, N, C]."""
+        m = text_mask.unsqueeze(-1).to(text.dtype)
+        pooled = (text * m).sum(1) / m.sum(1).clamp(min=1.0)
+        keep, spread = torch.sigmoid(self.gate(pooled)).unbind(-1)
+        # Centre the log-belief first so that the decay shrinks its contrasts, not a constant.
+        centred = belief - belief.flatten(1).logsumexp(-1)[:, None, None]
+        dilated = F.max_pool2d(centred[:, None], self.kernel, stride=1,
+                               padding=self.kernel // 2)[:, 0]
+        mixed = (1 - spread)[:, None, None] * centred + spread[:, None, None] * dilated
+        return keep[:, None, None] * mixed

@@ -15,9 +15,12 @@ from pathlib import Path
 import time
 from typing import Any
 
+from dialoc_ros.data.baselines import baseline_predictions
+from dialoc_ros.data.ceiling import ceiling_report, format_ceiling
+from dialoc_ros.data.facts import BenchmarkFacts, has_facts
 from dialoc_ros.data.scoring import (
-    BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_predictions,
-    snap_to_node, write_metrics, write_predictions)
+    BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_episodes,
+    score_predictions, snap_to_node, write_metrics, write_predictions)
 from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config
@@ -134,6 +137,25 @@ def score_beliefs(dataset: WayDataset, beliefs: list[EpisodeBelief], per_turn: b
                              where='evaluation', confidences=confidences)
 
 
+def against_ceiling(dataset: WayDataset, split: str, beliefs: list[EpisodeBelief]
+                    ) -> dict[str, Any]:
+    """
+    Read beliefs against the ceiling (:mod:`dialoc_ros.data.ceiling`), with the centre per turn.
+
+    Only scoring reads the facts; the beliefs were made from the map and the dialog alone.
+    """
+    episodes = [b.episode for b in beliefs]
+    facts = BenchmarkFacts(dataset.root, split)
+    report = ceiling_report(dataset, episodes, to_predictions(beliefs, per_turn=True), facts)
+    centre = score_episodes(dataset, episodes, baseline_predictions(dataset, episodes, 'center'),
+                            'centre')
+    longest = max(e.num_turns for e in episodes)
+    report['per_turn']['centre_acc5_pct'] = [
+        round(100.0 * float(np.mean([s.turn_errors_m[t] <= 5.0 for s in centre
+                                     if s.num_turns > t])), 2) for t in range(longest)]
+    return report
+
+
 def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: TextEncoder,
                     style: str, multi: bool, limit: int = 0, cache_path: Path | None = None,
                     maps: MapStore | None = None, progress: bool = True) -> EpisodeDataset:
@@ -173,6 +195,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     seconds = time.perf_counter() - started
     per_turn = mode == 'multi'
     metrics = score_beliefs(dataset, beliefs, per_turn)
+    if per_turn and has_facts(data_root, split):
+        metrics['ceiling'] = against_ceiling(dataset, split, beliefs)
     metrics.update(split=split, mode=mode, map_style=style, decode=decode,
                    arch=config.model.arch,
                    model_mode=config.model.mode,
@@ -188,5 +212,7 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     (out / 'config.json').write_text(json.dumps(config.to_dict(), indent=1) + '\n')
     if progress:
         print(format_metrics(metrics, f'{config.model.arch}-{config.model.mode} on {split} '
-                             f'({mode}-shot, {style} maps)'))
+                             f'({mode}-shot, {style} maps, {decode} decode)'))
+        if 'ceiling' in metrics:
+            print(format_ceiling(metrics['ceiling']))
     return metrics

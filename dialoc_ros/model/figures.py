@@ -48,6 +48,24 @@ def plot_per_turn(by_length: dict[str, Any], key: str, ylabel: str, path: Path) 
     plt.close(fig)
 
 
+def plot_against_ceiling(per_turn: dict[str, list], path: Path) -> None:
+    """Plot Acc@5 after each turn for named series (model, ceiling, centre), None skipped."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    styles = {'ceiling': {'color': 'k', 'linestyle': '--'}, 'centre': {'color': 'grey'}}
+    for name, values in per_turn.items():
+        turns = [t + 1 for t, v in enumerate(values) if v is not None]
+        ax.plot(turns, [v for v in values if v is not None], marker='o', label=name,
+                **styles.get(name, {}))
+    ax.set(xlabel='after turn', ylabel='Acc@5 (%)', ylim=(0, 100),
+           title='Acc@5 per turn against the ceiling')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot_strip(dataset: WayDataset, belief, style: str, path: Path) -> None:
     """Plot the map with the ground truth, then the belief after each turn over the map."""
     plt = _pyplot()
@@ -79,7 +97,11 @@ def plot_strip(dataset: WayDataset, belief, style: str, path: Path) -> None:
 
 def write_figures(out: Path, metrics: dict[str, Any], beliefs: Sequence, dataset: WayDataset,
                   style: str, strips: int = 4) -> list[Path]:
-    """Write cmc.png, le_per_turn.png, confidence_per_turn.png and qualitative strips."""
+    """
+    Write cmc.png, le_per_turn.png, confidence_per_turn.png and qualitative strips.
+
+    With the benchmark's facts (``metrics['ceiling']``), also ceiling_per_turn.png.
+    """
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / 'cmc.png']
     plot_cmc({f'{metrics.get("arch", "")}-{metrics.get("model_mode", "")}': metrics['cmc']},
@@ -89,6 +111,12 @@ def write_figures(out: Path, metrics: dict[str, Any], beliefs: Sequence, dataset
         paths += [out / 'le_per_turn.png', out / 'confidence_per_turn.png']
         plot_per_turn(by_length, 'le_m', 'LE (m)', paths[1])
         plot_per_turn(by_length, 'confidence', 'p at ground truth', paths[2])
+    ceiling = metrics.get('ceiling')
+    if ceiling:
+        paths.append(out / 'ceiling_per_turn.png')
+        plot_against_ceiling({'model': ceiling['per_turn']['acc5_pct'],
+                              'ceiling': ceiling['per_turn']['ceiling_acc5_pct'],
+                              'centre': ceiling['per_turn']['centre_acc5_pct']}, paths[-1])
     longest = sorted(beliefs, key=lambda b: -len(b.probabilities))[:strips]
     for b in longest:
         path = out / f'qualitative_{b.episode.episode_id}.png'

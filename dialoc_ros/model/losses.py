@@ -42,6 +42,54 @@ def gaussian_target(center_uv: torch.Tensor, sigma_uv: torch.Tensor,
     return g / total
 
 
+def consistent_target(points_uv: torch.Tensor, mask: torch.Tensor, sigma_uv: torch.Tensor,
+                      size_hw: tuple[int, int]) -> torch.Tensor:
+    """
+    Draw the consistent set as a heatmap [N, rows, cols] summing to 1: a Gaussian per point.
+
+    ``points_uv`` [N, K, 2] (normalised, u along the columns) with ``mask`` [N, K] True on real
+    points, ``sigma_uv`` [N, 2]; each point gets the same mass (a uniform belief over the
+    waypoints where everything said holds). Gaussians are truncated as in
+    :func:`gaussian_target`; a row without points is all zero.
+    """
+    rows, cols = size_hw
+    v = (torch.arange(rows, dtype=torch.float32, device=points_uv.device) + 0.5) / rows
+    u = (torch.arange(cols, dtype=torch.float32, device=points_uv.device) + 0.5) / cols
+    du = (u[None, None, :] - points_uv[..., 0, None]) / sigma_uv[:, None, 0, None]   # [N,K,C]
+    dv = (v[None, None, :] - points_uv[..., 1, None]) / sigma_uv[:, None, 1, None]   # [N,K,R]
+    gu = torch.exp(-0.5 * du ** 2) * (du.abs() <= TRUNCATE_SIGMAS)
+    gv = torch.exp(-0.5 * dv ** 2) * (dv.abs() <= TRUNCATE_SIGMAS)
+    # Each point's Gaussian sums to 1 (or is dropped when it misses every cell).
+    norm = gu.sum(-1) * gv.sum(-1)
+    weight = mask.float() / norm.clamp(min=1e-12) * (norm > 0)
+    g = torch.einsum('nkr,nkc->nrc', gv * weight[..., None], gu)
+    total = g.sum(dim=(1, 2), keepdim=True)
+    return g / total.clamp(min=1e-12)
+
+
+def belief_target(center_uv: torch.Tensor, sigma_uv: torch.Tensor, size_hw: tuple[int, int],
+                  points_uv: torch.Tensor | None = None, mask: torch.Tensor | None = None,
+                  truth_weight: float = 1.0) -> torch.Tensor:
+    """
+    Make the per-turn target [..., rows, cols]: the true spot's Gaussian, or it and the posterior.
+
+    ``center_uv``/``sigma_uv`` are [..., 2]; with ``points_uv`` [..., K, 2] and ``mask``
+    [..., K] (the consistent set), the target is ``truth_weight`` times the Gaussian at the
+    true spot plus the rest times :func:`consistent_target`. Rows whose set is empty keep the
+    Gaussian alone.
+    """
+    lead = center_uv.shape[:-1]
+    truth = gaussian_target(center_uv.reshape(-1, 2), sigma_uv.reshape(-1, 2), size_hw)
+    if points_uv is None or mask is None or truth_weight >= 1.0 or points_uv.shape[-2] == 0:
+        return truth.view(*lead, *size_hw)
+    post = consistent_target(points_uv.reshape(-1, *points_uv.shape[-2:]),
+                             mask.reshape(-1, mask.shape[-1]), sigma_uv.reshape(-1, 2), size_hw)
+    has = post.flatten(1).sum(1) > 0
+    mixed = torch.where(has[:, None, None], truth_weight * truth + (1 - truth_weight) * post,
+                        truth)
+    return mixed.view(*lead, *size_hw)
+
+
 def kl_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """
     KL(target || softmax(logits)) per heatmap: sum target * (log target - log softmax).

@@ -122,7 +122,9 @@ class TextCache:
         """Encode every text not cached yet."""
         from tqdm import tqdm
 
-        todo = sorted({t for t in texts if (t, max_tokens) not in self.entries})
+        # By length, so that a batch pads its texts to about the same number of tokens.
+        todo = sorted({t for t in texts if (t, max_tokens) not in self.entries},
+                      key=lambda t: (len(t), t))
         bar = tqdm(total=len(todo), desc='text features', unit='turn', disable=not progress)
         for i in range(0, len(todo), batch_size):
             chunk = todo[i:i + batch_size]

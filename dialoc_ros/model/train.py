@@ -17,14 +17,15 @@ from pathlib import Path
 import time
 from typing import Any, Sequence
 
+from dialoc_ros.data.facts import BenchmarkFacts
 from dialoc_ros.data.way import WayDataset, WayFormatError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.base import bf16_autocast, build_model, TurnByTurn
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.data import (
-    collate, EpisodeDataset, MapStore, normalise, text_form_for)
+    Batch, collate, EpisodeDataset, MapStore, normalise, text_form_for, TurnBuckets)
 from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
-from dialoc_ros.model.losses import dialoc_loss, gaussian_target
+from dialoc_ros.model.losses import belief_target, dialoc_loss
 from dialoc_ros.model.text import fingerprint, TextCache, TextEncoder
 import torch
 import torch.distributed as dist
@@ -75,6 +76,36 @@ def param_groups(model: TurnByTurn, lr: float, encoder_lr_scale: float
             {'params': [p for p in params if id(p) in encoder], 'lr': lr * encoder_lr_scale}]
 
 
+class EncodedMaps:
+    """
+    A frozen map encoder's output, computed once per map of a :class:`MapStore`.
+
+    Used when the encoder is frozen and the maps are not augmented, so the same map always
+    gives the same V: then a training step needs no encoder forward at all. The encoder runs in
+    eval mode (its BatchNorm statistics stay as loaded).
+    """
+
+    def __init__(self, model: TurnByTurn):
+        self.model = model
+        self.features: dict[int, torch.Tensor] = {}
+
+    @torch.no_grad()
+    def __call__(self, batch: Batch) -> torch.Tensor:
+        """Return V [B, ...] for the batch's maps, encoding the ones not seen yet."""
+        ids = [int(i) for i in batch.map_ids]
+        todo = sorted({i for i in ids if i not in self.features})
+        if todo:
+            first = {i: ids.index(i) for i in todo}
+            encoder = self.model.map_encoder()
+            was_training = encoder.training
+            encoder.eval()
+            v = self.model.encode_map(normalise(batch.maps[[first[i] for i in todo]]))
+            encoder.train(was_training)
+            for i, feat in zip(todo, v):
+                self.features[i] = feat
+        return torch.stack([self.features[i] for i in ids])
+
+
 def train(config: Config, data_root: Path | str, out: Path | str, resume: bool = False,
           device: str = 'auto', cache_dir: Path | str = 'cache', progress: bool = True
           ) -> dict[str, Any]:
@@ -109,6 +140,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         except WayFormatError:
             if main:
                 print('no paraphrased/train_data.json: training without paraphrases')
+    facts = BenchmarkFacts(data_root, 'train') if cfg.target == 'posterior' else None
     encoder = TextEncoder(config.model.text_encoder, dev)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{fingerprint(encoder.path)}.pt'
@@ -117,7 +149,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     texts = TextCache(encoder, cache_path if main else None)
     train_data = EpisodeDataset(dataset, episodes, config, texts, maps, cfg.map_style,
                                 text_form_for(config.model.mode), augment=True,
-                                paraphrases=paraphrases)
+                                paraphrases=paraphrases, facts=facts)
     keys = train_data.text_keys()
     if main:
         for limit in sorted({k[1] for k in keys}):
@@ -128,18 +160,27 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             texts = TextCache(encoder, cache_path)
             train_data.texts = texts
     val_style = 'floorplan' if cfg.map_style == 'mixed' else cfg.map_style
-    val_data = build_eval_data(dataset, cfg.select_split, config, encoder, val_style,
+    select_dataset = WayDataset(cfg.select_root) if cfg.select_root else dataset
+    val_maps = maps if select_dataset is dataset else MapStore(select_dataset, model.input_hw)
+    val_data = build_eval_data(select_dataset, cfg.select_split, config, encoder, val_style,
                                multi=config.model.mode != 'single', limit=cfg.val_limit,
-                               cache_path=cache_path if main else None, maps=maps,
+                               cache_path=cache_path if main else None, maps=val_maps,
                                progress=progress and main) if main else None
 
     sampler = torch.utils.data.DistributedSampler(train_data, shuffle=True, seed=cfg.seed) \
         if distributed else None
     generator = torch.Generator().manual_seed(cfg.seed)
-    loader = torch.utils.data.DataLoader(
-        train_data, batch_size=cfg.batch_size, shuffle=sampler is None, sampler=sampler,
-        generator=generator if sampler is None else None, collate_fn=collate,
-        num_workers=cfg.workers, drop_last=len(train_data) > cfg.batch_size * world)
+    buckets = None
+    if sampler is None and cfg.bucket_turns:
+        buckets = TurnBuckets([min(e.num_turns, cfg.max_turns) for e in episodes],
+                              cfg.batch_size, cfg.seed)
+        loader = torch.utils.data.DataLoader(train_data, batch_sampler=buckets,
+                                             collate_fn=collate, num_workers=cfg.workers)
+    else:
+        loader = torch.utils.data.DataLoader(
+            train_data, batch_size=cfg.batch_size, shuffle=sampler is None, sampler=sampler,
+            generator=generator if sampler is None else None, collate_fn=collate,
+            num_workers=cfg.workers, drop_last=len(train_data) > cfg.batch_size * world)
 
     # -- model, optimiser, schedule --------------------------------------------------------
     model.to(dev)
@@ -169,6 +210,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         out.mkdir(parents=True, exist_ok=True)
         (out / 'config.json').write_text(json.dumps(config.to_dict(), indent=1) + '\n')
     autocast = bf16_autocast(cfg.bf16, dev)
+    # DistributedDataParallel syncs gradients in its own forward, so it keeps the plain path.
+    cached = EncodedMaps(model) if (cfg.encoder_lr_scale == 0.0 and not cfg.augment
+                                    and not distributed) else None
 
     # -- epochs ----------------------------------------------------------------------------
     started = time.perf_counter()
@@ -176,18 +220,22 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         epoch_started = time.perf_counter()
         net.train()
         train_data.set_epoch(epoch)
-        if sampler is not None:
-            sampler.set_epoch(epoch)
+        for order in (sampler, buckets):
+            if order is not None:
+                order.set_epoch(epoch)
         sums: dict[str, float] = {}
         bar = tqdm(loader, desc=f'epoch {epoch + 1}/{cfg.epochs}', unit='batch',
                    disable=not (progress and main))
         for batch in bar:
             batch = batch.to(dev)
             with autocast:
-                logits = net(normalise(batch.maps), batch.texts, batch.text_masks)
-            b, t, h, w = logits.shape
-            targets = gaussian_target(batch.center_uv.view(-1, 2), batch.sigma_uv.view(-1, 2),
-                                      (h, w)).view(b, t, h, w)
+                if cached is not None:
+                    logits = model.run(cached(batch), batch.texts, batch.text_masks)
+                else:
+                    logits = net(normalise(batch.maps), batch.texts, batch.text_masks)
+            targets = belief_target(batch.center_uv, batch.sigma_uv, logits.shape[-2:],
+                                    batch.consistent_uv, batch.consistent_mask,
+                                    cfg.target_truth_weight if facts is not None else 1.0)
             loss, parts = dialoc_loss(logits.float(), targets, batch.num_turns, cfg.alpha,
                                       cfg.beta)
             optimizer.zero_grad(set_to_none=True)
@@ -205,9 +253,12 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             **{f'train_{k}': round(v / max(1, len(loader)), 5) for k, v in sums.items()},
             'epoch_seconds': round(time.perf_counter() - epoch_started, 1)}
         if main and ((epoch + 1) % cfg.eval_every == 0 or epoch + 1 == cfg.epochs):
-            beliefs = predict(model, val_data, dev, cfg.batch_size, progress=False)
-            metrics = score_beliefs(dataset, beliefs, per_turn=val_data.text_form != 'dialog')
-            record['val'] = {'split': cfg.select_split, 'episodes': len(beliefs),
+            beliefs = predict(model, val_data, dev, cfg.batch_size, progress=False,
+                              decode=cfg.select_decode)
+            metrics = score_beliefs(select_dataset, beliefs,
+                                    per_turn=val_data.text_form != 'dialog')
+            record['val'] = {'split': cfg.select_split, 'root': str(select_dataset.root),
+                             'decode': cfg.select_decode, 'episodes': len(beliefs),
                              **metrics['final']}
             score = _selection_score(metrics, cfg.select_metric)
             if score > best:

@@ -239,6 +239,7 @@ class Turn:
     moved: str = ''                 # '', 'room' or 'within'
     candidates: int = 0             # rooms still consistent after this turn
     candidate_nodes: int = 0        # waypoints still consistent after this turn
+    consistent: list[int] = field(default_factory=list)   # those waypoints (node indices)
 
 
 @dataclass
@@ -316,7 +317,7 @@ def plan_episode(rng: np.random.Generator, scene: Scene) -> EpisodePlan:
         nodes = [i for k in candidates for i in scene.room_nodes.get(k, [])]
         alive = [i for i in nodes if all(scene.node_holds(f, i) for f in pos_said)]
         plan.turns.append(Turn(intent or facts[0].kind, facts, path, moved,
-                               len(candidates), len(alive)))
+                               len(candidates), len(alive), sorted(alive)))
     plan.closing = rng.random() < 0.12
     return plan
 

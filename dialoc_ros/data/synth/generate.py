@@ -15,6 +15,7 @@ from pathlib import Path
 import time
 from typing import Any
 
+from dialoc_ros.data.facts import FACTS_DIR, FACTS_FORMAT
 from dialoc_ros.data.synth.buildings import Building, make_building, scan_name
 from dialoc_ros.data.synth.dialogs import EpisodePlan, plan_episode, Scene, word_plan
 from dialoc_ros.data.synth.graph import build_graph
@@ -117,6 +118,21 @@ def episode_record(sb: SynthBuilding, plan: EpisodePlan, dialog: list[str], epis
                                      for turn in plan.turns]
     record['socketId'] = socket_id
     return record
+
+
+def scan_facts(sb: SynthBuilding) -> dict[str, Any]:
+    """Return the scan's entry of ``facts/scans.json``: viewpoints in node order, their rooms."""
+    floors = {f.level: f for f in sb.building.floors}
+    return {'viewpoints': [n.viewpoint for n in sb.scene.graph.nodes],
+            'rooms': [[n.floor, n.room, floors[n.floor].rooms[n.room].room_type]
+                      for n in sb.scene.graph.nodes]}
+
+
+def episode_facts(sb: SynthBuilding, plan: EpisodePlan) -> dict[str, Any]:
+    """Return an episode's entry of ``facts/{split}_facts.json``: facts, consistent sets."""
+    return {'scan': sb.building.scan,
+            'turns': [{'facts': [[f.kind, *f.values] for f in turn.facts], 'moved': turn.moved,
+                       'consistent': turn.consistent} for turn in plan.turns]}
 
 
 def _write_json(path: Path, obj: Any, indent: int | None = None) -> None:
@@ -230,7 +246,7 @@ def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
     stats: dict[str, SplitStats] = {}
     next_id = 0
     for split, pool, count in plan_splits:
-        records, paraphrased = [], []
+        records, paraphrased, facts = [], [], {}
         stats[split] = SplitStats()
         for k in tqdm(range(count), desc=f'{split} episodes', unit='ep', disable=not progress):
             rng = _rng(seed, _SPLIT_CODES[split], k)
@@ -242,13 +258,18 @@ def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
             record = episode_record(sb, plan, dialog, str(next_id), socket_id, split != 'test')
             next_id += 1
             records.append(record)
+            facts[record['episodeId']] = episode_facts(sb, plan)
             paraphrased.append({**record, 'paraphrasedDialogArray': para})
             stats[split].add(plan)
         _write_json(root / 'way_splits' / f'{split}_data.json', records, indent=1)
         _write_json(root / 'paraphrased' / f'{split}_data.json', paraphrased, indent=1)
+        _write_json(root / FACTS_DIR / f'{split}_facts.json',
+                    {'format': FACTS_FORMAT, 'split': split, 'episodes': facts})
     _write_json(root / 'floorplans' / 'pix2meshDistance.json', tables['pix2mesh'], indent=1)
     _write_json(root / 'floorplans' / 'allScans_Node2pix.json', tables['node2pix'])
     _write_json(root / 'geodistance_nodes.json', tables['geodistance'])
+    _write_json(root / FACTS_DIR / 'scans.json',
+                {sb.building.scan: scan_facts(sb) for sb in buildings})
     waypoints = [int(np.sum([n.floor == f.level for n in sb.scene.graph.nodes]))
                  for sb in buildings for f in sb.building.floors]
     summary = {

@@ -1,0 +1,131 @@
+"""
+The synthetic benchmark's own facts: what each turn said, and where that is true.
+
+The generator plans every episode as facts before it words them, so it knows after every turn
+which waypoints are consistent with everything said so far (the *consistent set*). It writes
+that knowledge beside the WAY layout, in files the WAY reader never opens::
+
+    facts/scans.json            {scan: {"viewpoints": [...], "rooms": [[floor, room, type], ...]}}
+    facts/{split}_facts.json    {"format": ..., "split": ..., "episodes": {id: [turn, ...]}}
+
+where a turn is ``{"facts": [[kind, *values], ...], "moved": ""|"room"|"within",
+"consistent": [node index, ...]}`` with node indices into that scan's ``viewpoints``.
+``rooms[i]`` is the room of viewpoint ``i`` (room 0 of a floor is its hallway).
+
+The facts serve scoring (the ceiling, :mod:`dialoc_ros.data.ceiling`) and training targets
+only: a model's predictions use nothing but the map and the dialog. A real WAY root simply has
+no ``facts/`` folder, and everything that needs it says so in one line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import json
+from pathlib import Path
+from typing import Any
+
+from dialoc_ros.data.way import WayFormatError
+
+FACTS_FORMAT = 'dialoc-synth-facts/1'
+FACTS_DIR = 'facts'
+HALLWAY_ROOM = 0
+# What kind of statement a fact is, for reporting the change a turn makes by kind.
+FACT_GROUPS = {
+    'type': 'room type', 'object': 'object', 'window': 'window', 'doors': 'doors',
+    'through': 'through a door', 'floor': 'floor', 'near': 'near an object',
+    'on': 'standing on', 'facing': 'left/right', 'corner': 'corner/middle',
+    'middle': 'corner/middle', 'hall_door': 'hallway door'}
+
+
+class FactsMissing(WayFormatError):
+    """The root has no facts (a real WAY root, or a benchmark written before facts existed)."""
+
+
+@dataclass(frozen=True)
+class TurnFacts:
+    """One turn: its facts, whether the observer moved, and the consistent viewpoints."""
+
+    facts: tuple[tuple, ...]
+    moved: str
+    consistent: tuple[str, ...]
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        """Each fact's kind (``type``, ``object``, ``facing``, ...), in order."""
+        return tuple(f[0] for f in self.facts)
+
+
+@dataclass(frozen=True)
+class Room:
+    """The room a viewpoint stands in."""
+
+    floor: int
+    index: int
+    room_type: str
+
+    @property
+    def is_hallway(self) -> bool:
+        """Whether this is a floor's hallway."""
+        return self.index == HALLWAY_ROOM
+
+
+class BenchmarkFacts:
+    """The facts of one split of a synthetic benchmark root."""
+
+    def __init__(self, root: Path | str, split: str):
+        self.root, self.split = Path(root), split
+        path = self.root / FACTS_DIR / f'{split}_facts.json'
+        scans_path = self.root / FACTS_DIR / 'scans.json'
+        if not path.is_file() or not scans_path.is_file():
+            raise FactsMissing(f'{self.root}: no {FACTS_DIR}/{split}_facts.json; only a '
+                               'synthetic benchmark written by `dialoc synth` has the facts '
+                               'this needs (a real WAY root has none)')
+        data = _read(path)
+        if not isinstance(data, dict) or data.get('format') != FACTS_FORMAT:
+            raise WayFormatError(f'{path}: expected "format": "{FACTS_FORMAT}"; written by '
+                                 'another version of `dialoc synth`?')
+        scans = _read(scans_path)
+        self.rooms: dict[str, dict[str, Room]] = {}
+        viewpoints: dict[str, list[str]] = {}
+        for scan, entry in scans.items():
+            viewpoints[scan] = entry['viewpoints']
+            self.rooms[scan] = {vp: Room(int(r[0]), int(r[1]), str(r[2]))
+                                for vp, r in zip(entry['viewpoints'], entry['rooms'])}
+        self.scan_of: dict[str, str] = {}
+        self.turns: dict[str, list[TurnFacts]] = {}
+        for episode_id, record in data['episodes'].items():
+            scan = record['scan']
+            if scan not in viewpoints:
+                raise WayFormatError(f'{path}: episode {episode_id}: scan {scan} is not in '
+                                     f'{scans_path}')
+            vps = viewpoints[scan]
+            self.scan_of[episode_id] = scan
+            self.turns[episode_id] = [
+                TurnFacts(tuple(tuple(f) for f in t['facts']), t['moved'],
+                          tuple(vps[i] for i in t['consistent'])) for t in record['turns']]
+
+    def __contains__(self, episode_id: str) -> bool:
+        return episode_id in self.turns
+
+    def room(self, scan: str, viewpoint: str) -> Room:
+        """Return the room of ``viewpoint`` in ``scan``."""
+        return self.rooms[scan][viewpoint]
+
+    def consistent_on_floor(self, episode_id: str, turn: int, floor: int) -> list[str]:
+        """Return the consistent viewpoints after ``turn`` (0-based) that lie on ``floor``."""
+        scan = self.scan_of[episode_id]
+        return [vp for vp in self.turns[episode_id][turn].consistent
+                if self.rooms[scan][vp].floor == floor]
+
+
+def has_facts(root: Path | str, split: str) -> bool:
+    """Whether ``root`` carries the facts of ``split``."""
+    return (Path(root) / FACTS_DIR / f'{split}_facts.json').is_file()
+
+
+def _read(path: Path) -> Any:
+    try:
+        with path.open('rb') as f:
+            return json.load(f)
+    except (OSError, ValueError) as e:
+        raise WayFormatError(f'{path}: cannot read facts ({e})') from None

@@ -1,0 +1,115 @@
+"""The benchmark's facts, the oracle ceiling and the figures read against it."""
+
+import json
+from pathlib import Path
+import shutil
+
+from dialoc_ros.cli import main
+from dialoc_ros.data.ceiling import ceiling_report, found_then_lost, medoid, oracle_predictions
+from dialoc_ros.data.facts import BenchmarkFacts, FactsMissing
+from dialoc_ros.data.scoring import EpisodeScore
+from dialoc_ros.data.way import WayDataset
+import numpy as np
+import pytest
+
+
+def test_every_turns_consistent_set_holds_the_observer(tiny_synth):
+    """Check the generator's facts: the true spot is in each turn's consistent set."""
+    dataset = WayDataset(tiny_synth)
+    for split in ('train', 'valSeen', 'valUnseen'):
+        facts = BenchmarkFacts(tiny_synth, split)
+        episodes = dataset.episodes(split)
+        assert {e.episode_id for e in episodes} == set(facts.turns)
+        for e in episodes:
+            turns = facts.turns[e.episode_id]
+            assert len(turns) == e.num_turns
+            for t, turn in enumerate(turns):
+                truth = e.turn_location(t)
+                assert truth.viewpoint in turn.consistent
+                assert truth.viewpoint in facts.consistent_on_floor(e.episode_id, t,
+                                                                    truth.floor)
+                assert turn.facts and all(isinstance(f[0], str) for f in turn.facts)
+
+
+def test_medoid_is_the_least_total_distance(tiny_synth):
+    """Check the medoid against a brute-force sum of geodesic distances."""
+    dataset = WayDataset(tiny_synth)
+    scan = dataset.scans[0]
+    nodes = dataset.scan_nodes(scan)
+    vps = [nodes.viewpoints[i] for i in nodes.on_floor(int(nodes.floors[0]))][:7]
+    totals = [sum(nodes.geodesic_m[nodes.index[a], nodes.index[b]] for b in vps) for a in vps]
+    assert medoid(nodes, vps) == vps[int(np.argmin(totals))]
+
+
+def test_oracle_beats_chance_and_reads_only_facts(tiny_synth, tmp_path):
+    """Check the oracle baseline's command, its per-turn output and its refusal without facts."""
+    out = tmp_path / 'oracle'
+    assert main(['baseline', 'oracle', '--data', str(tiny_synth), '--split', 'valUnseen',
+                 '--out', str(out)]) == 0
+    oracle = json.loads((out / 'metrics.json').read_text())
+    assert main(['baseline', 'random', '--data', str(tiny_synth), '--split', 'valUnseen',
+                 '--out', str(tmp_path / 'random')]) == 0
+    chance = json.loads((tmp_path / 'random' / 'metrics.json').read_text())
+    assert oracle['final']['acc_pct']['5'] > chance['final']['acc_pct']['5']
+    assert oracle['per_turn']['by_turn'][0]['count'] == oracle['num_episodes']
+    bare = tmp_path / 'bare'
+    shutil.copytree(tiny_synth, bare, ignore=shutil.ignore_patterns('facts'))
+    assert main(['baseline', 'oracle', '--data', str(bare), '--split', 'valUnseen',
+                 '--out', str(tmp_path / 'x')]) == 2
+    with pytest.raises(FactsMissing, match='no facts/valUnseen_facts.json'):
+        BenchmarkFacts(bare, 'valUnseen')
+
+
+def test_the_oracle_scores_its_own_ceiling(tiny_synth):
+    """Check the report: the oracle's own predictions reach 100 % of the ceiling."""
+    dataset = WayDataset(tiny_synth)
+    facts = BenchmarkFacts(tiny_synth, 'valUnseen')
+    episodes = dataset.episodes('valUnseen')
+    report = ceiling_report(dataset, episodes, oracle_predictions(dataset, episodes, facts),
+                            facts)
+    assert report['share_of_ceiling'] == 1.0
+    assert report['per_turn']['acc5_pct'] == report['per_turn']['ceiling_acc5_pct']
+    rooms = report['by_location']
+    assert rooms['room']['episodes'] + rooms['hallway']['episodes'] == len(episodes)
+    assert 0 <= report['right_room_pct'] <= report['right_room_type_pct'] <= 100
+    assert all(v['turns'] > 0 for v in report['acc5_change_by_fact'].values())
+
+
+def test_found_then_lost_by_hand(tiny_synth):
+    """Check the count on hand-made errors: found at turn 1, lost at turn 3 without a walk."""
+    facts = BenchmarkFacts(tiny_synth, 'valUnseen')
+    ids = [k for k, v in facts.turns.items() if len(v) >= 3 and not v[2].moved][:1]
+    assert ids, 'the tiny benchmark has a three-turn episode without a walk at turn 3'
+    scores = [EpisodeScore(ids[0], 3, 9.0, [2.0, 4.0, 9.0], [0, 0, 0]),
+              EpisodeScore('never found', 2, 9.0, [8.0, 9.0], [0, 0])]
+    result = found_then_lost(scores, facts)
+    assert result == {'found': 1, 'lost': 1, 'lost_without_move': 1, 'lost_pct': 100.0}
+
+
+def test_predictions_do_not_depend_on_the_facts(tiny_synth, tiny_checkpoint, tmp_path):
+    """Check eval writes the same predictions with and without facts/, and the report with."""
+    bare = tmp_path / 'bare'
+    shutil.copytree(tiny_synth, bare, ignore=shutil.ignore_patterns('facts'))
+    outs = []
+    for root, name in ((tiny_synth, 'with'), (bare, 'without')):
+        out = tmp_path / name
+        assert main(['eval', '--checkpoint', str(tiny_checkpoint), '--data', str(root),
+                     '--split', 'valUnseen', '--out', str(out), '--quiet',
+                     '--cache', str(tmp_path / 'cache'), '--decode', 'acc5']) == 0
+        outs.append(out)
+    assert (outs[0] / 'predictions.json').read_text() == \
+        (outs[1] / 'predictions.json').read_text()
+    with_facts = json.loads((outs[0] / 'metrics.json').read_text())
+    assert 'ceiling' in with_facts and 0 <= with_facts['ceiling']['share_of_ceiling']
+    assert (outs[0] / 'ceiling_per_turn.png').stat().st_size > 1000
+    assert 'ceiling' not in json.loads((outs[1] / 'metrics.json').read_text())
+
+
+def test_facts_of_another_format_are_refused(tiny_synth, tmp_path):
+    """Check a facts file of another format names the file and the expected format."""
+    root = tmp_path / 'root'
+    shutil.copytree(tiny_synth, root)
+    path = Path(root) / 'facts' / 'valUnseen_facts.json'
+    path.write_text(json.dumps({'format': 'other', 'episodes': {}}))
+    with pytest.raises(ValueError, match='valUnseen_facts.json: expected "format"'):
+        BenchmarkFacts(root, 'valUnseen')
