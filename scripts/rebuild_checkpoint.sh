@@ -1,22 +1,39 @@
 #!/usr/bin/env bash
-# Rebuild the bundled DiaLoc-e checkpoint from scratch. On a 2-core CPU without native bf16
-# (AVX2 only) everything runs in fp32: a frozen-encoder epoch takes about 7 minutes, so the
-# training takes about 106 minutes and the fp32 pre-training several hours. With native bf16
-# an epoch took 3.6 minutes and the pre-training 12.
-#   1. the default synthetic benchmark with seed 0 (skipped when data/synth0 exists);
-#   2. map-only pre-training of the ViT on 1500 other synthetic buildings (skipped when
-#      runs/pretrain_maps/vit.pt exists);
-#   3. tiny-cpu training from those weights, both map styles mixed, the ViT's weights frozen
-#      (train.encoder_lr_scale=0), 15 epochs, training seed 0, then the best checkpoint
-#      (seed-0 valUnseen Acc@5) into the package.
+# Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe). On a 2-core CPU in fp32
+# the text features take about 15 minutes and training about 20 minutes an epoch.
+#   1. the training benchmark, seed 100: 300 buildings, 30000 episodes (skipped when it exists);
+#   2. the selection benchmark, seed 3 (24 unseen buildings, 1000 episodes; skipped when it
+#      exists): epochs are chosen on its valUnseen, Acc@5 under the acc5 decode;
+#   3. the map encoder: the frozen, map-pre-trained ViT. `dialoc pretrain --preset tiny-cpu
+#      --out runs/pretrain_maps` makes it from scratch (several hours in fp32); by default the
+#      weights come out of the bundled checkpoint, whose ViT stays exactly as pre-trained since
+#      the recipe freezes it (VIT=runs/pretrain_maps/vit.pt to use your own);
+#   4. tiny-cpu-bayes training, training seed 0, then the best checkpoint into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-[ -f data/synth0/summary.json ] || .venv/bin/dialoc synth --out data/synth0 --seed 0
-[ -f runs/pretrain_maps/vit.pt ] || .venv/bin/dialoc pretrain --preset tiny-cpu --out runs/pretrain_maps
-.venv/bin/dialoc train --preset tiny-cpu --data data/synth0 --out runs/dialoc_e_tiny_cpu \
-  --set model.vit_weights=runs/pretrain_maps/vit.pt --set train.encoder_lr_scale=0 \
-  --set train.epochs=15 --set train.seed=0 "$@"
+VIT=${VIT:-runs/vit_from_bundled/vit.pt}
+[ -f data/train100/summary.json ] || .venv/bin/dialoc synth --out data/train100 --seed 100 \
+  --train-buildings 300 --train-episodes 30000 --val-seen-episodes 100 \
+  --val-unseen-buildings 2 --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10
+[ -f data/synth3/summary.json ] || .venv/bin/dialoc synth --out data/synth3 --seed 3 \
+  --val-unseen-buildings 24 --val-unseen-episodes 1000
+if [ ! -f "$VIT" ]; then
+  mkdir -p "$(dirname "$VIT")"
+  .venv/bin/python - "$VIT" <<'PY'
+import sys
+
+import torch
+
+from dialoc_ros.model import checkpoint
+
+state = checkpoint.read('default')['model']
+torch.save({k[4:]: v for k, v in state.items() if k.startswith('vit.')}, sys.argv[1])
+PY
+fi
+.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/bayes_post \
+  --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=0 \
+  --set train.threads=1 --set train.paraphrase_p=0 "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/dialoc_e_tiny_cpu/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/bayes_post/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
