@@ -165,11 +165,19 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from dialoc_ros.model.train import pick_device
 
     _episodes(WayDataset(args.data), args.split)       # a bad root or split fails first
+    episodes = None
+    if args.dialogs:                    # a bad dialog file fails before the model loads
+        from dialoc_ros.data.handwritten import dialogs_for_eval
+
+        episodes = dialogs_for_eval(args.dialogs, WayDataset(args.data), args.split,
+                                    args.swap_dialogs, args.out)
+    elif args.swap_dialogs:
+        raise CliError('--swap-dialogs swaps the dialogs of a --dialogs FILE; give one')
     device = str(pick_device(args.device))
     model, config, _ = checkpoint.load(args.checkpoint, device=device)
     evaluate(model, config, args.data, args.split, args.out, mode=args.mode,
              style=args.map_style, device=device, limit=args.limit, cache_dir=Path(args.cache),
-             progress=not args.quiet, decode=args.decode)
+             progress=not args.quiet, decode=args.decode, episodes=episodes)
     print(f'wrote {args.out}/predictions.json, metrics.json and figures')
     return 0
 
@@ -389,6 +397,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
                         'within 5 m) or le (least expected error)')
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
+    p.add_argument('--dialogs', metavar='FILE',
+                   help="evaluate this file's episodes (WAY schema, buildings of --split) "
+                   "instead of the split's; 'handwritten' for the bundled hand-written set")
+    p.add_argument('--swap-dialogs', action='store_true',
+                   help='control for --dialogs: each episode gets the dialog of another spot '
+                   'of the same building, ground truth kept')
     p.add_argument('--device', default='auto', help='auto, cpu or cuda')
     p.add_argument('--cache', default='cache', help='folder for cached text features')
     p.add_argument('--quiet', action='store_true', help='no progress bars')

@@ -136,9 +136,10 @@ def score_beliefs(dataset: WayDataset, beliefs: list[EpisodeBelief], per_turn: b
 
 def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: TextEncoder,
                     style: str, multi: bool, limit: int = 0, cache_path: Path | None = None,
-                    maps: MapStore | None = None, progress: bool = True) -> EpisodeDataset:
-    """Episodes of ``split`` with their text features encoded (cached) for evaluation."""
-    episodes = dataset.episodes(split)
+                    maps: MapStore | None = None, progress: bool = True,
+                    episodes: list[Episode] | None = None) -> EpisodeDataset:
+    """Episodes of ``split`` (or ``episodes``) with their text features encoded (cached)."""
+    episodes = dataset.episodes(split) if episodes is None else list(episodes)
     if limit:
         episodes = episodes[:limit]
     maps = maps or MapStore(dataset, config.model.input_hw)
@@ -154,20 +155,21 @@ def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: Te
 def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: str,
              out: Path | str, mode: str = 'multi', style: str = 'floorplan',
              device: str = 'cpu', limit: int = 0, figures: bool = True,
-             cache_dir: Path | None = None, progress: bool = True, decode: str = 'argmax'
-             ) -> dict[str, Any]:
+             cache_dir: Path | None = None, progress: bool = True, decode: str = 'argmax',
+             episodes: list[Episode] | None = None) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
     ``decode`` is the decision rule from belief to waypoint (``scoring.DECODERS``); the paper's
-    is ``argmax``.
+    is ``argmax``. ``episodes`` replaces the split's own, e.g. hand-written dialogs of its
+    buildings (``dialoc_ros.data.handwritten``).
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
     encoder = TextEncoder(config.model.text_encoder, dev)
     cache = cache_dir / f'text_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
-                           cache, progress=progress)
+                           cache, progress=progress, episodes=episodes)
     started = time.perf_counter()
     beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decode)
     seconds = time.perf_counter() - started
