@@ -151,7 +151,7 @@ def swap_pairs(episodes: list[Episode]) -> dict[str, str]:
 
 
 def _path_for_turns(episode: Episode, num_turns: int) -> tuple[tuple[Location, ...], ...]:
-    """The episode's ground truth after each turn, aligned on the last turn, for num_turns."""
+    """Give the ground truth after each of ``num_turns`` turns, aligned on the last turn."""
     own = [episode.turn_location(t) for t in range(episode.num_turns)]
     return tuple((own[max(0, len(own) - num_turns + t)],) for t in range(num_turns))
 
