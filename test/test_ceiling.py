@@ -113,3 +113,19 @@ def test_facts_of_another_format_are_refused(tiny_synth, tmp_path):
     path.write_text(json.dumps({'format': 'other', 'episodes': {}}))
     with pytest.raises(ValueError, match='valUnseen_facts.json: expected "format"'):
         BenchmarkFacts(root, 'valUnseen')
+
+
+def test_several_decodes_share_one_pass(tiny_synth, tiny_checkpoint, tmp_path):
+    """Check evaluate with several rules writes one folder each, argmax as a lone run would."""
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.evaluate import evaluate
+
+    model, config, _ = checkpoint.load(tiny_checkpoint)
+    both = evaluate(model, config, tiny_synth, 'valUnseen', tmp_path / 'all', figures=False,
+                    cache_dir=tmp_path, progress=False, decode=['argmax', 'acc5'])
+    alone = evaluate(model, config, tiny_synth, 'valUnseen', tmp_path / 'one', figures=False,
+                     cache_dir=tmp_path, progress=False, decode='acc5')
+    assert set(both) == {'argmax', 'acc5'}
+    assert (tmp_path / 'all' / 'acc5' / 'predictions.json').read_text() == \
+        (tmp_path / 'one' / 'predictions.json').read_text()
+    assert both['acc5']['final'] == alone['final']

@@ -9,11 +9,11 @@ viewpoints), ``metrics.json`` (as ``dialoc score``, plus per-turn confidence) an
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import json
 from pathlib import Path
 import time
-from typing import Any
+from typing import Any, Sequence
 
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.ceiling import ceiling_report, format_ceiling
@@ -40,6 +40,19 @@ class EpisodeBelief:
     probabilities: np.ndarray          # [T, rows, cols] softmax of each turn's heatmap
     viewpoints: list[str]              # snapped prediction after each turn
     confidences: list[float]           # probability at the ground-truth cell, per turn
+    floors: list[int] | None = None    # the floor given at each turn
+
+
+def redecode(beliefs: list[EpisodeBelief], dataset: WayDataset, decode: str
+             ) -> list[EpisodeBelief]:
+    """Decode the same beliefs again by another rule (``scoring.DECODERS``)."""
+    decoder = BeliefDecoder(decode)
+    out = []
+    for b in beliefs:
+        nodes = dataset.scan_nodes(b.episode.scan)
+        viewpoints = [decoder(nodes, floor, p) for floor, p in zip(b.floors, b.probabilities)]
+        out.append(replace(b, viewpoints=viewpoints))
+    return out
 
 
 def snap_batch(probs: torch.Tensor, episodes: list[Episode], floors: list[list[int]],
@@ -106,7 +119,8 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                 [e.turn_location(t) for t in range(e.num_turns - n, e.num_turns)]
             conf = [probability_at_pixel(probs_np[i, k], loc.pixel_xy)
                     for k, loc in enumerate(locations)]
-            beliefs.append(EpisodeBelief(e, probs_np[i, :n], snapped[i][:n], conf))
+            beliefs.append(EpisodeBelief(e, probs_np[i, :n], snapped[i][:n], conf,
+                                         s.floors[:n]))
     return beliefs
 
 
@@ -177,13 +191,15 @@ def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: Te
 def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: str,
              out: Path | str, mode: str = 'multi', style: str = 'floorplan',
              device: str = 'cpu', limit: int = 0, figures: bool = True,
-             cache_dir: Path | None = None, progress: bool = True, decode: str = 'argmax',
-             episodes: list[Episode] | None = None) -> dict[str, Any]:
+             cache_dir: Path | None = None, progress: bool = True,
+             decode: str | Sequence[str] = 'argmax', episodes: list[Episode] | None = None
+             ) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
     ``decode`` is the decision rule from belief to waypoint (``scoring.DECODERS``); the paper's
-    is ``argmax``. ``episodes`` replaces the split's own, e.g. hand-written dialogs of its
+    is ``argmax``. Given several rules, the beliefs are computed once and each rule writes to
+    ``out/<rule>/``; the result is then {rule: metrics}. ``episodes`` replaces the split's own, e.g. hand-written dialogs of its
     buildings (``dialoc_ros.data.handwritten``).
     """
     dev = torch.device(device)
@@ -192,9 +208,24 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     cache = cache_dir / f'text_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
                            cache, progress=progress, episodes=episodes)
+    decodes = [decode] if isinstance(decode, str) else list(decode)
     started = time.perf_counter()
-    beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decode)
+    beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0])
     seconds = time.perf_counter() - started
+    results = {}
+    for rule in decodes:
+        decoded = beliefs if rule == decodes[0] else redecode(beliefs, dataset, rule)
+        where = Path(out) if len(decodes) == 1 else Path(out) / rule
+        results[rule] = _write_evaluation(decoded, dataset, config, split, where, mode, style,
+                                          rule, seconds, figures, progress, data_root)
+    return results[decodes[0]] if len(decodes) == 1 else results
+
+
+def _write_evaluation(beliefs: list[EpisodeBelief], dataset: WayDataset, config: Config,
+                      split: str, out: Path, mode: str, style: str, decode: str,
+                      seconds: float, figures: bool, progress: bool, data_root: Path | str
+                      ) -> dict[str, Any]:
+    """Score decoded beliefs and write predictions, metrics and figures to ``out``."""
     per_turn = mode == 'multi'
     metrics = score_beliefs(dataset, beliefs, per_turn)
     if per_turn and has_facts(data_root, split):
@@ -203,7 +234,6 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
                    arch=config.model.arch,
                    model_mode=config.model.mode,
                    seconds_per_episode=round(seconds / max(len(beliefs), 1), 4))
-    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_predictions(out / 'predictions.json', to_predictions(beliefs, per_turn))
     write_metrics(out, metrics)
