@@ -12,10 +12,10 @@ from dataclasses import fields, replace
 import os
 from pathlib import Path
 import sys
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from dialoc_ros.data.scoring import DECODERS
-from dialoc_ros.data.way import SPLITS
+from dialoc_ros.data.way import MAP_STYLES, SPLITS
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -49,6 +49,24 @@ def _episodes(dataset, split: str):
     if split not in SPLITS:
         raise CliError(f'split {split!r}: expected one of {", ".join(SPLITS)}')
     return dataset.episodes(split)
+
+
+def _select(episodes, ids: Sequence[str] | None, split: str):
+    """Keep the episodes named by ``ids`` (all when None), refusing ids not in ``split``."""
+    if not ids:
+        return episodes
+    known = {e.episode_id for e in episodes}
+    missing = [i for i in ids if i not in known]
+    if missing:
+        raise CliError(f'--episodes: {", ".join(missing)} not in {split}')
+    return [e for e in episodes if e.episode_id in set(ids)]
+
+
+def _device(name: str) -> str:
+    """Resolve ``--device`` ('auto', 'cpu', 'cuda[:N]') to the device to run on."""
+    from dialoc_ros.model.train import pick_device
+
+    return str(pick_device(name))
 
 
 def cmd_score(args: argparse.Namespace) -> int:
@@ -94,8 +112,28 @@ def run_baseline(data: Path | str, split: str, name: str, out: Path | str, seed:
 
 
 def cmd_baseline(args: argparse.Namespace) -> int:
-    """Chance-level baselines."""
-    run_baseline(args.data, args.split, args.name, args.out, args.seed)
+    """Chance-level baselines; with ``--seeds N`` the random one is run N times and averaged."""
+    if args.seeds < 1:
+        raise CliError(f'--seeds {args.seeds}: expected at least 1')
+    if args.seeds == 1:
+        run_baseline(args.data, args.split, args.name, args.out, args.seed)
+        return 0
+    if args.name != 'random':
+        raise CliError(f'--seeds {args.seeds}: the {args.name} baseline has no seed; '
+                       'only random takes --seeds')
+    from dialoc_ros.data.scoring import format_metrics, mean_metrics, write_metrics
+
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    runs = [run_baseline(args.data, args.split, args.name, Path(args.out) / f'seed_{s}', s,
+                         title=f'random baseline on {args.split}, seed {s}') for s in seeds]
+    if not runs[0]:                 # the test split: predictions only
+        return 0
+    metrics = mean_metrics(runs)
+    metrics.update(split=args.split, baseline=args.name, seeds=seeds)
+    path = write_metrics(args.out, metrics)
+    print(format_metrics(metrics, f'random baseline on {args.split}: mean of {len(seeds)} '
+                         f'seeds ({seeds[0]}..{seeds[-1]})'))
+    print(f'wrote {path}')
     return 0
 
 
@@ -115,7 +153,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         episode = matches[0]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    episode_figure(dataset, episode).save(out)
+    episode_figure(dataset, episode, dialog=args.dialog).save(out)
     print(f'wrote {out} (episode {episode.episode_id}, scan {episode.scan})')
     return 0
 
@@ -123,14 +161,16 @@ def cmd_show(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     """Train DiaLoc or a LingUNet baseline from a preset, with overrides."""
     from dialoc_ros.model.config import override, preset
+    from dialoc_ros.model.text import follow_text_encoder, text_cache_dir
     from dialoc_ros.model.train import train
 
     try:
-        config = override(preset(args.preset), args.overrides)
+        config = follow_text_encoder(override(preset(args.preset), args.overrides),
+                                     args.overrides)
     except ValueError as e:
         raise CliError(str(e)) from None
     summary = train(config, args.data, args.out, resume=args.resume, device=args.device,
-                    cache_dir=args.cache, progress=not args.quiet)
+                    cache_dir=text_cache_dir(args.cache), progress=not args.quiet)
     print(f'trained {summary["epochs"]} epochs ({summary["steps"]} steps) in '
           f'{summary["seconds"]} s; best checkpoint {Path(args.out) / "best.pt"}')
     return 0
@@ -162,14 +202,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from dialoc_ros.data.way import WayDataset
     from dialoc_ros.model import checkpoint
     from dialoc_ros.model.evaluate import evaluate
-    from dialoc_ros.model.train import pick_device
+    from dialoc_ros.model.text import text_cache_dir
 
-    _episodes(WayDataset(args.data), args.split)       # a bad root or split fails first
-    device = str(pick_device(args.device))
+    _select(_episodes(WayDataset(args.data), args.split), args.episodes, args.split)
+    device = _device(args.device)        # a bad root, split or episode id fails first
     model, config, _ = checkpoint.load(args.checkpoint, device=device)
     evaluate(model, config, args.data, args.split, args.out, mode=args.mode,
-             style=args.map_style, device=device, limit=args.limit, cache_dir=Path(args.cache),
-             progress=not args.quiet, decode=args.decode)
+             style=args.map_style, device=device, limit=args.limit,
+             cache_dir=text_cache_dir(args.cache), progress=not args.quiet, decode=args.decode,
+             episode_ids=args.episodes or ())
     print(f'wrote {args.out}/predictions.json, metrics.json and figures')
     return 0
 
@@ -179,7 +220,8 @@ def cmd_tables(args: argparse.Namespace) -> int:
     from dialoc_ros.model.tables import make_tables
 
     print(make_tables([Path(r) for r in args.runs], Path(args.data), Path(args.out),
-                      device=args.device, progress=not args.quiet, decode=args.decode))
+                      device=_device(args.device), progress=not args.quiet,
+                      decode=args.decode))
     print(f'wrote {Path(args.out) / "tables.md"}')
     return 0
 
@@ -191,7 +233,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     applied = localize(Path(args.map), sys.stdin, Path(args.out), checkpoint=args.checkpoint,
                        resolution_m=args.resolution,
                        waypoints=Path(args.waypoints) if args.waypoints else None,
-                       top_k=args.top_k, device=args.device)
+                       top_k=args.top_k, device=_device(args.device))
     print(f'{applied} turns applied')
     return 0
 
@@ -286,21 +328,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 1 if payload['errors'] else 0
 
 
-def add_train_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the arguments of ``dialoc train`` (also used by ``python -m ...model.train``)."""
-    parser.add_argument('--preset', default='tiny-cpu', help='tiny-cpu, paper or test')
-    parser.add_argument('--data', required=True, help='dataset root (WAY layout)')
-    parser.add_argument('--out', required=True, help='run folder')
-    parser.add_argument('--set', dest='overrides', action='append', default=[],
-                        metavar='SECTION.NAME=VALUE',
-                        help='override a setting, e.g. --set train.epochs=3 --set model.mode=i '
-                        '(repeatable)')
-    parser.add_argument('--resume', action='store_true', help='continue from RUN/last.pt')
-    parser.add_argument('--device', default='auto', help='auto, cpu or cuda')
-    parser.add_argument('--cache', default='cache', help='folder for cached text features')
-    parser.add_argument('--quiet', action='store_true', help='no progress bars')
-
-
 def _flag(text: str) -> bool:
     """Read a yes/no option value as ``--set`` does (``config.parse_flag``)."""
     from dialoc_ros.model.config import parse_flag
@@ -311,127 +338,183 @@ def _flag(text: str) -> bool:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the argument parser of ``dialoc`` and its subcommands."""
+def _kind(field_type) -> Callable[[str], Any]:
+    """Return the argparse ``type=`` of a dataclass field: flags, floats, else ints."""
+    if field_type in (bool, 'bool'):
+        return _flag
+    return float if field_type in (float, 'float') else int
+
+
+# -- options shared by several commands, as argparse parent parsers -------------------------
+
+def _option(*flags: str, **kwargs: Any) -> argparse.ArgumentParser:
+    """Return a parent parser that holds one option."""
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument(*flags, **kwargs)
+    return parent
+
+
+DATA = _option('--data', required=True, help='dataset root (WAY layout)')
+OUT = _option('--out', required=True, help='output folder')
+SPLIT = _option('--split', required=True, choices=SPLITS, help='split of the dataset')
+CHECKPOINT = _option('--checkpoint', default='default',
+                     help='checkpoint file, or "default" for the bundled one')
+DEVICE = _option('--device', default='auto',
+                 help='auto (cuda when there is one, else cpu), cpu, cuda or cuda:N '
+                      '(default auto)')
+QUIET = _option('--quiet', action='store_true', help='no progress bars')
+DECODE = _option('--decode', choices=DECODERS, default='argmax',
+                 help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
+                      'within 5 m) or le (least expected error)')
+CACHE = _option('--cache', default=None,
+                help='folder for cached text features (default: $DIALOC_CACHE_DIR, else '
+                     '$XDG_CACHE_HOME/dialoc_ros, else ~/.cache/dialoc_ros)')
+
+
+Subparsers = Any          # argparse's _SubParsersAction, which it does not export
+
+
+def _command(sub: Subparsers, name: str, func: Callable[[argparse.Namespace], int],
+             help_: str, *parents: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add subcommand ``name`` run by ``func`` (its docstring is the description)."""
+    p = sub.add_parser(name, help=help_, description=func.__doc__, parents=list(parents))
+    p.set_defaults(func=func)
+    return p
+
+
+# -- one function per command: it adds the command's parser --------------------------------
+
+def add_synth(sub: Subparsers) -> None:
+    """``dialoc synth``."""
     from dialoc_ros.data.synth.generate import PRESETS, SynthConfig
-    from dialoc_ros.model.config import PretrainConfig
 
-    parser = argparse.ArgumentParser(
-        prog='dialoc', description='Dialog-based localization (DiaLoc) tools: the WAY dataset, '
-        'the synthetic benchmark, scoring.')
-    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
-
-    def add(name: str, func: Callable[[argparse.Namespace], int], help_: str
-            ) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help_, description=func.__doc__)
-        p.set_defaults(func=func)
-        return p
-
-    p = add('synth', cmd_synth, 'generate a synthetic benchmark in the WAY layout')
+    p = _command(sub, 'synth', cmd_synth, 'generate a synthetic benchmark in the WAY layout',
+                 QUIET)
     p.add_argument('--out', required=True, help='dataset root to write')
     p.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
     p.add_argument('--preset', choices=sorted(PRESETS), default='default',
                    help='size preset (default: WAY-sized; tiny is for tests)')
     for f in fields(SynthConfig):
-        p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name,
-                       type=float if f.type in (float, 'float') else int,
+        p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name, type=_kind(f.type),
                        help=f'override the preset (default preset: {f.default})')
     p.add_argument('--force', action='store_true', help='write into a non-empty folder')
-    p.add_argument('--quiet', action='store_true', help='no progress bars')
 
-    p = add('score', cmd_score, 'score predictions (LE, Acc@k, CMC, per turn)')
-    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
-    p.add_argument('--split', required=True, help='train, valSeen, valUnseen or test')
+
+def add_score(sub: Subparsers) -> None:
+    """``dialoc score``."""
+    p = _command(sub, 'score', cmd_score, 'score predictions (LE, Acc@k, CMC, per turn)',
+                 DATA, SPLIT)
     p.add_argument('--predictions', required=True,
                    help='{episodeId: {"viewpoint": vp, "turns": [...]}} JSON file')
     p.add_argument('--out', required=True, help='folder for metrics.json')
 
-    p = add('baseline', cmd_baseline, 'chance-level baselines (random or map-centre node)')
-    p.add_argument('name', choices=('random', 'center'))
-    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
-    p.add_argument('--split', required=True, help='train, valSeen, valUnseen or test')
+
+def add_baseline(sub: Subparsers) -> None:
+    """``dialoc baseline``."""
+    from dialoc_ros.data.baselines import BASELINES
+
+    p = _command(sub, 'baseline', cmd_baseline,
+                 'chance-level baselines (random or map-centre node)', DATA, SPLIT)
+    p.add_argument('name', choices=BASELINES)
     p.add_argument('--out', required=True, help='folder for predictions.json and metrics.json')
     p.add_argument('--seed', type=int, default=0, help='seed of the random baseline')
+    p.add_argument('--seeds', type=int, default=1,
+                   help='random: run seeds SEED..SEED+N-1 (each in OUT/seed_<s>/) and report '
+                        'their mean in OUT/metrics.json (default 1)')
 
-    p = add('show', cmd_show, 'draw an episode (floor plan, occupancy map, path, dialog)')
-    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
-    p.add_argument('--split', default='valUnseen', help='split (default valUnseen)')
+
+def add_show(sub: Subparsers) -> None:
+    """``dialoc show``."""
+    p = _command(sub, 'show', cmd_show,
+                 'draw an episode (floor plan, occupancy map, path, dialog)', DATA)
+    p.add_argument('--split', default='valUnseen', choices=SPLITS,
+                   help='split (default valUnseen)')
     p.add_argument('--episode', help='episodeId (default: the first of the split)')
+    p.add_argument('--no-dialog', dest='dialog', action='store_false',
+                   help='leave the dialog out of the picture (the maps and the path only)')
     p.add_argument('--out', required=True, help='PNG file to write')
 
-    p = add('train', cmd_train, 'train DiaLoc-e/-i, single-shot DiaLoc or LingUNet(-e/-i)')
-    add_train_arguments(p)
 
-    p = add('pretrain', cmd_pretrain, "pre-train DiaLoc's ViT on maps of new synthetic buildings")
+def add_train(sub: Subparsers) -> None:
+    """``dialoc train`` (also ``python -m dialoc_ros.model.train``)."""
+    p = _command(sub, 'train', cmd_train,
+                 'train DiaLoc-e/-i, single-shot DiaLoc or LingUNet(-e/-i)',
+                 DATA, DEVICE, CACHE, QUIET)
+    p.add_argument('--preset', default='tiny-cpu', help='tiny-cpu, paper or test')
+    p.add_argument('--out', required=True, help='run folder')
+    p.add_argument('--set', dest='overrides', action='append', default=[],
+                   metavar='SECTION.NAME=VALUE',
+                   help='override a setting, e.g. --set train.epochs=3 --set model.mode=i '
+                   '(repeatable)')
+    p.add_argument('--resume', action='store_true', help='continue from RUN/last.pt')
+
+
+def add_pretrain(sub: Subparsers) -> None:
+    """``dialoc pretrain``."""
+    from dialoc_ros.model.config import PretrainConfig
+
+    p = _command(sub, 'pretrain', cmd_pretrain,
+                 "pre-train DiaLoc's ViT on maps of new synthetic buildings", QUIET)
     p.add_argument('--preset', default='tiny-cpu', help='model preset whose ViT to pre-train')
     p.add_argument('--set', dest='overrides', action='append', default=[],
                    metavar='model.NAME=VALUE', help='override a model setting (repeatable)')
     p.add_argument('--out', required=True, help='folder for vit.pt, log.jsonl, summary.json')
     for f in fields(PretrainConfig):
-        p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name,
-                       type=_flag if f.type in (bool, 'bool') else
-                       float if f.type in (float, 'float') else int,
+        p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name, type=_kind(f.type),
                        help="(default: the preset's train.bf16)" if f.name == 'bf16'
                        else f'(default {f.default})')
-    p.add_argument('--quiet', action='store_true', help='no progress bars')
 
-    p = add('eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)')
-    p.add_argument('--checkpoint', default='default',
-                   help='checkpoint file, or "default" for the bundled one')
-    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
-    p.add_argument('--split', required=True, help='train, valSeen or valUnseen')
-    p.add_argument('--out', required=True, help='output folder')
+
+def add_eval(sub: Subparsers) -> None:
+    """``dialoc eval``."""
+    p = _command(sub, 'eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)',
+                 CHECKPOINT, DATA, SPLIT, OUT, DECODE, DEVICE, CACHE, QUIET)
     p.add_argument('--mode', choices=('multi', 'single'), default='multi',
                    help='multi: a prediction after every turn; single: one from the dialog')
-    p.add_argument('--map-style', choices=('floorplan', 'occupancy'), default='floorplan',
+    p.add_argument('--map-style', choices=MAP_STYLES, default='floorplan',
                    help='which render of the maps to use')
-    p.add_argument('--decode', choices=DECODERS, default='argmax',
-                   help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
-                        'within 5 m) or le (least expected error)')
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
-    p.add_argument('--device', default='auto', help='auto, cpu or cuda')
-    p.add_argument('--cache', default='cache', help='folder for cached text features')
-    p.add_argument('--quiet', action='store_true', help='no progress bars')
+    p.add_argument('--episodes', nargs='+', metavar='ID', help='only these episodeIds')
 
-    p = add('tables', cmd_tables, "the paper's comparison and ablation tables from runs")
+
+def add_tables(sub: Subparsers) -> None:
+    """``dialoc tables``."""
+    p = _command(sub, 'tables', cmd_tables, "the paper's comparison and ablation tables from runs",
+                 DATA, DECODE, DEVICE, QUIET)
     p.add_argument('--runs', nargs='+', required=True, help='run folders (with best.pt)')
-    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
     p.add_argument('--out', required=True, help='folder for tables.md')
-    p.add_argument('--decode', choices=DECODERS, default='argmax',
-                   help='belief to waypoint, as in dialoc eval (default: argmax)')
-    p.add_argument('--device', default='cpu', help='cpu or cuda')
-    p.add_argument('--quiet', action='store_true', help='no progress bars')
 
-    p = add('localize', cmd_localize, 'localize on a map from turns typed on stdin (no ROS)')
+
+def add_localize(sub: Subparsers) -> None:
+    """``dialoc localize``."""
+    p = _command(sub, 'localize', cmd_localize,
+                 'localize on a map from turns typed on stdin (no ROS)', CHECKPOINT, DEVICE)
     p.add_argument('--map', required=True,
                    help='map_server YAML, WAY floor plan PNG, or an image with --resolution')
     p.add_argument('--resolution', type=float, help='metres per pixel of an image map')
     p.add_argument('--waypoints', help='JSON list of [x, y] or lines "x,y" (map frame, m)')
-    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--top-k', type=int, default=3, help='hypotheses to print (default 3)')
     p.add_argument('--out', default='runs/localize', help='folder for the overlay PNGs')
-    p.add_argument('--device', default='cpu', help='cpu or cuda')
+
+
+def add_bag(sub: Subparsers) -> None:
+    """``dialoc bag convert`` and ``dialoc bag replay``."""
+    from dialoc_ros.ros.bags import MAP_STYLES as BAG_MAP_STYLES
 
     bag = sub.add_parser('bag', help='MCAP dialog bags: convert WAY episodes, replay them',
                          description='MCAP rosbag2 bags of WAY episodes.')
     bag_sub = bag.add_subparsers(dest='bag_command', required=True, metavar='BAGCOMMAND')
-    p = bag_sub.add_parser('convert', help='one bag per WAY episode',
-                           description=cmd_bag_convert.__doc__)
-    p.set_defaults(func=cmd_bag_convert)
-    p.add_argument('--data', required=True, help='dataset root (WAY layout)')
-    p.add_argument('--split', required=True, help='train, valSeen or valUnseen')
+    p = _command(bag_sub, 'convert', cmd_bag_convert, 'one bag per WAY episode',
+                 DATA, SPLIT, QUIET)
     p.add_argument('--out', required=True, help='folder for the bags')
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
     p.add_argument('--episodes', nargs='+', metavar='ID', help='only these episodeIds')
-    p.add_argument('--map-style', choices=('floorplan', 'occupancy', 'both'), default='both',
+    p.add_argument('--map-style', choices=BAG_MAP_STYLES, default='both',
                    help='record /map_image, /map or both (default both)')
-    p.add_argument('--quiet', action='store_true', help='no progress bar')
-    p = bag_sub.add_parser('replay', help='play bags into the localizer node, score it',
-                           description=cmd_bag_replay.__doc__)
-    p.set_defaults(func=cmd_bag_replay)
+    p = _command(bag_sub, 'replay', cmd_bag_replay, 'play bags into the localizer node, score it',
+                 CHECKPOINT, QUIET)
     p.add_argument('bags', nargs='+', help='episode bag folders')
     p.add_argument('--out', help='folder for results, output bags, strips (lock-step)')
-    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--map-source', choices=('image', 'grid'), default='image',
                    help='map the node uses when a bag has both (default image)')
     p.add_argument('--images', action='store_true',
@@ -440,10 +523,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="publish onto the live ROS graph with the bag's timing and /clock "
                    '(for a running robot stack) instead of the in-process lock-step replay')
     p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
-    p.add_argument('--quiet', action='store_true', help='no progress bar')
 
-    p = add('bench', cmd_bench, 'per-turn cost against recomputation, node latency, memory')
-    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
+
+def add_bench(sub: Subparsers) -> None:
+    """``dialoc bench``."""
+    p = _command(sub, 'bench', cmd_bench,
+                 'per-turn cost against recomputation, node latency, memory', CHECKPOINT)
     p.add_argument('--data', help='dataset root for the evaluation throughput (optional)')
     p.add_argument('--node-turns', type=int, default=200, help='turns through the node')
     p.add_argument('--map', help='time the node on this map_server YAML (default: a synthetic '
@@ -451,29 +536,55 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--repeats', type=int, default=5, help='repeats per timing')
     p.add_argument('--json', help='write the figures to this JSON file')
 
-    p = add('soak', cmd_soak, 'endurance: one node process serves many episodes back to back')
+
+def add_soak(sub: Subparsers) -> None:
+    """``dialoc soak``."""
+    p = _command(sub, 'soak', cmd_soak,
+                 'endurance: one node process serves many episodes back to back',
+                 CHECKPOINT, QUIET)
     p.add_argument('--episodes', type=int, default=300, help='episodes to play (default 300)')
     p.add_argument('--data', help='dataset root (WAY layout); default: a small synthetic '
                    'benchmark generated for the run')
-    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--warmup', type=int, default=20,
                    help='episodes before the reference memory sample (default 20)')
     p.add_argument('--domain-id', type=int, default=71, help='ROS domain of the run')
     p.add_argument('--json', help='write the result to this JSON file')
-    p.add_argument('--quiet', action='store_true', help='no progress bar')
 
-    p = add('demo', cmd_demo, 'the main job: the bundled checkpoint replays the bundled bags')
+
+def add_demo(sub: Subparsers) -> None:
+    """``dialoc demo``."""
+    p = _command(sub, 'demo', cmd_demo,
+                 'the main job: the bundled checkpoint replays the bundled bags',
+                 CHECKPOINT, QUIET)
     p.add_argument('--bags', default=str(DEFAULT_BAGS),
                    help=f'folder of episode bags (default {DEFAULT_BAGS})')
-    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--out', default='runs/demo', help='output folder (default runs/demo)')
-    p.add_argument('--quiet', action='store_true', help='no progress bar')
+
+
+# The commands in the order ``dialoc --help`` lists them; a new command is a ``cmd_<name>``,
+# an ``add_<name>`` and a line here.
+COMMANDS: tuple[Callable[[Subparsers], None], ...] = (
+    add_synth, add_score, add_baseline, add_show, add_train, add_pretrain, add_eval,
+    add_tables, add_localize, add_bag, add_bench, add_soak, add_demo)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser of ``dialoc`` and its subcommands."""
+    parser = argparse.ArgumentParser(
+        prog='dialoc', description='Dialog-based localization (DiaLoc) tools: the WAY dataset, '
+        'the synthetic benchmark, scoring.')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    for add in COMMANDS:
+        add(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dialoc`` console script."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:          # --help, or a usage error argparse has printed
+        return e.code if isinstance(e.code, int) else 2
     try:
         return args.func(args)
     except (CliError, FileNotFoundError, ValueError) as e:

@@ -147,3 +147,86 @@ def test_localize_reads_turns_from_stdin(tiny, tmp_path, tiny_checkpoint):
                                       '--checkpoint', str(tiny_checkpoint)],
                          input='', capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and 'map file not found' in bad.stderr
+
+
+def test_split_choices_and_usage_errors_exit_2(tiny, capsys):
+    """Check a split outside the choices is a usage error (exit 2) that lists the splits."""
+    assert main(['score', '--data', str(tiny), '--split', 'nosplit', '--predictions', 'p.json',
+                 '--out', 'o']) == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'nosplit'" in err and 'valUnseen' in err
+    assert main(['--help']) == 0
+
+
+def test_shared_options_have_one_default():
+    """Check --device, --checkpoint and --quiet read the same on every command that has them."""
+    parser = build_parser()
+    cases = [['eval', '--data', 'd', '--split', 'valSeen', '--out', 'o'],
+             ['train', '--data', 'd', '--out', 'o'],
+             ['tables', '--data', 'd', '--runs', 'r', '--out', 'o'],
+             ['localize', '--map', 'm.yaml']]
+    for argv in cases:
+        args = parser.parse_args(argv)
+        assert args.device == 'auto', argv
+        assert getattr(args, 'checkpoint', 'default') == 'default'
+    assert parser.parse_args(['bag', 'replay', 'b', '--quiet']).quiet
+
+
+def test_show_without_dialog(tiny, tmp_path):
+    """Check --no-dialog draws the same maps with the dialog text left out (a shorter picture)."""
+    from PIL import Image
+
+    args = ['show', '--data', str(tiny), '--split', 'valSeen', '--out']
+    assert main(args + [str(tmp_path / 'with.png')]) == 0
+    assert main(args + [str(tmp_path / 'without.png'), '--no-dialog']) == 0
+    with Image.open(tmp_path / 'with.png') as a, Image.open(tmp_path / 'without.png') as b:
+        assert a.width == b.width and b.height < a.height
+
+
+def test_baseline_random_mean_over_seeds(tiny, tmp_path, capsys):
+    """Check --seeds N runs N seeds and writes their mean; center refuses --seeds."""
+    out = tmp_path / 'seeds'
+    assert main(['baseline', 'random', '--data', str(tiny), '--split', 'valUnseen',
+                 '--out', str(out), '--seed', '3', '--seeds', '3']) == 0
+    assert 'mean of 3 seeds (3..5)' in capsys.readouterr().out
+    runs = [json.loads((out / f'seed_{s}' / 'metrics.json').read_text()) for s in (3, 4, 5)]
+    mean = json.loads((out / 'metrics.json').read_text())
+    assert mean['seeds'] == [3, 4, 5]
+    expected = sum(r['final']['le_m'] for r in runs) / 3
+    assert mean['final']['le_m'] == pytest.approx(expected, abs=1e-4)
+    assert mean['final']['count'] == runs[0]['final']['count']
+    assert len(mean['per_turn']['by_turn']) == len(runs[0]['per_turn']['by_turn'])
+    assert main(['baseline', 'center', '--data', str(tiny), '--split', 'valUnseen',
+                 '--out', str(tmp_path / 'c'), '--seeds', '2']) == 2
+    assert 'only random takes --seeds' in capsys.readouterr().err
+
+
+def test_eval_episodes_selects_and_refuses_unknown_ids(tiny, tmp_path, tiny_checkpoint, capsys):
+    """Check dialoc eval --episodes scores just those episodes and names an unknown id."""
+    from dialoc_ros.data.way import WayDataset
+
+    ids = [e.episode_id for e in WayDataset(tiny).episodes('valSeen')][1:3]
+    out = tmp_path / 'ev'
+    base = ['eval', '--checkpoint', str(tiny_checkpoint), '--data', str(tiny), '--split',
+            'valSeen', '--device', 'cpu', '--cache', str(tmp_path / 'cache'), '--quiet']
+    assert main(base + ['--out', str(out), '--episodes', *ids]) == 0
+    assert sorted(json.loads((out / 'predictions.json').read_text())) == sorted(ids)
+    assert json.loads((out / 'metrics.json').read_text())['num_episodes'] == 2
+    assert main(base + ['--out', str(tmp_path / 'ev2'), '--episodes', ids[0], 'nope']) == 2
+    assert '--episodes: nope not in valSeen' in capsys.readouterr().err
+
+
+def test_text_cache_dir_is_documented_not_the_working_folder(monkeypatch, tmp_path):
+    """Check the text cache resolves to the argument, $DIALOC_CACHE_DIR, XDG, then ~/.cache."""
+    from dialoc_ros.model.text import text_cache_dir
+
+    monkeypatch.delenv('DIALOC_CACHE_DIR', raising=False)
+    monkeypatch.setenv('XDG_CACHE_HOME', str(tmp_path / 'xdg'))
+    assert text_cache_dir() == tmp_path / 'xdg' / 'dialoc_ros'
+    monkeypatch.delenv('XDG_CACHE_HOME')
+    monkeypatch.setenv('HOME', str(tmp_path / 'home'))
+    assert text_cache_dir() == tmp_path / 'home' / '.cache' / 'dialoc_ros'
+    monkeypatch.setenv('DIALOC_CACHE_DIR', str(tmp_path / 'env'))
+    assert text_cache_dir() == tmp_path / 'env'
+    assert text_cache_dir(tmp_path / 'arg') == tmp_path / 'arg'
+    assert build_parser().parse_args(['train', '--data', 'd', '--out', 'o']).cache is None

@@ -20,7 +20,8 @@ def _font(size: int) -> ImageFont.ImageFont:
         return ImageFont.load_default()
 
 
-def episode_figure(dataset: WayDataset, episode: Episode, scale: float = 0.5) -> Image.Image:
+def episode_figure(dataset: WayDataset, episode: Episode, scale: float = 0.5,
+                   dialog: bool = True) -> Image.Image:
     """
     Draw one episode: floor plan with the observer's path, occupancy twin, dialog.
 
@@ -28,7 +29,8 @@ def episode_figure(dataset: WayDataset, episode: Episode, scale: float = 0.5) ->
     same floor, below both the dialog turn by turn.
 
     The path is drawn from detailedNavPath: a green dot at the start, a red dot at the final
-    location, and a number at the observer's location after each turn.
+    location, and a number at the observer's location after each turn. With ``dialog`` False
+    the turns' text is left out (the caption line stays).
     """
     if episode.final is None:
         raise ValueError(f'episode {episode.episode_id} has no ground truth to draw')
@@ -63,10 +65,10 @@ def episode_figure(dataset: WayDataset, episode: Episode, scale: float = 0.5) ->
     text_font = _font(15)
     lines = [f'episode {episode.episode_id}, scan {episode.scan}, floor {floor}: green = start, '
              'numbers = location after each turn, red = final']
-    for t, (locator, observer) in enumerate(episode.turns):
+    for t, (locator, observer) in enumerate(episode.turns if dialog else ()):
         lines += textwrap.wrap(f'{t + 1}. Locator: {locator}', 110)
         lines += textwrap.wrap(f'   Observer: {observer}', 110, subsequent_indent='      ')
-    if len(episode.dialog) % 2:
+    if dialog and len(episode.dialog) % 2:
         lines += textwrap.wrap(f'   Locator: {episode.dialog[-1]}', 110)
     text_h = 20 * len(lines) + 20
     out = Image.new('RGB', (2 * sw + 30, sh + text_h + 30), (255, 255, 255))

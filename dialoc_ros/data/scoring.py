@@ -427,3 +427,27 @@ def write_metrics(out_dir: Path | str, metrics: Mapping[str, Any]) -> Path:
     path = out / 'metrics.json'
     path.write_text(json.dumps(metrics, indent=1) + '\n', encoding='utf-8')
     return path
+
+
+def mean_metrics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """
+    Average metrics dictionaries of the same episodes (e.g. one per seed), leaf by leaf.
+
+    Numbers become their mean (rounded to 4 places; counts that agree stay integers), lists
+    are averaged element-wise, ``None`` stays ``None`` and other values are the first run's.
+    """
+    def mean(values: list[Any]) -> Any:
+        first = values[0]
+        if isinstance(first, Mapping):
+            return {k: mean([v[k] for v in values]) for k in first}
+        if isinstance(first, list):
+            return [mean([v[i] for v in values]) for i in range(len(first))]
+        if isinstance(first, bool) or first is None or not isinstance(first, (int, float)):
+            return first
+        if isinstance(first, int) and all(v == first for v in values):
+            return first
+        return round(float(np.mean(values)), 4)
+
+    if not runs:
+        raise ValueError('mean_metrics: no runs to average')
+    return mean(list(runs))

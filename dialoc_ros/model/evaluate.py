@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import json
 from pathlib import Path
 import time
-from typing import Any
+from typing import Any, Sequence
 
 from dialoc_ros.data.scoring import (
     BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_predictions,
@@ -136,9 +136,12 @@ def score_beliefs(dataset: WayDataset, beliefs: list[EpisodeBelief], per_turn: b
 
 def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: TextEncoder,
                     style: str, multi: bool, limit: int = 0, cache_path: Path | None = None,
-                    maps: MapStore | None = None, progress: bool = True) -> EpisodeDataset:
-    """Episodes of ``split`` with their text features encoded (cached) for evaluation."""
+                    maps: MapStore | None = None, progress: bool = True,
+                    episode_ids: Sequence[str] = ()) -> EpisodeDataset:
+    """Episodes of ``split`` (or those of ``episode_ids``) with their text features encoded."""
     episodes = dataset.episodes(split)
+    if episode_ids:
+        episodes = [e for e in episodes if e.episode_id in set(episode_ids)]
     if limit:
         episodes = episodes[:limit]
     maps = maps or MapStore(dataset, config.model.input_hw)
@@ -154,20 +157,20 @@ def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: Te
 def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: str,
              out: Path | str, mode: str = 'multi', style: str = 'floorplan',
              device: str = 'cpu', limit: int = 0, figures: bool = True,
-             cache_dir: Path | None = None, progress: bool = True, decode: str = 'argmax'
-             ) -> dict[str, Any]:
+             cache_dir: Path | None = None, progress: bool = True, decode: str = 'argmax',
+             episode_ids: Sequence[str] = ()) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
     ``decode`` is the decision rule from belief to waypoint (``scoring.DECODERS``); the paper's
-    is ``argmax``.
+    is ``argmax``. ``episode_ids`` keeps only those episodes of the split (before ``limit``).
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
     encoder = TextEncoder(config.model.text_encoder, dev)
     cache = cache_dir / f'text_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
-                           cache, progress=progress)
+                           cache, progress=progress, episode_ids=episode_ids)
     started = time.perf_counter()
     beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decode)
     seconds = time.perf_counter() - started

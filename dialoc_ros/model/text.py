@@ -12,10 +12,13 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 import torch
 from torch import nn
+
+if TYPE_CHECKING:
+    from dialoc_ros.model.config import Config
 
 
 def default_text_encoder_path() -> Path:
@@ -37,6 +40,55 @@ def resolve_text_encoder(name: str) -> Path:
                                 'config.json; give a local transformers model folder '
                                 '(no hub is reachable here)')
     return path
+
+
+def text_encoder_dim(name: str) -> int:
+    """Return the feature size (``hidden_size`` of its config.json) of text encoder ``name``."""
+    import json
+
+    path = resolve_text_encoder(name)
+    meta = json.loads((path / 'config.json').read_text(encoding='utf-8'))
+    dim = meta.get('hidden_size', meta.get('dim', meta.get('d_model')))
+    if not isinstance(dim, int):
+        raise ValueError(f'text encoder {name or "all-MiniLM-L6-v2"}: {path / "config.json"} '
+                         'names no hidden_size')
+    return dim
+
+
+def follow_text_encoder(config: 'Config', overrides: Sequence[str] = ()) -> 'Config':
+    """
+    Make ``model.text_dim`` the feature size of ``model.text_encoder``.
+
+    A preset's ``text_dim`` follows the encoder it is given (``--set model.text_encoder=``
+    puts MiniLM's 384 in place of BERT-base's 768); a ``model.text_dim`` set explicitly in
+    ``overrides`` that disagrees is an error, raised before any training.
+    """
+    from dataclasses import replace
+
+    dim = text_encoder_dim(config.model.text_encoder)
+    if dim == config.model.text_dim:
+        return config
+    if any(o.partition('=')[0].strip() == 'model.text_dim' for o in overrides):
+        raise ValueError(f'model.text_dim={config.model.text_dim}: the text encoder '
+                         f'{config.model.text_encoder or "all-MiniLM-L6-v2"} gives {dim} '
+                         f'features per token; set model.text_dim={dim} or leave it out')
+    return replace(config, model=replace(config.model, text_dim=dim))
+
+
+def text_cache_dir(path: str | Path | None = None) -> Path:
+    """
+    Return the folder for cached text features.
+
+    ``path`` when given; else ``$DIALOC_CACHE_DIR``; else ``$XDG_CACHE_HOME/dialoc_ros``;
+    else ``~/.cache/dialoc_ros``. Never the current folder, so runs started from different
+    places share one cache.
+    """
+    if path:
+        return Path(path).expanduser()
+    if os.environ.get('DIALOC_CACHE_DIR'):
+        return Path(os.environ['DIALOC_CACHE_DIR']).expanduser()
+    base = os.environ.get('XDG_CACHE_HOME') or str(Path.home() / '.cache')
+    return Path(base).expanduser() / 'dialoc_ros'
 
 
 _SHARED: dict[tuple[str, str], 'TextEncoder'] = {}
