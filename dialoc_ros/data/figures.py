@@ -5,12 +5,35 @@ from __future__ import annotations
 import textwrap
 
 from dialoc_ros.data.way import Episode, WayDataset
+import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 PATH_RGB = (220, 30, 120)
 START_RGB = (20, 160, 60)
 GOAL_RGB = (230, 40, 40)
 NODE_RGB = (70, 110, 200)
+# The belief's colours from low to high (blue, cyan, yellow, red): the node's overlay, the
+# replay strips and the evaluation figures all draw a belief with this ramp.
+BELIEF_RAMP_RGB = ((0, 0, 128), (0, 160, 255), (255, 230, 0), (220, 0, 0))
+
+
+def belief_colour_lut() -> tuple[np.ndarray, np.ndarray]:
+    """Colours [256, 3] of the belief ramp and blend weights (of 256) for 256 belief levels."""
+    v = np.linspace(0.0, 1.0, 256)[:, None]
+    stops = np.array(BELIEF_RAMP_RGB, np.float64)
+    pos = v * (len(stops) - 1)
+    lo = np.floor(pos).astype(int).clip(0, len(stops) - 2)[:, 0]
+    frac = pos - lo[:, None]
+    colours = (stops[lo] * (1 - frac) + stops[lo + 1] * frac).round().astype(np.uint16)
+    weights = np.round(np.sqrt(v[:, 0]) * 0.75 * 256).astype(np.uint16)
+    return colours, weights
+
+
+def belief_colormap():
+    """Return the belief ramp as a matplotlib colormap (for figures drawn with matplotlib)."""
+    from matplotlib.colors import ListedColormap
+
+    return ListedColormap(belief_colour_lut()[0] / 255.0, name='dialoc_belief')
 
 
 def _font(size: int) -> ImageFont.ImageFont:

@@ -15,10 +15,12 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
+from dialoc_ros.data.geometry import (
+    OCC_FREE as OCC_FREE_PX, OCC_OCCUPIED as OCC_OCCUPIED_PX, OCC_UNKNOWN as OCC_UNKNOWN_PX,
+    map_m_to_pixels, occupancy_grey, pixels_to_map_m)
+from dialoc_ros.data.figures import belief_colour_lut
 from dialoc_ros.data.way import map_to_rgb
 import numpy as np
-
-OCC_FREE_PX, OCC_OCCUPIED_PX, OCC_UNKNOWN_PX = 254, 0, 205
 
 
 class MapError(ValueError):
@@ -58,8 +60,9 @@ class GridMap:
 
     def pixels_to_metres(self, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """Map pixel positions (x=col, y=row; arrays) to map-frame [N, 2] metres."""
-        x = np.asarray(cols, dtype=np.float64) * self.resolution_m
-        y = (self.rows - np.asarray(rows, dtype=np.float64)) * self.resolution_m
+        pixels = np.stack([np.asarray(cols, dtype=np.float64).ravel(),
+                           np.asarray(rows, dtype=np.float64).ravel()], -1)
+        x, y = pixels_to_map_m(pixels, self.rows, 1.0 / self.resolution_m).T
         c, s = math.cos(self.origin[2]), math.sin(self.origin[2])
         return np.stack([self.origin[0] + c * x - s * y, self.origin[1] + s * x + c * y], -1)
 
@@ -69,7 +72,7 @@ class GridMap:
         dx, dy = xy[:, 0] - self.origin[0], xy[:, 1] - self.origin[1]
         c, s = math.cos(self.origin[2]), math.sin(self.origin[2])
         x, y = c * dx + s * dy, -s * dx + c * dy
-        return np.stack([x / self.resolution_m, self.rows - y / self.resolution_m], -1)
+        return map_m_to_pixels(np.stack([x, y], -1), self.rows, 1.0 / self.resolution_m)
 
     def inside(self, pixels_xy: np.ndarray) -> np.ndarray:
         """Tell which pixel positions lie on the map."""
@@ -86,13 +89,6 @@ class GridMap:
         if not keep.any():                   # no free cell on the grid: use the whole grid
             keep[:] = True
         return self.pixels_to_metres(cc[keep] + 0.5, rr[keep] + 0.5)
-
-
-def occupancy_to_image(values: np.ndarray) -> np.ndarray:
-    """Render occupancy values [rows, cols] (-1 unknown, 0..100) as map_server grey uint8."""
-    v = values.astype(np.int16)
-    grey = np.where(v < 0, OCC_UNKNOWN_PX, np.round(254 - v * 2.54)).astype(np.uint8)
-    return grey
 
 
 def from_occupancy(data: np.ndarray | bytes | list, width: int, height: int,
@@ -116,7 +112,7 @@ def from_occupancy(data: np.ndarray | bytes | list, width: int, height: int,
     if bad.any():
         raise MapError(f'{source}: {int(bad.sum())} cells outside -1..100 (e.g. '
                        f'{int(values[bad][0])})')
-    image = occupancy_to_image(values[::-1])
+    image = occupancy_grey(values[::-1])
     rgb = np.repeat(image[..., None], 3, axis=2)
     free = (values[::-1] >= 0) & (values[::-1] <= free_thresh)
     return GridMap(rgb, float(resolution_m), tuple(float(v) for v in origin), free, source)
@@ -183,19 +179,7 @@ def load_map_file(path: Path | str, resolution_m: float | None = None) -> GridMa
     return from_image(array, resolution_m, source=str(path))
 
 
-def _colormap_lut() -> tuple[np.ndarray, np.ndarray]:
-    """Colours (a blue-cyan-yellow-red ramp) and blend weights (of 256) for 256 levels."""
-    v = np.linspace(0.0, 1.0, 256)[:, None]
-    stops = np.array([[0, 0, 128], [0, 160, 255], [255, 230, 0], [220, 0, 0]], np.float64)
-    pos = v * (len(stops) - 1)
-    lo = np.floor(pos).astype(int).clip(0, len(stops) - 2)[:, 0]
-    frac = pos - lo[:, None]
-    colours = (stops[lo] * (1 - frac) + stops[lo + 1] * frac).round().astype(np.uint16)
-    weights = np.round(np.sqrt(v[:, 0]) * 0.75 * 256).astype(np.uint16)
-    return colours, weights
-
-
-_COLOURS, _WEIGHTS = _colormap_lut()
+_COLOURS, _WEIGHTS = belief_colour_lut()
 
 
 def overlay_rgb(rgb: np.ndarray, heatmap: np.ndarray) -> np.ndarray:

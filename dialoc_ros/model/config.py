@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from dialoc_ros.data.way import MAP_STYLES
+
 ARCHITECTURES = ('dialoc', 'lingunet')
 MODES = ('e', 'i', 'single')
 VIT_STEMS = ('patch', 'conv', 'resnet')
@@ -110,7 +112,7 @@ class TrainConfig:
     threads: int = 0                     # torch threads (0 = torch's default)
 
     def __post_init__(self) -> None:
-        if self.map_style not in ('floorplan', 'occupancy', 'mixed'):
+        if self.map_style not in MAP_STYLES + ('mixed',):   # mixed: either, drawn per sample
             raise ValueError(f'train.map_style {self.map_style!r}: expected floorplan, '
                              'occupancy or mixed')
         if not 0.0 <= self.alpha <= 1.0:

@@ -13,14 +13,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
-from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, map_to_rgb, MAP_WIDTH_PX, WayDataset
+from dialoc_ros.data.way import (
+    Episode, MAP_HEIGHT_PX, MAP_STYLES, map_to_rgb, MAP_WIDTH_PX, WayDataset)
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.text import pad_features, TextCache
 import numpy as np
 import torch
 import torch.nn.functional as F
-
-MAP_STYLES = ('floorplan', 'occupancy')
 
 
 def resize_map(rgb: np.ndarray, size_hw: tuple[int, int]) -> torch.Tensor:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
+from dialoc_ros.data.figures import belief_colormap
 from dialoc_ros.data.way import map_to_rgb, WayDataset
 import numpy as np
 
@@ -64,7 +65,7 @@ def plot_strip(dataset: WayDataset, belief, style: str, path: Path) -> None:
     for k in range(turns):
         ax = axes[k + 1]
         ax.imshow(rgb)
-        ax.imshow(belief.probabilities[k], cmap='jet', alpha=0.55,
+        ax.imshow(belief.probabilities[k], cmap=belief_colormap(), alpha=0.55,
                   extent=(0, rgb.shape[1], rgb.shape[0], 0), interpolation='bilinear')
         gx, gy = e.turn_location(first + k).pixel_xy
         ax.plot([gx], [gy], marker='*', color='white', markersize=10, markeredgecolor='k')

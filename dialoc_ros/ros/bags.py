@@ -7,8 +7,9 @@ navigation nodes as geometry_msgs/PoseArray), ``/episode`` (std_msgs/String, JSO
 waypoint ids and the geodesic distances needed to score the episode without the dataset), then
 per turn ``/dialog`` (std_msgs/String) and ``/ground_truth/pose`` (PoseStamped). The latched
 topics are recorded with offered QoS reliable + transient_local so that ``ros2 bag play``
-latches them. Geometry: pixel (x=col, y=row) of a W x H map at ``px_per_m`` sits at
-``x = col / px_per_m``, ``y = (H - row) / px_per_m`` in frame ``map``. Times are fixed (a turn
+latches them. Geometry and occupancy codes are those of :mod:`dialoc_ros.data.geometry`
+(pixel (x=col, y=row) of a W x H map at ``x = col / px_per_m``, ``y = (H - row) / px_per_m``
+in frame ``map``). Times are fixed (a turn
 every ``TURN_PERIOD_NS``), so the same episode gives the same bytes.
 """
 
@@ -18,14 +19,15 @@ import json
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
-from dialoc_ros.data.way import Episode, map_to_rgb, WayDataset
+from dialoc_ros.data.geometry import occupancy_values, pixels_to_map_m
+from dialoc_ros.data.way import Episode, map_to_rgb, MAP_STYLES as WAY_MAP_STYLES, WayDataset
 import numpy as np
 
 START_NS = 1_700_000_000 * 10 ** 9          # bag time of the first message
 TURN_PERIOD_NS = 4 * 10 ** 9                # a turn every 4 s, like a spoken dialog
 FIRST_TURN_NS = 2 * 10 ** 9
 FRAME = 'map'
-MAP_STYLES = ('floorplan', 'occupancy', 'both')
+MAP_STYLES = WAY_MAP_STYLES + ('both',)      # what a bag records: one render or both
 LATCHED = ('/map', '/map_image', '/waypoints', '/episode')
 TOPIC_TYPES = {
     '/map': 'nav_msgs/msg/OccupancyGrid', '/map_image': 'sensor_msgs/msg/Image',
@@ -54,13 +56,6 @@ def qos(latched: bool):
     return Qos(QosHistory.KEEP_LAST, 1 if latched else 50, QosReliability.RELIABLE,
                QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
                zero, zero, QosLiveliness.AUTOMATIC, zero, False)
-
-
-def occupancy_values(grey: np.ndarray) -> np.ndarray:
-    """Map a map_server-style grey render (254 free, 0 occupied, 205 unknown) to -1..100."""
-    values = np.round((254 - grey.astype(np.float32)) / 2.54).clip(0, 100).astype(np.int8)
-    values[grey == 205] = -1
-    return values
 
 
 class _Messages:
@@ -145,7 +140,8 @@ def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
         messages.append(('/map_image', t0, m.image(t0, rgb)))
 
     def to_map(pixel_xy) -> tuple[float, float]:
-        return pixel_xy[0] / px_per_m, (height - pixel_xy[1]) / px_per_m
+        x, y = pixels_to_map_m(pixel_xy, height, px_per_m)[0]
+        return float(x), float(y)
 
     poses = [m.pose(*to_map(nodes.pixels_xy[i])) for i in on_floor]
     messages.append(('/waypoints', t0, store.types['geometry_msgs/msg/PoseArray'](

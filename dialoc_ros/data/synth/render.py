@@ -12,11 +12,11 @@ from __future__ import annotations
 
 from dialoc_ros.data.synth.buildings import (
     Building, COLOURS, DOOR_M, Floor, Item, Rect, WALL_M)
+from dialoc_ros.data.geometry import OCC_FREE, OCC_OCCUPIED, OCC_UNKNOWN
 from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
 import numpy as np
 from PIL import Image, ImageDraw
 
-OCC_FREE, OCC_OCCUPIED, OCC_UNKNOWN = 254, 0, 205
 WALL_RGB = (58, 58, 62)
 WINDOW_RGB = (150, 204, 240)
 OUTLINE_RGB = (70, 70, 70)
