@@ -284,3 +284,28 @@ def test_bundled_bags_read_independently():
                        for c, _, raw in reader.messages()}
         assert set(decoded) == set(topics)
         assert json.loads(decoded['/episode'].data)['episodeId'] == bag.name.split('_')[1]
+
+
+def test_replay_scores_as_dialoc_score_and_strips_show_the_truth(bags, tiny_checkpoint,
+                                                                 tmp_path):
+    """Check the summary is scoring's (Acc@0/3/5/10) and each strip tile marks the truth."""
+    from dialoc_ros.data.geometry import map_m_to_pixels
+    from dialoc_ros.data.scoring import ACC_THRESHOLDS_M, summarize_errors
+    from dialoc_ros.ros.replay_outputs import GAP_PX, TILE_PX
+    from PIL import Image
+
+    payload = replay(bags[:1], tmp_path / 'r', checkpoint=str(tiny_checkpoint), progress=False)
+    (episode_id, episode), = payload['episodes'].items()
+    les = [t['geodesic_le_m'] for t in episode['turns']]
+    assert payload['summary']['final'] == summarize_errors(les[-1:])
+    assert set(payload['summary']['final']['acc_pct']) == {str(k) for k in ACC_THRESHOLDS_M}
+    bag = load_episode_bag(bags[0])
+    with Image.open(tmp_path / 'r' / 'strips' / f'episode_{episode_id}.png') as strip:
+        rgb = strip.convert('RGB')
+    scale = TILE_PX / episode['map']['cols']
+    tile_h = int(episode['map']['rows'] * scale)
+    assert rgb.width == len(les) * (TILE_PX + GAP_PX) and rgb.height > tile_h + 30
+    for t, truth in enumerate(bag.ground_truth):
+        gx, gy = map_m_to_pixels([truth], episode['map']['rows'],
+                                 1 / episode['map']['resolution_m'])[0] * scale
+        assert rgb.getpixel((int(t * (TILE_PX + GAP_PX) + gx), int(gy))) == (255, 255, 255)

@@ -36,7 +36,7 @@ def belief_colormap():
     return ListedColormap(belief_colour_lut()[0] / 255.0, name='dialoc_belief')
 
 
-def _font(size: int) -> ImageFont.ImageFont:
+def figure_font(size: int) -> ImageFont.ImageFont:
     try:
         return ImageFont.load_default(size=size)
     except TypeError:  # Pillow < 10.1 has one fixed-size default font
@@ -74,7 +74,7 @@ def episode_figure(dataset: WayDataset, episode: Episode, scale: float = 0.5,
         draw.ellipse([x - 9, y - 9, x + 9, y + 9], fill=START_RGB)
     x, y = episode.final.pixel_xy
     draw.ellipse([x - 9, y - 9, x + 9, y + 9], fill=GOAL_RGB)
-    font = _font(20)
+    font = figure_font(20)
     for t in range(episode.num_turns):   # labels beside the dots, so none hides another
         x, y = episode.turn_location(t).pixel_xy
         x, y = x + 16 + 22 * (t % 2), y - 16
@@ -85,7 +85,7 @@ def episode_figure(dataset: WayDataset, episode: Episode, scale: float = 0.5,
 
     w, h = plan.size
     sw, sh = int(w * scale), int(h * scale)
-    text_font = _font(15)
+    text_font = figure_font(15)
     lines = [f'episode {episode.episode_id}, scan {episode.scan}, floor {floor}: green = start, '
              'numbers = location after each turn, red = final']
     for t, (locator, observer) in enumerate(episode.turns if dialog else ()):

@@ -15,12 +15,15 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
-from dialoc_ros.data.geometry import (
-    OCC_FREE as OCC_FREE_PX, OCC_OCCUPIED as OCC_OCCUPIED_PX, OCC_UNKNOWN as OCC_UNKNOWN_PX,
-    map_m_to_pixels, occupancy_grey, pixels_to_map_m)
+from dialoc_ros.data import geometry
 from dialoc_ros.data.figures import belief_colour_lut
+from dialoc_ros.data.geometry import map_m_to_pixels, occupancy_grey, pixels_to_map_m
 from dialoc_ros.data.way import map_to_rgb
 import numpy as np
+
+# The data layer's occupancy codes, under the names this module has always exported.
+OCC_FREE_PX, OCC_OCCUPIED_PX, OCC_UNKNOWN_PX = (
+    geometry.OCC_FREE, geometry.OCC_OCCUPIED, geometry.OCC_UNKNOWN)
 
 
 class MapError(ValueError):

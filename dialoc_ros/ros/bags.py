@@ -9,18 +9,19 @@ per turn ``/dialog`` (std_msgs/String) and ``/ground_truth/pose`` (PoseStamped).
 topics are recorded with offered QoS reliable + transient_local so that ``ros2 bag play``
 latches them. Geometry and occupancy codes are those of :mod:`dialoc_ros.data.geometry`
 (pixel (x=col, y=row) of a W x H map at ``x = col / px_per_m``, ``y = (H - row) / px_per_m``
-in frame ``map``). Times are fixed (a turn
-every ``TURN_PERIOD_NS``), so the same episode gives the same bytes.
+in frame ``map``). Times are fixed (a turn every ``TURN_PERIOD_NS``), so the same episode
+gives the same bytes.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import json
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 from dialoc_ros.data.geometry import occupancy_values, pixels_to_map_m
-from dialoc_ros.data.way import Episode, map_to_rgb, MAP_STYLES as WAY_MAP_STYLES, WayDataset
+from dialoc_ros.data.way import Episode, MAP_STYLES as WAY_MAP_STYLES, map_to_rgb, WayDataset
 import numpy as np
 
 START_NS = 1_700_000_000 * 10 ** 9          # bag time of the first message
@@ -56,6 +57,41 @@ def qos(latched: bool):
     return Qos(QosHistory.KEEP_LAST, 1 if latched else 50, QosReliability.RELIABLE,
                QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
                zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+def message_class(msgtype: str):
+    """Return the rclpy message class of ``pkg/msg/Name`` (e.g. ``std_msgs/msg/String``)."""
+    from importlib import import_module
+
+    package, kind, name = msgtype.split('/')
+    try:
+        return getattr(import_module(f'{package}.{kind}'), name)
+    except (ImportError, AttributeError):
+        raise BagError(f'message type {msgtype}: not installed here') from None
+
+
+def write_bag(out: Path, topics: Mapping[str, tuple[str, bool]],
+              messages: Iterable[tuple[str, int, bytes]]) -> Path:
+    """
+    Write an MCAP bag (metadata version 9) at ``out``, which must not exist.
+
+    ``topics`` maps each topic to (message type, latched): latched ones are offered
+    reliable + transient_local, the rest reliable + volatile. ``messages`` are (topic, time ns,
+    CDR bytes); the topics that have messages get a connection, in the order of ``topics``.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    messages = list(messages)
+    recorded = {topic for topic, _, _ in messages}
+    store = typestore()
+    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {
+            topic: writer.add_connection(topic, msgtype, typestore=store,
+                                         offered_qos_profiles=[qos(latched)])
+            for topic, (msgtype, latched) in topics.items() if topic in recorded}
+        for topic, ns, raw in messages:
+            writer.write(connections[topic], ns, raw)
+    return out
 
 
 class _Messages:
@@ -113,8 +149,6 @@ def episode_record(dataset: WayDataset, episode: Episode, viewpoints: Sequence[s
 def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
                       map_style: str = 'both') -> Path:
     """Write one episode as an MCAP bag folder ``out`` (which must not exist)."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     if episode.final is None:
         raise BagError(f'episode {episode.episode_id} has no ground truth (test split): '
                        'bags need it for /ground_truth/pose and /episode')
@@ -154,16 +188,9 @@ def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
         location = episode.turn_location(t)
         messages.append(('/ground_truth/pose', ns, store.types['geometry_msgs/msg/PoseStamped'](
             header=m.header(ns), pose=m.pose(*to_map(location.pixel_xy)))))
-    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        connections = {}
-        for topic, _, _ in messages:
-            if topic not in connections:
-                connections[topic] = writer.add_connection(
-                    topic, TOPIC_TYPES[topic], typestore=store,
-                    offered_qos_profiles=[qos(topic in LATCHED)])
-        for topic, ns, msg in messages:
-            writer.write(connections[topic], ns, store.serialize_cdr(msg, TOPIC_TYPES[topic]))
-    return out
+    return write_bag(out, {t: (TOPIC_TYPES[t], t in LATCHED) for t in TOPIC_TYPES},
+                     ((topic, ns, store.serialize_cdr(msg, TOPIC_TYPES[topic]))
+                      for topic, ns, msg in messages))
 
 
 def convert(data: Path | str, split: str, out: Path | str, limit: int = 0,
@@ -207,3 +234,63 @@ def read_bag(path: Path | str) -> Iterator[tuple[str, str, int, bytes]]:
                 yield connection.topic, connection.msgtype, ns, bytes(raw)
     except (ReaderError, ValueError, KeyError, OSError) as e:
         raise BagError(f'{path}: not a readable rosbag2 bag ({e})') from None
+
+
+@dataclass
+class EpisodeBag:
+    """The messages of one episode bag, by role."""
+
+    path: Path
+    latched: list[tuple[str, str, int, bytes]]       # (topic, type, time ns, CDR), in order
+    turns: list[tuple[int, bytes]]                   # (time ns, dialog CDR)
+    ground_truth: list[tuple[float, float]]          # map frame, metres, one per turn
+    episode: dict[str, Any]                          # the /episode record
+    waypoints: np.ndarray                            # [N, 2] map frame, metres
+
+    def turn_texts(self) -> list[str]:
+        """Return the text of each turn (the locator's question and the observer's answer)."""
+        from rclpy.serialization import deserialize_message
+        from std_msgs.msg import String
+
+        return [deserialize_message(raw, String).data for _, raw in self.turns]
+
+
+def load_episode_bag(path: Path | str) -> EpisodeBag:
+    """Read an episode bag written by ``dialoc bag convert`` and check its parts."""
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import PoseArray, PoseStamped
+    from std_msgs.msg import String
+
+    latched, turns, truth, episode, waypoints = [], [], [], None, None
+    for topic, msgtype, ns, raw in read_bag(path):
+        expected = TOPIC_TYPES.get(topic)
+        if expected is not None and msgtype != expected:
+            raise BagError(f'{path}: {topic} has type {msgtype}, expected {expected}')
+        if expected is None and msgtype not in TOPIC_TYPES.values():
+            raise BagError(f'{path}: unknown message type {msgtype} on {topic}')
+        if topic in LATCHED:
+            latched.append((topic, msgtype, ns, raw))
+            if topic == '/episode':
+                try:
+                    episode = json.loads(deserialize_message(raw, String).data)
+                except (json.JSONDecodeError, ValueError) as e:
+                    raise BagError(f'{path}: /episode is not valid JSON ({e})') from None
+            if topic == '/waypoints':
+                msg = deserialize_message(raw, PoseArray)
+                waypoints = np.array([[p.position.x, p.position.y] for p in msg.poses])
+        elif topic == '/dialog':
+            turns.append((ns, raw))
+        elif topic == '/ground_truth/pose':
+            p = deserialize_message(raw, PoseStamped).pose.position
+            truth.append((p.x, p.y))
+    missing = [name for name, ok in (('/dialog', turns), ('/episode', episode is not None),
+                                     ('/waypoints', waypoints is not None),
+                                     ('/map or /map_image',
+                                      any(t in ('/map', '/map_image') for t, *_ in latched)))
+               if not ok]
+    if missing:
+        raise BagError(f'{path}: not an episode bag, missing {", ".join(missing)}')
+    if len(truth) != len(turns) or len(episode.get('geodesic_m', [])) != len(turns):
+        raise BagError(f'{path}: {len(turns)} turns but {len(truth)} ground-truth poses and '
+                       f'{len(episode.get("geodesic_m", []))} geodesic rows')
+    return EpisodeBag(Path(path), latched, turns, truth, episode, waypoints)

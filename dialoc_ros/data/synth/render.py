@@ -10,9 +10,9 @@ Rugs and mats are drawn on the floor plan but are free space on the occupancy ma
 
 from __future__ import annotations
 
+from dialoc_ros.data.geometry import OCC_FREE, OCC_OCCUPIED, OCC_UNKNOWN
 from dialoc_ros.data.synth.buildings import (
     Building, COLOURS, DOOR_M, Floor, Item, Rect, WALL_M)
-from dialoc_ros.data.geometry import OCC_FREE, OCC_OCCUPIED, OCC_UNKNOWN
 from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
 import numpy as np
 from PIL import Image, ImageDraw
