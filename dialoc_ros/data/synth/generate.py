@@ -17,7 +17,7 @@ from typing import Any
 
 from dialoc_ros.data.synth.buildings import Building, make_building, scan_name
 from dialoc_ros.data.synth.dialogs import EpisodePlan, plan_episode, Scene, word_plan
-from dialoc_ros.data.synth.graph import build_graph
+from dialoc_ros.data.synth.graph import build_graph, FLOOR_HEIGHT_M
 from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
 from dialoc_ros.data.way import MAP_HEIGHT_PX
 import numpy as np
@@ -25,7 +25,6 @@ from PIL import Image
 from tqdm import tqdm
 
 CAMERA_HEIGHT_M = 1.5
-FLOOR_HEIGHT_M = 3.0
 _SPLIT_CODES = {'train': 1, 'valSeen': 2, 'valUnseen': 3, 'test': 4}
 
 

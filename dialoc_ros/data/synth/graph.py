@@ -3,8 +3,10 @@ The navigation graph of a synthetic building: waypoints, edges, geodesic distanc
 
 Waypoints sit on a jittered grid (about 2 m apart) in each room's free space and one in every
 doorway; edges join mutually visible neighbours in a room and each doorway to the nearest
-waypoints on both sides; the two floors meet at the stairs. Geodesic distances are shortest
-paths along the edges, in metres.
+waypoints on both sides; the two floors meet at the stairs. An edge is as long as the distance
+between its two waypoints in 3-D (floors ``FLOOR_HEIGHT_M`` apart), the geometry the
+connectivity files record, so the stairs edge is the climb from one stair foot to the other.
+Geodesic distances are shortest paths along the edges, in metres (``scipy.sparse.csgraph``).
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from dataclasses import dataclass
 
 from dialoc_ros.data.synth.buildings import Building, Rect
 import numpy as np
+from scipy.sparse import csgraph
 
-STAIRS_LENGTH_M = 4.5
+FLOOR_HEIGHT_M = 3.0            # floor to floor; the connectivity files' z is floor * this
 
 
 @dataclass
@@ -35,9 +38,34 @@ class NavGraph:
     nodes: list[Node]
     edges: list[tuple[int, int]]
     geodesic_m: np.ndarray
+    predecessors: np.ndarray | None = None      # [n, n] of the shortest paths, -9999 = none
 
     def neighbours(self, i: int) -> list[int]:
+        """Return the nodes that share an edge with node ``i``."""
         return [b if a == i else a for a, b in self.edges if i in (a, b)]
+
+    def path(self, a: int, b: int) -> list[int]:
+        """Return a shortest path from node ``a`` to node ``b`` (both included)."""
+        if self.predecessors is None or not np.isfinite(self.geodesic_m[a, b]):
+            raise ValueError(f'no path from node {a} to node {b}')
+        out = [b]
+        while out[-1] != a:
+            out.append(int(self.predecessors[a, out[-1]]))
+        return out[::-1]
+
+
+def edge_length_m(p: Node, q: Node) -> float:
+    """Return the 3-D distance between two waypoints: the length of the edge joining them."""
+    return float(np.sqrt((p.xy[0] - q.xy[0]) ** 2 + (p.xy[1] - q.xy[1]) ** 2
+                         + ((p.floor - q.floor) * FLOOR_HEIGHT_M) ** 2))
+
+
+def _adjacency(n: int, edges: list[tuple[int, int]], weights: list[float]) -> np.ndarray:
+    """Return the dense [n, n] edge-length matrix, inf where there is no edge."""
+    d = np.full((n, n), np.inf)
+    for (a, b), w in zip(edges, weights):
+        d[a, b] = d[b, a] = w
+    return d
 
 
 def _segment_clear(p: tuple[float, float], q: tuple[float, float], obstacles: list[Rect]) -> bool:
@@ -128,40 +156,31 @@ def build_graph(rng: np.random.Generator, building: Building) -> NavGraph:
     if len(stairs_nodes) == 2:
         edges.add(tuple(sorted(stairs_nodes)))  # type: ignore[arg-type]
     edge_list = sorted(edges)
-    return NavGraph(nodes, edge_list, _geodesics(nodes, edge_list, set(stairs_nodes)))
+    geodesic_m, predecessors = _geodesics(nodes, edge_list)
+    return NavGraph(nodes, edge_list, geodesic_m, predecessors)
 
 
 def _connect_components(ids: list[int], nodes: list[Node], edges: set[tuple[int, int]]) -> None:
     """Join the pieces of a room's graph that furniture cut apart, by their closest pair."""
+    local = {i: k for k, i in enumerate(ids)}
     while True:
-        comp = {ids[0]}
-        frontier = [ids[0]]
-        while frontier:
-            i = frontier.pop()
-            for a, b in edges:
-                for u, v in ((a, b), (b, a)):
-                    if u == i and v in ids and v not in comp:
-                        comp.add(v)
-                        frontier.append(v)
-        rest = [i for i in ids if i not in comp]
+        inside = [(local[a], local[b]) for a, b in edges if a in local and b in local]
+        graph = csgraph.csgraph_from_dense(
+            _adjacency(len(ids), inside, [1.0] * len(inside)), null_value=np.inf)
+        _, labels = csgraph.connected_components(graph, directed=False)
+        comp = [i for i in ids if labels[local[i]] == labels[0]]
+        rest = [i for i in ids if labels[local[i]] != labels[0]]
         if not rest:
             return
-        a, b = min(((a, b) for a in comp for b in rest), key=lambda ab: np.hypot(
-            nodes[ab[0]].xy[0] - nodes[ab[1]].xy[0], nodes[ab[0]].xy[1] - nodes[ab[1]].xy[1]))
+        a, b = min(((a, b) for a in comp for b in rest),
+                   key=lambda ab: edge_length_m(nodes[ab[0]], nodes[ab[1]]))
         edges.add((min(a, b), max(a, b)))
 
 
-def _geodesics(nodes: list[Node], edges: list[tuple[int, int]], stairs: set[int]) -> np.ndarray:
-    """All-pairs shortest paths (Floyd-Warshall on numpy), metres."""
-    n = len(nodes)
-    d = np.full((n, n), np.inf)
-    np.fill_diagonal(d, 0.0)
-    for a, b in edges:
-        if nodes[a].floor != nodes[b].floor and a in stairs and b in stairs:
-            w = STAIRS_LENGTH_M
-        else:
-            w = float(np.hypot(nodes[a].xy[0] - nodes[b].xy[0], nodes[a].xy[1] - nodes[b].xy[1]))
-        d[a, b] = d[b, a] = w
-    for k in range(n):
-        np.minimum(d, d[:, k:k + 1] + d[k:k + 1, :], out=d)
-    return d
+def _geodesics(nodes: list[Node], edges: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """Return all-pairs shortest path lengths (metres) and predecessors along the edges."""
+    lengths = [edge_length_m(nodes[a], nodes[b]) for a, b in edges]
+    # From a dense matrix with inf as "no edge", so that a zero-length edge stays an edge.
+    graph = csgraph.csgraph_from_dense(_adjacency(len(nodes), edges, lengths),
+                                       null_value=np.inf)
+    return csgraph.shortest_path(graph, method='D', directed=False, return_predecessors=True)
