@@ -4,7 +4,9 @@ Checkpoints: the weights with the full config and the library versions that made
 ``default`` names the checkpoint bundled in the package (``dialoc_ros/checkpoints/``).
 Loading checks the file, the format, and that the weights fit the architecture the file
 declares; asking for one architecture and getting another is an error that says which fields
-differ.
+differ. The resume file of a training run (``RUN/last.pt``, :func:`save_resume`) is a
+checkpoint too, with the same format tag and versions, plus the optimiser, the scheduler and
+where training stood.
 """
 
 from __future__ import annotations
@@ -61,9 +63,8 @@ def save(path: Path, model: TurnByTurn, config: Config, **extra: Any) -> None:
     tmp.replace(path)                  # never leave a half-written checkpoint behind
 
 
-def read(path: str | Path) -> dict[str, Any]:
-    """Read a checkpoint file and check its format; returns the raw payload."""
-    path = resolve(path)
+def _load_file(path: Path) -> Any:
+    """Load a torch file (tensors and plain data only), or raise a CheckpointError."""
     if not path.is_file():
         hint = ' (the bundled checkpoint is missing: reinstall the package)' \
             if path == BUNDLED else ''
@@ -71,22 +72,32 @@ def read(path: str | Path) -> dict[str, Any]:
     try:
         # TorchVersion is a str subclass; early checkpoints stored it as is.
         with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
-            payload = torch.load(path, map_location='cpu', weights_only=True)
+            return torch.load(path, map_location='cpu', weights_only=True)
     except Exception as e:  # torch raises several types for corrupt files
         raise CheckpointError(f'checkpoint {path}: not a readable torch file ({e})') from None
+
+
+def read(path: str | Path) -> dict[str, Any]:
+    """Read a checkpoint file and check its format; returns the raw payload."""
+    path = resolve(path)
+    payload = _load_file(path)
     if not isinstance(payload, dict) or payload.get('format') != FORMAT:
         raise CheckpointError(f'checkpoint {path}: not a dialoc_ros checkpoint (expected '
                               f'format {FORMAT!r})')
     return payload
 
 
-def config_of(path: str | Path) -> Config:
-    """Return the config stored in a checkpoint."""
-    payload = read(path)
+def _config(payload: dict[str, Any], path: Path) -> Config:
+    """Return the config of a payload already read from ``path``."""
     try:
         return Config.from_dict(payload['config'])
-    except (TypeError, ValueError) as e:
-        raise CheckpointError(f'checkpoint {resolve(path)}: its config is invalid ({e})') from None
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f'checkpoint {path}: its config is invalid ({e})') from None
+
+
+def config_of(path: str | Path) -> Config:
+    """Return the config stored in a checkpoint."""
+    return _config(read(path), resolve(path))
 
 
 def arch_differences(a: ModelConfig, b: ModelConfig) -> list[str]:
@@ -107,8 +118,8 @@ def load(path: str | Path, expected: ModelConfig | None = None,
     mode, config, payload without the weights).
     """
     path = resolve(path)
-    payload = read(path)
-    config = config_of(path)
+    payload = read(path)                       # the file is read once
+    config = _config(payload, path)
     if expected is not None:
         diff = arch_differences(config.model, expected)
         if diff:
@@ -134,3 +145,44 @@ def load(path: str | Path, expected: ModelConfig | None = None,
     model.to(device).eval()
     meta = {k: v for k, v in payload.items() if k != 'model'}
     return model, config, meta
+
+
+def save_resume(path: Path, model: TurnByTurn, config: Config, optimizer: Any, scheduler: Any,
+                epoch: int, best: float, step: int) -> None:
+    """
+    Write a training run's resume file (``RUN/last.pt``): a checkpoint with the run's state.
+
+    It has the checkpoints' format tag, config and versions, so :func:`load` reads it as a
+    model too; ``epoch`` is the last one finished (0-based), ``best`` the best selection
+    score so far and ``step`` the optimiser steps taken.
+    """
+    save(path, model, config, resume=True, optimizer=optimizer.state_dict(),
+         scheduler=scheduler.state_dict(), epoch=epoch, best=best, step=step)
+
+
+def load_resume(path: str | Path, expected: ModelConfig) -> dict[str, Any]:
+    """
+    Read a resume file written by :func:`save_resume` for a run of architecture ``expected``.
+
+    Returns the payload: ``model``, ``optimizer`` and ``scheduler`` state dicts, ``epoch``,
+    ``best``, ``step``, ``config`` and ``versions``. A resume file from before the format tag
+    (config, model, optimizer, scheduler, epoch, best, step only) is read too. Another
+    architecture, or a file that is not a resume file, is a CheckpointError.
+    """
+    path = Path(path)
+    payload = _load_file(path)
+    legacy = isinstance(payload, dict) and 'format' not in payload and 'optimizer' in payload
+    if not legacy:
+        payload = read(path)
+        if not payload.get('resume'):
+            raise CheckpointError(f'checkpoint {path}: a model checkpoint, not a resume file '
+                                  '(no optimiser state)')
+    missing = [k for k in ('model', 'optimizer', 'scheduler', 'epoch', 'best', 'step')
+               if k not in payload]
+    if missing:
+        raise CheckpointError(f'checkpoint {path}: resume file without {", ".join(missing)}')
+    diff = arch_differences(_config(payload, path).model, expected)
+    if diff:
+        raise CheckpointError(f'{path}: cannot resume with another architecture '
+                              f'({"; ".join(diff)})')
+    return payload
