@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 import sys
 from typing import Any, Callable, Sequence
+import warnings
 
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import MAP_STYLES, SPLITS
@@ -579,8 +580,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Print a warning of the data layer as one line, others as Python does."""
+    from dialoc_ros.data.way import WayWarning
+
+    if issubclass(category, WayWarning):
+        print(f'dialoc: warning: {message}', file=sys.stderr)
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dialoc`` console script."""
+    warnings.showwarning = _show_warning
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as e:          # --help, or a usage error argparse has printed

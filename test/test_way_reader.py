@@ -641,3 +641,22 @@ def test_loaded_map_is_writable(way: dict[str, Any]) -> None:
     ds = WayDataset(way['root'])
     array = ds.load_map(way['scan_two'], 0)
     array[0, 0] = 0
+
+
+def test_paths_that_do_not_match_the_turns_are_named(way: dict[str, Any], tmp_path) -> None:
+    """Warn, naming file and episode, when detailedNavPath and Observer turns differ in count."""
+    from dialoc_ros.data.way import WayWarning
+
+    records = _load(_split_path(way, 'valSeen_data.json'))
+    record = records[0]
+    record['dialogArray'] = record['dialogArray'][:2]           # a dialog cut to one turn
+    path = tmp_path / 'valSeen_data.json'
+    path.write_text(json.dumps(records))
+    with pytest.warns(WayWarning, match=rf'{path}: 1 of {len(records)} episodes .*'
+                      rf'first: {record["episodeId"]} \(2 for 1\)'):
+        episodes = read_episodes(path)
+    e = episodes[0]
+    assert e.path_turns_differ and e.num_turns == 1
+    assert e.turn_location(0).viewpoint == record['detailedNavPath'][0][-1][0]
+    ok = [x for x in episodes[1:] if not x.path_turns_differ]
+    assert len(ok) == len(records) - 1

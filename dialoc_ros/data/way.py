@@ -17,6 +17,12 @@ Pixels in the JSON files are [x=col, y=row] with the origin at the top-left; eve
 here keeps that convention and says so. Tables are read once per dataset object and maps are read
 lazily, when first asked for. Malformed input raises :class:`WayFormatError` naming the file, the
 episode and the field.
+
+``detailedNavPath`` should hold one list of moves per Observer turn. When an episode's count
+differs (a dialog edited or replaced after the walk), reading its split file issues one
+:class:`WayWarning` naming the file and the episodes, and the per-turn ground truth is taken as
+:meth:`Episode.turn_location` says: turns past the recorded moves are at the final location and
+moves past the last turn are ignored.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import math
 from pathlib import Path
 import re
 from typing import Any, Iterator
+import warnings
 
 import numpy as np
 
@@ -51,6 +58,10 @@ def map_to_rgb(array: np.ndarray) -> np.ndarray:
 
 class WayFormatError(ValueError):
     """A WAY file is missing or does not follow the layout; the message names what and where."""
+
+
+class WayWarning(UserWarning):
+    """Input the reader takes, but that a person should know about; the message names the file."""
 
 
 def split_of_file(path: Path | str) -> str:
@@ -108,6 +119,7 @@ class Episode:
 
         A turn without moves leaves the observer where the last move before it ended; turns
         past the recorded path, or with no move recorded before them, give the final location.
+        Moves recorded past the last turn are not used (see :attr:`path_turns_differ`).
         """
         if self.final is None:
             raise ValueError(f'episode {self.episode_id} has no ground truth (test split?)')
@@ -117,6 +129,11 @@ class Episode:
             if steps:
                 return steps[-1]
         return self.final
+
+    @property
+    def path_turns_differ(self) -> bool:
+        """Tell whether detailedNavPath has another number of entries than Observer turns."""
+        return self.final is not None and len(self.detailed_nav_path) != self.num_turns
 
     def turn_texts(self, paraphrased: bool = False) -> list[str]:
         """Return each turn as one 'Locator: ... / Observer: ...' string (the node's form)."""
@@ -276,6 +293,14 @@ def read_episodes(path: Path | str) -> list[Episode]:
         if e.episode_id in seen:
             raise WayFormatError(f'{path}: episode {e.episode_id}: episodeId is not unique')
         seen.add(e.episode_id)
+    differ = [e for e in episodes if e.path_turns_differ]
+    if differ:
+        first = ', '.join(f'{e.episode_id} ({len(e.detailed_nav_path)} for {e.num_turns})'
+                          for e in differ[:3])
+        warnings.warn(f'{path}: {len(differ)} of {len(episodes)} episodes have a '
+                      'detailedNavPath entry count other than their Observer turns (first: '
+                      f'{first}); turns past the recorded moves are scored at the final '
+                      'location, moves past the last turn are ignored', WayWarning, stacklevel=2)
     return episodes
 
 
