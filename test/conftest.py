@@ -54,3 +54,9 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp('ckpt') / 'tiny.pt'
     checkpoint.save(path, build_model(config.model), config)
     return path
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Register the markers of the copyright and xmllint checks (flake8's come with it)."""
+    for name in ('copyright', 'xmllint'):
+        config.addinivalue_line('markers', f'{name}: the ament {name} check')
