@@ -381,6 +381,7 @@ QUIET = _option('--quiet', action='store_true', help='no progress bars')
 DECODE = _option('--decode', choices=DECODERS, default='argmax',
                  help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
                       'within 5 m) or le (least expected error)')
+JSON = _option('--json', help='also write the figures to this JSON file')
 CACHE = _option('--cache', default=None,
                 help='folder for cached text features (default: $DIALOC_CACHE_DIR, else '
                      '$XDG_CACHE_HOME/dialoc_ros, else ~/.cache/dialoc_ros)')
@@ -543,27 +544,25 @@ def add_bag(sub: Subparsers) -> None:
 def add_bench(sub: Subparsers) -> None:
     """``dialoc bench``."""
     p = _command(sub, 'bench', cmd_bench,
-                 'per-turn cost against recomputation, node latency, memory', CHECKPOINT)
+                 'per-turn cost against recomputation, node latency, memory', CHECKPOINT, JSON)
     p.add_argument('--data', help='dataset root for the evaluation throughput (optional)')
     p.add_argument('--node-turns', type=int, default=200, help='turns through the node')
     p.add_argument('--map', help='time the node on this map_server YAML (default: a synthetic '
                    '600 x 400 grid)')
     p.add_argument('--repeats', type=int, default=5, help='repeats per timing')
-    p.add_argument('--json', help='write the figures to this JSON file')
 
 
 def add_soak(sub: Subparsers) -> None:
     """``dialoc soak``."""
     p = _command(sub, 'soak', cmd_soak,
                  'endurance: one node process serves many episodes back to back',
-                 CHECKPOINT, QUIET)
+                 CHECKPOINT, JSON, QUIET)
     p.add_argument('--episodes', type=int, default=300, help='episodes to play (default 300)')
     p.add_argument('--data', help='dataset root (WAY layout); default: a small synthetic '
                    'benchmark generated for the run')
     p.add_argument('--warmup', type=int, default=20,
                    help='episodes before the reference memory sample (default 20)')
     p.add_argument('--domain-id', type=int, default=71, help='ROS domain of the run')
-    p.add_argument('--json', help='write the result to this JSON file')
 
 
 def add_demo(sub: Subparsers) -> None:
