@@ -244,3 +244,12 @@ def test_text_cache_dir_is_documented_not_the_working_folder(monkeypatch, tmp_pa
     assert text_cache_dir() == tmp_path / 'env'
     assert text_cache_dir(tmp_path / 'arg') == tmp_path / 'arg'
     assert build_parser().parse_args(['train', '--data', 'd', '--out', 'o']).cache is None
+
+
+def test_building_the_parser_stays_light():
+    """Check dialoc --help imports neither torch, rclpy nor scipy (heavy imports are lazy)."""
+    code = ('import sys; from dialoc_ros.cli import build_parser; build_parser(); '
+            'print(sorted(m for m in ("torch", "rclpy", "scipy") if m in sys.modules))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, timeout=300)
+    assert out.stdout.strip() == '[]'

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 from dialoc_ros.data.synth.buildings import Building, Rect
 import numpy as np
-from scipy.sparse import csgraph
 
 FLOOR_HEIGHT_M = 3.0            # floor to floor; the connectivity files' z is floor * this
 
@@ -176,6 +175,8 @@ def build_graph(rng: np.random.Generator, building: Building) -> NavGraph:
 
 def _connect_components(ids: list[int], nodes: list[Node], edges: set[tuple[int, int]]) -> None:
     """Join the pieces of a room's graph that furniture cut apart, by their closest pair."""
+    from scipy.sparse import csgraph     # here, so that importing the generator stays quick
+
     local = {i: k for k, i in enumerate(ids)}
     while True:
         inside = [(local[a], local[b]) for a, b in edges if a in local and b in local]
@@ -193,6 +194,8 @@ def _connect_components(ids: list[int], nodes: list[Node], edges: set[tuple[int,
 
 def _geodesics(nodes: list[Node], edges: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
     """Return all-pairs shortest path lengths (metres) and predecessors along the edges."""
+    from scipy.sparse import csgraph
+
     lengths = [edge_length_m(nodes[a], nodes[b]) for a, b in edges]
     # From a dense matrix with inf as "no edge", so that a zero-length edge stays an edge.
     graph = csgraph.csgraph_from_dense(_adjacency(len(nodes), edges, lengths),
