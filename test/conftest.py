@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """Shared fixtures: the hand-written WAY dataset that mirrors the real schema."""
 
 from pathlib import Path
@@ -54,3 +68,9 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp('ckpt') / 'tiny.pt'
     checkpoint.save(path, build_model(config.model), config)
     return path
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Register the markers of the copyright and xmllint checks (flake8's come with it)."""
+    for name in ('copyright', 'xmllint'):
+        config.addinivalue_line('markers', f'{name}: the ament {name} check')

@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Scoring of WAY localization, the Graph_LED definition that DiaLoc uses (floor given).
 
@@ -427,3 +441,27 @@ def write_metrics(out_dir: Path | str, metrics: Mapping[str, Any]) -> Path:
     path = out / 'metrics.json'
     path.write_text(json.dumps(metrics, indent=1) + '\n', encoding='utf-8')
     return path
+
+
+def mean_metrics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """
+    Average metrics dictionaries of the same episodes (e.g. one per seed), leaf by leaf.
+
+    Numbers become their mean (rounded to 4 places; counts that agree stay integers), lists
+    are averaged element-wise, ``None`` stays ``None`` and other values are the first run's.
+    """
+    def mean(values: list[Any]) -> Any:
+        first = values[0]
+        if isinstance(first, Mapping):
+            return {k: mean([v[k] for v in values]) for k in first}
+        if isinstance(first, list):
+            return [mean([v[i] for v in values]) for i in range(len(first))]
+        if isinstance(first, bool) or first is None or not isinstance(first, (int, float)):
+            return first
+        if isinstance(first, int) and all(v == first for v in values):
+            return first
+        return round(float(np.mean(values)), 4)
+
+    if not runs:
+        raise ValueError('mean_metrics: no runs to average')
+    return mean(list(runs))

@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 ``dialoc localize``: the localizer session for a person at a terminal, without ROS.
 
@@ -15,6 +29,7 @@ import re
 import sys
 from typing import TextIO
 
+from dialoc_ros.data.geometry import pixels_to_map_m
 from dialoc_ros.localizer.maps import GridMap, load_map_file, MapError, overlay_rgb
 import numpy as np
 
@@ -36,7 +51,7 @@ def load_any_map(path: Path, resolution_m: float | None) -> tuple[GridMap, np.nd
     grid = load_map_file(path, 1.0 / px_per_m)
     nodes = dataset.scan_nodes(scan)
     on_floor = nodes.on_floor(floor)
-    xy = grid.pixels_to_metres(nodes.pixels_xy[on_floor, 0], nodes.pixels_xy[on_floor, 1])
+    xy = pixels_to_map_m(nodes.pixels_xy[on_floor], grid.rows, px_per_m)
     return grid, xy
 
 

@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Configuration of models and training: one dataclass each, and the named presets.
 
@@ -9,6 +23,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
+
+from dialoc_ros.data.way import MAP_STYLES
 
 ARCHITECTURES = ('dialoc', 'lingunet')
 MODES = ('e', 'i', 'single')
@@ -141,7 +157,7 @@ class TrainConfig:
     threads: int = 0                     # torch threads (0 = torch's default)
 
     def __post_init__(self) -> None:
-        if self.map_style not in ('floorplan', 'occupancy', 'mixed'):
+        if self.map_style not in MAP_STYLES + ('mixed',):   # mixed: either, drawn per sample
             raise ValueError(f'train.map_style {self.map_style!r}: expected floorplan, '
                              'occupancy or mixed')
         if not 0.0 <= self.alpha <= 1.0:

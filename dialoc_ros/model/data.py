@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Episodes as tensors: maps resized for the model, cached text features, per-turn targets.
 
@@ -17,14 +31,13 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from dialoc_ros.data.facts import BenchmarkFacts
-from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, map_to_rgb, MAP_WIDTH_PX, WayDataset
+from dialoc_ros.data.way import (
+    Episode, MAP_HEIGHT_PX, MAP_STYLES, map_to_rgb, MAP_WIDTH_PX, WayDataset)
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.text import pad_features, TextCache
 import numpy as np
 import torch
 import torch.nn.functional as F
-
-MAP_STYLES = ('floorplan', 'occupancy')
 
 
 def resize_map(rgb: np.ndarray, size_hw: tuple[int, int]) -> torch.Tensor:

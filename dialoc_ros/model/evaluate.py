@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Evaluation: heatmaps per turn, snapped to waypoints, scored as in the paper.
 
@@ -173,9 +187,16 @@ def against_ceiling(dataset: WayDataset, split: str, beliefs: list[EpisodeBelief
 def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: TextEncoder,
                     style: str, multi: bool, limit: int = 0, cache_path: Path | None = None,
                     maps: MapStore | None = None, progress: bool = True,
-                    episodes: list[Episode] | None = None) -> EpisodeDataset:
-    """Episodes of ``split`` (or ``episodes``) with their text features encoded (cached)."""
+                    episodes: list[Episode] | None = None,
+                    episode_ids: Sequence[str] = ()) -> EpisodeDataset:
+    """
+    Episodes of ``split`` (or ``episodes``) with their text features encoded (cached).
+
+    ``episode_ids`` keeps only those episodes (before ``limit``).
+    """
     episodes = dataset.episodes(split) if episodes is None else list(episodes)
+    if episode_ids:
+        episodes = [e for e in episodes if e.episode_id in set(episode_ids)]
     if limit:
         episodes = episodes[:limit]
     maps = maps or MapStore(dataset, config.model.input_hw)
@@ -192,14 +213,16 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
              out: Path | str, mode: str = 'multi', style: str = 'floorplan',
              device: str = 'cpu', limit: int = 0, figures: bool = True,
              cache_dir: Path | None = None, progress: bool = True,
-             decode: str | Sequence[str] = 'argmax', episodes: list[Episode] | None = None
-             ) -> dict[str, Any]:
+             decode: str | Sequence[str] = 'argmax', episodes: list[Episode] | None = None,
+             episode_ids: Sequence[str] = ()) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
     ``decode`` is the decision rule from belief to waypoint (``scoring.DECODERS``); the paper's
     is ``argmax``. Given several rules, the beliefs are computed once and each rule writes to
-    ``out/<rule>/``; the result is then {rule: metrics}. ``episodes`` replaces the split's own, e.g. hand-written dialogs of its
+    ``out/<rule>/``; the result is then {rule: metrics}. ``episodes`` replaces the split's own
+    (hand-written dialogs of its buildings, :mod:`dialoc_ros.data.handwritten`);
+    ``episode_ids`` keeps only those episodes (before ``limit``). ``episodes`` replaces the split's own, e.g. hand-written dialogs of its
     buildings (``dialoc_ros.data.handwritten``).
     """
     dev = torch.device(device)
@@ -207,7 +230,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     encoder = TextEncoder(config.model.text_encoder, dev)
     cache = cache_dir / f'text_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
-                           cache, progress=progress, episodes=episodes)
+                           cache, progress=progress, episodes=episodes,
+                           episode_ids=episode_ids)
     decodes = [decode] if isinstance(decode, str) else list(decode)
     started = time.perf_counter()
     beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0])

@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """The paper's evaluation figures: CMC, LE per turn, confidence per turn, qualitative strips."""
 
 from __future__ import annotations
@@ -5,6 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
+from dialoc_ros.data.figures import belief_colormap
 from dialoc_ros.data.way import map_to_rgb, WayDataset
 import numpy as np
 
@@ -82,7 +97,7 @@ def plot_strip(dataset: WayDataset, belief, style: str, path: Path) -> None:
     for k in range(turns):
         ax = axes[k + 1]
         ax.imshow(rgb)
-        ax.imshow(belief.probabilities[k], cmap='jet', alpha=0.55,
+        ax.imshow(belief.probabilities[k], cmap=belief_colormap(), alpha=0.55,
                   extent=(0, rgb.shape[1], rgb.shape[0], 0), interpolation='bilinear')
         gx, gy = e.turn_location(first + k).pixel_xy
         ax.plot([gx], [gy], marker='*', color='white', markersize=10, markeredgecolor='k')

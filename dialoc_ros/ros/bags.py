@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 WAY episodes as rosbag2 MCAP bags (metadata version 9, the Jazzy typestore), one per episode.
 
@@ -7,25 +21,28 @@ navigation nodes as geometry_msgs/PoseArray), ``/episode`` (std_msgs/String, JSO
 waypoint ids and the geodesic distances needed to score the episode without the dataset), then
 per turn ``/dialog`` (std_msgs/String) and ``/ground_truth/pose`` (PoseStamped). The latched
 topics are recorded with offered QoS reliable + transient_local so that ``ros2 bag play``
-latches them. Geometry: pixel (x=col, y=row) of a W x H map at ``px_per_m`` sits at
-``x = col / px_per_m``, ``y = (H - row) / px_per_m`` in frame ``map``. Times are fixed (a turn
-every ``TURN_PERIOD_NS``), so the same episode gives the same bytes.
+latches them. Geometry and occupancy codes are those of :mod:`dialoc_ros.data.geometry`
+(pixel (x=col, y=row) of a W x H map at ``x = col / px_per_m``, ``y = (H - row) / px_per_m``
+in frame ``map``). Times are fixed (a turn every ``TURN_PERIOD_NS``), so the same episode
+gives the same bytes.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import json
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
-from dialoc_ros.data.way import Episode, map_to_rgb, WayDataset
+from dialoc_ros.data.geometry import occupancy_values, pixels_to_map_m
+from dialoc_ros.data.way import Episode, MAP_STYLES as WAY_MAP_STYLES, map_to_rgb, WayDataset
 import numpy as np
 
 START_NS = 1_700_000_000 * 10 ** 9          # bag time of the first message
 TURN_PERIOD_NS = 4 * 10 ** 9                # a turn every 4 s, like a spoken dialog
 FIRST_TURN_NS = 2 * 10 ** 9
 FRAME = 'map'
-MAP_STYLES = ('floorplan', 'occupancy', 'both')
+MAP_STYLES = WAY_MAP_STYLES + ('both',)      # what a bag records: one render or both
 LATCHED = ('/map', '/map_image', '/waypoints', '/episode')
 TOPIC_TYPES = {
     '/map': 'nav_msgs/msg/OccupancyGrid', '/map_image': 'sensor_msgs/msg/Image',
@@ -56,11 +73,39 @@ def qos(latched: bool):
                zero, zero, QosLiveliness.AUTOMATIC, zero, False)
 
 
-def occupancy_values(grey: np.ndarray) -> np.ndarray:
-    """Map a map_server-style grey render (254 free, 0 occupied, 205 unknown) to -1..100."""
-    values = np.round((254 - grey.astype(np.float32)) / 2.54).clip(0, 100).astype(np.int8)
-    values[grey == 205] = -1
-    return values
+def message_class(msgtype: str):
+    """Return the rclpy message class of ``pkg/msg/Name`` (e.g. ``std_msgs/msg/String``)."""
+    from importlib import import_module
+
+    package, kind, name = msgtype.split('/')
+    try:
+        return getattr(import_module(f'{package}.{kind}'), name)
+    except (ImportError, AttributeError):
+        raise BagError(f'message type {msgtype}: not installed here') from None
+
+
+def write_bag(out: Path, topics: Mapping[str, tuple[str, bool]],
+              messages: Iterable[tuple[str, int, bytes]]) -> Path:
+    """
+    Write an MCAP bag (metadata version 9) at ``out``, which must not exist.
+
+    ``topics`` maps each topic to (message type, latched): latched ones are offered
+    reliable + transient_local, the rest reliable + volatile. ``messages`` are (topic, time ns,
+    CDR bytes); the topics that have messages get a connection, in the order of ``topics``.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    messages = list(messages)
+    recorded = {topic for topic, _, _ in messages}
+    store = typestore()
+    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {
+            topic: writer.add_connection(topic, msgtype, typestore=store,
+                                         offered_qos_profiles=[qos(latched)])
+            for topic, (msgtype, latched) in topics.items() if topic in recorded}
+        for topic, ns, raw in messages:
+            writer.write(connections[topic], ns, raw)
+    return out
 
 
 class _Messages:
@@ -118,8 +163,6 @@ def episode_record(dataset: WayDataset, episode: Episode, viewpoints: Sequence[s
 def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
                       map_style: str = 'both') -> Path:
     """Write one episode as an MCAP bag folder ``out`` (which must not exist)."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     if episode.final is None:
         raise BagError(f'episode {episode.episode_id} has no ground truth (test split): '
                        'bags need it for /ground_truth/pose and /episode')
@@ -145,7 +188,8 @@ def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
         messages.append(('/map_image', t0, m.image(t0, rgb)))
 
     def to_map(pixel_xy) -> tuple[float, float]:
-        return pixel_xy[0] / px_per_m, (height - pixel_xy[1]) / px_per_m
+        x, y = pixels_to_map_m(pixel_xy, height, px_per_m)[0]
+        return float(x), float(y)
 
     poses = [m.pose(*to_map(nodes.pixels_xy[i])) for i in on_floor]
     messages.append(('/waypoints', t0, store.types['geometry_msgs/msg/PoseArray'](
@@ -158,16 +202,9 @@ def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
         location = episode.turn_location(t)
         messages.append(('/ground_truth/pose', ns, store.types['geometry_msgs/msg/PoseStamped'](
             header=m.header(ns), pose=m.pose(*to_map(location.pixel_xy)))))
-    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        connections = {}
-        for topic, _, _ in messages:
-            if topic not in connections:
-                connections[topic] = writer.add_connection(
-                    topic, TOPIC_TYPES[topic], typestore=store,
-                    offered_qos_profiles=[qos(topic in LATCHED)])
-        for topic, ns, msg in messages:
-            writer.write(connections[topic], ns, store.serialize_cdr(msg, TOPIC_TYPES[topic]))
-    return out
+    return write_bag(out, {t: (TOPIC_TYPES[t], t in LATCHED) for t in TOPIC_TYPES},
+                     ((topic, ns, store.serialize_cdr(msg, TOPIC_TYPES[topic]))
+                      for topic, ns, msg in messages))
 
 
 def convert(data: Path | str, split: str, out: Path | str, limit: int = 0,
@@ -211,3 +248,63 @@ def read_bag(path: Path | str) -> Iterator[tuple[str, str, int, bytes]]:
                 yield connection.topic, connection.msgtype, ns, bytes(raw)
     except (ReaderError, ValueError, KeyError, OSError) as e:
         raise BagError(f'{path}: not a readable rosbag2 bag ({e})') from None
+
+
+@dataclass
+class EpisodeBag:
+    """The messages of one episode bag, by role."""
+
+    path: Path
+    latched: list[tuple[str, str, int, bytes]]       # (topic, type, time ns, CDR), in order
+    turns: list[tuple[int, bytes]]                   # (time ns, dialog CDR)
+    ground_truth: list[tuple[float, float]]          # map frame, metres, one per turn
+    episode: dict[str, Any]                          # the /episode record
+    waypoints: np.ndarray                            # [N, 2] map frame, metres
+
+    def turn_texts(self) -> list[str]:
+        """Return the text of each turn (the locator's question and the observer's answer)."""
+        from rclpy.serialization import deserialize_message
+        from std_msgs.msg import String
+
+        return [deserialize_message(raw, String).data for _, raw in self.turns]
+
+
+def load_episode_bag(path: Path | str) -> EpisodeBag:
+    """Read an episode bag written by ``dialoc bag convert`` and check its parts."""
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import PoseArray, PoseStamped
+    from std_msgs.msg import String
+
+    latched, turns, truth, episode, waypoints = [], [], [], None, None
+    for topic, msgtype, ns, raw in read_bag(path):
+        expected = TOPIC_TYPES.get(topic)
+        if expected is not None and msgtype != expected:
+            raise BagError(f'{path}: {topic} has type {msgtype}, expected {expected}')
+        if expected is None and msgtype not in TOPIC_TYPES.values():
+            raise BagError(f'{path}: unknown message type {msgtype} on {topic}')
+        if topic in LATCHED:
+            latched.append((topic, msgtype, ns, raw))
+            if topic == '/episode':
+                try:
+                    episode = json.loads(deserialize_message(raw, String).data)
+                except (json.JSONDecodeError, ValueError) as e:
+                    raise BagError(f'{path}: /episode is not valid JSON ({e})') from None
+            if topic == '/waypoints':
+                msg = deserialize_message(raw, PoseArray)
+                waypoints = np.array([[p.position.x, p.position.y] for p in msg.poses])
+        elif topic == '/dialog':
+            turns.append((ns, raw))
+        elif topic == '/ground_truth/pose':
+            p = deserialize_message(raw, PoseStamped).pose.position
+            truth.append((p.x, p.y))
+    missing = [name for name, ok in (('/dialog', turns), ('/episode', episode is not None),
+                                     ('/waypoints', waypoints is not None),
+                                     ('/map or /map_image',
+                                      any(t in ('/map', '/map_image') for t, *_ in latched)))
+               if not ok]
+    if missing:
+        raise BagError(f'{path}: not an episode bag, missing {", ".join(missing)}')
+    if len(truth) != len(turns) or len(episode.get('geodesic_m', [])) != len(turns):
+        raise BagError(f'{path}: {len(turns)} turns but {len(truth)} ground-truth poses and '
+                       f'{len(episode.get("geodesic_m", []))} geodesic rows')
+    return EpisodeBag(Path(path), latched, turns, truth, episode, waypoints)

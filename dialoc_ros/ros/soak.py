@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 ``dialoc soak``: one localizer node process serves hundreds of episodes back to back.
 
@@ -177,7 +191,8 @@ class Driver:
 
 def _map_message(dataset: WayDataset, episode: Episode):
     """Build the episode's floor as an OccupancyGrid, and its waypoints, in frame ``map``."""
-    from dialoc_ros.ros import bags, conversions
+    from dialoc_ros.data.geometry import occupancy_values, pixels_to_map_m
+    from dialoc_ros.ros import conversions
     from std_msgs.msg import Header
 
     floor = episode.final.floor
@@ -185,11 +200,11 @@ def _map_message(dataset: WayDataset, episode: Episode):
     grey = dataset.load_map(episode.scan, floor, 'occupancy')
     grey = grey[..., 0] if grey.ndim == 3 else grey
     header = Header(frame_id='map')
-    grid = conversions.occupancy_grid(header, bags.occupancy_values(grey), 1.0 / px_per_m,
+    grid = conversions.occupancy_grid(header, occupancy_values(grey), 1.0 / px_per_m,
                                       (0.0, 0.0, 0.0))
     nodes = dataset.scan_nodes(episode.scan)
     px = nodes.pixels_xy[nodes.on_floor(floor)]
-    xy = np.stack([px[:, 0], grey.shape[0] - px[:, 1]], 1) / px_per_m
+    xy = pixels_to_map_m(px, grey.shape[0], px_per_m)
     return grid, conversions.pose_array(header, xy)
 
 

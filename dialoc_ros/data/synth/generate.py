@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Write a complete synthetic benchmark in the WAY layout (see dialoc_ros.data.way).
 
@@ -18,7 +32,7 @@ from typing import Any
 from dialoc_ros.data.facts import FACTS_DIR, FACTS_FORMAT
 from dialoc_ros.data.synth.buildings import Building, make_building, scan_name
 from dialoc_ros.data.synth.dialogs import EpisodePlan, plan_episode, Scene, word_plan
-from dialoc_ros.data.synth.graph import build_graph
+from dialoc_ros.data.synth.graph import build_graph, FLOOR_HEIGHT_M
 from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
 from dialoc_ros.data.way import MAP_HEIGHT_PX
 import numpy as np
@@ -26,7 +40,6 @@ from PIL import Image
 from tqdm import tqdm
 
 CAMERA_HEIGHT_M = 1.5
-FLOOR_HEIGHT_M = 3.0
 _SPLIT_CODES = {'train': 1, 'valSeen': 2, 'valUnseen': 3, 'test': 4}
 
 

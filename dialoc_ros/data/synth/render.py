@@ -1,3 +1,17 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
 """
 Top-down renders of a synthetic floor: the RGBA floor plan and its occupancy-style twin.
 
@@ -10,13 +24,13 @@ Rugs and mats are drawn on the floor plan but are free space on the occupancy ma
 
 from __future__ import annotations
 
+from dialoc_ros.data.geometry import OCC_FREE, OCC_OCCUPIED, OCC_UNKNOWN
 from dialoc_ros.data.synth.buildings import (
     Building, COLOURS, DOOR_M, Floor, Item, Rect, WALL_M)
 from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
 import numpy as np
 from PIL import Image, ImageDraw
 
-OCC_FREE, OCC_OCCUPIED, OCC_UNKNOWN = 254, 0, 205
 WALL_RGB = (58, 58, 62)
 WINDOW_RGB = (150, 204, 240)
 OUTLINE_RGB = (70, 70, 70)
