@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
+import cv2
 from dialoc_ros.data.way import map_to_rgb
 import numpy as np
 
@@ -125,11 +126,21 @@ def from_occupancy(data: np.ndarray | bytes | list, width: int, height: int,
 def from_image(image: np.ndarray, resolution_m: float,
                origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
                source: str = 'map_image') -> GridMap:
-    """Build a map from an RGB, RGBA or grey image (row 0 at the top) with its resolution."""
+    """
+    Build a map from an RGB, RGBA or grey image (row 0 at the top) with its resolution.
+
+    Free space is the floor plan's floor: the opaque pixels of an RGBA plan, the pixels of an
+    RGB plan that are not its white background (a WAY plan flattened on white); a grey image
+    says nothing about it.
+    """
     a = np.asarray(image)
     if not (a.ndim == 2 or (a.ndim == 3 and a.shape[2] in (3, 4))):
         raise MapError(f'{source}: expected a grey, RGB or RGBA image, got shape {a.shape}')
-    free = a[..., 3] > 0 if a.ndim == 3 and a.shape[2] == 4 else None
+    free = None
+    if a.ndim == 3:
+        free = a[..., 3] > 0 if a.shape[2] == 4 else (a[..., :3] != 255).any(-1)
+        if not free.any():
+            free = None                          # a blank plan: no floor to restrict to
     return GridMap(map_to_rgb(a.astype(np.uint8, copy=False)), float(resolution_m),
                    tuple(float(v) for v in origin), free, source)
 
@@ -183,24 +194,25 @@ def load_map_file(path: Path | str, resolution_m: float | None = None) -> GridMa
     return from_image(array, resolution_m, source=str(path))
 
 
-def _colormap_lut() -> tuple[np.ndarray, np.ndarray]:
-    """Colours (a blue-cyan-yellow-red ramp) and blend weights (of 256) for 256 levels."""
-    v = np.linspace(0.0, 1.0, 256)[:, None]
-    stops = np.array([[0, 0, 128], [0, 160, 255], [255, 230, 0], [220, 0, 0]], np.float64)
-    pos = v * (len(stops) - 1)
-    lo = np.floor(pos).astype(int).clip(0, len(stops) - 2)[:, 0]
-    frac = pos - lo[:, None]
-    colours = (stops[lo] * (1 - frac) + stops[lo + 1] * frac).round().astype(np.uint16)
-    weights = np.round(np.sqrt(v[:, 0]) * 0.75 * 256).astype(np.uint16)
-    return colours, weights
+def _overlay_luts() -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV's jet colours (RGB, a user colour map) and blend weights for 256 belief levels."""
+    levels = np.arange(256, dtype=np.uint8)[:, None]
+    colours = cv2.applyColorMap(levels, cv2.COLORMAP_JET)[:, :, ::-1]       # BGR to RGB
+    weights = (np.sqrt(np.linspace(0.0, 1.0, 256)) * 0.75).astype(np.float32)
+    return np.ascontiguousarray(colours), weights
 
 
-_COLOURS, _WEIGHTS = _colormap_lut()
+_COLOURS, _WEIGHTS = _overlay_luts()
+
+
+def belief_levels(heatmap: np.ndarray) -> np.ndarray:
+    """Quantise a [0, 1] belief to 256 levels (uint8), saturating outside the range."""
+    return cv2.convertScaleAbs(np.asarray(heatmap, dtype=np.float32), alpha=255.0)
 
 
 def overlay_rgb(rgb: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
     """Blend a [0, 1] belief colour-mapped over an RGB map (opaque where it is high), uint8."""
-    level = (np.clip(heatmap, 0.0, 1.0) * 255).astype(np.uint8)
-    weight = _WEIGHTS[level][..., None]
-    blended = (rgb.astype(np.uint16) * (256 - weight) + _COLOURS[level] * weight) >> 8
-    return np.ascontiguousarray(blended.astype(np.uint8))
+    level = belief_levels(heatmap)
+    colour = cv2.applyColorMap(level, _COLOURS)
+    weight = cv2.LUT(level, _WEIGHTS)
+    return cv2.blendLinear(np.ascontiguousarray(rgb), colour, 1.0 - weight, weight)

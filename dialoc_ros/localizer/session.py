@@ -3,8 +3,10 @@ A localizer session: one map, one dialog, one belief refined turn by turn. Knows
 
 The map is encoded once when it is set (the ViT's V); each turn then costs one text encoding,
 the fusion blocks and the head, as DiaLoc-e was designed to. After every turn the session
-reports the belief on the map's own pixel grid, the most probable waypoint, the belief's spatial
-covariance in metres, and the top-k distinct waypoint hypotheses.
+reports the belief on the map's own pixel grid, the waypoint it decodes to (``decode``: one of
+the scoring layer's ``DECODERS``), the belief's spatial covariance in metres, the top-k distinct
+waypoint hypotheses and a confidence (the belief mass near the pose). With ``free_space_only``
+the belief is first restricted to where a person can be: the map's free cells.
 """
 
 from __future__ import annotations
@@ -14,16 +16,24 @@ import math
 import re
 import time
 
+import cv2
+from dialoc_ros.data.scoring import BeliefDecoder, DECODERS
+from dialoc_ros.data.way import ScanNodes
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
 from dialoc_ros.model.text import TextEncoder
+from dialoc_ros.model.train import pick_device
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 MAX_TURN_CHARS = 4000                     # far beyond any token limit; cut before tokenising
+# The rule that turns the belief into the pose, for the node, dialoc localize, bag replay and
+# demo alike: change it here (issue 18 picks it on validation).
+DEFAULT_DECODE = 'argmax'
+DEFAULT_CONFIDENCE_RADIUS_M = 5.0
 _CONTROL = re.compile(r'[\x00-\x08\x0b-\x1f\x7f-\x9f\u200b-\u200f\u2028\u2029\ufeff]')
+_SPEAKER = re.compile(r'^\s*(locator|observer)\s*:', re.IGNORECASE)
 
 
 class TurnError(ValueError):
@@ -49,6 +59,8 @@ def clean_turn(text: str) -> tuple[str, list[str]]:
     text = '\n'.join(' '.join(line.split()) for line in text.splitlines()).strip()
     if not text:
         raise TurnError('empty turn (nothing but whitespace or control characters)')
+    if not any(_SPEAKER.sub('', line).strip() for line in text.splitlines()):
+        raise TurnError('turn has speaker prefixes (Locator:, Observer:) but no words')
     return text, notes
 
 
@@ -58,11 +70,13 @@ class Belief:
 
     turn: int                                 # turns applied so far
     heatmap: np.ndarray                       # float32 [rows, cols] on the map, peak 1
-    probabilities: np.ndarray                 # float32 [h, w] softmax at the model's size
-    pose_xy: tuple[float, float]              # the most probable waypoint
+    probabilities: np.ndarray                 # float32 [h, w] the model's softmax, unrestricted
+    pose_xy: tuple[float, float]              # the waypoint the belief decodes to
     covariance_xy: np.ndarray                 # [2, 2] metres^2, never NaN
     hypotheses: list[tuple[float, float, float]]   # (x, y, belief) distinct, best first
     latency_s: float
+    confidence: float = 0.0                   # belief mass within confidence_radius_m of pose
+    free_mass: float = 1.0                    # share of the model's belief on free space
     warnings: list[str] = field(default_factory=list)
 
 
@@ -71,8 +85,12 @@ class LocalizerSession:
 
     def __init__(self, checkpoint_path: str = 'default', device: str = 'cpu', top_k: int = 5,
                  waypoint_spacing_m: float = 2.0, separation_m: float = 2.0,
-                 text_encoder: TextEncoder | None = None):
-        self.device = torch.device(device)
+                 text_encoder: TextEncoder | None = None, decode: str = DEFAULT_DECODE,
+                 free_space_only: bool = True,
+                 confidence_radius_m: float = DEFAULT_CONFIDENCE_RADIUS_M):
+        if decode not in DECODERS:
+            raise ValueError(f'decode {decode!r}: expected one of {", ".join(DECODERS)}')
+        self.device = pick_device(device)          # 'auto', 'cpu', 'cuda[:N]' (ValueError)
         self.model, self.config, self.meta = checkpoint.load(checkpoint_path, device=self.device)
         self.checkpoint = str(checkpoint.resolve(checkpoint_path))
         self.text = text_encoder or TextEncoder.shared(self.config.model.text_encoder,
@@ -80,11 +98,18 @@ class LocalizerSession:
         self.top_k = top_k
         self.waypoint_spacing_m = waypoint_spacing_m
         self.separation_m = separation_m
+        self.decode = decode
+        self.free_space_only = free_space_only
+        self.confidence_radius_m = confidence_radius_m
         self.map: GridMap | None = None
         self.waypoints_xy = np.zeros((0, 2))
         self._waypoint_px = np.zeros((0, 2))
-        self._encoded: torch.Tensor | None = None
-        self._state: torch.Tensor | None = None
+        self._decoder: tuple[BeliefDecoder, ScanNodes] | None = None
+        self._encoded = None
+        self._state = None                        # the model's, opaque: only passed back to it
+        self._free_cells: np.ndarray | None = None    # [h, w] share of free map pixels
+        self._cell_xy = np.zeros((0, 2))              # [h * w, 2] belief cell centres, metres
+        self._cells_hw = (0, 0)                       # (h, w) the two above are for
         self._turns: list[str] = []
         self._warned_truncation = False
         self.map_encode_s = 0.0
@@ -102,6 +127,7 @@ class LocalizerSession:
         image = resize_map(grid.rgb, size)[None].to(self.device)
         self._encoded = self.model.encode_map(normalise(image))
         self.map = grid
+        self._cells_hw = (0, 0)
         self.map_encode_s = time.perf_counter() - started
         self.set_waypoints(None)
         self.reset()
@@ -129,7 +155,28 @@ class LocalizerSession:
             xy = self.map.grid_waypoints(self.waypoint_spacing_m)
             px = self.map.metres_to_pixels(xy)
         self.waypoints_xy, self._waypoint_px = xy, px
+        self._decoder = None                     # built on the first turn that needs it
         return dropped
+
+    def _waypoint_decoder(self) -> tuple[BeliefDecoder, ScanNodes]:
+        """
+        The scoring layer's decoder over the waypoints, as the nodes of one floor.
+
+        A PoseArray carries no graph, so the distance between two waypoints is the straight
+        line in metres (WAY scoring uses the graph's geodesic one).
+        """
+        if self._decoder is None or self._decoder[0].rule != self.decode:
+            grid = self.map
+            assert grid is not None
+            xy = self.waypoints_xy
+            nodes = ScanNodes('map', tuple(str(i) for i in range(len(xy))),
+                              np.asarray(self._waypoint_px, dtype=np.float64),
+                              np.zeros(len(xy), dtype=np.int64),
+                              np.sqrt(((xy[:, None] - xy[None]) ** 2).sum(-1)))
+            cell_px = max(1, int(round(max(grid.rows, grid.cols) / 256)))
+            self._decoder = (BeliefDecoder(self.decode, cell_px, (grid.rows, grid.cols)),
+                             nodes)
+        return self._decoder
 
     def reset(self) -> None:
         """Forget the dialog; keep the map. The next turn starts a new belief."""
@@ -157,34 +204,66 @@ class LocalizerSession:
         self._turns.append(text)
         logits = self.model.heatmap(self._state)[0].float()
         belief = self._belief(logits)
-        belief.warnings = warnings
+        belief.warnings = warnings + belief.warnings
         belief.latency_s = time.perf_counter() - started
         return belief
+
+    def _cells(self, h: int, w: int) -> None:
+        """Per cell of the model's [h, w] belief: its centre in metres and its free share."""
+        grid = self.map
+        assert grid is not None
+        if self._cells_hw != (h, w):
+            self._free_cells = None if grid.free is None else cv2.resize(
+                grid.free.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
+            cc, rr = np.meshgrid((np.arange(w) + 0.5) * grid.cols / w,
+                                 (np.arange(h) + 0.5) * grid.rows / h)
+            self._cell_xy = grid.pixels_to_metres(cc.ravel(), rr.ravel())
+            self._cells_hw = (h, w)
 
     def _belief(self, logits: torch.Tensor) -> Belief:
         grid = self.map
         assert grid is not None
         h, w = logits.shape
-        probs = torch.softmax(logits.flatten(), 0).view(h, w)
-        up = F.interpolate(probs[None, None], size=(grid.rows, grid.cols), mode='bilinear',
-                           align_corners=False)[0, 0]
-        heat = (up / up.max().clamp(min=1e-12)).cpu().numpy().astype(np.float32)
-        row, col = divmod(int(torch.argmax(up)), grid.cols)
-        peak_xy = grid.pixels_to_metres(np.array([col + 0.5]), np.array([row + 0.5]))[0]
-        nearest = int(np.argmin(((self.waypoints_xy - peak_xy) ** 2).sum(1)))
+        self._cells(h, w)
+        probs = torch.softmax(logits.flatten(), 0).view(h, w).cpu().numpy()
+        p = probs.astype(np.float64)
+        warnings = []
+        free_mass = 1.0
+        restricted = p
+        if self._free_cells is not None:
+            free_mass = float((p * self._free_cells).sum() / max(p.sum(), 1e-300))
+            if self.free_space_only:
+                if free_mass > 1e-9:
+                    restricted = p * self._free_cells
+                else:
+                    warnings.append('no belief on free space: the belief is not restricted')
+        weights = restricted.ravel() / restricted.sum()
+        # The belief on the map's pixel grid (cv2's bilinear resize has torch's half-pixel
+        # centres), zero off free space when restricted, peak-normalised.
+        up = cv2.resize(restricted.astype(np.float32), (grid.cols, grid.rows),
+                        interpolation=cv2.INTER_LINEAR)
+        if restricted is not p and grid.free is not None:
+            up *= grid.free
+        peak = int(np.argmax(up))
+        top = float(up.flat[peak])
+        heat = up * np.float32(1.0 / top) if top > 0 else up
+        row, col = divmod(peak, grid.cols)
+        if self.decode == 'argmax':
+            peak_xy = grid.pixels_to_metres(np.array([col + 0.5]), np.array([row + 0.5]))[0]
+            nearest = int(np.argmin(((self.waypoints_xy - peak_xy) ** 2).sum(1)))
+        else:
+            decoder, nodes = self._waypoint_decoder()
+            nearest = int(decoder(nodes, 0, restricted))
         pose = tuple(float(v) for v in self.waypoints_xy[nearest])
-        p = probs.cpu().numpy().astype(np.float64)
-        cells_c = (np.arange(w) + 0.5) * grid.cols / w
-        cells_r = (np.arange(h) + 0.5) * grid.rows / h
-        cc, rr = np.meshgrid(cells_c, cells_r)
-        xy = grid.pixels_to_metres(cc.ravel(), rr.ravel())
-        weights = p.ravel() / p.sum()
+        xy = self._cell_xy
         mean = weights @ xy
         d = xy - mean
         cov = (d * weights[:, None]).T @ d
         cell_m = grid.resolution_m * max(grid.cols / w, grid.rows / h)
         cov = cov + np.eye(2) * (cell_m ** 2 / 12.0 + 1e-6)
         cov = np.where(np.isfinite(cov), cov, np.eye(2))
+        near = ((xy - np.asarray(pose)) ** 2).sum(1) <= self.confidence_radius_m ** 2
+        confidence = float(np.clip(weights[near].sum(), 0.0, 1.0))
         px = np.clip(self._waypoint_px.round().astype(int), 0,
                      [grid.cols - 1, grid.rows - 1])
         scores = heat[px[:, 1], px[:, 0]]
@@ -196,4 +275,5 @@ class LocalizerSession:
                 hypotheses.append((float(x), float(y), float(scores[i])))
                 if len(hypotheses) == self.top_k:
                     break
-        return Belief(self.turns, heat, p.astype(np.float32), pose, cov, hypotheses, 0.0)
+        return Belief(self.turns, heat, probs.astype(np.float32), pose, cov, hypotheses, 0.0,
+                      confidence, free_mass, warnings)

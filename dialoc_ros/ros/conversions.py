@@ -13,6 +13,7 @@ import array
 import math
 from typing import Sequence
 
+import cv2
 from dialoc_ros.localizer.maps import (
     from_image, from_occupancy, GridMap, MapError, overlay_rgb)
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
@@ -112,18 +113,25 @@ def pose_array(header: Header, points: Sequence[Sequence[float]]) -> PoseArray:
     return PoseArray(header=header, poses=[_pose(p[0], p[1]) for p in points])
 
 
+def _bytes(a: np.ndarray, typecode: str = 'B') -> array.array:
+    """The array's bytes as the array.array a message field holds (one copy, no Python loop)."""
+    out = array.array(typecode)
+    out.frombytes(memoryview(np.ascontiguousarray(a)).cast('B'))
+    return out
+
+
 def heatmap_image(header: Header, heatmap: np.ndarray) -> Image:
     """Make a 32FC1 Image of the belief (peak-normalised floats, row 0 at the top)."""
-    h = np.ascontiguousarray(heatmap, dtype=np.float32)
+    h = np.asarray(heatmap, dtype=np.float32)
     return Image(header=header, height=h.shape[0], width=h.shape[1], encoding='32FC1',
-                 is_bigendian=0, step=h.shape[1] * 4, data=h.tobytes())
+                 is_bigendian=0, step=h.shape[1] * 4, data=_bytes(h))
 
 
 def overlay_image(header: Header, rgb: np.ndarray, heatmap: np.ndarray) -> Image:
     """Make an rgb8 Image: the map with the belief colour-mapped over it."""
     out = overlay_rgb(rgb, heatmap)
     return Image(header=header, height=out.shape[0], width=out.shape[1], encoding='rgb8',
-                 is_bigendian=0, step=out.shape[1] * 3, data=out.tobytes())
+                 is_bigendian=0, step=out.shape[1] * 3, data=_bytes(out))
 
 
 def occupancy_grid(header: Header, values: np.ndarray, resolution_m: float,
@@ -142,7 +150,8 @@ def occupancy_grid(header: Header, values: np.ndarray, resolution_m: float,
     yaw = float(origin[2])
     msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(yaw / 2), \
         math.cos(yaw / 2)
-    msg.data = array.array('b', np.ascontiguousarray(values[::-1], dtype=np.int8).tobytes())
+    flipped = cv2.flip(np.ascontiguousarray(values, dtype=np.int8).view(np.uint8), 0)
+    msg.data = _bytes(flipped, 'b')
     return msg
 
 
@@ -153,8 +162,10 @@ def belief_grid(header: Header, heatmap: np.ndarray, grid: GridMap,
 
     RViz's "costmap" colour scheme draws it over the map.
     """
-    h = np.clip(heatmap, 0.0, 1.0)
-    values = np.where(h < negligible, 0, np.round(1 + h * 97)).astype(np.int8)
+    h = np.asarray(heatmap, dtype=np.float32)
+    values = np.minimum(cv2.convertScaleAbs(h, alpha=97.0, beta=1.0), 98)   # round(1 + 97 h)
+    values[h < negligible] = 0
+    values = values.view(np.int8)
     return occupancy_grid(header, values, grid.resolution_m, grid.origin)
 
 
