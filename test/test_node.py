@@ -46,6 +46,9 @@ class Graph:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=DOMAIN)
         self.executor = SingleThreadedExecutor(context=self.context)
+        # Turns wait for a new map's waypoints only where a test asks: the probe always
+        # offers a waypoints publisher.
+        params = {'waypoints_wait_s': 0.0, **params}
         overrides = [Parameter('checkpoint', value=str(ckpt))]
         overrides += [Parameter(k, value=v) for k, v in params.items()]
         self.node = LocalizerNode(context=self.context, parameter_overrides=overrides)
@@ -159,7 +162,8 @@ def test_turns_before_the_map_are_queued_and_bounded(tiny_checkpoint):
     try:
         for t in range(4):
             g.say(f'Observer: turn {t}', expect_pose=False)
-        assert list(g.node._pending) == ['Observer: turn 2', 'Observer: turn 3']
+        assert g.node.pending_turns() == ['Observer: turn 2', 'Observer: turn 3']
+        assert g.node._turns_dropped == 2
         g.map_pub.publish(occupancy_grid())
         assert g.wait(lambda: len(g.received['pose']) == 2)
         assert g.node.session.turns == 2
@@ -363,7 +367,7 @@ def test_a_turn_in_flight_at_shutdown_ends_quietly(tiny_checkpoint):
         g.map_pub.publish(occupancy_grid())
         assert g.wait(lambda: g.node.session.map is not None)
         g.context.try_shutdown()                  # what rclpy's SIGINT handler does
-        g.node._apply_turn('Observer: a desk')    # the callback that was running
+        assert g.node._handle(('turn', 'Observer: a desk'))    # what the worker was doing
         g.node._publish_diagnostics()
     finally:
         g.close()

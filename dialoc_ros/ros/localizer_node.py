@@ -5,9 +5,19 @@ Inputs ``map`` (nav_msgs/OccupancyGrid) or ``map_image`` (sensor_msgs/Image with
 ``map_image.*`` parameters), optional ``waypoints`` (geometry_msgs/PoseArray) and ``dialog``
 (std_msgs/String, one message per turn). After every applied turn it publishes, in the map's
 frame, ``~/pose``, ``~/pose_with_covariance``, ``~/hypotheses``, ``~/heatmap``,
-``~/heatmap_overlay`` and ``~/belief_grid``; ``/diagnostics`` once a second; ``~/reset``
-clears the dialog. The node only translates messages: the work is in
-:class:`dialoc_ros.localizer.session.LocalizerSession`.
+``~/heatmap_overlay``, ``~/belief_grid`` and ``~/confidence``, and with ``initialpose.publish``
+the AMCL hand-off on ``/initialpose``; ``/diagnostics`` once a second; ``~/reset`` clears the
+dialog.
+
+The node is a managed (lifecycle) node: configure loads the checkpoint and opens the topics,
+activate starts answering, deactivate stops, cleanup frees the model. With ``lifecycle`` false
+(the default) it configures and activates itself at start-up; with ``lifecycle:=true`` it waits
+for a lifecycle manager (nav2's) to do so.
+
+Callbacks only queue what arrives; one worker thread applies maps, waypoints and turns in
+arrival order, so a burst of turns waits in the node's own bounded queue (``max_pending_turns``,
+drops logged and counted) instead of overflowing the subscription's history. The work is in
+:class:`dialoc_ros.localizer.session.LocalizerSession`; the node only translates messages.
 """
 
 from __future__ import annotations
@@ -16,11 +26,16 @@ from collections import deque
 import contextlib
 import hashlib
 import math
+import re
+import threading
+import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.localizer.maps import GridMap, MapError
-from dialoc_ros.localizer.session import LocalizerSession, TurnError
+from dialoc_ros.localizer.session import (
+    DEFAULT_CONFIDENCE_RADIUS_M, DEFAULT_DECODE, LocalizerSession, TurnError)
 from dialoc_ros.model.checkpoint import CheckpointError
 from dialoc_ros.ros import conversions
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
@@ -28,15 +43,27 @@ from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
-from std_msgs.msg import Header, String
+from std_msgs.msg import Float32, Header, String
 from std_srvs.srv import Trigger
 
 NODE_NAME = 'dialoc_localizer'
 MAP_SOURCES = ('auto', 'grid', 'image')
+DEVICES = 'cpu, cuda, cuda:N, auto'
+# Every output keeps this many samples: a turn's sample must not be overwritten before it was
+# sent, also when queued turns are answered back to back. Late joiners of the transient_local
+# ones get up to this many, newest last.
+OUTPUT_DEPTH = 10
+INITIALPOSE_TOPIC = '/initialpose'
+INITIALPOSE_DEPTH = 10                     # what nav2 AMCL's subscription keeps
+
+
+class StartupError(RuntimeError):
+    """A start-up value is unusable; the message names the parameter and what is allowed."""
 
 
 def latched_qos(transient_local: bool = True) -> QoSProfile:
@@ -44,6 +71,13 @@ def latched_qos(transient_local: bool = True) -> QoSProfile:
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local
                       else DurabilityPolicy.VOLATILE)
+
+
+def output_qos(transient_local: bool = True) -> QoSProfile:
+    """The outputs' QoS: reliable, ``OUTPUT_DEPTH`` deep, transient_local or volatile."""
+    qos = latched_qos(transient_local)
+    qos.depth = OUTPUT_DEPTH
+    return qos
 
 
 def _described(description: str, read_only: bool = False, **ranges: Any) -> ParameterDescriptor:
@@ -57,103 +91,255 @@ def _described(description: str, read_only: bool = False, **ranges: Any) -> Para
     return d
 
 
-class LocalizerNode(Node):
+# name: (default, description, read-only, ranges). The order is config/localizer.yaml's.
+PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
+    'lifecycle': (False, 'run as a managed node: wait for configure and activate', True, {}),
+    'checkpoint': ('default', 'DiaLoc checkpoint file; "default" is the one bundled with the '
+                   'package', True, {}),
+    'device': ('cpu', f'torch device: {DEVICES}', True, {}),
+    'frame_id': ('map', "frame of the outputs when the map's header has none", False, {}),
+    'top_k': (5, 'number of distinct waypoint hypotheses', False, {'int_range': (1, 100)}),
+    'waypoint_spacing': (2.0, 'metres between grid waypoints when no waypoints topic is given',
+                         False, {'float_range': (0.1, 50.0)}),
+    'hypothesis_separation': (2.0, 'minimum distance (m) between two hypotheses', False,
+                              {'float_range': (0.0, 50.0)}),
+    'map_source': ('auto', 'which map input to use: auto, grid or image', True, {}),
+    'map_transient_local': (True, 'subscribe to map and map_image as transient_local (else '
+                            'volatile)', True, {}),
+    'map_image.resolution': (0.05, 'metres per pixel of map_image', False,
+                             {'float_range': (1e-4, 100.0)}),
+    'map_image.origin': ([0.0, 0.0, 0.0], '[x, y, yaw] of the bottom-left pixel of map_image '
+                         'in the map frame', False, {}),
+    'max_pending_turns': (1000, 'turns kept waiting (for a map, its waypoints, or the turn '
+                          'being computed); past it the oldest is dropped, logged and counted',
+                          False, {'int_range': (1, 100000)}),
+    'waypoints_wait_s': (1.0, 'after a new map, how long turns wait for its waypoints when a '
+                         'waypoints publisher exists (then grid waypoints)', False,
+                         {'float_range': (0.0, 60.0)}),
+    'decode': (DEFAULT_DECODE, f'belief to pose: {", ".join(DECODERS)}', False, {}),
+    'free_space_only': (True, 'restrict the belief to free space (free grid cells, the floor '
+                        'plan\'s floor) before the pose is taken', False, {}),
+    'confidence_radius': (DEFAULT_CONFIDENCE_RADIUS_M, 'metres around the pose whose belief '
+                          'mass is the confidence', False, {'float_range': (0.1, 100.0)}),
+    'initialpose.publish': (False, 'hand the pose to AMCL on /initialpose once confident',
+                            False, {}),
+    'initialpose.min_confidence': (0.5, 'confidence at which the pose is handed to AMCL',
+                                   False, {'float_range': (0.0, 1.0)}),
+    'initialpose.min_move': (2.0, 'metres the pose must move before it is handed over again',
+                             False, {'float_range': (0.0, 1000.0)}),
+}
+CHOICES = {'map_source': MAP_SOURCES, 'decode': DECODERS}
+_TYPE_NAMES = {bool: 'true or false', int: 'an integer', float: 'a number', str: 'a string',
+               list: 'a list of 3 numbers'}
+
+
+def parameter_problem(name: str, value: Any) -> str | None:
+    """Say what is wrong with ``value`` for parameter ``name`` (None if it is allowed)."""
+    if name in CHOICES and value not in CHOICES[name]:
+        return f'{name}: {value!r} is not one of {", ".join(CHOICES[name])}'
+    if name == 'device' and not re.fullmatch(r'cpu|auto|cuda(:\d+)?', str(value)):
+        return f'device: {value!r} is not one of {DEVICES}'
+    if name == 'frame_id' and not str(value).strip():
+        return "frame_id: empty; give the outputs' frame, e.g. map"
+    if name == 'map_image.origin':
+        v = list(value or [])
+        if len(v) != 3 or not all(math.isfinite(float(x)) for x in v):
+            return f'map_image.origin: {v} is not [x, y, yaw] (3 finite numbers)'
+    return None
+
+
+def _allowed(name: str) -> str:
+    default, _, _, ranges = PARAMETERS[name]
+    if 'int_range' in ranges or 'float_range' in ranges:
+        lo, hi = ranges.get('int_range') or ranges['float_range']
+        return f'{_TYPE_NAMES[type(default)]} from {lo} to {hi}'
+    if name in CHOICES:
+        return f'one of {", ".join(CHOICES[name])}'
+    return _TYPE_NAMES[type(default)]
+
+
+class LocalizerNode(LifecycleNode):
     """Dialog-based localization on a map; takes ``**kwargs`` of rclpy.node.Node."""
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **kwargs)
-        p = self.declare_parameter
-        p('checkpoint', 'default', _described(
-            'DiaLoc checkpoint file; "default" is the one bundled with the package', True))
-        p('device', 'cpu', _described('torch device: cpu, cuda or auto', True))
-        p('frame_id', 'map', _described("frame of the outputs when the map's header has none"))
-        p('top_k', 5, _described('number of distinct waypoint hypotheses', int_range=(1, 100)))
-        p('waypoint_spacing', 2.0, _described(
-            'metres between grid waypoints when no waypoints topic is given',
-            float_range=(0.1, 50.0)))
-        p('hypothesis_separation', 2.0, _described(
-            'minimum distance (m) between two hypotheses', float_range=(0.0, 50.0)))
-        p('map_source', 'auto', _described('which map input to use: auto, grid or image', True))
-        p('map_transient_local', True, _described(
-            'subscribe to map and map_image as transient_local (else volatile)', True))
-        p('map_image.resolution', 0.05, _described(
-            'metres per pixel of map_image', float_range=(1e-4, 100.0)))
-        p('map_image.origin', [0.0, 0.0, 0.0], _described(
-            '[x, y, yaw] of the bottom-left pixel of map_image in the map frame'))
-        p('max_pending_turns', 20, _described(
-            'turns kept while no map has arrived (oldest dropped)', int_range=(1, 10000)))
+        for name, (default, description, read_only, ranges) in PARAMETERS.items():
+            try:
+                value = self.declare_parameter(
+                    name, default, _described(description, read_only, **ranges)).value
+            except (InvalidParameterValueException, InvalidParameterTypeException):
+                raise StartupError(f'{name}: expected {_allowed(name)}') from None
+            problem = parameter_problem(name, value)
+            if problem:
+                raise StartupError(problem)
         self.add_on_set_parameters_callback(self._validate_parameters)
-
-        checkpoint = self.get_parameter('checkpoint').value
-        device = self.get_parameter('device').value
-        if device == 'auto':
-            import torch
-
-            device = 'cuda' if torch.cuda.is_available() else 'cpu'
-        self.session = LocalizerSession(
-            checkpoint, device, top_k=self.get_parameter('top_k').value,
-            waypoint_spacing_m=self.get_parameter('waypoint_spacing').value,
-            separation_m=self.get_parameter('hypothesis_separation').value)
-        self.get_logger().info(f'loaded {self.session.checkpoint} '
-                               f'({self.session.config.model.arch}-'
-                               f'{self.session.config.model.mode}) on {device}')
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.session: LocalizerSession | None = None
+        self.startup_error: StartupError | None = None
         self.map_frame = ''
-        self._map_digest = ''
-        self._waypoints_msg: PoseArray | None = None
-        self._waypoints_dropped = (0, 0)                 # (dropped, given), not yet reported
-        self._pending: deque[str] = deque()
-        self._last_latency_s = 0.0
-        self._turns_applied = 0
-        self._turns_ignored = 0
-        self._warned: set[str] = set()
         self.maps_received = 0             # every map message, used or not (for replay)
         self.waypoints_received = 0
+        self._active = False
+        self._warned: set[str] = set()
+        self._entities: list[Any] = []
+        self._worker: threading.Thread | None = None
+        self._cv = threading.Condition()
+        self._events: deque[tuple] = deque()          # ('map'|'waypoints'|'turn'|'reset', ...)
+        self._stopping = False
+        self._clear_counters()
+        if not self.get_parameter('lifecycle').value:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise self.startup_error or StartupError('configure failed')
+            self.trigger_activate()
 
-        source = self.get_parameter('map_source').value
-        map_qos = latched_qos(self.get_parameter('map_transient_local').value)
+    def _clear_counters(self) -> None:
+        self._map_digest = ''
+        self._waypoints_msg: PoseArray | None = None
+        self._waypoints_used = False       # a turn was answered on these waypoints
+        self._waypoints_dropped = (0, 0)   # (dropped, given), not yet reported
+        self._hold_until: float | None = None    # turns wait for the new map's waypoints
+        self._handoff_xy: tuple[float, float] | None = None
+        self._last_latency_s = 0.0
+        self._last_confidence = float('nan')
+        self._last_free_mass = float('nan')
+        self._turns_applied = 0
+        self._turns_ignored = 0
+        self._turns_dropped = 0
+        self._initialposes = 0
+
+    # -- lifecycle ----------------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load the checkpoint, open the topics and start the worker."""
+        try:
+            self._configure()
+        except StartupError as e:
+            self.startup_error = e
+            self.get_logger().error(f'cannot configure: {e}')
+            self._teardown()
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start answering turns."""
+        self._active = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop answering turns; turns that arrive now are dropped, logged and counted."""
+        self._active = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Free the model and close the topics."""
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Same as cleanup."""
+        self._active = False
+        self._teardown()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _configure(self) -> None:
+        g = self.get_parameter
+        try:
+            self.session = LocalizerSession(
+                g('checkpoint').value, g('device').value, top_k=g('top_k').value,
+                waypoint_spacing_m=g('waypoint_spacing').value,
+                separation_m=g('hypothesis_separation').value, decode=g('decode').value,
+                free_space_only=g('free_space_only').value,
+                confidence_radius_m=g('confidence_radius').value)
+        except ValueError as e:                    # pick_device: no CUDA here
+            raise StartupError(f'{e} (device: one of {DEVICES})') from None
+        except (CheckpointError, FileNotFoundError) as e:
+            raise StartupError(f'checkpoint: {e}') from None
+        s = self.session
+        self.get_logger().info(f'loaded {s.checkpoint} ({s.config.model.arch}-'
+                               f'{s.config.model.mode}) on {s.device}; decode {s.decode}')
+        self._clear_counters()
+        source = g('map_source').value
+        map_qos = latched_qos(g('map_transient_local').value)
+        add = self._entities.append
         if source in ('auto', 'grid'):
-            self.create_subscription(OccupancyGrid, 'map', self._on_grid, map_qos)
+            add(self.create_subscription(OccupancyGrid, 'map', self._on_grid, map_qos))
         if source in ('auto', 'image'):
-            self.create_subscription(Image, 'map_image', self._on_image, map_qos)
-        self.create_subscription(PoseArray, 'waypoints', self._on_waypoints, latched_qos())
-        self.create_subscription(String, 'dialog', self._on_dialog,
-                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
-        out = latched_qos()
-        self.pub_pose = self.create_publisher(PoseStamped, '~/pose', out)
-        self.pub_pose_cov = self.create_publisher(PoseWithCovarianceStamped,
-                                                  '~/pose_with_covariance', out)
-        self.pub_hypotheses = self.create_publisher(PoseArray, '~/hypotheses', out)
-        self.pub_grid = self.create_publisher(OccupancyGrid, '~/belief_grid', out)
-        volatile = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_heatmap = self.create_publisher(Image, '~/heatmap', volatile)
-        self.pub_overlay = self.create_publisher(Image, '~/heatmap_overlay', volatile)
-        self.pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_service(Trigger, '~/reset', self._on_reset)
-        self.create_timer(1.0, self._publish_diagnostics)
+            add(self.create_subscription(Image, 'map_image', self._on_image, map_qos))
+        self._sub_waypoints = self.create_subscription(PoseArray, 'waypoints',
+                                                       self._on_waypoints, latched_qos())
+        add(self._sub_waypoints)
+        add(self.create_subscription(String, 'dialog', self._on_dialog, QoSProfile(
+            depth=50, reliability=ReliabilityPolicy.RELIABLE)))
+        pub = self.create_publisher
+        self.pub_pose = pub(PoseStamped, '~/pose', output_qos())
+        self.pub_pose_cov = pub(PoseWithCovarianceStamped, '~/pose_with_covariance',
+                                output_qos())
+        self.pub_hypotheses = pub(PoseArray, '~/hypotheses', output_qos())
+        self.pub_grid = pub(OccupancyGrid, '~/belief_grid', output_qos())
+        self.pub_confidence = pub(Float32, '~/confidence', output_qos())
+        self.pub_heatmap = pub(Image, '~/heatmap', output_qos(False))
+        self.pub_overlay = pub(Image, '~/heatmap_overlay', output_qos(False))
+        self.pub_initialpose = pub(PoseWithCovarianceStamped, INITIALPOSE_TOPIC, QoSProfile(
+            depth=INITIALPOSE_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_diagnostics = pub(DiagnosticArray, '/diagnostics', 10)
+        self._entities += [self.pub_pose, self.pub_pose_cov, self.pub_hypotheses, self.pub_grid,
+                           self.pub_confidence, self.pub_heatmap, self.pub_overlay,
+                           self.pub_initialpose, self.pub_diagnostics]
+        add(self.create_service(Trigger, '~/reset', self._on_reset))
+        add(self.create_timer(1.0, self._publish_diagnostics))
+        self._stopping = False
+        self._worker = threading.Thread(target=self._work, name='dialoc_localizer_worker',
+                                        daemon=True)
+        self._worker.start()
+
+    def _teardown(self) -> None:
+        with self._cv:
+            self._stopping = True
+            self._events.clear()
+            self._cv.notify_all()
+        if self._worker is not None and self._worker is not threading.current_thread():
+            self._worker.join(timeout=60.0)
+        self._worker = None
+        for entity in self._entities:
+            with contextlib.suppress(Exception):
+                if hasattr(entity, 'cancel'):
+                    entity.cancel()
+                    self.destroy_timer(entity)
+                elif hasattr(entity, 'publish'):
+                    self.destroy_publisher(entity)
+                elif hasattr(entity, 'srv_type'):
+                    self.destroy_service(entity)
+                else:
+                    self.destroy_subscription(entity)
+        self._entities = []
+        self.session = None                         # the model goes with the last reference
+
+    def destroy_node(self) -> None:
+        """Stop the worker, then destroy the node."""
+        self._active = False
+        self._teardown()
+        super().destroy_node()
 
     # -- parameters ---------------------------------------------------------------------------
 
     def _validate_parameters(self, params) -> SetParametersResult:
         for param in params:
-            if param.name == 'map_image.origin':
-                value = list(param.value or [])
-                if len(value) != 3 or not all(math.isfinite(float(v)) for v in value):
-                    return SetParametersResult(successful=False,
-                                               reason='map_image.origin must be [x, y, yaw]')
-            if param.name == 'map_source' and param.value not in MAP_SOURCES:
-                return SetParametersResult(successful=False,
-                                           reason=f'map_source must be one of {MAP_SOURCES}')
-            if param.name == 'frame_id' and not str(param.value).strip():
-                return SetParametersResult(successful=False, reason='frame_id is empty')
-        if hasattr(self, 'session'):
-            for param in params:
-                if param.name == 'top_k':
-                    self.session.top_k = int(param.value)
-                elif param.name == 'hypothesis_separation':
-                    self.session.separation_m = float(param.value)
-                elif param.name == 'waypoint_spacing':
-                    self.session.waypoint_spacing_m = float(param.value)
+            problem = parameter_problem(param.name, param.value)
+            if problem:
+                return SetParametersResult(successful=False, reason=problem)
         return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params) -> None:
+        s = self.session
+        if s is None:
+            return
+        for param in params:
+            attribute = {'top_k': 'top_k', 'hypothesis_separation': 'separation_m',
+                         'waypoint_spacing': 'waypoint_spacing_m', 'decode': 'decode',
+                         'free_space_only': 'free_space_only',
+                         'confidence_radius': 'confidence_radius_m'}.get(param.name)
+            if attribute:
+                setattr(s, attribute, param.value)
 
     def _warn(self, key: str, message: str, once: bool = False) -> None:
         if once and key in self._warned:
@@ -161,7 +347,23 @@ class LocalizerNode(Node):
         self._warned.add(key)
         self.get_logger().warning(message)
 
-    # -- inputs -------------------------------------------------------------------------------
+    # -- inputs (executor thread: convert, queue, return) -------------------------------------
+
+    def _put(self, event: tuple) -> None:
+        with self._cv:
+            if self._stopping:
+                return
+            self._events.append(event)
+            if event[0] == 'turn':
+                limit = self.get_parameter('max_pending_turns').value
+                turns = [e for e in self._events if e[0] == 'turn']
+                if len(turns) > limit:
+                    self._events.remove(turns[0])
+                    self._turns_dropped += 1
+                    self.get_logger().warning(
+                        f'more than {limit} turns waiting (max_pending_turns): dropped the '
+                        f'oldest, {self._turns_dropped} dropped so far')
+            self._cv.notify_all()
 
     def _on_grid(self, msg: OccupancyGrid) -> None:
         self.maps_received += 1
@@ -170,7 +372,8 @@ class LocalizerNode(Node):
         except MapError as e:
             self._warn('map', f'ignoring map: {e}')
             return
-        self._use_map(grid, msg.header, bytes(msg.data) + repr(msg.info).encode())
+        self._put(('map', grid, msg.header, bytes(msg.data) + repr(msg.info).encode(),
+                   'map (nav_msgs/OccupancyGrid)'))
 
     def _on_image(self, msg: Image) -> None:
         self.maps_received += 1
@@ -181,30 +384,125 @@ class LocalizerNode(Node):
         except MapError as e:
             self._warn('map_image', f'ignoring map_image: {e}')
             return
-        self._use_map(grid, msg.header, bytes(msg.data) + f'{msg.width}x{msg.height}'
-                      f'{msg.encoding}'.encode())
+        self._put(('map', grid, msg.header, bytes(msg.data) + f'{msg.width}x{msg.height}'
+                   f'{msg.encoding}{grid.resolution_m}{grid.origin}'.encode(),
+                   'map_image (sensor_msgs/Image)'))
 
-    def _use_map(self, grid: GridMap, header: Header, content: bytes) -> None:
+    def _on_waypoints(self, msg: PoseArray) -> None:
+        self.waypoints_received += 1
+        self._put(('waypoints', msg))
+
+    def _on_dialog(self, msg: String) -> None:
+        if not self._active:
+            with self._cv:
+                self._turns_dropped += 1
+            self.get_logger().warning(f'turn dropped: the node is not active '
+                                      f'({self._turns_dropped} dropped so far)')
+            return
+        if self.session is not None and self.session.map is None:
+            self._warn('no_map', 'turn received before any map: queued until one arrives',
+                       once=True)
+        self._put(('turn', msg.data))
+
+    def _on_reset(self, request, response):
+        done = threading.Event()
+        self._put(('reset', done))
+        response.success = done.wait(timeout=30.0)
+        response.message = 'dialog state cleared' if response.success else \
+            'the worker did not clear the dialog within 30 s'
+        if response.success and (self.session is None or self.session.map is None):
+            response.message += ' (no map yet)'
+        return response
+
+    def pending_turns(self) -> list[str]:
+        """The turns waiting to be answered, oldest first."""
+        with self._cv:
+            return [e[1] for e in self._events if e[0] == 'turn']
+
+    # -- the worker: maps, waypoints and turns in arrival order -------------------------------
+
+    def _holding(self) -> bool:
+        """Tell whether turns wait: no map yet, or the new map's waypoints have not come."""
+        if self.session is None or self.session.map is None:
+            return True
+        if self._hold_until is None:
+            return False
+        if time.monotonic() < self._hold_until:
+            return True
+        self._hold_until = None
+        wait = self.get_parameter('waypoints_wait_s').value
+        self.get_logger().warning(f'no waypoints for the new map within {wait:.1f} s '
+                                  '(waypoints_wait_s): grid waypoints are used')
+        return False
+
+    def _next_event(self) -> tuple | None:
+        """The next event to handle (under the lock): turns wait while they must."""
+        if not self._events:
+            return None
+        if self._events[0][0] != 'turn' or not self._holding():
+            return self._events.popleft()
+        for event in self._events:                  # turns wait: a map or waypoints may not
+            if event[0] != 'turn':
+                self._events.remove(event)
+                return event
+        return None
+
+    def _work(self) -> None:
+        while True:
+            with self._cv:
+                while True:
+                    if self._stopping:
+                        return
+                    event = self._next_event()
+                    if event is not None:
+                        break
+                    left = None if self._hold_until is None else \
+                        max(0.0, self._hold_until - time.monotonic()) + 0.001
+                    self._cv.wait(timeout=left)
+            if not self._handle(event) and not self.context.ok():
+                return
+
+    def _handle(self, event: tuple) -> bool:
+        """Handle one event; False (and an error logged, while the context is up) if it failed."""
+        try:
+            with unless_shut_down(self.context):
+                getattr(self, f'_handle_{event[0]}')(*event[1:])
+            return True
+        except Exception as e:                      # a bug: say so, keep serving
+            if self.context.ok():
+                self.get_logger().error(f'{event[0]} failed: {type(e).__name__}: {e}')
+            if event[0] == 'reset':
+                event[1].set()
+            return False
+
+    def _handle_map(self, grid: GridMap, header: Header, content: bytes, source: str) -> None:
+        s = self.session
         frame = header.frame_id or self.get_parameter('frame_id').value
         digest = hashlib.sha1(content + frame.encode()).hexdigest()
         if digest == self._map_digest:
             return                                    # the same map again: keep the dialog
-        if self._map_digest and self.session.turns:
+        if self._map_digest and s.turns:
             self.get_logger().info('new map mid-dialog: the dialog state is reset')
-        self.session.set_map(grid)
+        s.set_map(grid)
         self.map_frame, self._map_digest = frame, digest
+        self._handoff_xy = None
         self.get_logger().info(f'map {grid.cols} x {grid.rows} cells at '
-                               f'{grid.resolution_m:.3f} m in frame {frame!r}; encoded in '
-                               f'{self.session.map_encode_s * 1000:.0f} ms')
-        if self._waypoints_msg is not None:
-            self._apply_waypoints(self._waypoints_msg)
-        while self._pending:
-            self._apply_turn(self._pending.popleft())
+                               f'{grid.resolution_m:.3f} m in frame {frame!r} from {source}; '
+                               f'encoded in {s.map_encode_s * 1000:.0f} ms')
+        self._hold_until = None
+        if self._waypoints_msg is not None and not self._waypoints_used:
+            self._apply_waypoints(self._waypoints_msg)   # they came ahead of their map
+            return
+        # The last waypoints answered turns on the old map: they are not this map's.
+        self._waypoints_msg = None
+        wait = self.get_parameter('waypoints_wait_s').value
+        if wait > 0 and self.count_publishers(self._sub_waypoints.topic_name) > 0:
+            self._hold_until = time.monotonic() + wait
 
-    def _on_waypoints(self, msg: PoseArray) -> None:
-        self.waypoints_received += 1
-        self._waypoints_msg = msg
+    def _handle_waypoints(self, msg: PoseArray) -> None:
+        self._waypoints_msg, self._waypoints_used = msg, False
         if self.session.map is not None:
+            self._hold_until = None
             self._apply_waypoints(msg)
 
     def _apply_waypoints(self, msg: PoseArray) -> None:
@@ -219,20 +517,20 @@ class LocalizerNode(Node):
         # together, and waypoints applied to the old map for a moment are re-applied.
         self._waypoints_dropped = (dropped, len(msg.poses))
 
-    def _on_dialog(self, msg: String) -> None:
-        if self.session.map is None:
-            limit = self.get_parameter('max_pending_turns').value
-            if len(self._pending) >= limit:
-                self._pending.popleft()
-                self._warn('pending', f'more than {limit} turns before any map: dropping the '
-                           'oldest')
-            self._pending.append(msg.data)
-            self._warn('no_map', 'turn received before any map: queued until one arrives',
-                       once=True)
-            return
-        self._apply_turn(msg.data)
+    def _handle_reset(self, done: threading.Event) -> None:
+        with self._cv:
+            # Turns sent before the reset belong to the dialog it ends.
+            stale = [e for e in self._events if e[0] == 'turn']
+            for event in stale:
+                self._events.remove(event)
+            self._turns_dropped += len(stale)
+        if stale:
+            self.get_logger().warning(f'reset: {len(stale)} turns still waiting were dropped')
+        self.session.reset()
+        self._handoff_xy = None
+        done.set()
 
-    def _apply_turn(self, text: str) -> None:
+    def _handle_turn(self, text: str) -> None:
         try:
             belief = self.session.add_turn(text)
         except TurnError as e:
@@ -240,29 +538,19 @@ class LocalizerNode(Node):
             self._warn('empty', f'ignoring turn: {e}')
             return
         for note in belief.warnings:
-            self._warn('turn', f'turn {belief.turn}: {note}')
+            self._warn(f'turn: {note[:40]}', f'turn {belief.turn}: {note}')
         dropped, given = self._waypoints_dropped
         if dropped:
             self._warn('waypoints_outside', f'{dropped} of {given} waypoints lie off the map '
                        '(or are not finite) and are ignored')
         self._waypoints_dropped = (0, 0)
+        self._waypoints_used = self._waypoints_msg is not None
         self._turns_applied += 1
         self._last_latency_s = belief.latency_s
-        self._publish(belief)
-
-    def _on_reset(self, request, response):
-        self.session.reset()
-        response.success = True
-        response.message = 'dialog state cleared' + ('' if self.session.map else
-                                                     ' (no map yet)')
-        self._pending.clear()
-        return response
+        self._last_confidence, self._last_free_mass = belief.confidence, belief.free_mass
+        self._publish_outputs(belief)
 
     # -- outputs ------------------------------------------------------------------------------
-
-    def _publish(self, belief) -> None:
-        with unless_shut_down(self.context):
-            self._publish_outputs(belief)
 
     def _publish_outputs(self, belief) -> None:
         # The pose first: it is what a robot stack waits for. The latched outputs always go
@@ -271,26 +559,57 @@ class LocalizerNode(Node):
         header = Header(frame_id=self.map_frame, stamp=self.get_clock().now().to_msg())
         grid = self.session.map
         self.pub_pose.publish(conversions.pose_stamped(header, belief.pose_xy))
-        self.pub_pose_cov.publish(conversions.pose_with_covariance(
-            header, belief.pose_xy, belief.covariance_xy))
+        with_covariance = conversions.pose_with_covariance(header, belief.pose_xy,
+                                                           belief.covariance_xy)
+        self.pub_pose_cov.publish(with_covariance)
+        self.pub_confidence.publish(Float32(data=float(belief.confidence)))
         self.pub_hypotheses.publish(conversions.pose_array(header, belief.hypotheses))
         self.pub_grid.publish(conversions.belief_grid(header, belief.heatmap, grid))
         if self.pub_heatmap.get_subscription_count():
             self.pub_heatmap.publish(conversions.heatmap_image(header, belief.heatmap))
         if self.pub_overlay.get_subscription_count():
             self.pub_overlay.publish(conversions.overlay_image(header, grid.rgb, belief.heatmap))
+        self._hand_off(belief, with_covariance)
+
+    def _hand_off(self, belief, msg: PoseWithCovarianceStamped) -> None:
+        """Give AMCL the pose once confident, and again when it has moved ``min_move``."""
+        g = self.get_parameter
+        if not g('initialpose.publish').value or \
+                belief.confidence < g('initialpose.min_confidence').value:
+            return
+        if self._handoff_xy is not None and math.dist(self._handoff_xy, belief.pose_xy) <= \
+                g('initialpose.min_move').value:
+            return
+        self.pub_initialpose.publish(msg)
+        self._handoff_xy = belief.pose_xy
+        self._initialposes += 1
+        x, y = belief.pose_xy
+        self.get_logger().info(f'initial pose x={x:.2f} y={y:.2f} m handed to AMCL on '
+                               f'{INITIALPOSE_TOPIC} (confidence {belief.confidence:.2f})')
 
     def _publish_diagnostics(self) -> None:
         s = self.session
+        if s is None:
+            return
         status = DiagnosticStatus(name=f'{self.get_name()}: localizer',
                                   hardware_id=str(s.device))
         status.level = DiagnosticStatus.OK if s.map is not None else DiagnosticStatus.WARN
-        status.message = 'localizing' if s.map is not None else 'waiting for a map'
-        values = {'map_received': str(s.map is not None), 'turns_applied': self._turns_applied,
-                  'turns_in_dialog': s.turns, 'turns_ignored': self._turns_ignored,
-                  'turns_pending': len(self._pending),
+        status.message = ('localizing' if self._active else 'inactive') \
+            if s.map is not None else 'waiting for a map'
+        if self._turns_dropped:
+            status.level = max(status.level, DiagnosticStatus.WARN)
+            status.message += f'; {self._turns_dropped} turns dropped'
+        with self._cv:
+            waiting = sum(1 for e in self._events if e[0] == 'turn')
+        values = {'map_received': str(s.map is not None), 'active': str(self._active),
+                  'turns_applied': self._turns_applied, 'turns_in_dialog': s.turns,
+                  'turns_ignored': self._turns_ignored, 'turns_dropped': self._turns_dropped,
+                  'turns_pending': waiting,
                   'last_turn_latency_ms': f'{self._last_latency_s * 1000:.1f}',
-                  'map_encode_ms': f'{s.map_encode_s * 1000:.1f}',
+                  'confidence': f'{self._last_confidence:.3f}',
+                  'belief_on_free_space': f'{self._last_free_mass:.3f}',
+                  'initial_poses_published': self._initialposes,
+                  'map_encode_ms': f'{s.map_encode_s * 1000:.1f}', 'decode': s.decode,
                   'model': f'{s.config.model.arch}-{s.config.model.mode}',
                   'checkpoint': s.checkpoint, 'device': str(s.device)}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
@@ -318,16 +637,22 @@ def unless_shut_down(context):
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run dialoc_ros localizer`` (or the ``localizer`` console script)."""
     rclpy.init(args=args)
+    logger = rclpy.logging.get_logger(NODE_NAME)
     node = None
     try:
         node = LocalizerNode()
         with unless_shut_down(node.context):
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (CheckpointError, FileNotFoundError) as e:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {e}')
+        if node is None:
+            logger.info('stopped during start-up')
+    except StartupError as e:
+        logger.fatal(f'cannot start: {e}')
         return 1
+    except Exception as e:                         # noqa: B902 a signal during start-up
+        if rclpy.ok():
+            raise
+        logger.info(f'stopped during start-up ({type(e).__name__})')
     finally:
         if node is not None:
             node.destroy_node()
