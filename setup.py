@@ -13,6 +13,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', ['config/localizer.yaml']),
+        (f'share/{PACKAGE}/launch', ['launch/localizer.launch.py']),
     ],
     install_requires=['setuptools'],
     python_requires='>=3.10',

@@ -45,7 +45,8 @@ def percentile(values, q: float) -> float:
     return float(v[min(len(v) - 1, max(0, math.ceil(q / 100.0 * len(v)) - 1))])
 
 
-def _stats_ms(values: list[float]) -> dict[str, float]:
+def stats_ms(values: list[float]) -> dict[str, float]:
+    """Median and nearest-rank p95 of durations in seconds, in milliseconds: every timing's."""
     return {'median_ms': round(1000 * statistics.median(values), 2),
             'p95_ms': round(1000 * percentile(values, 95), 2)}
 
@@ -78,10 +79,10 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
                 f, m = text_encoder(['\n'.join([TURN] * length)], limits[1])
                 model.heatmap(model.step(v, model.initial_state(v), f, m))
             inc, rec = _timed(incremental, repeats), _timed(recompute, repeats)
-            rows.append({'turns': length, 'incremental': _stats_ms(inc),
-                         'recompute': _stats_ms(rec),
+            rows.append({'turns': length, 'incremental': stats_ms(inc),
+                         'recompute': stats_ms(rec),
                          'ratio': round(statistics.median(rec) / statistics.median(inc), 2)})
-    return {'map_encoding': _stats_ms(encode), 'per_length': rows}
+    return {'map_encoding': stats_ms(encode), 'per_length': rows}
 
 
 def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 24,
@@ -123,7 +124,7 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
                 optimizer.step()
             step()                                       # warm-up: allocations, AdamW state
             rows.append({'encoder': encoder, 'precision': precision,
-                         **_stats_ms(_timed(step, repeats))})
+                         **stats_ms(_timed(step, repeats))})
     return {'batch': batch, 'turns': turns, 'steps': rows}
 
 
@@ -149,44 +150,54 @@ def benchmark_grid(map_path: Path | str | None = None) -> tuple[np.ndarray, floa
 def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
                map_path: Path | str | None = None) -> dict[str, Any]:
     """
-    Time a turn published to the pose received, with the node in its own process.
+    Time a turn published to its answer, with the node in its own process.
 
     The node is what ``ros2 run dialoc_ros localizer`` starts; the map is
-    :func:`benchmark_grid`'s, and the dialog restarts every 10 turns. The node's peak resident
-    memory (``VmHWM``) is read from ``/proc``.
+    :func:`benchmark_grid`'s, and the dialog restarts every 10 turns. Two passes of ``turns``:
+    the pose only subscribed (turn to pose), then every output subscribed at default depth
+    (turn to the last of its outputs, the full-resolution images included). The node's peak
+    resident memory (``VmHWM``) is read from ``/proc``.
     """
     import tempfile
 
     from dialoc_ros.ros.conversions import occupancy_grid
-    from dialoc_ros.ros.soak import Driver, start_node, stop_node, vm_rss_mb
+    from dialoc_ros.ros.harness import Driver, start_node, stop_node, vm_rss_mb
     from std_msgs.msg import Header
 
     values, resolution, origin = benchmark_grid(map_path)
     driver = Driver(domain_id, '/bench')
+    passes = {}
     with tempfile.TemporaryFile('w+') as log:
         proc = start_node(checkpoint, domain_id, '/bench', log)
         try:
             driver.wait_for_node(proc, 120.0)
-            driver.map_pub.publish(occupancy_grid(Header(frame_id='map'), values, resolution,
-                                                  origin))
-            if not driver.spin_until(lambda: driver.maps_taken > 0, 60.0):
-                raise RuntimeError('the node did not take the benchmark map')
-            latencies = []
-            for t in range(turns):
-                if t % 10 == 0:
-                    driver.reset()
-                n = len(driver.pose_times)
-                sent = time.perf_counter()
-                driver.dialog_pub.publish(driver.String(data=TURN))
-                if not driver.spin_until(lambda: len(driver.pose_times) > n, 60.0):
-                    raise RuntimeError(f'no pose after benchmark turn {t + 1}')
-                latencies.append(driver.pose_times[n] - sent)
+            driver.publish_map(occupancy_grid(Header(frame_id='map'), values, resolution,
+                                              origin))
+            for name in ('pose_only', 'all_outputs'):
+                if name == 'all_outputs':
+                    driver.subscribe_outputs()
+                    if not driver.spin_until(driver.outputs_matched, 30.0):
+                        raise RuntimeError('the node does not publish every output')
+                latencies = []
+                for t in range(turns):
+                    if t % 10 == 0:
+                        driver.reset()
+                    n = len(driver.pose_times)
+                    counts = dict(driver.output_counts)
+                    sent = time.perf_counter()
+                    driver.dialog_pub.publish(driver.String(data=TURN))
+                    if not driver.spin_until(lambda: len(driver.pose_times) > n and all(
+                            driver.output_counts[k] > counts[k] for k in counts), 60.0):
+                        raise RuntimeError(f'no answer to benchmark turn {t + 1} ({name})')
+                    latencies.append(time.perf_counter() - sent)
+                passes[name] = stats_ms(latencies)
             peak = vm_rss_mb(proc.pid, 'VmHWM')
             rss = vm_rss_mb(proc.pid)
         finally:
             driver.close()
             stop_node(proc)
-    return {'turns': turns, **_stats_ms(latencies), 'node_peak_rss_mb': peak,
+    return {'turns': turns, **passes['pose_only'], 'all_outputs': passes['all_outputs'],
+            'node_peak_rss_mb': peak,
             'map': str(map_path) if map_path else 'synthetic 600 x 400 at 0.05 m',
             'map_cells': [int(values.shape[1]), int(values.shape[0])],
             'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)'}
@@ -284,6 +295,9 @@ def format_bench(figures: dict[str, Any]) -> str:
     lines.append(f'node end to end over {n["turns"]} turns on {n.get("map", "?")}: median '
                  f'{n["median_ms"]} ms, p95 {n["p95_ms"]} ms; node peak RSS '
                  f'{n["node_peak_rss_mb"]} MB')
+    if 'all_outputs' in n:
+        lines.append(f'  with every output subscribed (turn to its last output): median '
+                     f'{n["all_outputs"]["median_ms"]} ms, p95 {n["all_outputs"]["p95_ms"]} ms')
     if 'eval_episodes_per_s' in figures:
         lines.append(f'evaluation: {figures["eval_episodes_per_s"]} episodes/s')
     lines.append(f'peak resident memory of this process (models, evaluation): '

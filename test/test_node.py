@@ -371,3 +371,365 @@ def test_a_turn_in_flight_at_shutdown_ends_quietly(tiny_checkpoint):
         g.node._publish_diagnostics()
     finally:
         g.close()
+
+
+def _pose_array(points, frame='map'):
+    msg = PoseArray()
+    msg.header.frame_id = frame
+    for x, y in points:
+        pose = Pose()
+        pose.position.x, pose.position.y = x, y
+        msg.poses.append(pose)
+    return msg
+
+
+def _xy(msg):
+    pose = msg.pose.pose if hasattr(msg.pose, 'pose') else msg.pose     # with covariance
+    return (round(pose.position.x, 6), round(pose.position.y, 6))
+
+
+# Inside both test maps and off the 2 m grid, so a pose on one of them cannot be a grid point.
+OFF_GRID = ((1.37, -1.63), (3.91, -0.27), (5.13, 1.41))
+
+
+def test_a_burst_of_turns_is_answered_once_each_in_order(tiny_checkpoint):
+    """Check 100 turns published back to back all get a pose, in order (issue 19, bug 2)."""
+    g = Graph(tiny_checkpoint)
+    try:
+        poses = []
+        g.probe.create_subscription(PoseStamped, '/dialoc_localizer/pose', poses.append,
+                                    QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE))
+        burst = g.probe.create_publisher(String, 'dialog', QoSProfile(
+            depth=200, reliability=ReliabilityPolicy.RELIABLE))
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        assert g.wait(lambda: burst.get_subscription_count() > 0)
+        texts = [f'Observer: burst turn {t}' for t in range(100)]
+        for text in texts:                       # no spinning in between: nothing drains
+            burst.publish(String(data=text))
+        assert g.wait(lambda: len(poses) == 100, 120.0), f'{len(poses)} poses of 100'
+        assert g.node.session._turns == texts
+        assert g.node._turns_dropped == 0 and g.node._turns_applied == 100
+    finally:
+        g.close()
+
+
+def test_drops_past_the_limit_are_counted_in_diagnostics(tiny_checkpoint):
+    """Check a turn dropped past max_pending_turns shows in /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    g = Graph(tiny_checkpoint, max_pending_turns=1)
+    try:
+        diagnostics = []
+        g.probe.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+        for t in range(3):
+            g.say(f'Observer: turn {t}', expect_pose=False)
+
+        def dropped():
+            values = [{v.key: v.value for v in s.values} for d in diagnostics for s in d.status]
+            return any(v.get('turns_dropped') == '2' for v in values)
+        assert g.wait(dropped, 5.0)
+    finally:
+        g.close()
+
+
+def test_every_output_publisher_is_deeper_than_one(graph):
+    """Check no output's history overwrites a turn's sample before it was sent (bug 3)."""
+    node = graph.node
+    for pub in (node.pub_pose, node.pub_pose_cov, node.pub_hypotheses, node.pub_grid,
+                node.pub_heatmap, node.pub_overlay, node.pub_confidence):
+        assert pub.qos_profile.depth >= 10, pub.topic_name
+
+
+def test_every_output_reaches_a_default_depth_subscriber_turn_after_turn(tiny_checkpoint):
+    """Check all outputs of 20 turns, each sent as soon as the pose came, at default depth."""
+    g = Graph(tiny_checkpoint)
+    try:
+        got = {name: [] for name in OUTPUTS}
+        for name, kind in OUTPUTS.items():
+            g.probe.create_subscription(kind, f'/dialoc_localizer/{name}', got[name].append,
+                                        QoSProfile(depth=10,
+                                                   reliability=ReliabilityPolicy.RELIABLE))
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.spin(0.3)
+        for t in range(20):
+            g.dialog_pub.publish(String(data=f'Observer: turn {t}'))
+            assert g.wait(lambda: len(got['pose']) > t)
+        assert g.wait(lambda: all(len(v) == 20 for v in got.values()), 10.0), \
+            {k: len(v) for k, v in got.items()}
+    finally:
+        g.close()
+
+
+def test_turns_before_the_map_use_the_waypoints_that_come_with_it(tiny_checkpoint):
+    """Check queued turns are answered on the map's waypoints, not the grid (bug 4)."""
+    g = Graph(tiny_checkpoint, waypoints_wait_s=10.0)
+    try:
+        for t in range(2):
+            g.say(f'Observer: early turn {t}', expect_pose=False)
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.waypoint_pub.publish(_pose_array(OFF_GRID))
+        assert g.wait(lambda: len(g.received['pose']) == 2)
+        assert {_xy(m) for m in g.received['pose']} <= set(OFF_GRID)
+    finally:
+        g.close()
+
+
+def test_a_new_map_without_waypoints_does_not_keep_the_old_ones(tiny_checkpoint):
+    """Check the old map's waypoints are not used on a new map (bug 5)."""
+    g = Graph(tiny_checkpoint, waypoints_wait_s=0.3)
+    try:
+        g.map_pub.publish(occupancy_grid())
+        g.waypoint_pub.publish(_pose_array(OFF_GRID))
+        assert g.wait(lambda: len(g.node.session.waypoints_xy) == 3)
+        g.say('Observer: a sofa')
+        assert _xy(g.received['pose'][-1]) in OFF_GRID
+        g.map_pub.publish(occupancy_grid(width=130))
+        assert g.wait(lambda: g.node.session.map.cols == 130)
+        g.say('Observer: a table')
+        assert _xy(g.received['pose'][-1]) not in OFF_GRID
+        assert len(g.node.session.waypoints_xy) > 3
+    finally:
+        g.close()
+
+
+@pytest.mark.parametrize('name, value, says', [
+    ('map_source', 'foo', 'map_source'), ('frame_id', '', 'frame_id'),
+    ('map_image.origin', [1.0], 'map_image.origin'), ('device', 'tpu', 'device'),
+    ('top_k', 0, 'top_k: expected an integer from 1 to 100'),
+    ('waypoint_spacing', -3.0, 'waypoint_spacing: expected a number from 0.1'),
+    ('decode', 'median', 'decode'), ('top_k', 'many', 'top_k')])
+def test_bad_start_up_values_name_the_parameter(tiny_checkpoint, name, value, says):
+    """Check each bad start-up value raises one StartupError naming it (bug 6)."""
+    from dialoc_ros.ros.localizer_node import StartupError
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    try:
+        with pytest.raises(StartupError) as error:
+            LocalizerNode(context=context, parameter_overrides=[
+                Parameter('checkpoint', value=str(tiny_checkpoint)), Parameter(name, value=value)])
+        assert says in str(error.value) and '\n' not in str(error.value)
+    finally:
+        context.try_shutdown()
+
+
+def test_cuda_without_a_driver_is_a_start_up_error(tiny_checkpoint):
+    """Check device cuda on a machine without CUDA says so in one line."""
+    import torch
+
+    from dialoc_ros.ros.localizer_node import StartupError
+
+    if torch.cuda.is_available():
+        pytest.skip('this machine has CUDA')
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    try:
+        with pytest.raises(StartupError, match='cuda.*device: one of cpu, cuda'):
+            LocalizerNode(context=context, parameter_overrides=[
+                Parameter('checkpoint', value=str(tiny_checkpoint)),
+                Parameter('device', value='cuda')])
+    finally:
+        context.try_shutdown()
+
+
+def _run_main(args, prelude=''):
+    import subprocess
+    import sys
+
+    code = (f'import sys\n{prelude}\nfrom dialoc_ros.ros.localizer_node import main\n'
+            'sys.exit(main(sys.argv))\n')
+    return subprocess.run([sys.executable, '-c', code, '--ros-args', *args],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, 'ROS_DOMAIN_ID': str(DOMAIN)})
+
+
+def test_main_exits_1_with_one_line_for_a_bad_value(tiny_checkpoint):
+    """Check the executable prints one line naming the parameter and exits 1."""
+    result = _run_main(['-p', f'checkpoint:={tiny_checkpoint}', '-p', 'map_source:=foo'])
+    assert result.returncode == 1
+    lines = [line for line in (result.stdout + result.stderr).splitlines() if line.strip()]
+    assert len(lines) == 1 and 'map_source' in lines[0] and 'auto, grid, image' in lines[0]
+
+
+def test_sigterm_during_start_up_ends_without_a_traceback(tiny_checkpoint):
+    """Check SIGTERM while the checkpoint loads gives one line and no traceback."""
+    prelude = ('import os, signal\n'
+               'from dialoc_ros.localizer import session\n'
+               'original = session.LocalizerSession.__init__\n'
+               'def loading(self, *a, **k):\n'
+               '    os.kill(os.getpid(), signal.SIGTERM)\n'
+               '    original(self, *a, **k)\n'
+               'session.LocalizerSession.__init__ = loading\n')
+    result = _run_main(['-p', f'checkpoint:={tiny_checkpoint}'], prelude)
+    output = result.stdout + result.stderr
+    assert 'Traceback' not in output, output[-3000:]
+    assert result.returncode == 0 and 'stopped during start-up' in output
+
+
+def test_a_prefix_only_turn_is_ignored(graph):
+    """Check 'Locator:\\nObserver:' is no turn (bug 7)."""
+    graph.map_pub.publish(occupancy_grid())
+    assert graph.wait(lambda: graph.node.session.map is not None)
+    graph.say('Locator:\nObserver:', expect_pose=False)
+    assert graph.node._turns_ignored == 1 and not graph.received['pose']
+
+
+def test_the_log_names_the_map_input(tiny_checkpoint):
+    """Check the map line says which of map and map_image it came from (bug 7)."""
+    from rcl_interfaces.msg import Log
+
+    g = Graph(tiny_checkpoint)
+    try:
+        logs = []
+        g.probe.create_subscription(Log, '/rosout', logs.append, QoSProfile(
+            depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        g.spin(0.3)
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: any('encoded in' in m.msg for m in logs))
+        assert any('from map (nav_msgs/OccupancyGrid)' in m.msg for m in logs)
+    finally:
+        g.close()
+
+
+def test_confidence_after_every_turn(tiny_checkpoint):
+    """Check ~/confidence comes once per turn, in [0, 1], and grows with the radius."""
+    from std_msgs.msg import Float32
+
+    g = Graph(tiny_checkpoint, confidence_radius=0.5)
+    try:
+        got = []
+        g.probe.create_subscription(Float32, '/dialoc_localizer/confidence', got.append,
+                                    QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.spin(0.3)
+        g.say('Observer: a sofa')
+        g.node.set_parameters([Parameter('confidence_radius', value=50.0)])
+        g.say('Observer: a sofa')
+        assert g.wait(lambda: len(got) == 2)
+        assert 0.0 <= got[0].data < got[1].data and got[1].data == pytest.approx(1.0)
+    finally:
+        g.close()
+
+
+def test_initialpose_as_amcl_reads_it(tiny_checkpoint):
+    """Check the hand-off: once confident, again only after a move, in AMCL's terms."""
+    g = Graph(tiny_checkpoint, **{'initialpose.publish': True,
+                                  'initialpose.min_confidence': 0.0,
+                                  'initialpose.min_move': 1.0})
+    try:
+        handed = []
+        # nav2 AMCL: rclcpp::SystemDefaultsQoS() on "initialpose" (reliable, volatile, 10)
+        g.probe.create_subscription(PoseWithCovarianceStamped, '/initialpose', handed.append,
+                                    QoSProfile(depth=10,
+                                               reliability=ReliabilityPolicy.RELIABLE))
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.waypoint_pub.publish(_pose_array(OFF_GRID))
+        assert g.wait(lambda: len(g.node.session.waypoints_xy) == 3)
+        g.spin(0.3)
+        for t in range(6):
+            g.say(f'Observer: turn {t} by a {"red sofa" if t % 2 else "white bathtub"}')
+        g.spin(0.5)
+        poses = [_xy(m) for m in g.received['pose']]
+        expected, last = [], None
+        for xy in poses:
+            if last is None or np.hypot(xy[0] - last[0], xy[1] - last[1]) > 1.0:
+                expected.append(xy)
+                last = xy
+        assert [_xy(m) for m in handed] == expected and len(handed) >= 1
+        for m in handed:                      # what nav2 AMCL's handleInitialPose reads
+            assert m.header.frame_id == 'map'
+            q = m.pose.pose.orientation
+            assert (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0)
+            cov = np.array(m.pose.covariance).reshape(6, 6)
+            assert np.allclose(cov, cov.T) and cov[0, 0] > 0 and cov[1, 1] > 0
+            assert np.linalg.det(cov[:2, :2]) > 0 and cov[5, 5] > 1.0
+    finally:
+        g.close()
+
+
+def test_no_initialpose_below_the_confidence(tiny_checkpoint):
+    """Check nothing is handed to AMCL while the confidence stays below the threshold."""
+    g = Graph(tiny_checkpoint, **{'initialpose.publish': True,
+                                  'initialpose.min_confidence': 1.0,
+                                  'confidence_radius': 0.1})
+    try:
+        handed = []
+        g.probe.create_subscription(PoseWithCovarianceStamped, '/initialpose', handed.append,
+                                    10)
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.say('Observer: a sofa')
+        g.spin(0.3)
+        assert handed == [] and g.node._initialposes == 0
+    finally:
+        g.close()
+
+
+def test_lifecycle_through_the_lifecycle_services(tiny_checkpoint):
+    """Check configure loads, activate answers, deactivate stops, cleanup frees the model."""
+    from lifecycle_msgs.msg import State, Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    executor = SingleThreadedExecutor(context=context)
+    node = LocalizerNode(context=context, parameter_overrides=[
+        Parameter('checkpoint', value=str(tiny_checkpoint)), Parameter('lifecycle', value=True)])
+    probe = rclpy.create_node('manager', context=context)
+    executor.add_node(node)
+    executor.add_node(probe)
+
+    def wait(condition, timeout=20.0):
+        end = time.monotonic() + timeout
+        while not condition() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        return condition()
+    change = probe.create_client(ChangeState, '/dialoc_localizer/change_state')
+    get = probe.create_client(GetState, '/dialoc_localizer/get_state')
+
+    def transition(transition_id):
+        future = change.call_async(ChangeState.Request(
+            transition=Transition(id=transition_id)))
+        assert wait(future.done)
+        return future.result().success
+
+    def state():
+        future = get.call_async(GetState.Request())
+        assert wait(future.done)
+        return future.result().current_state.id
+    try:
+        assert wait(lambda: change.service_is_ready() and get.service_is_ready())
+        assert state() == State.PRIMARY_STATE_UNCONFIGURED and node.session is None
+        assert transition(Transition.TRANSITION_CONFIGURE)
+        assert state() == State.PRIMARY_STATE_INACTIVE and node.session is not None
+        poses = []
+        probe.create_subscription(PoseStamped, '/dialoc_localizer/pose', poses.append,
+                                  latched_qos())
+        map_pub = probe.create_publisher(OccupancyGrid, 'map', latched_qos())
+        dialog = probe.create_publisher(String, 'dialog', 10)
+        assert wait(lambda: dialog.get_subscription_count() > 0)
+        map_pub.publish(occupancy_grid())
+        assert wait(lambda: node.session.map is not None)
+        dialog.publish(String(data='Observer: before activate'))
+        assert wait(lambda: node._turns_dropped == 1) and not poses
+        assert transition(Transition.TRANSITION_ACTIVATE)
+        assert state() == State.PRIMARY_STATE_ACTIVE
+        dialog.publish(String(data='Observer: a sofa'))
+        assert wait(lambda: len(poses) == 1)
+        assert transition(Transition.TRANSITION_DEACTIVATE)
+        dialog.publish(String(data='Observer: after deactivate'))
+        assert wait(lambda: node._turns_dropped == 2) and len(poses) == 1
+        assert transition(Transition.TRANSITION_CLEANUP)
+        assert state() == State.PRIMARY_STATE_UNCONFIGURED and node.session is None
+        assert dialog.get_subscription_count() == 0 or wait(
+            lambda: dialog.get_subscription_count() == 0)
+    finally:
+        node.destroy_node()
+        probe.destroy_node()
+        executor.shutdown()
+        context.try_shutdown()

@@ -11,11 +11,16 @@ import pytest
 
 
 def test_soak_short_run(tiny_synth, tiny_checkpoint):
-    """Check a short soak plays every turn, once, through a separate node process."""
+    """Check a short soak plays every turn once, a burst with every output, the hand-off."""
     result = soak(tiny_synth, episodes=6, checkpoint=str(tiny_checkpoint), warmup=2,
-                  domain_id=72, progress=False)
-    assert result.episodes == 6 and result.turns > 6
+                  domain_id=72, progress=False, burst_turns=40, handoff_confidence=0.0)
+    assert result.episodes == 6 and result.turns > 6 + 40
     assert result.poses == result.turns and result.extra_poses == 0
+    assert result.burst_turns == 40 and len(result.burst_outputs) == 6
+    assert all(n == 40 for n in result.burst_outputs.values()), result.burst_outputs
+    # With a hand-off threshold of 0 every dialog hands its pose to AMCL, as AMCL reads it.
+    assert result.confident_dialogs == result.handed_dialogs == 6
+    assert result.initial_poses >= 6 and result.bad_initial_poses == []
     assert result.node_errors == [] and result.exit_code == 0
     assert len(result.rss_mb) == 6 and all(r > 50 for r in result.rss_mb)
     assert result.ok
@@ -31,6 +36,12 @@ def test_soak_rules():
     grown = SoakResult(turns=1, poses=1, rss_mb=[400.0] * 20 + [520.0], exit_code=0)
     assert grown.rss_growth_mb == 120.0 and not grown.ok
     assert not SoakResult(turns=1, poses=1, rss_mb=[1.0], exit_code=-9).ok
+    assert not SoakResult(turns=1, poses=1, rss_mb=[1.0], exit_code=0, burst_turns=5,
+                          burst_outputs={'pose': 5, 'heatmap': 4}).ok
+    assert not SoakResult(turns=1, poses=1, rss_mb=[1.0], exit_code=0, confident_dialogs=2,
+                          handed_dialogs=1).ok
+    assert not SoakResult(turns=1, poses=1, rss_mb=[1.0], exit_code=0,
+                          bad_initial_poses=['frame odom']).ok
 
 
 def test_soak_command_names_bad_data(tmp_path, capsys):

@@ -268,8 +268,11 @@ class LocalizerNode(LifecycleNode):
         self._sub_waypoints = self.create_subscription(PoseArray, 'waypoints',
                                                        self._on_waypoints, latched_qos())
         add(self._sub_waypoints)
+        # As deep as the node's own queue: a burst that arrives while the executor is busy
+        # waits in the subscription's history, not overwritten.
+        dialog_depth = max(50, g('max_pending_turns').value)
         add(self.create_subscription(String, 'dialog', self._on_dialog, QoSProfile(
-            depth=50, reliability=ReliabilityPolicy.RELIABLE)))
+            depth=dialog_depth, reliability=ReliabilityPolicy.RELIABLE)))
         pub = self.create_publisher
         self.pub_pose = pub(PoseStamped, '~/pose', output_qos())
         self.pub_pose_cov = pub(PoseWithCovarianceStamped, '~/pose_with_covariance',

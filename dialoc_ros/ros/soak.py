@@ -1,31 +1,34 @@
 """
 ``dialoc soak``: one localizer node process serves hundreds of episodes back to back.
 
-The node runs as its own process (``python -m dialoc_ros.ros.localizer_node``, what ``ros2 run
-dialoc_ros localizer`` starts), on a private ROS domain. A driver node in this process plays
+The node runs as its own process (:mod:`dialoc_ros.ros.harness`, what ``ros2 run dialoc_ros
+localizer`` starts), on a private ROS domain, with the AMCL hand-off on. A driver node plays
 each episode as a robot stack would: ``~/reset``, the floor's occupancy map on ``/map`` (a
 different floor replaces the map), its waypoints, then the turns on ``/dialog``, each one
-waiting for its pose. The run checks that every turn yields exactly one pose, that the node
-never logs an error or dies, and samples the node's resident memory (``VmRSS``) after every
-episode: the figure that matters is the growth from episode ``warmup`` to the end.
+waiting for its pose. Then a burst: ``burst_turns`` turns published ``burst_gap_s`` apart
+without waiting, with every output subscribed at default depth, and every output of every
+turn must come back. The run checks that every turn yields exactly one pose, that the node
+never logs an error or dies, that each ``/initialpose`` is one nav2 AMCL takes and that every
+dialog whose confidence reached ``initialpose.min_confidence`` handed its pose over, and
+samples the node's resident memory (``VmRSS``) after every episode: the figure that matters is
+the growth from episode ``warmup`` to the end.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 import json
-import os
 from pathlib import Path
-import signal
-import subprocess
-import sys
 import tempfile
 import time
 from typing import Any, Iterator
 
 from dialoc_ros.data.way import Episode, WayDataset
-from dialoc_ros.ros.spin import spin_until
+from dialoc_ros.ros.harness import (
+    Driver, initialpose_problem, NodeProcessError, OUTPUTS, start_node, stop_node, vm_rss_mb)
 import numpy as np
+
+HANDOFF_CONFIDENCE = 0.5
 
 
 class SoakError(RuntimeError):
@@ -46,6 +49,12 @@ class SoakResult:
     seconds: float = 0.0
     latency_ms: dict[str, float] = field(default_factory=dict)
     exit_code: int | None = None
+    burst_turns: int = 0                                    # turns sent in the burst
+    burst_outputs: dict[str, int] = field(default_factory=dict)   # messages per output
+    confident_dialogs: int = 0                              # reached the hand-off confidence
+    handed_dialogs: int = 0                                 # of those, handed to AMCL
+    initial_poses: int = 0
+    bad_initial_poses: list[str] = field(default_factory=list)
 
     @property
     def rss_growth_mb(self) -> float:
@@ -57,43 +66,16 @@ class SoakResult:
 
     @property
     def ok(self) -> bool:
-        """Every turn gave exactly one pose, no error was logged, memory stayed bounded."""
+        """Every turn answered once with every output, hand-offs right, memory bounded."""
         return (self.poses == self.turns and self.extra_poses == 0 and not self.node_errors
-                and self.exit_code == 0 and self.rss_growth_mb <= 100.0)
+                and self.exit_code == 0 and self.rss_growth_mb <= 100.0
+                and all(n == self.burst_turns for n in self.burst_outputs.values())
+                and self.handed_dialogs == self.confident_dialogs
+                and not self.bad_initial_poses)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data for JSON, with the derived figures."""
         return {**asdict(self), 'rss_growth_mb': self.rss_growth_mb, 'ok': self.ok}
-
-
-def vm_rss_mb(pid: int, field: str = 'VmRSS') -> float:
-    """Resident memory (``VmRSS``, or the peak ``VmHWM``) of process ``pid`` in MB."""
-    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-        if line.startswith(f'{field}:'):
-            return round(int(line.split()[1]) / 1024.0, 1)
-    raise SoakError(f'process {pid}: no {field} in /proc/{pid}/status')
-
-
-def start_node(checkpoint: str, domain_id: int, namespace: str, log, map_source: str = 'grid'
-               ) -> subprocess.Popen:
-    """Start the localizer as its own process, as ``ros2 run dialoc_ros localizer`` does."""
-    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain_id), 'PYTHONUNBUFFERED': '1'}
-    return subprocess.Popen(
-        [sys.executable, '-m', 'dialoc_ros.ros.localizer_node', '--ros-args',
-         '-r', f'__ns:={namespace}', '-p', f'checkpoint:={checkpoint}',
-         '-p', f'map_source:={map_source}'], env=env, stdout=log, stderr=subprocess.STDOUT)
-
-
-def stop_node(proc: subprocess.Popen) -> int:
-    """Stop the node with SIGINT (as Ctrl-C does) and return its exit code."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
 
 
 def _episodes(dataset: WayDataset, count: int) -> Iterator[Episode]:
@@ -104,75 +86,6 @@ def _episodes(dataset: WayDataset, count: int) -> Iterator[Episode]:
         raise SoakError(f'{dataset.root}: no episodes to play')
     for i in range(count):
         yield pool[i % len(pool)]
-
-
-class Driver:
-    """Publishes maps, waypoints and turns; counts the poses that come back."""
-
-    def __init__(self, domain_id: int, namespace: str):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from geometry_msgs.msg import PoseArray, PoseStamped
-        from nav_msgs.msg import OccupancyGrid
-        from rcl_interfaces.msg import Log
-        from std_msgs.msg import String
-        from std_srvs.srv import Trigger
-
-        from dialoc_ros.ros.localizer_node import latched_qos
-
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('dialoc_soak_driver', namespace=namespace,
-                                      context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.pose_times: list[float] = []
-        self.errors: list[str] = []
-        self.maps_taken = 0
-        self.node.create_subscription(PoseStamped, 'dialoc_localizer/pose',
-                                      lambda _: self.pose_times.append(time.perf_counter()),
-                                      latched_qos())
-        # The node's own log, as every ROS node publishes it: errors and fatals count.
-        self.node.create_subscription(Log, '/rosout', self._on_log, QoSProfile(
-            depth=100, reliability=ReliabilityPolicy.RELIABLE))
-        self.map_pub = self.node.create_publisher(OccupancyGrid, 'map', latched_qos())
-        self.waypoints_pub = self.node.create_publisher(PoseArray, 'waypoints', latched_qos())
-        self.dialog_pub = self.node.create_publisher(String, 'dialog', QoSProfile(
-            depth=50, reliability=ReliabilityPolicy.RELIABLE))
-        self.reset_client = self.node.create_client(Trigger, 'dialoc_localizer/reset')
-        self.Trigger, self.String = Trigger, String
-
-    def _on_log(self, msg) -> None:
-        if not msg.name.endswith('dialoc_localizer'):
-            return
-        if msg.level >= 40:                                         # ERROR, FATAL
-            self.errors.append(msg.msg)
-        elif msg.msg.startswith('map ') and 'encoded in' in msg.msg:
-            self.maps_taken += 1
-
-    def spin_until(self, condition, timeout_s: float) -> bool:
-        return spin_until(self.executor, condition, timeout_s)
-
-    def wait_for_node(self, proc: subprocess.Popen, timeout_s: float) -> None:
-        def up() -> bool:
-            if proc.poll() is not None:
-                raise SoakError(f'the node exited with code {proc.returncode} while starting')
-            return (self.dialog_pub.get_subscription_count() > 0 and
-                    self.map_pub.get_subscription_count() > 0 and
-                    self.reset_client.service_is_ready())
-        if not self.spin_until(up, timeout_s):
-            raise SoakError(f'the node did not come up within {timeout_s:.0f} s')
-
-    def reset(self) -> None:
-        future = self.reset_client.call_async(self.Trigger.Request())
-        if not self.spin_until(future.done, 10.0) or not future.result().success:
-            raise SoakError('~/reset did not answer')
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        self.executor.shutdown()
-        self.context.try_shutdown()
 
 
 def _map_message(dataset: WayDataset, episode: Episode):
@@ -195,8 +108,9 @@ def _map_message(dataset: WayDataset, episode: Episode):
 
 def soak(data: Path | str | None = None, episodes: int = 300, checkpoint: str = 'default',
          warmup: int = 20, domain_id: int = 71, progress: bool = True,
-         turn_timeout_s: float = 60.0) -> SoakResult:
-    """Play ``episodes`` episodes through one node process; see the module docstring."""
+         turn_timeout_s: float = 60.0, burst_turns: int = 100, burst_gap_s: float = 0.01,
+         handoff_confidence: float = HANDOFF_CONFIDENCE) -> SoakResult:
+    """Play ``episodes`` episodes, then a burst, through one node process; see the module."""
     from tqdm import tqdm
 
     tmp = tempfile.TemporaryDirectory(prefix='dialoc_soak_')
@@ -212,11 +126,13 @@ def soak(data: Path | str | None = None, episodes: int = 300, checkpoint: str = 
     result = SoakResult(warmup=warmup)
     driver = Driver(domain_id, namespace)
     with log_path.open('w') as log:
-        proc = start_node(checkpoint, domain_id, namespace, log)
+        proc = start_node(checkpoint, domain_id, namespace, log, params={
+            'initialpose.publish': True, 'initialpose.min_confidence': handoff_confidence})
     latencies = []
     started = time.perf_counter()
     try:
         driver.wait_for_node(proc, 120.0)
+        driver.subscribe_outputs(['confidence'])
         current_map = None
         for n, episode in enumerate(tqdm(plan, desc='soak', unit='episode',
                                          disable=not progress)):
@@ -224,38 +140,45 @@ def soak(data: Path | str | None = None, episodes: int = 300, checkpoint: str = 
             key = (episode.scan, episode.final.floor)
             if key != current_map:
                 grid, waypoints = _map_message(dataset, episode)
-                taken = driver.maps_taken
-                driver.waypoints_pub.publish(waypoints)
-                driver.map_pub.publish(grid)
-                current_map = key
-                # Topics are not ordered against each other: a turn sent now could be applied
-                # before the map. Wait for the node's log line that it encoded the map.
-                if not driver.spin_until(lambda: driver.maps_taken > taken, turn_timeout_s):
+                try:
+                    driver.publish_map(grid, waypoints, turn_timeout_s)
+                except NodeProcessError:
                     raise SoakError(f'episode {episode.episode_id}: the node did not take the '
-                                    f'map of {episode.scan} floor {episode.final.floor}')
+                                    f'map of {episode.scan} floor {episode.final.floor}') from None
+                current_map = key
+            confidences = len(driver.confidences)
+            handed = len(driver.initial_poses)
             for t, text in enumerate(episode.turn_texts()):
                 before = len(driver.pose_times)
                 sent = time.perf_counter()
                 driver.dialog_pub.publish(driver.String(data=text))
-                if not driver.spin_until(lambda: len(driver.pose_times) > before,
+                if not driver.spin_until(lambda: len(driver.pose_times) > before and
+                                         len(driver.confidences) > confidences + t,
                                          turn_timeout_s):
-                    if proc.poll() is not None:
-                        raise SoakError(f'episode {episode.episode_id} turn {t + 1}: the node '
-                                        f'died with code {proc.returncode}')
-                    raise SoakError(f'episode {episode.episode_id} turn {t + 1}: no pose '
-                                    f'within {turn_timeout_s:.0f} s')
+                    _no_answer(proc, f'episode {episode.episode_id} turn {t + 1}',
+                               turn_timeout_s)
                 latencies.append(driver.pose_times[before] - sent)
                 result.turns += 1
-            # Exactly one pose per turn: give a duplicate the time to show up.
-            driver.spin_until(lambda: False, 0.02)
+            # Exactly one pose per turn: give a duplicate (and a hand-off) the time to show up.
+            driver.spin_until(lambda: False, 0.05)
+            if max(driver.confidences[confidences:], default=0.0) >= handoff_confidence:
+                result.confident_dialogs += 1
+                result.handed_dialogs += len(driver.initial_poses) > handed
             result.poses = len(driver.pose_times)
             result.extra_poses = max(0, result.poses - result.turns)
             result.episodes = n + 1
             result.rss_mb.append(vm_rss_mb(proc.pid))
+        if burst_turns:
+            _burst(driver, proc, plan, burst_turns, burst_gap_s, turn_timeout_s, result)
+    except NodeProcessError as e:
+        raise SoakError(str(e)) from None
     finally:
         result.seconds = round(time.perf_counter() - started, 1)
         driver.spin_until(lambda: False, 0.2)
         result.node_errors = list(driver.errors)
+        result.initial_poses = len(driver.initial_poses)
+        result.bad_initial_poses = [p for p in map(initialpose_problem, driver.initial_poses)
+                                    if p]
         driver.close()
         result.exit_code = stop_node(proc)
         text = log_path.read_text(errors='replace')
@@ -263,12 +186,42 @@ def soak(data: Path | str | None = None, episodes: int = 300, checkpoint: str = 
             result.node_errors.append(text[text.index('Traceback'):][:2000])
         tmp.cleanup()
     if latencies:
-        from dialoc_ros.bench import percentile
+        from dialoc_ros.bench import stats_ms
 
-        ms = [1000.0 * x for x in latencies]
-        result.latency_ms = {'median': round(float(np.median(ms)), 2),
-                             'p95': round(percentile(ms, 95), 2)}
+        stats = stats_ms(latencies)
+        result.latency_ms = {'median': stats['median_ms'], 'p95': stats['p95_ms']}
     return result
+
+
+def _no_answer(proc, where: str, timeout_s: float) -> None:
+    if proc.poll() is not None:
+        raise SoakError(f'{where}: the node died with code {proc.returncode}')
+    raise SoakError(f'{where}: no answer within {timeout_s:.0f} s')
+
+
+def _burst(driver: Driver, proc, plan: list[Episode], turns: int, gap_s: float,
+           timeout_s: float, result: SoakResult) -> None:
+    """Send ``turns`` turns ``gap_s`` apart without waiting; every output of each must come."""
+    texts = [t for e in plan for t in e.turn_texts()] or ['Observer: a door']
+    driver.reset()
+    driver.subscribe_outputs([name for name in OUTPUTS if name != 'confidence'])
+    if not driver.spin_until(driver.outputs_matched, 30.0):
+        raise SoakError('burst: the node does not publish every output')
+    counts = dict(driver.output_counts)
+    for t in range(turns):
+        driver.dialog_pub.publish(driver.String(data=texts[t % len(texts)]))
+        driver.spin_until(lambda: False, gap_s)      # the gap, spent taking answers
+    result.burst_turns = turns
+    result.turns += turns
+    done = driver.spin_until(lambda: all(driver.output_counts[k] - counts[k] >= turns
+                                         for k in counts), timeout_s + turns * 1.0)
+    driver.spin_until(lambda: False, 0.1)
+    result.burst_outputs = {k: driver.output_counts[k] - counts[k] for k in counts}
+    result.poses = len(driver.pose_times)
+    result.extra_poses = max(0, result.poses - result.turns)
+    driver.unsubscribe_outputs()
+    if not done and proc.poll() is not None:
+        raise SoakError(f'burst: the node died with code {proc.returncode}')
 
 
 def format_soak(result: SoakResult) -> str:
@@ -277,8 +230,13 @@ def format_soak(result: SoakResult) -> str:
     rss = (f'node RSS after episode {min(r.warmup, len(r.rss_mb))}: '
            f'{r.rss_mb[min(r.warmup, len(r.rss_mb)) - 1]} MB, at the end: {r.rss_mb[-1]} MB '
            f'(growth {r.rss_growth_mb} MB, limit 100)') if r.rss_mb else 'no RSS sample'
+    burst = ', '.join(f'{k} {v}' for k, v in r.burst_outputs.items())
     lines = [f'{r.episodes} episodes, {r.turns} turns, {r.poses} poses '
              f'({r.extra_poses} extra) in {r.seconds} s; node exit code {r.exit_code}',
+             f'burst of {r.burst_turns} turns: {burst or "not run"}',
+             f'AMCL hand-off: {r.handed_dialogs} of {r.confident_dialogs} confident dialogs, '
+             f'{r.initial_poses} initial poses, {len(r.bad_initial_poses)} refused'
+             + (f' (first: {r.bad_initial_poses[0]})' if r.bad_initial_poses else ''),
              rss,
              f'turn to pose: median {r.latency_ms.get("median")} ms, '
              f'p95 {r.latency_ms.get("p95")} ms',
