@@ -191,7 +191,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     applied = localize(Path(args.map), sys.stdin, Path(args.out), checkpoint=args.checkpoint,
                        resolution_m=args.resolution,
                        waypoints=Path(args.waypoints) if args.waypoints else None,
-                       top_k=args.top_k, device=args.device)
+                       top_k=args.top_k, device=args.device, decode=args.decode)
     print(f'{applied} turns applied')
     return 0
 
@@ -219,7 +219,7 @@ def cmd_bag_replay(args: argparse.Namespace) -> int:
     if not args.out:
         raise CliError('lock-step replay needs --out (a folder for results and output bags)')
     payload = replay(bags, args.out, checkpoint=args.checkpoint, map_source=args.map_source,
-                     progress=not args.quiet, images=args.images)
+                     progress=not args.quiet, images=args.images, decode=args.decode)
     if payload['summary']['episodes']:
         print(format_summary(payload['summary']))
     print(f'wrote {Path(args.out) / "results.json"}, output bags and strips')
@@ -275,7 +275,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                        'dialoc bag convert, or pass --bags')
     checkpoint = BUNDLED if args.checkpoint == 'default' else args.checkpoint
     print(f'replaying {len(bags)} bags from {folder} with {checkpoint}')
-    payload = replay(bags, args.out, checkpoint=args.checkpoint, progress=not args.quiet)
+    payload = replay(bags, args.out, checkpoint=args.checkpoint, progress=not args.quiet,
+                     decode=args.decode)
     print(format_summary(payload['summary']))
     for episode_id, e in payload['episodes'].items():
         les = ' '.join(f'{t["geodesic_le_m"]:.1f}' for t in e['turns'])
@@ -284,6 +285,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for error in payload['errors'].values():
         print(f'dialoc demo: error: {error}', file=sys.stderr)
     return 1 if payload['errors'] else 0
+
+
+def add_decode_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--decode``: the localizer's rule from belief to pose (default: DEFAULT_DECODE)."""
+    from dialoc_ros.localizer import DEFAULT_DECODE
+
+    parser.add_argument('--decode', choices=DECODERS, default=DEFAULT_DECODE,
+                        help=f'belief to pose: {", ".join(DECODERS)} (default {DEFAULT_DECODE})')
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
@@ -411,6 +420,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--top-k', type=int, default=3, help='hypotheses to print (default 3)')
     p.add_argument('--out', default='runs/localize', help='folder for the overlay PNGs')
     p.add_argument('--device', default='cpu', help='cpu or cuda')
+    add_decode_argument(p)
 
     bag = sub.add_parser('bag', help='MCAP dialog bags: convert WAY episodes, replay them',
                          description='MCAP rosbag2 bags of WAY episodes.')
@@ -440,6 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="publish onto the live ROS graph with the bag's timing and /clock "
                    '(for a running robot stack) instead of the in-process lock-step replay')
     p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
+    add_decode_argument(p)
     p.add_argument('--quiet', action='store_true', help='no progress bar')
 
     p = add('bench', cmd_bench, 'per-turn cost against recomputation, node latency, memory')
@@ -467,6 +478,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f'folder of episode bags (default {DEFAULT_BAGS})')
     p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--out', default='runs/demo', help='output folder (default runs/demo)')
+    add_decode_argument(p)
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     return parser
 

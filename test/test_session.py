@@ -105,3 +105,68 @@ def test_long_turn_warns_once(session):
     second = session.add_turn('Observer: ' + 'sofa ' * 400)
     assert any('truncated' in w for w in first.warnings)
     assert not any('truncated' in w for w in second.warnings)
+
+
+def _grid_with_unknown():
+    values = np.zeros((60, 100), np.int8)
+    values[:, 50:] = -1                                 # the right half is unknown
+    return from_occupancy(values.ravel(), 100, 60, 0.1, (0.0, 0.0, 0.0))
+
+
+def test_belief_is_restricted_to_free_space(tiny_checkpoint):
+    """Check no belief, pose or hypothesis on unknown cells; unrestricted when switched off."""
+    s = LocalizerSession(str(tiny_checkpoint), waypoint_spacing_m=1.0)
+    s.set_map(_grid_with_unknown())                    # grid waypoints: free cells only
+    belief = s.add_turn('Observer: a sofa')
+    assert belief.heatmap[:, 50:].max() == 0.0 and belief.heatmap.max() == pytest.approx(1.0)
+    peak_row, peak_col = np.unravel_index(np.argmax(belief.heatmap), belief.heatmap.shape)
+    assert peak_col < 50 and belief.pose_xy[0] < 5.0
+    assert all(x < 5.0 for x, _, _ in belief.hypotheses)
+    assert 0.0 < belief.free_mass < 1.0
+    s.free_space_only = False
+    s.reset()
+    unrestricted = s.add_turn('Observer: a sofa')
+    assert unrestricted.heatmap[:, 50:].max() > 0.0
+    assert unrestricted.free_mass == pytest.approx(belief.free_mass)
+
+
+def test_confidence_is_the_belief_mass_near_the_pose(tiny_checkpoint):
+    """Check the confidence grows with the radius, to 1 when the radius covers the map."""
+    s = LocalizerSession(str(tiny_checkpoint), confidence_radius_m=0.5)
+    s.set_map(_grid())
+    small = s.add_turn('Observer: a sofa').confidence
+    s.confidence_radius_m = 100.0
+    s.reset()
+    assert 0.0 <= small < s.add_turn('Observer: a sofa').confidence == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize('rule', ['argmax', 'acc5', 'le'])
+def test_decode_rules_give_a_waypoint(tiny_checkpoint, rule):
+    """Check each of the scoring layer's decoders turns the belief into one of the waypoints."""
+    s = LocalizerSession(str(tiny_checkpoint), decode=rule)
+    s.set_map(_grid())
+    points = np.array([[0.0, -1.0], [3.0, 1.0], [7.0, 2.0], [8.0, 3.0]])
+    s.set_waypoints(points)
+    belief = s.add_turn('Observer: a sofa')
+    assert list(belief.pose_xy) in points.tolist()
+    if rule == 'le':                              # least expected straight-line distance
+        decoder, nodes = s._waypoint_decoder()
+        restricted = belief.probabilities * s._free_cells
+        _, mass = decoder.node_belief(nodes, 0, restricted)
+        expected = nodes.geodesic_m @ mass
+        assert list(belief.pose_xy) == points[int(np.argmin(expected))].tolist()
+
+
+def test_unknown_decode_rule_is_refused(tiny_checkpoint):
+    """Check a decode rule outside DECODERS is refused with the allowed ones named."""
+    with pytest.raises(ValueError, match='argmax, acc5, le'):
+        LocalizerSession(str(tiny_checkpoint), decode='median')
+
+
+def test_a_turn_of_speaker_prefixes_only_is_empty():
+    """Check 'Locator:\\nObserver:' is no turn, while one word after a prefix is."""
+    with pytest.raises(TurnError, match='no words'):
+        clean_turn('Locator:\nObserver:')
+    with pytest.raises(TurnError):
+        clean_turn('  observer :  ')
+    assert clean_turn('Locator:\nObserver: yes')[0] == 'Locator:\nObserver: yes'

@@ -6,6 +6,7 @@ default test run: ``pytest -m slow test/test_soak.py`` or ``dialoc soak``.
 """
 
 from dialoc_ros.cli import main
+from dialoc_ros.ros.harness import OUTPUTS
 from dialoc_ros.ros.soak import soak, SoakResult
 import pytest
 
@@ -16,7 +17,7 @@ def test_soak_short_run(tiny_synth, tiny_checkpoint):
                   domain_id=72, progress=False, burst_turns=40, handoff_confidence=0.0)
     assert result.episodes == 6 and result.turns > 6 + 40
     assert result.poses == result.turns and result.extra_poses == 0
-    assert result.burst_turns == 40 and len(result.burst_outputs) == 6
+    assert result.burst_turns == 40 and set(result.burst_outputs) == set(OUTPUTS)
     assert all(n == 40 for n in result.burst_outputs.values()), result.burst_outputs
     # With a hand-off threshold of 0 every dialog hands its pose to AMCL, as AMCL reads it.
     assert result.confident_dialogs == result.handed_dialogs == 6

@@ -19,6 +19,7 @@ import time
 import cv2
 from dialoc_ros.data.scoring import BeliefDecoder, DECODERS
 from dialoc_ros.data.way import ScanNodes
+from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
@@ -28,9 +29,6 @@ import numpy as np
 import torch
 
 MAX_TURN_CHARS = 4000                     # far beyond any token limit; cut before tokenising
-# The rule that turns the belief into the pose, for the node, dialoc localize, bag replay and
-# demo alike: change it here (issue 18 picks it on validation).
-DEFAULT_DECODE = 'argmax'
 DEFAULT_CONFIDENCE_RADIUS_M = 5.0
 _CONTROL = re.compile(r'[\x00-\x08\x0b-\x1f\x7f-\x9f\u200b-\u200f\u2028\u2029\ufeff]')
 _SPEAKER = re.compile(r'^\s*(locator|observer)\s*:', re.IGNORECASE)
@@ -262,6 +260,7 @@ class LocalizerSession:
         cell_m = grid.resolution_m * max(grid.cols / w, grid.rows / h)
         cov = cov + np.eye(2) * (cell_m ** 2 / 12.0 + 1e-6)
         cov = np.where(np.isfinite(cov), cov, np.eye(2))
+        cov = (cov + cov.T) / 2.0                 # exactly symmetric, as AMCL expects
         near = ((xy - np.asarray(pose)) ** 2).sum(1) <= self.confidence_radius_m ** 2
         confidence = float(np.clip(weights[near].sum(), 0.0, 1.0))
         px = np.clip(self._waypoint_px.round().astype(int), 0,

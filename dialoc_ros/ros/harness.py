@@ -76,7 +76,7 @@ def initialpose_problem(msg) -> str | None:
     if len(cov) != 36 or not all(math.isfinite(c) for c in cov):
         return 'covariance is not 36 finite numbers'
     if not (cov[0] > 0 and cov[7] > 0 and cov[0] * cov[7] > cov[1] * cov[6]
-            and cov[1] == cov[6]):
+            and math.isclose(cov[1], cov[6], rel_tol=1e-9, abs_tol=1e-12)):
         return 'x/y covariance is not symmetric positive definite'
     if cov[35] <= 1.0:
         return f'yaw variance {cov[35]} is small, but a dialog gives no heading'

@@ -33,9 +33,10 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dialoc_ros.data.scoring import DECODERS
+from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.localizer.session import (
-    DEFAULT_CONFIDENCE_RADIUS_M, DEFAULT_DECODE, LocalizerSession, TurnError)
+    DEFAULT_CONFIDENCE_RADIUS_M, LocalizerSession, TurnError)
 from dialoc_ros.model.checkpoint import CheckpointError
 from dialoc_ros.ros import conversions
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped

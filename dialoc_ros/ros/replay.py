@@ -115,7 +115,8 @@ class Recorder:
 class _Graph:
     """A private context with the localizer node and a player node in one executor."""
 
-    def __init__(self, checkpoint: str, domain_id: int, map_source: str, images: bool):
+    def __init__(self, checkpoint: str, domain_id: int, map_source: str, images: bool,
+                 decode: str | None = None):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter import Parameter
@@ -130,7 +131,8 @@ class _Graph:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.node = LocalizerNode(context=self.context, parameter_overrides=[
             Parameter('checkpoint', value=checkpoint), Parameter('use_sim_time', value=True),
-            Parameter('map_source', value=map_source)])
+            Parameter('map_source', value=map_source)]
+            + ([Parameter('decode', value=decode)] if decode else []))
         self.player = rclpy.create_node('dialoc_bag_player', context=self.context)
         self.executor.add_node(self.node)
         self.executor.add_node(self.player)
@@ -343,9 +345,12 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'default',
            domain_id: int | None = None, map_source: str = 'image',
-           progress: bool = True, images: bool = False) -> dict[str, Any]:
+           progress: bool = True, images: bool = False, decode: str | None = None
+           ) -> dict[str, Any]:
     """
     Replay ``bags`` into a localizer node; write output bags, results and strips.
+
+    ``decode`` is the node's rule from belief to pose (its default when None).
 
     ``map_source`` picks the node's map input when a bag has both: 'image' (the floor plan,
     the default) or 'grid' (the occupancy map); the graph runs on its own DDS domain.
@@ -363,7 +368,7 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
     out.mkdir(parents=True, exist_ok=True)
     (out / 'strips').mkdir(exist_ok=True)
     domain = domain_id if domain_id is not None else 100 + os.getpid() % 100
-    graph = _Graph(str(checkpoint), domain, map_source, images)
+    graph = _Graph(str(checkpoint), domain, map_source, images, decode)
     results: dict[str, list[TurnResult]] = {}
     maps_used: dict[str, dict[str, Any]] = {}
     try:
