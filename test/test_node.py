@@ -570,7 +570,7 @@ def test_sigterm_during_start_up_ends_without_a_traceback(tiny_checkpoint):
 
 
 def test_a_prefix_only_turn_is_ignored(graph):
-    """Check 'Locator:\\nObserver:' is no turn (bug 7)."""
+    """Check a turn of the two speaker prefixes only is no turn (bug 7)."""
     graph.map_pub.publish(occupancy_grid())
     assert graph.wait(lambda: graph.node.session.map is not None)
     graph.say('Locator:\nObserver:', expect_pose=False)
@@ -733,3 +733,50 @@ def test_lifecycle_through_the_lifecycle_services(tiny_checkpoint):
         probe.destroy_node()
         executor.shutdown()
         context.try_shutdown()
+
+
+def test_params_file_lists_every_parameter_with_its_default():
+    """Check config/localizer.yaml has exactly the node's parameters, each at its default."""
+    from pathlib import Path
+
+    import yaml
+
+    from dialoc_ros.ros.localizer_node import PARAMETERS
+
+    path = Path(__file__).resolve().parents[1] / 'config' / 'localizer.yaml'
+    (key, block), = yaml.safe_load(path.read_text()).items()
+    assert key == '/**/dialoc_localizer'
+    values = block['ros__parameters']
+    assert values == {name: spec[0] for name, spec in PARAMETERS.items()}
+
+
+def test_params_file_starts_the_node_in_a_namespace(tiny_checkpoint, tmp_path):
+    """Check --ros-args --params-file sets the parameters, for a node in any namespace."""
+    from pathlib import Path
+
+    import yaml
+
+    source = Path(__file__).resolve().parents[1] / 'config' / 'localizer.yaml'
+    content = yaml.safe_load(source.read_text())
+    block = content['/**/dialoc_localizer']['ros__parameters']
+    block.update({'checkpoint': str(tiny_checkpoint), 'top_k': 7, 'decode': 'le',
+                  'map_image.origin': [1.0, 2.0, 0.5]})
+    path = tmp_path / 'localizer.yaml'
+    path.write_text(yaml.safe_dump(content))
+    for file in (source, path):
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=DOMAIN,
+                   args=['--ros-args', '--params-file', str(file)])
+        try:
+            overrides = [Parameter('checkpoint', value=str(tiny_checkpoint))]
+            node = LocalizerNode(context=context, namespace='robot',
+                                 parameter_overrides=overrides if file == source else [])
+            got = {name: node.get_parameter(name).value for name in ('top_k', 'decode')}
+            if file == source:
+                assert got == {'top_k': 5, 'decode': 'argmax'}
+            else:
+                assert got == {'top_k': 7, 'decode': 'le'} and node.session.decode == 'le'
+                assert list(node.get_parameter('map_image.origin').value) == [1.0, 2.0, 0.5]
+            node.destroy_node()
+        finally:
+            context.try_shutdown()

@@ -164,7 +164,7 @@ def test_unknown_decode_rule_is_refused(tiny_checkpoint):
 
 
 def test_a_turn_of_speaker_prefixes_only_is_empty():
-    """Check 'Locator:\\nObserver:' is no turn, while one word after a prefix is."""
+    """Check a turn of speaker prefixes only is no turn, while one word after a prefix is."""
     with pytest.raises(TurnError, match='no words'):
         clean_turn('Locator:\nObserver:')
     with pytest.raises(TurnError):

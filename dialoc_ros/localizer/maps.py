@@ -195,7 +195,7 @@ def load_map_file(path: Path | str, resolution_m: float | None = None) -> GridMa
 
 
 def _overlay_luts() -> tuple[np.ndarray, np.ndarray]:
-    """OpenCV's jet colours (RGB, a user colour map) and blend weights for 256 belief levels."""
+    """Return the jet colours (RGB, a user colour map) and blend weights of 256 belief levels."""
     levels = np.arange(256, dtype=np.uint8)[:, None]
     colours = cv2.applyColorMap(levels, cv2.COLORMAP_JET)[:, :, ::-1]       # BGR to RGB
     weights = (np.sqrt(np.linspace(0.0, 1.0, 256)) * 0.75).astype(np.float32)

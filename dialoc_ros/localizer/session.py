@@ -158,7 +158,7 @@ class LocalizerSession:
 
     def _waypoint_decoder(self) -> tuple[BeliefDecoder, ScanNodes]:
         """
-        The scoring layer's decoder over the waypoints, as the nodes of one floor.
+        Return the scoring layer's decoder over the waypoints, as the nodes of one floor.
 
         A PoseArray carries no graph, so the distance between two waypoints is the straight
         line in metres (WAY scoring uses the graph's geodesic one).

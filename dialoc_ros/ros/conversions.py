@@ -114,7 +114,7 @@ def pose_array(header: Header, points: Sequence[Sequence[float]]) -> PoseArray:
 
 
 def _bytes(a: np.ndarray, typecode: str = 'B') -> array.array:
-    """The array's bytes as the array.array a message field holds (one copy, no Python loop)."""
+    """Copy the array's bytes into the array.array a message field holds (no Python loop)."""
     out = array.array(typecode)
     out.frombytes(memoryview(np.ascontiguousarray(a)).cast('B'))
     return out

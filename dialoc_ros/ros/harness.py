@@ -1,6 +1,5 @@
 """
-The localizer node in its own process, and a driver node that talks to it: shared by the soak
-and the bench.
+The localizer node in its own process and a driver node that talks to it, for soak and bench.
 
 The node runs as ``python -m dialoc_ros.ros.localizer_node`` (what ``ros2 run dialoc_ros
 localizer`` starts) on a private ROS domain. The :class:`Driver` publishes maps, waypoints and

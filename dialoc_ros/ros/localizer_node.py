@@ -75,7 +75,7 @@ def latched_qos(transient_local: bool = True) -> QoSProfile:
 
 
 def output_qos(transient_local: bool = True) -> QoSProfile:
-    """The outputs' QoS: reliable, ``OUTPUT_DEPTH`` deep, transient_local or volatile."""
+    """Return the outputs' QoS: reliable, ``OUTPUT_DEPTH`` deep, transient_local or volatile."""
     qos = latched_qos(transient_local)
     qos.depth = OUTPUT_DEPTH
     return qos
@@ -92,7 +92,7 @@ def _described(description: str, read_only: bool = False, **ranges: Any) -> Para
     return d
 
 
-# name: (default, description, read-only, ranges). The order is config/localizer.yaml's.
+# name: (default, description, read-only, ranges); config/localizer.yaml lists them all.
 PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'lifecycle': (False, 'run as a managed node: wait for configure and activate', True, {}),
     'checkpoint': ('default', 'DiaLoc checkpoint file; "default" is the one bundled with the '
@@ -119,7 +119,7 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                          {'float_range': (0.0, 60.0)}),
     'decode': (DEFAULT_DECODE, f'belief to pose: {", ".join(DECODERS)}', False, {}),
     'free_space_only': (True, 'restrict the belief to free space (free grid cells, the floor '
-                        'plan\'s floor) before the pose is taken', False, {}),
+                        "plan's floor) before the pose is taken", False, {}),
     'confidence_radius': (DEFAULT_CONFIDENCE_RADIUS_M, 'metres around the pose whose belief '
                           'mass is the confidence', False, {'float_range': (0.1, 100.0)}),
     'initialpose.publish': (False, 'hand the pose to AMCL on /initialpose once confident',
@@ -237,7 +237,7 @@ class LocalizerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Same as cleanup."""
+        """Stop answering and clean up, as cleanup does."""
         self._active = False
         self._teardown()
         return TransitionCallbackReturn.SUCCESS
@@ -419,7 +419,7 @@ class LocalizerNode(LifecycleNode):
         return response
 
     def pending_turns(self) -> list[str]:
-        """The turns waiting to be answered, oldest first."""
+        """Return the turns waiting to be answered, oldest first."""
         with self._cv:
             return [e[1] for e in self._events if e[0] == 'turn']
 
@@ -440,7 +440,7 @@ class LocalizerNode(LifecycleNode):
         return False
 
     def _next_event(self) -> tuple | None:
-        """The next event to handle (under the lock): turns wait while they must."""
+        """Pop the next event to handle (under the lock): turns wait while they must."""
         if not self._events:
             return None
         if self._events[0][0] != 'turn' or not self._holding():
