@@ -203,6 +203,140 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
             'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)'}
 
 
+def _episode_map(dataset, scan: str, floor: int, style: str):
+    """Build the map of ``floor`` as a bag gives it: an rgb8 floor plan or an OccupancyGrid."""
+    from dialoc_ros.data.way import map_to_rgb
+    from dialoc_ros.localizer.maps import from_image, from_occupancy
+    from dialoc_ros.ros.bags import occupancy_values
+
+    resolution = 1.0 / dataset.px_per_m(scan, floor)
+    image = dataset.load_map(scan, floor, style)
+    if style == 'floorplan':
+        return from_image(map_to_rgb(image), resolution, source=f'{scan} floor {floor}')
+    grey = image[..., 0] if image.ndim == 3 else image
+    values = occupancy_values(grey)
+    return from_occupancy(values[::-1].ravel(), grey.shape[1], grey.shape[0], resolution,
+                          (0.0, 0.0, 0.0), source=f'{scan} floor {floor}')
+
+
+def session_benchmark(session, data: Path | str, split: str = 'valUnseen',
+                      map_style: str = 'floorplan', limit: int = 100,
+                      progress: bool = False) -> dict[str, Any]:
+    """
+    Score the localizer session as the node runs it, on a split's episodes (WAY scoring).
+
+    Each episode's floor map goes in as the bags give it, its graph nodes as the waypoints;
+    every turn's pose is scored against where the observer was after that turn, the last one
+    against the final location (geodesic LE, Acc@k). Each turn's stated confidence is kept with
+    whether that turn's pose was within 5 m: the reliability of the confidence.
+    """
+    from tqdm import tqdm
+
+    from dialoc_ros.data.scoring import Scorer, summarize_errors
+    from dialoc_ros.data.way import WayDataset
+
+    dataset = WayDataset(data)
+    episodes = [e for e in dataset.episodes(split) if e.final is not None][:limit or None]
+    scorer = Scorer(dataset)
+    final_errors, turns, free_mass = [], [], []
+    current = None
+    for e in tqdm(episodes, desc=f'session {map_style}', disable=not progress):
+        floor = e.final.floor
+        nodes = scorer.nodes(e.scan)
+        on_floor = nodes.on_floor(floor)
+        if current != (e.scan, floor):
+            grid = _episode_map(dataset, e.scan, floor, map_style)
+            session.set_map(grid)
+            xy = grid.pixels_to_metres(nodes.pixels_xy[on_floor, 0],
+                                       nodes.pixels_xy[on_floor, 1])
+            session.set_waypoints(xy)
+            current = (e.scan, floor)
+        session.reset()
+        for t, text in enumerate(e.turn_texts()):
+            belief = session.add_turn(text)
+            i = int(np.argmin(((session.waypoints_xy - belief.pose_xy) ** 2).sum(1)))
+            viewpoint = nodes.viewpoints[int(on_floor[i])]
+            error = scorer.distance_m(e.scan, e.turn_location(t).viewpoint, viewpoint, split)
+            turns.append((round(belief.confidence, 4), bool(error <= 5.0)))
+            free_mass.append(belief.free_mass)
+        final_errors.append(scorer.distance_m(e.scan, e.final.viewpoint, viewpoint, split))
+    return {'split': split, 'map_style': map_style, 'decode': session.decode,
+            'free_space_only': session.free_space_only, 'final': summarize_errors(final_errors),
+            'belief_on_free_space': round(float(np.mean(free_mass)), 4) if free_mass else None,
+            'turns': turns}
+
+
+def calibration_table(turns: list[tuple[float, bool]], bins: int = 10) -> list[dict[str, Any]]:
+    """Bin (stated confidence, within 5 m) pairs: mean confidence and observed Acc@5 per bin."""
+    rows = []
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    conf = np.array([c for c, _ in turns], dtype=float)
+    hit = np.array([h for _, h in turns], dtype=float)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        inside = (conf >= lo) & ((conf < hi) | (hi == 1.0))
+        if inside.any():
+            rows.append({'bin': [round(float(lo), 2), round(float(hi), 2)],
+                         'turns': int(inside.sum()),
+                         'confidence': round(float(conf[inside].mean()), 4),
+                         'acc5_pct': round(100.0 * float(hit[inside].mean()), 2)})
+    return rows
+
+
+def plot_calibration(rows: list[dict[str, Any]], path: Path | str, title: str = '') -> None:
+    """Draw the reliability plot: stated confidence against observed Acc@5, with the diagonal."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.2, 4.2), dpi=120)
+    ax.plot([0, 100], [0, 100], color='grey', linestyle='--', linewidth=1, label='calibrated')
+    x = [100 * r['confidence'] for r in rows]
+    y = [r['acc5_pct'] for r in rows]
+    ax.plot(x, y, marker='o', label='localizer')
+    for xi, yi, r in zip(x, y, rows):
+        ax.annotate(str(r['turns']), (xi, yi), textcoords='offset points', xytext=(4, -10),
+                    fontsize=7)
+    ax.set_xlabel('stated confidence (%): belief within 5 m of the pose')
+    ax.set_ylabel('observed Acc@5 (%) of those turns')
+    ax.set_xlim(0, 100)
+    ax.set_ylim(0, 100)
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc='upper left', fontsize=8)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def bench_session(checkpoint: str, data: Path | str, limit: int = 100, split: str = 'valUnseen',
+                  out: Path | None = None, progress: bool = False) -> dict[str, Any]:
+    """
+    Score the session on both map styles, belief restricted to free space and not.
+
+    The confidence's calibration is taken with the defaults (restricted, floor plans).
+    """
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    session = LocalizerSession(checkpoint, 'cpu')
+    runs = {}
+    for style in ('floorplan', 'occupancy'):
+        for free in (True, False):
+            session.free_space_only = free
+            runs[f'{style}/{"free_space" if free else "unrestricted"}'] = session_benchmark(
+                session, data, split, style, limit, progress)
+    calibration = calibration_table(runs['floorplan/free_space']['turns'])
+    figures = {'split': split, 'episodes': runs['floorplan/free_space']['final']['count'],
+               'decode': session.decode,
+               'runs': {k: {n: v for n, v in r.items() if n != 'turns'} for k, r in runs.items()},
+               'confidence_calibration': calibration}
+    if out is not None:
+        plot_calibration(calibration, out, f'{split}, {figures["episodes"]} episodes, floor plans,'
+                         f' decode {session.decode}')
+        figures['calibration_plot'] = str(out)
+    return figures
+
+
 def machine() -> dict[str, Any]:
     """Describe what the figures depend on: CPU, cores, torch threads and version, precision."""
     import os
@@ -253,6 +387,8 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     figures['training_step'] = bench_training(config.model)
     figures['node'] = bench_node(str(ckpt.resolve(checkpoint)), node_turns, map_path=map_path)
     if data is not None:
+        plot = Path(out).with_name(Path(out).stem + '_calibration.png') if out else None
+        figures['session'] = bench_session(str(ckpt.resolve(checkpoint)), data, out=plot)
         from dialoc_ros.model.evaluate import build_eval_data, predict
 
         from dialoc_ros.data.way import WayDataset
@@ -298,6 +434,17 @@ def format_bench(figures: dict[str, Any]) -> str:
     if 'all_outputs' in n:
         lines.append(f'  with every output subscribed (turn to its last output): median '
                      f'{n["all_outputs"]["median_ms"]} ms, p95 {n["all_outputs"]["p95_ms"]} ms')
+    if 'session' in figures:
+        f = figures['session']
+        lines.append(f'localizer session on {f["split"]} ({f["episodes"]} episodes, decode '
+                     f'{f["decode"]}): final LE / Acc@5, and belief share on free space')
+        for name, r in f['runs'].items():
+            final = r['final']
+            lines.append(f'  {name:<24} {final["le_m"]:>7} m {final["acc_pct"]["5"]:>7} %   '
+                         f'{r["belief_on_free_space"]}')
+        lines.append('  confidence calibration (stated -> observed Acc@5, turns): ' + ', '.join(
+            f'{100 * r["confidence"]:.0f}->{r["acc5_pct"]:.0f} ({r["turns"]})'
+            for r in f['confidence_calibration']))
     if 'eval_episodes_per_s' in figures:
         lines.append(f'evaluation: {figures["eval_episodes_per_s"]} episodes/s')
     lines.append(f'peak resident memory of this process (models, evaluation): '

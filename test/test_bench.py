@@ -78,3 +78,21 @@ def test_benchmark_grid_from_a_map_server_yaml(tmp_path):
     assert (values[0] == 100).all() and (values[-1] == -1).all() and (values[15] == 0).all()
     synthetic, res, _ = benchmark_grid()
     assert synthetic.shape == (400, 600) and res == 0.05
+
+
+def test_session_benchmark_and_confidence_calibration(tiny_synth, tiny_checkpoint, tmp_path):
+    """Check both map styles with and without free space, and the reliability plot, run."""
+    from dialoc_ros.bench import bench_session, calibration_table
+
+    figures = bench_session(str(tiny_checkpoint), tiny_synth, limit=2,
+                            out=tmp_path / 'calibration.png')
+    assert set(figures['runs']) == {f'{style}/{free}' for style in ('floorplan', 'occupancy')
+                                    for free in ('free_space', 'unrestricted')}
+    for run in figures['runs'].values():
+        assert run['final']['count'] == 2 and run['final']['le_m'] >= 0
+        assert 0.0 < run['belief_on_free_space'] <= 1.0
+    rows = figures['confidence_calibration']
+    assert sum(r['turns'] for r in rows) >= 2 and (tmp_path / 'calibration.png').is_file()
+    table = calibration_table([(0.05, True), (0.07, False), (0.95, True), (1.0, True)], bins=10)
+    assert table == [{'bin': [0.0, 0.1], 'turns': 2, 'confidence': 0.06, 'acc5_pct': 50.0},
+                     {'bin': [0.9, 1.0], 'turns': 2, 'confidence': 0.975, 'acc5_pct': 100.0}]
