@@ -19,6 +19,8 @@ ROSDEP_KEYS = {
     'geometry_msgs': 'geometry_msgs', 'sensor_msgs': 'sensor_msgs',
     'diagnostic_msgs': 'diagnostic_msgs', 'builtin_interfaces': 'builtin_interfaces',
     'rcl_interfaces': 'rcl_interfaces', 'rosgraph_msgs': 'rosgraph_msgs',
+    'cv2': 'python3-opencv', 'lifecycle_msgs': 'lifecycle_msgs',
+    'ament_index_python': 'ament_index_python', 'launch': 'launch', 'launch_ros': 'launch_ros',
 }
 
 
@@ -37,10 +39,10 @@ def test_package_xml_is_format_3_ament_python():
 
 
 def test_every_runtime_import_has_an_exec_depend():
-    """Check each third-party module imported by the package is an exec_depend."""
+    """Check each third-party module the package or its launch file imports is an exec_depend."""
     exec_depends = {e.text for e in _package_xml().findall('exec_depend')}
     stdlib = set(sys.stdlib_module_names)
-    for path in (ROOT / 'dialoc_ros').rglob('*.py'):
+    for path in [*(ROOT / 'dialoc_ros').rglob('*.py'), *(ROOT / 'launch').glob('*.py')]:
         for node in ast.walk(ast.parse(path.read_text())):
             names = []
             if isinstance(node, ast.Import):
