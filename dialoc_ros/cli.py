@@ -30,6 +30,7 @@ from typing import Any, Callable, Sequence
 import warnings
 
 from dialoc_ros.data.scoring import DECODERS
+from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.data.way import MAP_STYLES, SPLITS
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
@@ -263,7 +264,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     applied = localize(Path(args.map), sys.stdin, Path(args.out), checkpoint=args.checkpoint,
                        resolution_m=args.resolution,
                        waypoints=Path(args.waypoints) if args.waypoints else None,
-                       top_k=args.top_k, device=_device(args.device))
+                       top_k=args.top_k, device=_device(args.device), decode=args.decode)
     print(f'{applied} turns applied')
     return 0
 
@@ -291,7 +292,7 @@ def cmd_bag_replay(args: argparse.Namespace) -> int:
     if not args.out:
         raise CliError('lock-step replay needs --out (a folder for results and output bags)')
     payload = replay(bags, args.out, checkpoint=args.checkpoint, map_source=args.map_source,
-                     progress=not args.quiet, images=args.images)
+                     progress=not args.quiet, images=args.images, decode=args.decode)
     if payload['summary']['episodes']:
         print(format_summary(payload['summary']))
     print(f'wrote {Path(args.out) / "results.json"}, output bags and strips')
@@ -347,7 +348,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                        'dialoc bag convert, or pass --bags')
     checkpoint = BUNDLED if args.checkpoint == 'default' else args.checkpoint
     print(f'replaying {len(bags)} bags from {folder} with {checkpoint}')
-    payload = replay(bags, args.out, checkpoint=args.checkpoint, progress=not args.quiet)
+    payload = replay(bags, args.out, checkpoint=args.checkpoint, progress=not args.quiet,
+                     decode=args.decode)
     print(format_summary(payload['summary']))
     for episode_id, e in payload['episodes'].items():
         les = ' '.join(f'{t["geodesic_le_m"]:.1f}' for t in e['turns'])
@@ -396,6 +398,10 @@ QUIET = _option('--quiet', action='store_true', help='no progress bars')
 DECODE = _option('--decode', choices=DECODERS, default='argmax',
                  help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
                       'within 5 m) or le (least expected error)')
+# What the localizer's pose is taken by (the node's `decode`; dialoc localize, bag replay, demo).
+LOCALIZER_DECODE = _option('--decode', choices=DECODERS, default=DEFAULT_DECODE,
+                           help=f'belief to pose: {", ".join(DECODERS)} (default '
+                                f'{DEFAULT_DECODE}, the node\'s)')
 JSON = _option('--json', help='also write the figures to this JSON file')
 CACHE = _option('--cache', default=None,
                 help='folder for cached text features (default: $DIALOC_CACHE_DIR, else '
@@ -531,7 +537,8 @@ def add_tables(sub: Subparsers) -> None:
 def add_localize(sub: Subparsers) -> None:
     """``dialoc localize``."""
     p = _command(sub, 'localize', cmd_localize,
-                 'localize on a map from turns typed on stdin (no ROS)', CHECKPOINT, DEVICE)
+                 'localize on a map from turns typed on stdin (no ROS)', CHECKPOINT, DEVICE,
+                 LOCALIZER_DECODE)
     p.add_argument('--map', required=True,
                    help='map_server YAML, WAY floor plan PNG, or an image with --resolution')
     p.add_argument('--resolution', type=float, help='metres per pixel of an image map')
@@ -561,7 +568,7 @@ def add_bag(sub: Subparsers) -> None:
     p.add_argument('--map-style', choices=BAG_MAP_STYLES, default='both',
                    help='record /map_image, /map or both (default both)')
     p = _command(bag_sub, 'replay', cmd_bag_replay, 'play bags into the localizer node, score it',
-                 CHECKPOINT, QUIET)
+                 CHECKPOINT, LOCALIZER_DECODE, QUIET)
     p.add_argument('bags', nargs='+', help='episode bag folders')
     p.add_argument('--out', help='folder for results, output bags, strips (lock-step)')
     p.add_argument('--map-source', choices=('image', 'grid'), default='image',
@@ -602,7 +609,7 @@ def add_demo(sub: Subparsers) -> None:
     """``dialoc demo``."""
     p = _command(sub, 'demo', cmd_demo,
                  'the main job: the bundled checkpoint replays the bundled bags',
-                 CHECKPOINT, QUIET)
+                 CHECKPOINT, LOCALIZER_DECODE, QUIET)
     p.add_argument('--bags', default=str(DEFAULT_BAGS),
                    help=f'folder of episode bags (default {DEFAULT_BAGS})')
     p.add_argument('--out', default='runs/demo', help='output folder (default runs/demo)')

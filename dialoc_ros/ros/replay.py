@@ -48,8 +48,11 @@ __all__ = ['EpisodeBag', 'format_summary', 'IMAGE_OUTPUTS', 'load_episode_bag', 
 
 def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'default',
            domain_id: int | None = None, map_source: str = 'image',
-           progress: bool = True, images: bool = False) -> dict[str, Any]:
+           progress: bool = True, images: bool = False, decode: str | None = None
+           ) -> dict[str, Any]:
     """
+
+    ``decode`` is the node's rule from belief to pose (its default when None).
     Replay ``bags`` into a localizer node; write output bags, results and strips.
 
     ``map_source`` picks the node's map input when a bag has both: 'image' (the floor plan,
@@ -69,7 +72,8 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
     out.mkdir(parents=True, exist_ok=True)
     (out / 'strips').mkdir(exist_ok=True)
     domain = domain_id if domain_id is not None else 100 + os.getpid() % 100
-    graph = LockstepGraph(str(checkpoint), domain, map_source, images)
+    graph = LockstepGraph(str(checkpoint), domain, map_source, images,
+                          {'decode': decode} if decode else None)
     results: dict[str, list[TurnResult]] = {}
     maps_used: dict[str, dict[str, Any]] = {}
     try:
