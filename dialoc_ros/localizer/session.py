@@ -94,6 +94,13 @@ class LocalizerSession:
         """Count the turns applied since the map was set or the session reset."""
         return len(self._turns)
 
+    @property
+    def encoded(self) -> torch.Tensor:
+        """Return the map's encoding V (what ``model.step`` takes); needs a map."""
+        if self._encoded is None:
+            raise MapError('no map has been set')
+        return self._encoded
+
     @torch.no_grad()
     def set_map(self, grid: GridMap) -> None:
         """Use ``grid``: encode it once, derive grid waypoints, and start a new dialog."""

@@ -1,0 +1,246 @@
+"""
+Choosing the next question: the bank question whose answer should narrow the belief most.
+
+How answers are predicted. When a map is set, the model reads every answer of every choosable
+question alone, from its initial state: ``heatmap(step(V, initial_state(V), "Locator: q /
+Observer: a"))`` is that answer's evidence map E_a(x) over the waypoints x. For a model that
+accumulates turns as a Bayes filter this is what one answer does to a flat belief, p(x | a);
+for plain DiaLoc-e it is an approximation. By Bayes' rule the answer model is then
+p(a | x) = pi_a E_a(x) / sum_b pi_b E_b(x), with pi the answers' frequencies. Those come from
+buildings the generator makes for statistics only (``observer.reference_scenes``: how often a
+room has a window, a piano, two doors), never from the map at hand (``prior='frequency'``).
+The evidence is tempered (E ** ``temperature``) because the model's one-turn beliefs are
+over-confident where they are wrong; the default 0.5 and the frequency prior were picked on a
+selection seed by how well p(a | x) predicts the observer's true answers
+(``scripts/coop_answer_fit.py``). ``'em'`` (weights that make the evidence maps explain a flat
+belief) and ``'flat'`` are kept for comparison.
+
+How a question is scored. Given the belief b(x) after a turn, an answer a gives the posterior
+b(x) p(a | x) / p(a) with p(a) = sum_x b(x) p(a | x). The ``entropy`` criterion is the expected
+drop of the belief's entropy (the mutual information between answer and location); ``acc5``
+is the expected gain of the belief mass within ``radius_m`` of the best waypoint (Euclidean
+metres, the localizer knows no geodesics), i.e. the expected Acc@5 of the ``acc5`` decode.
+All answers of all questions are stored as one matrix, so a turn costs a few matrix products;
+the per-map work is one model step per answer (batched).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import functools
+import time
+from typing import Mapping, Sequence
+
+from dialoc_ros.data.synth.observer import answer_frequencies, reference_scenes, word_answer
+from dialoc_ros.localizer.questions import choosable, Question
+from dialoc_ros.localizer.session import LocalizerSession
+import numpy as np
+import torch
+
+CRITERIA = ('entropy', 'acc5')
+PRIORS = ('frequency', 'em', 'flat')
+_FLOOR = 1e-6
+
+
+@dataclass
+class Suggestion:
+    """The proposed question, the wording to ask it in, its expected gain, all the scores."""
+
+    question: Question
+    wording: str
+    gain: float                       # nats (entropy) or belief mass (acc5)
+    scores: dict[str, float]          # qid -> expected gain, every question scored
+    seconds: float                    # the cost of scoring the bank
+
+
+def answer_text(question: Question, answer, variant: int = 0) -> str:
+    """Return the turn the model reads for ``answer``: the question's first wording, answer."""
+    rng = np.random.default_rng([variant, *repr(answer).encode()])
+    return f'Locator: {question.wordings[0]}\nObserver: ' \
+        f'{word_answer(rng, answer, written=variant % 2 == 1)}'
+
+
+class QuestionChooser:
+    """Score the bank's questions against a session's belief; call :meth:`prepare` per map."""
+
+    def __init__(self, session: LocalizerSession, questions: Sequence[Question] | None = None,
+                 criterion: str = 'entropy', prior: str = 'frequency',
+                 temperature: float | Mapping[str, float] = 0.5,
+                 radius_m: float = 5.0, variants: int = 1, cell_radius_m: float = 2.0,
+                 batch_size: int = 64):
+        if criterion not in CRITERIA:
+            raise ValueError(f'criterion {criterion!r}: expected one of {", ".join(CRITERIA)}')
+        if prior not in PRIORS:
+            raise ValueError(f'prior {prior!r}: expected one of {", ".join(PRIORS)}')
+        self.session = session
+        self.questions = tuple(questions if questions is not None else choosable())
+        self.criterion, self.prior, self.temperature = criterion, prior, temperature
+        self.radius_m, self.variants = radius_m, variants
+        self.cell_radius_m, self.batch_size = cell_radius_m, batch_size
+        self._texts: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        self.evidence_maps: np.ndarray | None = None      # [answers, waypoints] E_a(x)
+        self.answer_model: np.ndarray | None = None       # [answers, waypoints] p(a | x)
+        self.starts = np.zeros(0, dtype=np.int64)         # first row of each question
+        self.prepare_s = 0.0
+
+    def temperature_of(self, kind: str) -> float:
+        """Return the evidence's power for a question kind (one, or per kind with 'default')."""
+        t = self.temperature
+        return float(t) if not isinstance(t, Mapping) else float(t.get(kind, t['default']))
+
+    # -- per map ------------------------------------------------------------------------
+
+    def _cells(self) -> None:
+        """Assign each heatmap cell to its nearest waypoint (cells far from all are dropped)."""
+        grid = self.session.map
+        assert grid is not None
+        h, w = self._heatmap_hw()
+        rows, cols = np.mgrid[0:h, 0:w]
+        xy = grid.pixels_to_metres((cols.ravel() + 0.5) * grid.cols / w,
+                                   (rows.ravel() + 0.5) * grid.rows / h)
+        wp = self.session.waypoints_xy
+        d2 = ((xy[:, None, :] - wp[None]) ** 2).sum(-1)
+        self._nearest = d2.argmin(1)
+        self._keep = d2.min(1) <= self.cell_radius_m ** 2
+        self._hw = (h, w)
+        dist = np.sqrt(((wp[:, None, :] - wp[None]) ** 2).sum(-1))
+        self._within = (dist <= self.radius_m).astype(np.float64)
+
+    def _heatmap_hw(self) -> tuple[int, int]:
+        encoded = self.session.encoded
+        with torch.no_grad():
+            return tuple(self.session.model.heatmap(
+                self.session.model.initial_state(encoded)).shape[-2:])
+
+    def node_belief(self, probabilities: np.ndarray | torch.Tensor) -> np.ndarray:
+        """Turn a heatmap's probabilities [h, w] (or [B, h, w]) into belief per waypoint."""
+        p = torch.as_tensor(probabilities).double().cpu().numpy()
+        flat = p.reshape(-1, self._hw[0] * self._hw[1])[:, self._keep]
+        n = len(self.session.waypoints_xy)
+        out = np.stack([np.bincount(self._nearest[self._keep], weights=row, minlength=n)
+                        for row in flat])
+        out = out / np.clip(out.sum(1, keepdims=True), 1e-300, None)
+        return out if np.ndim(probabilities) == 3 else out[0]
+
+    def _features(self, texts: list[str]) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Text features of each text, encoded once per chooser (the text encoder is frozen)."""
+        limit = self.session.config.model.max_turn_tokens
+        todo = [t for t in dict.fromkeys(texts) if t not in self._texts]
+        for i in range(0, len(todo), self.batch_size):
+            chunk = todo[i:i + self.batch_size]
+            features, mask = self.session.text(chunk, limit)
+            for text, f, m in zip(chunk, features, mask):
+                self._texts[text] = (f[m].cpu(), m[m].cpu())
+        return [self._texts[t] for t in texts]
+
+    @torch.no_grad()
+    def evidence(self, texts: list[str]) -> np.ndarray:
+        """Each text read alone from the initial state, as belief per waypoint [texts, N]."""
+        model, encoded = self.session.model, self.session.encoded
+        state0 = model.initial_state(encoded)
+        rows = []
+        items = self._features(texts)
+        for i in range(0, len(items), self.batch_size):
+            chunk = items[i:i + self.batch_size]
+            n = max(f.shape[0] for f, _ in chunk)
+            feats = torch.zeros(len(chunk), n, chunk[0][0].shape[1])
+            mask = torch.zeros(len(chunk), n, dtype=torch.bool)
+            for j, (f, _) in enumerate(chunk):
+                feats[j, :f.shape[0]], mask[j, :f.shape[0]] = f, True
+            feats, mask = feats.to(encoded.device), mask.to(encoded.device)
+            b = len(chunk)
+            expand = (lambda s: s.expand(b, *s.shape[1:])) if torch.is_tensor(state0) else \
+                (lambda s: type(s)(x.expand(b, *x.shape[1:]) for x in s))
+            state = model.step(encoded.expand(b, -1, -1), expand(state0), feats, mask)
+            logits = model.heatmap(state).float()
+            rows.append(torch.softmax(logits.flatten(1), 1).view_as(logits))
+        return self.node_belief(torch.cat(rows))
+
+    def prepare(self) -> None:
+        """Compute the answer model for the session's current map and waypoints."""
+        started = time.perf_counter()
+        self._cells()
+        texts, starts = [], []
+        for q in self.questions:
+            starts.append(len(texts) // self.variants)
+            for a in q.answers():
+                texts += [answer_text(q, a, v) for v in range(self.variants)]
+        e = self.evidence(texts)
+        e = e.reshape(-1, self.variants, e.shape[1]).mean(1)
+        self.starts = np.array(starts, dtype=np.int64)
+        ends = list(self.starts[1:]) + [len(e)]
+        model = np.empty_like(e)
+        priors = frequencies(tuple((q.kind, q.subject) for q in self.questions)) \
+            if self.prior == 'frequency' else [self.prior] * len(self.questions)
+        for s, t, prior, q in zip(self.starts, ends, priors, self.questions):
+            model[s:t] = answer_model(e[s:t], prior, self.temperature_of(q.kind))
+        self.evidence_maps, self.answer_model = e, model
+        self.prepare_s = time.perf_counter() - started
+
+    # -- per turn -----------------------------------------------------------------------
+
+    def scores(self, belief: np.ndarray) -> np.ndarray:
+        """Return the expected gain of each question (``self.questions`` order) for ``belief``."""
+        assert self.answer_model is not None, 'prepare() the chooser for the map first'
+        b = np.asarray(belief, dtype=np.float64)
+        b = b / b.sum()
+        r = self.answer_model
+        joint = r * b[None]                                  # p(a, x)
+        p_answer = joint.sum(1)                              # p(a)
+        if self.criterion == 'entropy':
+            info = joint * (np.log(r) - np.log(np.clip(p_answer, 1e-300, None))[:, None])
+            return np.add.reduceat(info.sum(1), self.starts)
+        best = (joint @ self._within).max(1)                 # p(a) * mass near its best
+        return np.add.reduceat(best, self.starts) - float((b @ self._within).max())
+
+    def suggest(self, probabilities: np.ndarray | None, asked: Sequence[str] = (),
+                rng: np.random.Generator | None = None) -> Suggestion:
+        """
+        Propose the best question not asked yet for the belief ``probabilities`` [h, w].
+
+        None stands for the flat belief before the first turn. ``rng`` picks the wording
+        (default: the first).
+        """
+        started = time.perf_counter()
+        n = len(self.session.waypoints_xy)
+        belief = np.full(n, 1.0 / n) if probabilities is None else \
+            self.node_belief(probabilities)
+        gains = self.scores(belief)
+        open_ = [i for i, q in enumerate(self.questions) if q.qid not in set(asked)]
+        if not open_:
+            open_ = list(range(len(self.questions)))
+        best = max(open_, key=lambda i: gains[i])
+        q = self.questions[best]
+        wording = q.wordings[0] if rng is None else q.wordings[int(rng.integers(len(q.wordings)))]
+        return Suggestion(q, wording, float(gains[best]),
+                          {x.qid: float(g) for x, g in zip(self.questions, gains)},
+                          time.perf_counter() - started)
+
+
+@functools.cache
+def frequencies(questions: tuple[tuple[str, str], ...]) -> list[np.ndarray]:
+    """Return the answers' frequencies of each ``(kind, subject)`` on the reference buildings."""
+    return answer_frequencies(reference_scenes(), list(questions))
+
+
+def answer_model(evidence: np.ndarray, prior: str | np.ndarray = 'em', temperature: float = 1.0,
+                 iterations: int = 30) -> np.ndarray:
+    """
+    Turn one question's evidence maps [answers, N] into p(answer | waypoint) [answers, N].
+
+    p(a | x) is proportional to pi_a E_a(x) ** temperature. ``prior`` gives pi: an array (the
+    answers' frequencies), ``'flat'``, or ``'em'``: the weights that maximise
+    sum_x log sum_a pi_a E_a(x), so that the mixture of the evidence maps explains a flat
+    belief over the waypoints.
+    """
+    e = np.clip(evidence, _FLOOR / evidence.shape[1], None) ** temperature
+    pi = np.full(len(e), 1.0 / len(e))
+    if isinstance(prior, np.ndarray):
+        pi = prior / prior.sum()
+    elif prior == 'em':
+        for _ in range(iterations):
+            r = pi[:, None] * e
+            r /= r.sum(0, keepdims=True)
+            pi = r.mean(1)
+    p = pi[:, None] * e
+    return p / p.sum(0, keepdims=True)
