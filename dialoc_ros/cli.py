@@ -196,6 +196,29 @@ def cmd_localize(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_coop(args: argparse.Namespace) -> int:
+    """Play episodes with the simulated observer: chosen, dataset or random questions."""
+    from dialoc_ros.localizer.coop import format_coop, play, read_ceiling, read_temperatures
+
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    ceiling = read_ceiling(args.ceiling, args.turns) if args.ceiling else None
+    try:
+        temperature = float(args.temperature)
+    except ValueError:
+        temperature = read_temperatures(args.temperature)
+    metrics = play(args.data, args.split, args.turns, args.out, policies=args.policy,
+                   checkpoint=args.checkpoint, limit=args.limit, decode=args.decode,
+                   seed=args.seed, criterion=args.criterion, prior=args.prior,
+                   temperature=temperature, device=args.device,
+                   ceiling=ceiling, questions=args.questions or (), progress=not args.quiet)
+    print(format_coop(metrics))
+    print(f'wrote {args.out}/metrics.json, predictions_*.json, dialogs.json, coop_acc5.png')
+    return 0
+
+
 def cmd_bag_convert(args: argparse.Namespace) -> int:
     """Convert WAY episodes into MCAP rosbag2 bags, one per episode."""
     from dialoc_ros.ros.bags import convert
@@ -411,6 +434,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--top-k', type=int, default=3, help='hypotheses to print (default 3)')
     p.add_argument('--out', default='runs/localize', help='folder for the overlay PNGs')
     p.add_argument('--device', default='cpu', help='cpu or cuda')
+
+    p = add('coop', cmd_coop, 'cooperative localization: the locator chooses the next question')
+    p.add_argument('--data', required=True, help='synthetic benchmark root (dialoc synth)')
+    p.add_argument('--split', default='valUnseen', help='split (default valUnseen)')
+    p.add_argument('--turns', type=int, default=3, help='turns per episode (default 3)')
+    p.add_argument('--policy', nargs='+', choices=('chosen', 'dataset', 'random'),
+                   default=['chosen', 'dataset', 'random'], help='policies (default: all)')
+    p.add_argument('--out', required=True, help='folder for metrics, predictions, figure')
+    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
+    p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
+    p.add_argument('--decode', choices=DECODERS, default='argmax',
+                   help='belief to waypoint, as in dialoc eval (default: argmax)')
+    p.add_argument('--criterion', choices=('entropy', 'acc5'), default='entropy',
+                   help='expected entropy drop (default) or expected mass within 5 m')
+    p.add_argument('--prior', choices=('frequency', 'em', 'flat'), default='frequency',
+                   help="answer prior of the chooser's answer model (default frequency)")
+    p.add_argument('--temperature', default='0.5',
+                   help='power of the evidence maps in the answer model (default 0.5), or a '
+                   'JSON file of them per question kind (scripts/coop_answer_fit.py)')
+    p.add_argument('--seed', type=int, default=0, help="the observer's and random's seed")
+    p.add_argument('--ceiling', help='metrics.json whose per-turn Acc@5 is drawn as the ceiling')
+    p.add_argument('--questions', nargs='+', metavar='QID',
+                   help='only these bank questions for chosen and random (default: all)')
+    p.add_argument('--threads', type=int, default=0, help='torch threads (0: its default)')
+    p.add_argument('--device', default='cpu', help='cpu or cuda')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
 
     bag = sub.add_parser('bag', help='MCAP dialog bags: convert WAY episodes, replay them',
                          description='MCAP rosbag2 bags of WAY episodes.')

@@ -8,7 +8,7 @@ import sys
 from dialoc_ros.data.synth.dialogs import (
     Fact, ITEM_WORDS, OPEN_Q, QUESTIONS, room_holds, ROOM_WORDS, SIDES)
 from dialoc_ros.data.synth.observer import (
-    answer_frequencies, answer_space, load_scenes, node_of, NEGATIVE_KINDS, Observer,
+    answer_frequencies, answer_space, load_scenes, NEGATIVE_KINDS, node_of, Observer,
     true_answers)
 from dialoc_ros.data.way import WayDataset, WayFormatError
 from dialoc_ros.localizer.questions import bank, choosable, match_question

@@ -54,8 +54,8 @@ def bank() -> tuple[Question, ...]:
                                         'surroundings, please.', 'what can you see from there?')
                   + OPEN_Q[1:]),
         _question('type', QUESTIONS['type'] + ('what type of room is this?',)),
-        _question('object', QUESTIONS['object'] + ('name one thing in the room and its colour.',
-                                                    'what else do you see?')),
+        _question('object', QUESTIONS['object'] + (
+            'name one thing in the room and its colour.', 'what else do you see?')),
         _question('window', QUESTIONS['window'] + ('is there a window near you?',)),
         _question('doors', QUESTIONS['doors'] + ('how many ways out of the room are there?',)),
         _question('through', QUESTIONS['through'] + ('what room is the closest door to?',)),
@@ -85,7 +85,8 @@ def question(qid: str) -> Question:
     for q in bank():
         if q.qid == qid:
             return q
-    raise KeyError(f'question {qid!r} is not in the bank')
+    raise ValueError(f'question {qid!r} is not in the bank (ids: '
+                     f'{", ".join(q.qid for q in bank()[:12])}, has:<object>, ...)')
 
 
 def _normal(text: str) -> str:

@@ -1,0 +1,142 @@
+"""Choosing the next question: the answer model, the expected gain, and dialoc coop."""
+
+import json
+
+from dialoc_ros.cli import main
+from dialoc_ros.data.way import WayDataset
+from dialoc_ros.localizer.choose import answer_model, answer_text, QuestionChooser
+from dialoc_ros.localizer.coop import turns_to_reach
+from dialoc_ros.localizer.maps import from_image
+from dialoc_ros.localizer.questions import question
+from dialoc_ros.localizer.session import LocalizerSession
+import numpy as np
+import pytest
+
+QIDS = ('type', 'window', 'doors', 'position', 'has:sofa')
+
+
+@pytest.fixture(scope='module')
+def chooser(tiny_synth, tiny_checkpoint):
+    """Prepare a chooser of a few questions on a valUnseen floor plan (untrained model)."""
+    dataset = WayDataset(tiny_synth)
+    e = dataset.episodes('valUnseen')[0]
+    floor = e.final.floor
+    grid = from_image(dataset.load_map(e.scan, floor), 1.0 / dataset.px_per_m(e.scan, floor))
+    session = LocalizerSession(str(tiny_checkpoint))
+    session.set_map(grid)
+    nodes = dataset.scan_nodes(e.scan)
+    on = nodes.on_floor(floor)
+    session.set_waypoints(grid.pixels_to_metres(nodes.pixels_xy[on, 0], nodes.pixels_xy[on, 1]))
+    c = QuestionChooser(session, [question(q) for q in QIDS])
+    c.prepare()
+    return c
+
+
+def _entropy(p):
+    p = p[p > 0]
+    return -(p * np.log(p)).sum()
+
+
+def test_answer_model_is_a_distribution_over_answers(chooser):
+    """Check p(a | x) sums to 1 over each question's answers at every waypoint."""
+    r = chooser.answer_model
+    ends = list(chooser.starts[1:]) + [len(r)]
+    for s, t, q in zip(chooser.starts, ends, chooser.questions):
+        assert t - s == len(q.answers())
+        assert np.allclose(r[s:t].sum(0), 1.0) and (r[s:t] > 0).all()
+
+
+def test_evidence_is_the_turn_read_alone_from_the_start(chooser):
+    """Check the batched precompute equals the session's belief after that one turn."""
+    session = chooser.session
+    texts = [answer_text(question('type'), a) for a in question('type').answers()[:3]]
+    texts.append(answer_text(question('has:sofa'), question('has:sofa').answers()[0]))
+    batched = chooser.evidence(texts)
+    for text, row in zip(texts, batched):
+        session.reset()
+        alone = chooser.node_belief(session.add_turn(text).probabilities)
+        assert np.allclose(row, alone, atol=1e-5)
+    session.reset()
+
+
+def test_gains_are_the_expected_narrowing(chooser):
+    """Check both criteria against the posterior of every answer computed one by one."""
+    rng = np.random.default_rng(0)
+    n = len(chooser.session.waypoints_xy)
+    belief = rng.dirichlet(np.full(n, 0.3))
+    entropy = chooser.scores(belief)
+    chooser.criterion = 'acc5'
+    try:
+        acc5 = chooser.scores(belief)
+    finally:
+        chooser.criterion = 'entropy'
+    within = chooser._within
+    r = chooser.answer_model
+    ends = list(chooser.starts[1:]) + [len(r)]
+    for i, (s, t) in enumerate(zip(chooser.starts, ends)):
+        expected_h, expected_mass = 0.0, 0.0
+        for a in range(s, t):
+            p_a = float(r[a] @ belief)
+            post = r[a] * belief / p_a
+            expected_h += p_a * _entropy(post)
+            expected_mass += p_a * (post @ within).max()
+        assert entropy[i] == pytest.approx(_entropy(belief) - expected_h, abs=1e-9)
+        assert acc5[i] == pytest.approx(expected_mass - (belief @ within).max(), abs=1e-9)
+        assert entropy[i] >= -1e-12
+
+
+def test_suggestion_skips_asked_questions(chooser):
+    """Check the proposal is the best question not asked yet, in one of its wordings."""
+    first = chooser.suggest(None)
+    assert first.gain == max(first.scores.values())
+    second = chooser.suggest(None, asked=[first.question.qid], rng=np.random.default_rng(1))
+    assert second.question.qid != first.question.qid
+    assert second.wording in second.question.wordings
+    everything = chooser.suggest(None, asked=list(QIDS))
+    assert everything.question.qid == first.question.qid
+
+
+def test_answer_model_priors():
+    """Check the frequency prior sets p(a) where evidence is flat, and EM recovers weights."""
+    flat = np.full((2, 4), 0.25)
+    assert np.allclose(answer_model(flat, np.array([0.9, 0.1])), [[0.9] * 4, [0.1] * 4])
+    e = np.array([[0.5, 0.5, 0.0, 0.0], [0.0, 0.0, 0.5, 0.5]]) + 1e-9
+    assert np.allclose(answer_model(e, 'em')[:, 0], [1.0, 0.0], atol=1e-6)
+
+
+def test_turns_to_reach():
+    """Check the first turn within 5 m, and turns + 1 for never."""
+    errors = np.array([[9.0, 4.0, 1.0], [3.0, 8.0, 8.0], [7.0, 7.0, 7.0]])
+    assert turns_to_reach(errors).tolist() == [2, 1, 4]
+
+
+def test_coop_command(tiny_synth, tiny_checkpoint, tmp_path, capsys):
+    """Check dialoc coop plays the three policies and writes what it says."""
+    out = tmp_path / 'coop'
+    assert main(['coop', '--data', str(tiny_synth), '--split', 'valUnseen', '--turns', '2',
+                 '--limit', '3', '--checkpoint', str(tiny_checkpoint), '--out', str(out),
+                 '--questions', *QIDS, '--quiet']) == 0
+    assert 'chosen_minus_dataset' in capsys.readouterr().out
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert set(metrics['policies']) == {'chosen', 'dataset', 'random'}
+    for entry in metrics['policies'].values():
+        assert [r['turn'] for r in entry['by_turn']] == [1, 2]
+        assert entry['by_turn'][0]['count'] == 3
+    assert metrics['paired']['chosen_minus_random']['turns_to_5m']['count'] == 3
+    assert (out / 'coop_acc5.png').stat().st_size > 0
+    dataset = WayDataset(tiny_synth)
+    episodes = dataset.episodes('valUnseen')[:3]
+    dialogs = json.loads((out / 'dialogs.json').read_text())
+    for policy in ('chosen', 'dataset', 'random'):
+        predictions = json.loads((out / f'predictions_{policy}.json').read_text())
+        assert list(predictions) == [e.episode_id for e in episodes]
+        assert all(len(p['turns']) == 2 for p in predictions.values())
+    for e in episodes:
+        played = dialogs['dataset'][e.episode_id]['turns']
+        assert played[0]['locator'] == e.turns[0][0]
+        chosen = [t['question'] for t in dialogs['chosen'][e.episode_id]['turns']]
+        assert len(set(chosen)) == 2
+        nodes = dataset.scan_nodes(e.scan)
+        for t in played:
+            d = nodes.geodesic_m[nodes.index[e.nav_path[0]], nodes.index[t['viewpoint']]]
+            assert t['error_m'] == pytest.approx(d, abs=1e-3)
