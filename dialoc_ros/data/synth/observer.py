@@ -22,7 +22,7 @@ from pathlib import Path
 
 from dialoc_ros.data.synth.buildings import KINDS
 from dialoc_ros.data.synth.dialogs import (
-    Fact, FILLER, ITEM_WORDS, ROOM_WORDS, room_facts, Scene, word_fact)
+    Fact, FILLER, ITEM_WORDS, room_facts, ROOM_WORDS, Scene, word_fact)
 from dialoc_ros.data.way import WayFormatError
 import numpy as np
 
@@ -40,7 +40,7 @@ OPEN_TYPE_P = 0.65          # an open question gets the room type this often, el
 
 
 def _object_fact(kind: str, colour: str) -> Fact:
-    """The object fact the generator says for an item: stairs without their colour."""
+    """Return the object fact the generator says for an item: stairs without their colour."""
     return Fact('object', (kind, '' if kind == 'stairs' else colour))
 
 
@@ -230,7 +230,7 @@ def answer_frequencies(scenes: list[Scene], questions: list[tuple[str, str]]
 
 def reference_scenes(seed: int = 100, count: int = 12) -> list[Scene]:
     """
-    Buildings made for statistics only (the answer frequencies), from a seed of their own.
+    Make buildings for statistics only (the answer frequencies), from a seed of their own.
 
     They are not part of any benchmark root; what they give is the generator's vocabulary in
     use (how often rooms have a window, how many have a piano), never a test building's facts.
