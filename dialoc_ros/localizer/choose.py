@@ -40,6 +40,9 @@ import torch
 CRITERIA = ('entropy', 'acc5')
 PRIORS = ('frequency', 'em', 'flat')
 _FLOOR = 1e-6
+# Text features of the bank's answers, per (text encoder, token limit, text), for the whole
+# process: the encoder is frozen, so every chooser (one per node or coop run) shares them.
+_FEATURES: dict[tuple[int, int, str], tuple[torch.Tensor, torch.Tensor]] = {}
 
 
 @dataclass
@@ -77,7 +80,6 @@ class QuestionChooser:
         self.criterion, self.prior, self.temperature = criterion, prior, temperature
         self.radius_m, self.variants = radius_m, variants
         self.cell_radius_m, self.batch_size = cell_radius_m, batch_size
-        self._texts: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
         self.evidence_maps: np.ndarray | None = None      # [answers, waypoints] E_a(x)
         self.answer_model: np.ndarray | None = None       # [answers, waypoints] p(a | x)
         self.starts = np.zeros(0, dtype=np.int64)         # first row of each question
@@ -123,15 +125,16 @@ class QuestionChooser:
         return out if np.ndim(probabilities) == 3 else out[0]
 
     def _features(self, texts: list[str]) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """Text features of each text, encoded once per chooser (the text encoder is frozen)."""
+        """Return the text features of each text, encoded once per process (frozen encoder)."""
         limit = self.session.config.model.max_turn_tokens
-        todo = [t for t in dict.fromkeys(texts) if t not in self._texts]
+        key = (id(self.session.text), limit)
+        todo = [t for t in dict.fromkeys(texts) if (*key, t) not in _FEATURES]
         for i in range(0, len(todo), self.batch_size):
             chunk = todo[i:i + self.batch_size]
             features, mask = self.session.text(chunk, limit)
             for text, f, m in zip(chunk, features, mask):
-                self._texts[text] = (f[m].cpu(), m[m].cpu())
-        return [self._texts[t] for t in texts]
+                _FEATURES[(*key, text)] = (f[m].cpu(), m[m].cpu())
+        return [_FEATURES[(*key, t)] for t in texts]
 
     @torch.no_grad()
     def evidence(self, texts: list[str]) -> np.ndarray:
@@ -156,15 +159,25 @@ class QuestionChooser:
             rows.append(torch.softmax(logits.flatten(1), 1).view_as(logits))
         return self.node_belief(torch.cat(rows))
 
-    def prepare(self) -> None:
-        """Compute the answer model for the session's current map and waypoints."""
-        started = time.perf_counter()
-        self._cells()
+    def _texts(self) -> tuple[list[str], list[int]]:
         texts, starts = [], []
         for q in self.questions:
             starts.append(len(texts) // self.variants)
             for a in q.answers():
                 texts += [answer_text(q, a, v) for v in range(self.variants)]
+        return texts, starts
+
+    def warm(self) -> None:
+        """Encode the bank's answers and count their frequencies now (once per process)."""
+        self._features(self._texts()[0])
+        if self.prior == 'frequency':
+            frequencies(tuple((q.kind, q.subject) for q in self.questions))
+
+    def prepare(self) -> None:
+        """Compute the answer model for the session's current map and waypoints."""
+        started = time.perf_counter()
+        self._cells()
+        texts, starts = self._texts()
         e = self.evidence(texts)
         e = e.reshape(-1, self.variants, e.shape[1]).mean(1)
         self.starts = np.array(starts, dtype=np.int64)
