@@ -275,6 +275,7 @@ def plot_coop(metrics: dict[str, Any], path: Path, ceiling: Sequence[float] | No
     if ceiling is not None:
         ax.plot(range(1, len(ceiling) + 1), list(ceiling), color='k', linestyle='--',
                 label='ceiling')
+    ax.set_xticks(range(1, int(metrics.get('turns', 1)) + 1))
     ax.set(xlabel='turn', ylabel='Acc@5 (%)', ylim=(0, 100),
            title=f'cooperative localization, {metrics.get("split", "")} '
            f'(n={metrics.get("num_episodes", "")})')
