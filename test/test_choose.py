@@ -140,3 +140,32 @@ def test_coop_command(tiny_synth, tiny_checkpoint, tmp_path, capsys):
         for t in played:
             d = nodes.geodesic_m[nodes.index[e.nav_path[0]], nodes.index[t['viewpoint']]]
             assert t['error_m'] == pytest.approx(d, abs=1e-3)
+
+
+def test_a_bayes_filter_model_gives_the_same_evidence(tiny_synth, tmp_path):
+    """Check a model whose state is a tuple (issue 18's Bayes filter) reads answers as turns."""
+    import torch
+
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.base import build_model
+    from dialoc_ros.model.config import ModelConfig, override, preset
+
+    if 'accumulate' not in ModelConfig.__dataclass_fields__:
+        pytest.skip('this checkout has no Bayes-filter DiaLoc-e (model.accumulate)')
+    torch.manual_seed(0)
+    config = override(preset('test'), ['model.accumulate=bayes'])
+    path = tmp_path / 'bayes.pt'
+    checkpoint.save(path, build_model(config.model), config)
+    dataset = WayDataset(tiny_synth)
+    e = dataset.episodes('valUnseen')[0]
+    grid = from_image(dataset.load_map(e.scan, e.final.floor),
+                      1.0 / dataset.px_per_m(e.scan, e.final.floor))
+    session = LocalizerSession(str(path))
+    session.set_map(grid)
+    c = QuestionChooser(session, [question(q) for q in QIDS])
+    c.prepare()
+    text = answer_text(question('window'), question('window').answers()[1])
+    row = c.evidence([text, answer_text(question('type'), question('type').answers()[0])])[0]
+    alone = c.node_belief(session.add_turn(text).probabilities)
+    assert np.allclose(row, alone, atol=1e-5)
+    assert c.suggest(session.add_turn('Observer: a sofa').probabilities).question.qid in QIDS
