@@ -48,7 +48,9 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.localizer import DEFAULT_DECODE
+from dialoc_ros.localizer.choose import QuestionChooser
 from dialoc_ros.localizer.maps import GridMap, MapError
+from dialoc_ros.localizer.questions import match_question
 from dialoc_ros.localizer.session import (
     DEFAULT_CONFIDENCE_RADIUS_M, LocalizerSession, TurnError)
 from dialoc_ros.model.checkpoint import CheckpointError
@@ -270,6 +272,10 @@ class LocalizerNode(LifecycleNode):
         except (CheckpointError, FileNotFoundError) as e:
             raise StartupError(f'checkpoint: {e}') from None
         s = self.session
+        self.chooser = QuestionChooser(s)
+        self._chooser_for: tuple = ()
+        self._asked: list[str] = []
+        self._suggestion = None
         self.get_logger().info(f'loaded {s.checkpoint} ({s.config.model.arch}-'
                                f'{s.config.model.mode}) on {s.device}; decode {s.decode}')
         self._clear_counters()
@@ -297,11 +303,13 @@ class LocalizerNode(LifecycleNode):
         self.pub_confidence = pub(Float32, '~/confidence', output_qos())
         self.pub_heatmap = pub(Image, '~/heatmap', output_qos(False))
         self.pub_overlay = pub(Image, '~/heatmap_overlay', output_qos(False))
+        self.pub_question = pub(String, '~/suggested_question', output_qos())
         self.pub_initialpose = pub(PoseWithCovarianceStamped, INITIALPOSE_TOPIC, QoSProfile(
             depth=INITIALPOSE_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_diagnostics = pub(DiagnosticArray, '/diagnostics', 10)
         self._entities += [self.pub_pose, self.pub_pose_cov, self.pub_hypotheses, self.pub_grid,
                            self.pub_confidence, self.pub_heatmap, self.pub_overlay,
+                           self.pub_question,
                            self.pub_initialpose, self.pub_diagnostics]
         add(self.create_service(Trigger, '~/reset', self._on_reset))
         add(self.create_timer(1.0, self._publish_diagnostics))
@@ -502,7 +510,7 @@ class LocalizerNode(LifecycleNode):
         if self._map_digest and s.turns:
             self.get_logger().info('new map mid-dialog: the dialog state is reset')
         s.set_map(grid)
-        self.map_frame, self._map_digest = frame, digest
+        self.map_frame, self._map_digest, self._asked = frame, digest, []
         self._handoff_xy = None
         self.get_logger().info(f'map {grid.cols} x {grid.rows} cells at '
                                f'{grid.resolution_m:.3f} m in frame {frame!r} from {source}; '
@@ -545,7 +553,7 @@ class LocalizerNode(LifecycleNode):
         if stale:
             self.get_logger().warning(f'reset: {len(stale)} turns still waiting were dropped')
         self.session.reset()
-        self._handoff_xy = None
+        self._handoff_xy, self._asked = None, []
         done.set()
 
     def _handle_turn(self, text: str) -> None:
@@ -566,6 +574,8 @@ class LocalizerNode(LifecycleNode):
         self._turns_applied += 1
         self._last_latency_s = belief.latency_s
         self._last_confidence, self._last_free_mass = belief.confidence, belief.free_mass
+        asked = match_question(text.split('\n')[0]) if text.startswith('Locator:') else None
+        self._asked += [asked.qid] if asked is not None else []
         self._publish_outputs(belief)
 
     # -- outputs ------------------------------------------------------------------------------
@@ -588,6 +598,14 @@ class LocalizerNode(LifecycleNode):
         if self.pub_overlay.get_subscription_count():
             self.pub_overlay.publish(conversions.overlay_image(header, grid.rgb, belief.heatmap))
         self._hand_off(belief, with_covariance)
+        # Only for a listener: the first turn on a map reads every bank answer (seconds).
+        if self.pub_question.get_subscription_count():
+            key = (self._map_digest, id(self.session.waypoints_xy))
+            if key != self._chooser_for:        # a new map or new waypoints: read the bank
+                self.chooser.prepare()
+                self._chooser_for = key
+            self._suggestion = self.chooser.suggest(belief.probabilities, self._asked)
+            self.pub_question.publish(String(data=self._suggestion.wording))
 
     def _hand_off(self, belief, msg: PoseWithCovarianceStamped) -> None:
         """Give AMCL the pose once confident, and again when it has moved ``min_move``."""
@@ -630,6 +648,10 @@ class LocalizerNode(LifecycleNode):
                   'map_encode_ms': f'{s.map_encode_s * 1000:.1f}', 'decode': s.decode,
                   'model': f'{s.config.model.arch}-{s.config.model.mode}',
                   'checkpoint': s.checkpoint, 'device': str(s.device)}
+        if self._suggestion is not None:
+            values.update(suggested_question=self._suggestion.question.qid,
+                          suggested_question_gain_nats=f'{self._suggestion.gain:.4f}',
+                          suggest_ms=f'{self._suggestion.seconds * 1000:.1f}')
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
