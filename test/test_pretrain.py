@@ -100,6 +100,5 @@ def test_pretrain_refuses_bad_settings(tmp_path, capsys):
     assert main(['pretrain', '--preset', 'test', '--out', str(tmp_path / 'x'),
                  '--buildings', '2', '--held-out', '5', '--quiet']) == 2
     assert 'held_out' in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(['pretrain', '--out', str(tmp_path / 'y'), '--bf16', 'maybe'])
+    assert main(['pretrain', '--out', str(tmp_path / 'y'), '--bf16', 'maybe']) == 2
     assert 'expected true or false' in capsys.readouterr().err
