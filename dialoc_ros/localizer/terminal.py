@@ -29,6 +29,7 @@ import re
 import sys
 from typing import TextIO
 
+from dialoc_ros.data.geometry import pixels_to_map_m
 from dialoc_ros.localizer.maps import GridMap, load_map_file, MapError, overlay_rgb
 import numpy as np
 
@@ -50,7 +51,7 @@ def load_any_map(path: Path, resolution_m: float | None) -> tuple[GridMap, np.nd
     grid = load_map_file(path, 1.0 / px_per_m)
     nodes = dataset.scan_nodes(scan)
     on_floor = nodes.on_floor(floor)
-    xy = grid.pixels_to_metres(nodes.pixels_xy[on_floor, 0], nodes.pixels_xy[on_floor, 1])
+    xy = pixels_to_map_m(nodes.pixels_xy[on_floor], grid.rows, px_per_m)
     return grid, xy
 
 

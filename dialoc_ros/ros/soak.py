@@ -191,7 +191,8 @@ class Driver:
 
 def _map_message(dataset: WayDataset, episode: Episode):
     """Build the episode's floor as an OccupancyGrid, and its waypoints, in frame ``map``."""
-    from dialoc_ros.ros import bags, conversions
+    from dialoc_ros.data.geometry import occupancy_values, pixels_to_map_m
+    from dialoc_ros.ros import conversions
     from std_msgs.msg import Header
 
     floor = episode.final.floor
@@ -199,11 +200,11 @@ def _map_message(dataset: WayDataset, episode: Episode):
     grey = dataset.load_map(episode.scan, floor, 'occupancy')
     grey = grey[..., 0] if grey.ndim == 3 else grey
     header = Header(frame_id='map')
-    grid = conversions.occupancy_grid(header, bags.occupancy_values(grey), 1.0 / px_per_m,
+    grid = conversions.occupancy_grid(header, occupancy_values(grey), 1.0 / px_per_m,
                                       (0.0, 0.0, 0.0))
     nodes = dataset.scan_nodes(episode.scan)
     px = nodes.pixels_xy[nodes.on_floor(floor)]
-    xy = np.stack([px[:, 0], grey.shape[0] - px[:, 1]], 1) / px_per_m
+    xy = pixels_to_map_m(px, grey.shape[0], px_per_m)
     return grid, conversions.pose_array(header, xy)
 
 
