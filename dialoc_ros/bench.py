@@ -111,7 +111,8 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
 
     import torch
 
-    from dialoc_ros.model.base import bf16_autocast, build_model, cpu_has_bf16
+    from dialoc_ros.model.base import bf16_autocast, cpu_has_bf16
+    from dialoc_ros.model.factory import build_model
     from dialoc_ros.model.losses import dialoc_loss, gaussian_target
     from dialoc_ros.model.train import param_groups
 
@@ -383,7 +384,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     import torch
 
     from dialoc_ros.model import checkpoint as ckpt
-    from dialoc_ros.model.base import build_model
+    from dialoc_ros.model.factory import build_model
     from dialoc_ros.model.config import preset
     from dialoc_ros.model.text import TextEncoder
 

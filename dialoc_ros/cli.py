@@ -498,7 +498,7 @@ def add_show(sub: Subparsers) -> None:
 
 
 def add_train(sub: Subparsers) -> None:
-    """``dialoc train`` (also ``python -m dialoc_ros.model.train``)."""
+    """``dialoc train`` (``torchrun ... -m dialoc_ros.cli train`` on several processes)."""
     p = _command(sub, 'train', cmd_train,
                  'train DiaLoc-e/-i, single-shot DiaLoc or LingUNet(-e/-i)',
                  DATA, DEVICE, CACHE, QUIET)

@@ -60,7 +60,7 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     import torch
 
     from dialoc_ros.model import checkpoint
-    from dialoc_ros.model.base import build_model
+    from dialoc_ros.model.factory import build_model
     from dialoc_ros.model.config import preset
 
     torch.manual_seed(0)

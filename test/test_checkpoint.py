@@ -17,7 +17,7 @@
 from dataclasses import replace
 
 from dialoc_ros.model import checkpoint
-from dialoc_ros.model.base import build_model
+from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.config import preset
 import pytest
 import torch

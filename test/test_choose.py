@@ -161,7 +161,7 @@ def test_a_bayes_filter_model_gives_the_same_evidence(tiny_synth, tmp_path):
     import torch
 
     from dialoc_ros.model import checkpoint
-    from dialoc_ros.model.base import build_model
+    from dialoc_ros.model.factory import build_model
     from dialoc_ros.model.config import ModelConfig, override, preset
 
     if 'accumulate' not in ModelConfig.__dataclass_fields__:

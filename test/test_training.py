@@ -23,7 +23,7 @@ import sys
 from dialoc_ros.cli import main
 from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
-from dialoc_ros.model.base import build_model
+from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.config import override, preset
 from dialoc_ros.model.data import augment, collate, EpisodeDataset, MapStore, normalise
 from dialoc_ros.model.losses import dialoc_loss, gaussian_target
@@ -345,7 +345,7 @@ def test_torchrun_two_processes(tiny_synth, tmp_path, sets):
     out = tmp_path / 'ddp'
     env = {**os.environ, 'OMP_NUM_THREADS': '1'}
     cmd = [sys.executable, '-m', 'torch.distributed.run', '--standalone', '--nproc_per_node',
-           '2', '-m', 'dialoc_ros.model.train', '--preset', 'test', '--data', str(tiny_synth),
+           '2', '-m', 'dialoc_ros.cli', 'train', '--preset', 'test', '--data', str(tiny_synth),
            '--out', str(out), '--cache', str(tmp_path / 'cache'), '--quiet', '--device', 'cpu',
            '--set', 'train.epochs=1'] + [a for s in sets for a in ('--set', s)]
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT,

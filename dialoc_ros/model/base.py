@@ -17,7 +17,8 @@ What every localizer model shares: encode the map once, then one state update pe
 
 A model implements ``encode_map``, ``initial_state``, ``step`` and ``heatmap``; the turn loop
 in :meth:`TurnByTurn.forward` is the same for DiaLoc and LingUNet, and the localizer session
-calls the four pieces one turn at a time.
+calls the four pieces one turn at a time. The -e/-i state rule and the ResNet stages that both
+architectures use live here too; :mod:`dialoc_ros.model.factory` builds a model by name.
 """
 
 from __future__ import annotations
@@ -62,6 +63,14 @@ def bf16_autocast(wanted: bool, device: torch.device) -> AbstractContextManager:
     return torch.autocast('cpu', dtype=torch.bfloat16)
 
 
+def resnet_stages() -> nn.Sequential:
+    """ResNet18 up to layer2 (128 channels at 1/8): LingUNet's image encoder, DiaLoc's hybrid stem."""
+    from torchvision.models import resnet18
+
+    r = resnet18(weights=None)
+    return nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2)
+
+
 class TurnByTurn(nn.Module):
     """Base of the localizer models; ``config.mode`` is 'e', 'i' or 'single'."""
 
@@ -83,6 +92,19 @@ class TurnByTurn(nn.Module):
     def initial_state(self, encoded: torch.Tensor) -> torch.Tensor:
         """Return the state before the first turn."""
         raise NotImplementedError
+
+    def explicit_start(self, encoded: torch.Tensor) -> torch.Tensor:
+        """
+        The -e/-i state rule's start: ones for the explicit (-e) models, the encoding itself else.
+
+        DiaLoc-e has S_0 = 1 and LingUNet-e H1_0 = 1; DiaLoc-i, LingUNet-i and single-shot start
+        from V (or F).
+        """
+        return torch.ones_like(encoded) if self.config.mode == 'e' else encoded
+
+    def explicit_input(self, encoded: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """The -e/-i state rule's step input: V * S_{t-1} for the explicit models, S_{t-1} else."""
+        return encoded * state if self.config.mode == 'e' else state
 
     def step(self, encoded: torch.Tensor, state: torch.Tensor, text: torch.Tensor,
              text_mask: torch.Tensor) -> torch.Tensor:
@@ -114,13 +136,3 @@ class TurnByTurn(nn.Module):
             out.append(self.heatmap(state))
         return torch.stack(out, dim=1)
 
-
-def build_model(config: ModelConfig) -> TurnByTurn:
-    """Build the model named by ``config.arch`` ('dialoc' or 'lingunet')."""
-    if config.arch == 'dialoc':
-        from dialoc_ros.model.dialoc import DiaLoc
-
-        return DiaLoc(config)
-    from dialoc_ros.model.lingunet import LingUNet
-
-    return LingUNet(config)

@@ -30,7 +30,8 @@ from pathlib import Path
 import platform
 from typing import Any
 
-from dialoc_ros.model.base import build_model, TurnByTurn
+from dialoc_ros.model.base import TurnByTurn
+from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.config import Config, ModelConfig
 import torch
 

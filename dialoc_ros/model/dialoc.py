@@ -40,7 +40,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dialoc_ros.model.base import TurnByTurn
+from dialoc_ros.model.base import resnet_stages, TurnByTurn
 from dialoc_ros.model.config import ModelConfig
 import torch
 from torch import nn
@@ -89,11 +89,7 @@ def resnet_stem(dim: int) -> nn.Sequential:
     so the 14 x 14 x C token grid starts from the same convolutional features as the baseline
     (the hybrid R+ViT of Dosovitskiy et al., 2021, with a shallower ResNet).
     """
-    from torchvision.models import resnet18
-
-    r = resnet18(weights=None)
-    return nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2,
-                         nn.Conv2d(128, dim, 3, stride=2, padding=1))
+    return nn.Sequential(*resnet_stages(), nn.Conv2d(128, dim, 3, stride=2, padding=1))
 
 
 def load_vit_weights(vit: nn.Module, path: Path) -> None:
@@ -212,7 +208,7 @@ class DiaLoc(TurnByTurn):
 
     def initial_state(self, v: torch.Tensor):
         """Return S_0 (ones for DiaLoc-e, V for DiaLoc-i and single-shot), with B_0 if Bayes."""
-        s0 = torch.ones_like(v) if self.config.mode == 'e' else v
+        s0 = self.explicit_start(v)
         if self.config.accumulate != 'bayes':
             return s0
         rows, cols = self.vit.patch_embed.grid_size
@@ -221,7 +217,7 @@ class DiaLoc(TurnByTurn):
     def step(self, v: torch.Tensor, state, text: torch.Tensor, text_mask: torch.Tensor):
         """Advance the state by one turn; ``text`` [B, N, text_dim] are encoder features."""
         s, belief = state if self.config.accumulate == 'bayes' else (state, None)
-        x = v * s if self.config.mode == 'e' else s
+        x = self.explicit_input(v, s)
         t = self.text_proj(text)
         for block in self.fusion:
             x = block(x, t, text_mask)

@@ -204,8 +204,7 @@ def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: Te
     data = EpisodeDataset(dataset, episodes, config, texts, maps, style,
                           text_form_for(config.model.mode, multi))
     keys = data.text_keys()
-    for limit_tokens in sorted({k[1] for k in keys}):
-        texts.fill([k[0] for k in keys if k[1] == limit_tokens], limit_tokens, progress=progress)
+    texts.fill_keys(keys, progress=progress)
     return data
 
 

@@ -29,7 +29,7 @@ loss).
 
 from __future__ import annotations
 
-from dialoc_ros.model.base import TurnByTurn
+from dialoc_ros.model.base import resnet_stages, TurnByTurn
 from dialoc_ros.model.config import ModelConfig
 import torch
 from torch import nn
@@ -101,11 +101,8 @@ class LingUNet(TurnByTurn):
 
     def __init__(self, config: ModelConfig):
         super().__init__()
-        from torchvision.models import resnet18
-
         self.config = config
-        r = resnet18(weights=None)
-        self.image = nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2)
+        self.image = resnet_stages()
         self.text = TextLSTM(config.text_dim, config.lingunet_lstm)
         self.core = LingUNetCore(128, config.lingunet_channels, 2 * config.lingunet_lstm)
         self.out = nn.Conv2d(128, 1, 1)
@@ -120,12 +117,12 @@ class LingUNet(TurnByTurn):
 
     def initial_state(self, f: torch.Tensor) -> torch.Tensor:
         """Return H1_0: ones for LingUNet-e, F for LingUNet-i and single-shot."""
-        return torch.ones_like(f) if self.config.mode == 'e' else f
+        return self.explicit_start(f)
 
     def step(self, f: torch.Tensor, state: torch.Tensor, text: torch.Tensor,
              text_mask: torch.Tensor) -> torch.Tensor:
         """Advance the hidden map by one turn."""
-        x = f * state if self.config.mode == 'e' else state
+        x = self.explicit_input(f, state)
         return self.core(x, self.text(text, text_mask))
 
     def heatmap(self, state: torch.Tensor) -> torch.Tensor:

@@ -85,10 +85,11 @@ def run_metrics(run: Path, data: Path, split: str, style: str = 'floorplan',
                 and cached.get('data') == str(data) and cached.get('decode', 'argmax') == decode:
             return cached
     from dialoc_ros.model.evaluate import evaluate
+    from dialoc_ros.model.text import text_cache_dir
 
     model, config, _ = checkpoint.load(run / 'best.pt', device=device)
     metrics = evaluate(model, config, data, split, out, mode=_eval_mode(config), style=style,
-                       device=device, figures=False, cache_dir=Path('cache'),
+                       device=device, figures=False, cache_dir=text_cache_dir(),
                        progress=progress, decode=decode)
     metrics.update(checkpoint_sha256=digest, data=str(data))
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=1) + '\n')

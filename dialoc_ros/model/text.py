@@ -203,6 +203,11 @@ class TextCache:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             torch.save(self.entries, self.path)
 
+    def fill_keys(self, keys: Sequence[tuple[str, int]], progress: bool = True) -> None:
+        """Encode every (text, token limit) not cached yet, one pass per limit."""
+        for limit in sorted({k[1] for k in keys}):
+            self.fill([k[0] for k in keys if k[1] == limit], limit, progress=progress)
+
     def get(self, text: str, max_tokens: int) -> torch.Tensor:
         """Return the cached features of ``text``; it must have been filled."""
         return self.entries[(text, max_tokens)]

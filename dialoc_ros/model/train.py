@@ -16,7 +16,7 @@
 Training, top to bottom: data, model, optimiser, the epoch loop, validation, checkpoints.
 
 Run it as ``dialoc train --preset tiny-cpu --data ROOT --out RUN`` or, on several processes,
-``torchrun --nproc_per_node 2 -m dialoc_ros.model.train --preset tiny-cpu --data ROOT --out RUN``
+``torchrun --nproc_per_node 2 -m dialoc_ros.cli train --preset tiny-cpu --data ROOT --out RUN``
 (DistributedDataParallel: gloo on the CPU, NCCL on GPUs). The run folder gets ``config.json``,
 ``log.jsonl`` (one line per epoch: losses, validation metrics, time), ``best.pt`` (selected on
 ``train.select_split`` by ``train.select_metric``) and ``last.pt`` (for ``--resume``).
@@ -34,13 +34,14 @@ from typing import Any, Sequence
 from dialoc_ros.data.facts import BenchmarkFacts
 from dialoc_ros.data.way import WayDataset, WayFormatError
 from dialoc_ros.model import checkpoint
-from dialoc_ros.model.base import bf16_autocast, build_model, TurnByTurn
+from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.data import (
     Batch, collate, EpisodeDataset, MapStore, normalise, text_form_for, TurnBuckets)
 from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
+from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.losses import belief_target, dialoc_loss
-from dialoc_ros.model.text import fingerprint, TextCache, TextEncoder
+from dialoc_ros.model.text import fingerprint, text_cache_dir, TextCache, TextEncoder
 import torch
 import torch.distributed as dist
 
@@ -121,13 +122,13 @@ class EncodedMaps:
 
 
 def train(config: Config, data_root: Path | str, out: Path | str, resume: bool = False,
-          device: str = 'auto', cache_dir: Path | str = 'cache', progress: bool = True
+          device: str = 'auto', cache_dir: Path | str | None = None, progress: bool = True
           ) -> dict[str, Any]:
     """Train ``config`` on ``data_root`` into the run folder ``out``; return the summary."""
     from tqdm import tqdm
 
     cfg = config.train
-    out, cache_dir = Path(out), Path(cache_dir)
+    out, cache_dir = Path(out), text_cache_dir(cache_dir)
     distributed = int(os.environ.get('WORLD_SIZE', '1')) > 1
     dev = pick_device(device)
     if distributed:
@@ -166,8 +167,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                                 paraphrases=paraphrases, facts=facts)
     keys = train_data.text_keys()
     if main:
-        for limit in sorted({k[1] for k in keys}):
-            texts.fill([k[0] for k in keys if k[1] == limit], limit, progress=progress)
+        texts.fill_keys(keys, progress=progress)
     if distributed:
         dist.barrier()
         if not main:
@@ -208,12 +208,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                                                   warmup_cosine(cfg.warmup_steps, total_steps))
     start_epoch, best, step = 0, -math.inf, 0
     if resume and (out / 'last.pt').is_file():
-        state = torch.load(out / 'last.pt', map_location='cpu', weights_only=False)
-        saved = Config.from_dict(state['config'])
-        diff = checkpoint.arch_differences(saved.model, config.model)
-        if diff:
-            raise checkpoint.CheckpointError(f'{out / "last.pt"}: cannot resume with another '
-                                             f'architecture ({"; ".join(diff)})')
+        state = checkpoint.load_resume(out / 'last.pt', config.model)
         model.load_state_dict(state['model'])
         optimizer.load_state_dict(state['optimizer'])
         scheduler.load_state_dict(state['scheduler'])
@@ -289,9 +284,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                      f'{val["acc_pct"]["5"]:.1f}%' if val else '')
                   + (' (best)' if record.get('best') else '')
                   + f', {record["epoch_seconds"]:.0f} s')
-            torch.save({'config': config.to_dict(), 'model': model.state_dict(),
-                        'optimizer': optimizer.state_dict(), 'scheduler': scheduler.state_dict(),
-                        'epoch': epoch, 'best': best, 'step': step}, out / 'last.pt')
+            checkpoint.save_resume(out / 'last.pt', model, config, optimizer, scheduler,
+                                   epoch, best, step)
         if distributed:
             dist.barrier()
     summary = {'epochs': cfg.epochs, 'steps': step, 'world_size': world,
@@ -303,15 +297,3 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         dist.destroy_process_group()
     return summary
 
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point for ``python -m dialoc_ros.model.train`` (what torchrun runs)."""
-    import sys
-
-    from dialoc_ros.cli import main as cli_main
-
-    return cli_main(['train', *(sys.argv[1:] if argv is None else argv)])
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())
