@@ -102,8 +102,13 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
 def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 24,
                    repeats: int = 3) -> dict[str, Any]:
     """
-    Time a training step on random inputs: encoder fine-tuned or frozen, fp32 or bf16.
+    Time a training step on random inputs: encoder fine-tuned, frozen, or frozen with its
+    output cached per map (the tiny-cpu-bayes recipe), fp32 or bf16; and the turn padding.
 
+    Each row gives training samples (dialogs) per second at ``turns`` turns. ``padding`` gives
+    the turn steps a batch of ``batch`` dialogs costs per dialog under the synthetic
+    benchmark's turn-count distribution: padded to the longest of a random batch, or bucketed
+    by length (``train.bucket_turns``), where a batch costs its dialogs' mean.
     The model starts from random weights: a checkpoint's ``model.vit_weights`` names the file
     its ViT started from, which a timing does not need (and a bare clone does not have).
     """
@@ -118,7 +123,7 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
 
     precisions = ['fp32'] + (['bf16'] if cpu_has_bf16() else [])
     rows = []
-    for encoder, scale in (('fine-tuned', 1.0), ('frozen', 0.0)):
+    for encoder, scale in (('fine-tuned', 1.0), ('frozen', 0.0), ('cached', 0.0)):
         torch.manual_seed(0)
         model = build_model(replace(model_config, vit_weights='')).train()
         optimizer = torch.optim.AdamW(param_groups(model, 1e-4, scale), lr=1e-4)
@@ -127,10 +132,13 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
         masks = torch.ones(batch, turns, tokens, dtype=torch.bool)
         num_turns = torch.full((batch,), turns)
         centres = torch.rand(batch * turns, 2)
+        with torch.no_grad():
+            encoded = model.encode_map(maps) if encoder == 'cached' else None
         for precision in precisions:
             def step() -> None:
                 with bf16_autocast(precision == 'bf16', torch.device('cpu')):
-                    logits = model(maps, texts, masks)
+                    logits = model(maps, texts, masks) if encoded is None else \
+                        model.run(encoded, texts, masks)
                 targets = gaussian_target(centres, torch.full_like(centres, 0.05),
                                           logits.shape[-2:]).view(logits.shape)
                 loss, _ = dialoc_loss(logits.float(), targets, num_turns, 1.0, 1.0)
@@ -138,9 +146,28 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
                 loss.backward()
                 optimizer.step()
             step()                                       # warm-up: allocations, AdamW state
-            rows.append({'encoder': encoder, 'precision': precision,
-                         **stats_ms(_timed(step, repeats))})
-    return {'batch': batch, 'turns': turns, 'steps': rows}
+            timing = stats_ms(_timed(step, repeats))
+            rows.append({'encoder': encoder, 'precision': precision, **timing,
+                         'samples_per_s': round(1000.0 * batch / timing['median_ms'], 2)})
+    return {'batch': batch, 'turns': turns, 'steps': rows, 'padding': turn_padding(batch)}
+
+
+def turn_padding(batch: int) -> dict[str, float]:
+    """
+    Return the expected turn steps per dialog: random batches padded to their longest, or not.
+
+    Under the generator's turn-count distribution (``dialogs.TURN_COUNT_P``), exactly: the
+    expected maximum of ``batch`` draws against their mean.
+    """
+    from dialoc_ros.data.synth.dialogs import TURN_COUNT_P
+
+    counts = sorted(TURN_COUNT_P)
+    p = np.array([TURN_COUNT_P[t] for t in counts])
+    below = np.cumsum(p) ** batch                        # P(max <= t)
+    expected_max = float(sum(t * (b - a) for t, a, b in zip(counts, [0.0, *below[:-1]], below)))
+    mean = float(p @ np.array(counts))
+    return {'random_batches': round(expected_max, 3), 'bucketed': round(mean, 3),
+            'ratio': round(expected_max / mean, 3)}
 
 
 def benchmark_grid(map_path: Path | str | None = None) -> tuple[np.ndarray, float, tuple]:
@@ -441,7 +468,11 @@ def format_bench(figures: dict[str, Any]) -> str:
                      f'{t["turns"]} turns:')
         for r in t['steps']:
             lines.append(f'  map encoder {r["encoder"]:<10} {r["precision"]}: median '
-                         f'{r["median_ms"]} ms (p95 {r["p95_ms"]})')
+                         f'{r["median_ms"]} ms (p95 {r["p95_ms"]}), {r["samples_per_s"]} '
+                         'dialogs/s')
+        pad = t['padding']
+        lines.append(f'  turn steps per dialog: {pad["random_batches"]} in random batches, '
+                     f'{pad["bucketed"]} bucketed by length ({pad["ratio"]}x fewer)')
     n = figures['node']
     lines.append(f'node end to end over {n["turns"]} turns on {n.get("map", "?")}: median '
                  f'{n["median_ms"]} ms, p95 {n["p95_ms"]} ms; node peak RSS '
