@@ -4,7 +4,8 @@
 The map is a map_server YAML (with its PGM or PNG), a WAY floor plan
 (``ROOT/floorplans/floor_F/SCAN_F.png``, whose scale and waypoints come from the dataset), or
 any image with ``--resolution``. Turns are read from standard input, one per line; after each
-the pose, the top hypotheses and the latency are printed and the overlay is written as a PNG.
+the pose, the top hypotheses, the latency and the bank question that should narrow the belief
+most are printed, and the overlay is written as a PNG.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
     """Run the session over the turns read from ``turns``; return the number applied."""
     from PIL import Image
 
+    from dialoc_ros.localizer.choose import QuestionChooser
     from dialoc_ros.localizer.session import LocalizerSession, TurnError
 
     grid, way_waypoints = load_any_map(map_path, resolution_m)
@@ -68,6 +70,8 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
     session.set_map(grid)
     points = read_waypoints(waypoints) if waypoints else way_waypoints
     dropped = session.set_waypoints(points)
+    chooser = QuestionChooser(session)
+    chooser.prepare()
     out.mkdir(parents=True, exist_ok=True)
     print(f'map {grid.cols} x {grid.rows} cells at {grid.resolution_m:.4f} m/cell, '
           f'{len(session.waypoints_xy)} waypoints' + (f' ({dropped} off the map ignored)'
@@ -93,4 +97,7 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
         path = out / f'turn_{belief.turn:02d}.png'
         Image.fromarray(overlay_rgb(grid.rgb, belief.heatmap)).save(path)
         print(f'  overlay: {path}', file=echo, flush=True)
+        s = chooser.suggest(belief.probabilities)
+        print(f'  next question: {s.wording} (expected gain {s.gain:.2f} nats, '
+              f'{s.seconds * 1000:.0f} ms)', file=echo, flush=True)
     return applied

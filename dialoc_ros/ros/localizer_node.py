@@ -5,7 +5,9 @@ Inputs ``map`` (nav_msgs/OccupancyGrid) or ``map_image`` (sensor_msgs/Image with
 ``map_image.*`` parameters), optional ``waypoints`` (geometry_msgs/PoseArray) and ``dialog``
 (std_msgs/String, one message per turn). After every applied turn it publishes, in the map's
 frame, ``~/pose``, ``~/pose_with_covariance``, ``~/hypotheses``, ``~/heatmap``,
-``~/heatmap_overlay`` and ``~/belief_grid``; ``/diagnostics`` once a second; ``~/reset``
+``~/heatmap_overlay``, ``~/belief_grid`` and, while someone listens, ``~/suggested_question``
+(the bank question expected to narrow the belief most); ``/diagnostics`` once a second;
+``~/reset``
 clears the dialog. The node only translates messages: the work is in
 :class:`dialoc_ros.localizer.session.LocalizerSession`.
 """
@@ -19,7 +21,9 @@ import math
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dialoc_ros.localizer.choose import QuestionChooser
 from dialoc_ros.localizer.maps import GridMap, MapError
+from dialoc_ros.localizer.questions import match_question
 from dialoc_ros.localizer.session import LocalizerSession, TurnError
 from dialoc_ros.model.checkpoint import CheckpointError
 from dialoc_ros.ros import conversions
@@ -107,6 +111,10 @@ class LocalizerNode(Node):
         self._turns_ignored = 0
         self._warned: set[str] = set()
         self.maps_received = 0             # every map message, used or not (for replay)
+        self.chooser = QuestionChooser(self.session)
+        self._chooser_for: tuple = ()
+        self._asked: list[str] = []
+        self._suggestion = None
         self.waypoints_received = 0
 
         source = self.get_parameter('map_source').value
@@ -127,6 +135,7 @@ class LocalizerNode(Node):
         volatile = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_heatmap = self.create_publisher(Image, '~/heatmap', volatile)
         self.pub_overlay = self.create_publisher(Image, '~/heatmap_overlay', volatile)
+        self.pub_question = self.create_publisher(String, '~/suggested_question', out)
         self.pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -192,7 +201,7 @@ class LocalizerNode(Node):
         if self._map_digest and self.session.turns:
             self.get_logger().info('new map mid-dialog: the dialog state is reset')
         self.session.set_map(grid)
-        self.map_frame, self._map_digest = frame, digest
+        self.map_frame, self._map_digest, self._asked = frame, digest, []
         self.get_logger().info(f'map {grid.cols} x {grid.rows} cells at '
                                f'{grid.resolution_m:.3f} m in frame {frame!r}; encoded in '
                                f'{self.session.map_encode_s * 1000:.0f} ms')
@@ -248,10 +257,13 @@ class LocalizerNode(Node):
         self._waypoints_dropped = (0, 0)
         self._turns_applied += 1
         self._last_latency_s = belief.latency_s
+        asked = match_question(text.split('\n')[0]) if text.startswith('Locator:') else None
+        self._asked += [asked.qid] if asked is not None else []
         self._publish(belief)
 
     def _on_reset(self, request, response):
         self.session.reset()
+        self._asked = []
         response.success = True
         response.message = 'dialog state cleared' + ('' if self.session.map else
                                                      ' (no map yet)')
@@ -279,6 +291,14 @@ class LocalizerNode(Node):
             self.pub_heatmap.publish(conversions.heatmap_image(header, belief.heatmap))
         if self.pub_overlay.get_subscription_count():
             self.pub_overlay.publish(conversions.overlay_image(header, grid.rgb, belief.heatmap))
+        # Only for a listener: the first turn on a map reads every bank answer (seconds).
+        if self.pub_question.get_subscription_count():
+            key = (self._map_digest, id(self.session.waypoints_xy))
+            if key != self._chooser_for:        # a new map or new waypoints: read the bank
+                self.chooser.prepare()
+                self._chooser_for = key
+            self._suggestion = self.chooser.suggest(belief.probabilities, self._asked)
+            self.pub_question.publish(String(data=self._suggestion.wording))
 
     def _publish_diagnostics(self) -> None:
         s = self.session
@@ -293,6 +313,10 @@ class LocalizerNode(Node):
                   'map_encode_ms': f'{s.map_encode_s * 1000:.1f}',
                   'model': f'{s.config.model.arch}-{s.config.model.mode}',
                   'checkpoint': s.checkpoint, 'device': str(s.device)}
+        if self._suggestion is not None:
+            values.update(suggested_question=self._suggestion.question.qid,
+                          suggested_question_gain_nats=f'{self._suggestion.gain:.4f}',
+                          suggest_ms=f'{self._suggestion.seconds * 1000:.1f}')
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

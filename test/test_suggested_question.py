@@ -1,0 +1,74 @@
+"""The suggested question in the node (topic, diagnostics) and in ``dialoc localize``."""
+
+import io
+
+from diagnostic_msgs.msg import DiagnosticArray
+from dialoc_ros.data.way import WayDataset
+from dialoc_ros.localizer.questions import bank
+from dialoc_ros.localizer.terminal import localize
+from std_msgs.msg import String
+from test_node import Graph, occupancy_grid
+
+
+def _listen(graph, topic, kind):
+    received = []
+    graph.probe.create_subscription(kind, topic, received.append, 10)
+    return received
+
+
+def test_a_suggested_question_after_every_turn(tiny_checkpoint):
+    """Check one bank question per turn, never the one just asked, and its gain."""
+    graph = Graph(tiny_checkpoint)
+    try:
+        questions = _listen(graph, '/dialoc_localizer/suggested_question', String)
+        diagnostics = _listen(graph, '/diagnostics', DiagnosticArray)
+        graph.map_pub.publish(occupancy_grid())
+        assert graph.wait(lambda: graph.node.session.map is not None)
+        graph.node.chooser.warm()       # what the first suggestion costs once per process
+        assert graph.wait(lambda: graph.node.pub_question.get_subscription_count() > 0)
+        wordings = {w: q.qid for q in bank() for w in q.wordings}
+        graph.say('Locator: what kind of room is it?\nObserver: a kitchen')
+        assert graph.wait(lambda: len(questions) == 1, 30.0)
+        assert wordings[questions[0].data] != 'type'
+        first = wordings[questions[0].data]
+        graph.say(f'Locator: {questions[0].data}\nObserver: i see a red sofa')
+        assert graph.wait(lambda: len(questions) == 2)
+        assert wordings[questions[1].data] not in ('type', first)
+        graph.node._publish_diagnostics()
+
+        def latest():
+            return [{kv.key: kv.value for s in d.status for kv in s.values}
+                    for d in diagnostics if d.status]
+
+        assert graph.wait(lambda: any(v.get('suggested_question') == wordings[
+            questions[1].data] for v in latest()))
+        values = next(v for v in latest() if 'suggested_question_gain_nats' in v)
+        assert float(values['suggested_question_gain_nats']) >= 0.0
+    finally:
+        graph.close()
+
+
+def test_no_question_work_without_a_listener(tiny_checkpoint):
+    """Check the node reads no bank answers while nobody subscribes to the question."""
+    graph = Graph(tiny_checkpoint)
+    try:
+        graph.map_pub.publish(occupancy_grid())
+        assert graph.wait(lambda: graph.node.session.map is not None)
+        graph.say('Observer: a kitchen')
+        assert graph.node.chooser.answer_model is None and graph.node._suggestion is None
+    finally:
+        graph.close()
+
+
+def test_localize_prints_the_next_question(tiny_synth, tiny_checkpoint, tmp_path):
+    """Check dialoc localize prints a bank question after each turn."""
+    scan = WayDataset(tiny_synth).scans[0]
+    echo = io.StringIO()
+    turns = io.StringIO('Locator: which room are you in?\\nObserver: a bedroom\nObserver: a bed\n')
+    assert localize(tiny_synth / 'floorplans' / 'floor_0' / f'{scan}_0.png', turns,
+                    tmp_path / 'out', checkpoint=str(tiny_checkpoint), echo=echo) == 2
+    lines = [line for line in echo.getvalue().splitlines() if 'next question:' in line]
+    wordings = {w for q in bank() for w in q.wordings}
+    assert len(lines) == 2
+    assert all(line.split('next question: ')[1].split(' (expected gain')[0] in wordings
+               for line in lines)
