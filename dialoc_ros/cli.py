@@ -574,14 +574,42 @@ def add_bag(sub: Subparsers) -> None:
     """``dialoc bag convert`` and ``dialoc bag replay``."""
     from dialoc_ros.ros.bags import MAP_STYLES as BAG_MAP_STYLES
 
-    p = add('coop', cmd_coop, 'cooperative localization: the locator chooses the next question')
+    bag = sub.add_parser('bag', help='MCAP dialog bags: convert WAY episodes, replay them',
+                         description='MCAP rosbag2 bags of WAY episodes.')
+    bag_sub = bag.add_subparsers(dest='bag_command', required=True, metavar='BAGCOMMAND')
+    p = _command(bag_sub, 'convert', cmd_bag_convert, 'one bag per WAY episode',
+                 DATA, SPLIT, QUIET)
+    p.add_argument('--out', required=True, help='folder for the bags')
+    p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
+    p.add_argument('--episodes', nargs='+', metavar='ID', help='only these episodeIds')
+    p.add_argument('--map-style', choices=BAG_MAP_STYLES, default='both',
+                   help='record /map_image, /map or both (default both)')
+    p = _command(bag_sub, 'replay', cmd_bag_replay, 'play bags into the localizer node, score it',
+                 CHECKPOINT, LOCALIZER_DECODE, QUIET)
+    p.add_argument('bags', nargs='+', help='episode bag folders')
+    p.add_argument('--out', help='folder for results, output bags, strips (lock-step)')
+    p.add_argument('--map-source', choices=('image', 'grid'), default='image',
+                   help='map the node uses when a bag has both (default image)')
+    p.add_argument('--images', action='store_true',
+                   help='also record the full-resolution heatmap and overlay images (slower)')
+    p.add_argument('--realtime', action='store_true',
+                   help="publish onto the live ROS graph with the bag's timing and /clock "
+                   '(for a running robot stack) instead of the in-process lock-step replay')
+    p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
+
+
+def add_coop(sub: Subparsers) -> None:
+    """``dialoc coop``."""
+    p = _command(sub, 'coop', cmd_coop,
+                 'cooperative localization: the locator chooses the next question',
+                 CHECKPOINT, QUIET)
     p.add_argument('--data', required=True, help='synthetic benchmark root (dialoc synth)')
-    p.add_argument('--split', default='valUnseen', help='split (default valUnseen)')
+    p.add_argument('--split', default='valUnseen', choices=SPLITS,
+                   help='split (default valUnseen)')
     p.add_argument('--turns', type=int, default=3, help='turns per episode (default 3)')
     p.add_argument('--policy', nargs='+', choices=('chosen', 'dataset', 'random'),
                    default=['chosen', 'dataset', 'random'], help='policies (default: all)')
     p.add_argument('--out', required=True, help='folder for metrics, predictions, figure')
-    p.add_argument('--checkpoint', default='default', help='checkpoint, or "default"')
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
     p.add_argument('--decode', choices=DECODERS, default='argmax',
                    help='belief to waypoint, as in dialoc eval (default: argmax)')
@@ -598,36 +626,6 @@ def add_bag(sub: Subparsers) -> None:
                    help='only these bank questions for chosen and random (default: all)')
     p.add_argument('--threads', type=int, default=0, help='torch threads (0: its default)')
     p.add_argument('--device', default='cpu', help='cpu or cuda')
-    p.add_argument('--quiet', action='store_true', help='no progress bar')
-
-    bag = sub.add_parser('bag', help='MCAP dialog bags: convert WAY episodes, replay them',
-                         description='MCAP rosbag2 bags of WAY episodes.')
-    bag_sub = bag.add_subparsers(dest='bag_command', required=True, metavar='BAGCOMMAND')
-    p = _command(bag_sub, 'convert', cmd_bag_convert, 'one bag per WAY episode',
-                 DATA, SPLIT, QUIET)
-    p.add_argument('--out', required=True, help='folder for the bags')
-    p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
-    p.add_argument('--episodes', nargs='+', metavar='ID', help='only these episodeIds')
-    p.add_argument('--dialogs', metavar='FILE',
-                   help="evaluate this file's episodes (WAY schema, buildings of --split) "
-                   "instead of the split's; 'handwritten' for the bundled hand-written set")
-    p.add_argument('--swap-dialogs', action='store_true',
-                   help='control for --dialogs: each episode gets the dialog of another spot '
-                   'of the same building, ground truth kept')
-    p.add_argument('--map-style', choices=BAG_MAP_STYLES, default='both',
-                   help='record /map_image, /map or both (default both)')
-    p = _command(bag_sub, 'replay', cmd_bag_replay, 'play bags into the localizer node, score it',
-                 CHECKPOINT, LOCALIZER_DECODE, QUIET)
-    p.add_argument('bags', nargs='+', help='episode bag folders')
-    p.add_argument('--out', help='folder for results, output bags, strips (lock-step)')
-    p.add_argument('--map-source', choices=('image', 'grid'), default='image',
-                   help='map the node uses when a bag has both (default image)')
-    p.add_argument('--images', action='store_true',
-                   help='also record the full-resolution heatmap and overlay images (slower)')
-    p.add_argument('--realtime', action='store_true',
-                   help="publish onto the live ROS graph with the bag's timing and /clock "
-                   '(for a running robot stack) instead of the in-process lock-step replay')
-    p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
 
 
 def add_bench(sub: Subparsers) -> None:
@@ -668,7 +666,7 @@ def add_demo(sub: Subparsers) -> None:
 # an ``add_<name>`` and a line here.
 COMMANDS: tuple[Callable[[Subparsers], None], ...] = (
     add_synth, add_score, add_baseline, add_show, add_train, add_pretrain, add_eval,
-    add_tables, add_localize, add_bag, add_bench, add_soak, add_demo)
+    add_tables, add_localize, add_bag, add_coop, add_bench, add_soak, add_demo)
 
 
 def build_parser() -> argparse.ArgumentParser:
