@@ -166,14 +166,17 @@ def score_beliefs(dataset: WayDataset, beliefs: list[EpisodeBelief], per_turn: b
 
 
 def against_ceiling(dataset: WayDataset, split: str, beliefs: list[EpisodeBelief]
-                    ) -> dict[str, Any]:
+                    ) -> dict[str, Any] | None:
     """
     Read beliefs against the ceiling (:mod:`dialoc_ros.data.ceiling`), with the centre per turn.
 
     Only scoring reads the facts; the beliefs were made from the map and the dialog alone.
+    None when some episode has no facts (dialogs written by hand, for instance).
     """
     episodes = [b.episode for b in beliefs]
     facts = BenchmarkFacts(dataset.root, split)
+    if not all(e.episode_id in facts for e in episodes):
+        return None
     report = ceiling_report(dataset, episodes, to_predictions(beliefs, per_turn=True), facts)
     centre = score_episodes(dataset, episodes, baseline_predictions(dataset, episodes, 'center'),
                             'centre')
@@ -251,8 +254,10 @@ def _write_evaluation(beliefs: list[EpisodeBelief], dataset: WayDataset, config:
     """Score decoded beliefs and write predictions, metrics and figures to ``out``."""
     per_turn = mode == 'multi'
     metrics = score_beliefs(dataset, beliefs, per_turn)
-    if per_turn and has_facts(data_root, split):
-        metrics['ceiling'] = against_ceiling(dataset, split, beliefs)
+    report = against_ceiling(dataset, split, beliefs) if per_turn and \
+        has_facts(data_root, split) else None
+    if report is not None:
+        metrics['ceiling'] = report
     metrics.update(split=split, mode=mode, map_style=style, decode=decode,
                    arch=config.model.arch,
                    model_mode=config.model.mode,
