@@ -18,6 +18,7 @@ import json
 
 from dialoc_ros.bench import bench_model, format_bench
 from dialoc_ros.cli import main
+import pytest
 
 
 def test_bench_model_shapes(tiny_checkpoint, text_encoder):
@@ -46,8 +47,9 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
     steps = figures['training_step']['steps']
     precisions = ['fp32', 'bf16'] if figures['machine']['native_bf16'] else ['fp32']
     assert [(r['encoder'], r['precision']) for r in steps] == [
-        (e, p) for e in ('fine-tuned', 'frozen') for p in precisions]
-    assert all(r['median_ms'] > 0 for r in steps)
+        (e, p) for e in ('fine-tuned', 'frozen', 'cached') for p in precisions]
+    assert all(r['median_ms'] > 0 and r['samples_per_s'] > 0 for r in steps)
+    assert figures['training_step']['padding']['ratio'] > 1.0
     printed = capsys.readouterr().out
     assert 'node end to end' in printed and 'map encoder frozen' in printed
     assert 'incremental' in format_bench(figures)
@@ -62,7 +64,19 @@ def test_bench_training_needs_no_weights_file(tmp_path):
 
     config = replace(preset('test').model, vit_weights=str(tmp_path / 'gone' / 'vit.pt'))
     figures = bench_training(config, batch=2, turns=2, tokens=4, repeats=1)
-    assert {r['encoder'] for r in figures['steps']} == {'fine-tuned', 'frozen'}
+    assert {r['encoder'] for r in figures['steps']} == {'fine-tuned', 'frozen', 'cached'}
+
+
+def test_turn_padding_against_a_hand_computed_case():
+    """Check the expected longest dialog of a batch: one dialog is its mean, two by hand."""
+    from dialoc_ros.bench import turn_padding
+    from dialoc_ros.data.synth.dialogs import TURN_COUNT_P
+
+    one = turn_padding(1)
+    assert one['random_batches'] == pytest.approx(one['bucketed']) and one['ratio'] == 1.0
+    two = sum(max(a, b) * pa * pb for a, pa in TURN_COUNT_P.items()
+              for b, pb in TURN_COUNT_P.items())
+    assert turn_padding(2)['random_batches'] == pytest.approx(two, abs=1e-3)
 
 
 def test_percentile_is_nearest_rank():
