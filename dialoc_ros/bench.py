@@ -102,8 +102,10 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
 def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 24,
                    repeats: int = 3) -> dict[str, Any]:
     """
-    Time a training step on random inputs: encoder fine-tuned, frozen, or frozen with its
-    output cached per map (the tiny-cpu-bayes recipe), fp32 or bf16; and the turn padding.
+    Time a training step on random inputs, and count the turn padding.
+
+    The map encoder is fine-tuned, frozen, or frozen with its output cached per map (the
+    tiny-cpu-bayes recipe); fp32, and bf16 where the CPU has it natively.
 
     Each row gives training samples (dialogs) per second at ``turns`` turns. ``padding`` gives
     the turn steps a batch of ``batch`` dialogs costs per dialog under the synthetic

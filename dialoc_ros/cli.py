@@ -30,8 +30,8 @@ from typing import Any, Callable, Sequence
 import warnings
 
 from dialoc_ros.data.scoring import DECODERS
-from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.data.way import MAP_STYLES, SPLITS
+from dialoc_ros.localizer import DEFAULT_DECODE
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -424,7 +424,7 @@ DECODE = _option('--decode', choices=DECODERS, default='argmax',
 # What the localizer's pose is taken by (the node's `decode`; dialoc localize, bag replay, demo).
 LOCALIZER_DECODE = _option('--decode', choices=DECODERS, default=DEFAULT_DECODE,
                            help=f'belief to pose: {", ".join(DECODERS)} (default '
-                                f'{DEFAULT_DECODE}, the node\'s)')
+                                f'{DEFAULT_DECODE}, as the node)')
 JSON = _option('--json', help='also write the figures to this JSON file')
 CACHE = _option('--cache', default=None,
                 help='folder for cached text features (default: $DIALOC_CACHE_DIR, else '

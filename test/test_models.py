@@ -17,8 +17,8 @@
 from dataclasses import replace
 
 from dialoc_ros.model import checkpoint
-from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.config import Config, override, preset
+from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.text import pad_features, TextCache
 import pytest
 import torch

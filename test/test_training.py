@@ -23,9 +23,9 @@ import sys
 from dialoc_ros.cli import main
 from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
-from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.config import override, preset
 from dialoc_ros.model.data import augment, collate, EpisodeDataset, MapStore, normalise
+from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.losses import dialoc_loss, gaussian_target
 from dialoc_ros.model.text import TextCache
 import numpy as np

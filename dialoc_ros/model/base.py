@@ -64,7 +64,7 @@ def bf16_autocast(wanted: bool, device: torch.device) -> AbstractContextManager:
 
 
 def resnet_stages() -> nn.Sequential:
-    """ResNet18 up to layer2 (128 channels at 1/8): LingUNet's image encoder, DiaLoc's hybrid stem."""
+    """Build ResNet18 up to layer2 (128 channels, 1/8): LingUNet's encoder, DiaLoc's stem."""
     from torchvision.models import resnet18
 
     r = resnet18(weights=None)
@@ -95,7 +95,7 @@ class TurnByTurn(nn.Module):
 
     def explicit_start(self, encoded: torch.Tensor) -> torch.Tensor:
         """
-        The -e/-i state rule's start: ones for the explicit (-e) models, the encoding itself else.
+        Start the -e/-i state rule: ones for the explicit (-e) models, the encoding itself else.
 
         DiaLoc-e has S_0 = 1 and LingUNet-e H1_0 = 1; DiaLoc-i, LingUNet-i and single-shot start
         from V (or F).
@@ -103,7 +103,7 @@ class TurnByTurn(nn.Module):
         return torch.ones_like(encoded) if self.config.mode == 'e' else encoded
 
     def explicit_input(self, encoded: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """The -e/-i state rule's step input: V * S_{t-1} for the explicit models, S_{t-1} else."""
+        """Give the -e/-i state rule's step input: V * S_{t-1} explicit (-e), S_{t-1} else."""
         return encoded * state if self.config.mode == 'e' else state
 
     def step(self, encoded: torch.Tensor, state: torch.Tensor, text: torch.Tensor,
@@ -135,4 +135,3 @@ class TurnByTurn(nn.Module):
             state = self.step(encoded, state, texts[:, t], text_masks[:, t])
             out.append(self.heatmap(state))
         return torch.stack(out, dim=1)
-

@@ -31,8 +31,8 @@ import platform
 from typing import Any
 
 from dialoc_ros.model.base import TurnByTurn
-from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.config import Config, ModelConfig
+from dialoc_ros.model.factory import build_model
 import torch
 
 FORMAT = 'dialoc_ros.checkpoint/1'

@@ -224,8 +224,7 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     is ``argmax``. Given several rules, the beliefs are computed once and each rule writes to
     ``out/<rule>/``; the result is then {rule: metrics}. ``episodes`` replaces the split's own
     (hand-written dialogs of its buildings, :mod:`dialoc_ros.data.handwritten`);
-    ``episode_ids`` keeps only those episodes (before ``limit``). ``episodes`` replaces the split's own, e.g. hand-written dialogs of its
-    buildings (``dialoc_ros.data.handwritten``).
+    ``episode_ids`` keeps only those episodes (before ``limit``).
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)

@@ -29,7 +29,7 @@ import math
 import os
 from pathlib import Path
 import time
-from typing import Any, Sequence
+from typing import Any
 
 from dialoc_ros.data.facts import BenchmarkFacts
 from dialoc_ros.data.way import WayDataset, WayFormatError
@@ -296,4 +296,3 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     if distributed:
         dist.destroy_process_group()
     return summary
-

@@ -51,9 +51,9 @@ def replay(bags: Sequence[Path | str], out: Path | str, checkpoint: str = 'defau
            progress: bool = True, images: bool = False, decode: str | None = None
            ) -> dict[str, Any]:
     """
+    Replay ``bags`` into a localizer node; write output bags, results and strips.
 
     ``decode`` is the node's rule from belief to pose (its default when None).
-    Replay ``bags`` into a localizer node; write output bags, results and strips.
 
     ``map_source`` picks the node's map input when a bag has both: 'image' (the floor plan,
     the default) or 'grid' (the occupancy map); the graph runs on its own DDS domain.

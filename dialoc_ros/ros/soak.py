@@ -40,7 +40,6 @@ from typing import Any, Iterator
 from dialoc_ros.data.way import Episode, WayDataset
 from dialoc_ros.ros.harness import (
     Driver, initialpose_problem, NodeProcessError, OUTPUTS, start_node, stop_node, vm_rss_mb)
-import numpy as np
 
 HANDOFF_CONFIDENCE = 0.5
 
