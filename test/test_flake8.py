@@ -14,13 +14,31 @@
 
 """The ament flake8 linter over the package and its tests (ROS 2 style: 99 columns, quotes)."""
 
-from ament_flake8.main import main_with_errors
+import json
+from pathlib import Path
+import subprocess
+import sys
+
 import pytest
+
+# flake8 checks files in forked worker processes. Forked from this test process, which holds
+# torch's, OpenCV's and rclpy's threads by the time the suite reaches this test, the workers
+# crashed in a loop; a fresh interpreter forks safely.
+CHECK = """
+import json
+from ament_flake8.main import main_with_errors
+rc, errors = main_with_errors(argv=['dialoc_ros', 'test', 'setup.py'])
+print(json.dumps([rc, errors]))
+"""
 
 
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
     """Check code style with the ament flake8 configuration."""
-    rc, errors = main_with_errors(argv=['dialoc_ros', 'test', 'setup.py'])
+    root = Path(__file__).resolve().parents[1]
+    result = subprocess.run([sys.executable, '-c', CHECK], capture_output=True, text=True,
+                            cwd=root, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    rc, errors = json.loads(result.stdout.strip().splitlines()[-1])
     assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)
