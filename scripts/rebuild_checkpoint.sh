@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe). On a 2-core CPU in fp32
-# the text features take about 15 minutes and training about 20 minutes an epoch.
+# Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe, 3 epochs). On a 2-core CPU
+# in fp32 the text features take about 15 minutes and an epoch about 30 minutes. The bundled run
+# trained its first two epochs under a 4-epoch schedule and was resumed for the third with
+# train.epochs=3, so this script's single 3-epoch run is close to it, not identical.
 #   1. the training benchmark, seed 100: 300 buildings, 30000 episodes (skipped when it exists);
 #   2. the selection benchmark, seed 3 (24 unseen buildings, 1000 episodes; skipped when it
 #      exists): epochs are chosen on its valUnseen, Acc@5 under the acc5 decode;
@@ -33,7 +35,7 @@ PY
 fi
 .venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/bayes_post \
   --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=0 \
-  --set train.threads=1 --set train.paraphrase_p=0 "$@"
+  --set train.threads=1 --set train.paraphrase_p=0 --set train.epochs=3 "$@"
 mkdir -p dialoc_ros/checkpoints
 cp runs/bayes_post/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

@@ -35,14 +35,17 @@ def bundled():
 
 
 def test_bundled_checkpoint_is_the_documented_model(bundled):
-    """Check ``default`` is DiaLoc-e of the tiny-cpu preset, loadable with no other file."""
+    """Check ``default`` is DiaLoc-e of the tiny-cpu-bayes preset, loadable with no other file."""
     model, config, meta = bundled
-    assert (config.model.arch, config.model.mode) == ('dialoc', 'e')
-    tiny = preset('tiny-cpu')
-    assert replace(config.model, vit_weights='') == tiny.model
-    # scripts/rebuild_checkpoint.sh's overrides of the preset: a frozen ViT, 15 epochs, seed 0.
-    assert config.train.map_style == 'mixed' and config.train.encoder_lr_scale == 0
-    assert (config.train.epochs, config.train.seed) == (15, 0)
+    assert (config.model.arch, config.model.mode, config.model.accumulate) == \
+        ('dialoc', 'e', 'bayes')
+    recipe = preset('tiny-cpu-bayes')
+    assert replace(config.model, vit_weights='') == recipe.model
+    # scripts/rebuild_checkpoint.sh's overrides of the preset: 3 epochs, seed 0, selection on
+    # the seed-3 benchmark, one thread, no paraphrases.
+    assert config.train.target == 'posterior' and config.train.encoder_lr_scale == 0
+    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (3, 0, 0.0)
+    assert config.train.select_root == 'data/synth3' and config.train.select_decode == 'acc5'
     assert not model.training and {'epoch', 'metrics', 'versions'} <= set(meta)
 
 

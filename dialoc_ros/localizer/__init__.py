@@ -17,4 +17,4 @@
 # The rule that turns the belief into the pose, for the node, dialoc localize, bag replay and
 # demo alike (one of dialoc_ros.data.scoring.DECODERS): change it here. Kept in this light module
 # so that the CLI can show it without importing torch.
-DEFAULT_DECODE = 'argmax'
+DEFAULT_DECODE = 'acc5'

@@ -301,7 +301,7 @@ PRESETS: dict[str, Config] = {
                           fusion_depth=1, fusion_heads=3, head_channels=48,
                           accumulate='bayes', lingunet_map_hw=(228, 390),
                           lingunet_channels=48, lingunet_lstm=128),
-        train=TrainConfig(epochs=4, batch_size=16, lr=5e-4, encoder_lr_scale=0.0,
+        train=TrainConfig(epochs=3, batch_size=16, lr=5e-4, encoder_lr_scale=0.0,
                           weight_decay=0.05, warmup_steps=200, sigma_m=1.0, alpha=1.0,
                           beta=0.0, target='posterior', target_truth_weight=0.25,
                           map_style='mixed', paraphrase_p=0.3, augment=False,
