@@ -31,13 +31,13 @@ Measured on the machine it runs on, with the threads torch uses; prints a table 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 import resource
 import statistics
 import time
 from typing import Any, Callable
 
+from dialoc_ros.data.timing import stats_ms
 import numpy as np
 
 TURN = ('Locator: what do you see around you?\nObserver: i am in a bedroom, there is a red bed '
@@ -51,18 +51,6 @@ def _timed(fn: Callable[[], Any], repeats: int) -> list[float]:
         fn()
         out.append(time.perf_counter() - started)
     return out
-
-
-def percentile(values, q: float) -> float:
-    """Return the nearest-rank percentile ``q`` of the values (the largest when there are few)."""
-    v = sorted(values)
-    return float(v[min(len(v) - 1, max(0, math.ceil(q / 100.0 * len(v)) - 1))])
-
-
-def stats_ms(values: list[float]) -> dict[str, float]:
-    """Median and nearest-rank p95 of durations in seconds, in milliseconds: every timing's."""
-    return {'median_ms': round(1000 * statistics.median(values), 2),
-            'p95_ms': round(1000 * percentile(values, 95), 2)}
 
 
 def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> dict[str, Any]:

@@ -81,7 +81,7 @@ def test_turn_padding_against_a_hand_computed_case():
 
 def test_percentile_is_nearest_rank():
     """Check p95 is an observed value, the largest of a few, never below the median."""
-    from dialoc_ros.bench import percentile
+    from dialoc_ros.data.timing import percentile
 
     assert percentile([3.0, 1.0], 95) == 3.0
     assert percentile(list(range(1, 201)), 95) == 190

@@ -200,7 +200,7 @@ def soak(data: Path | str | None = None, episodes: int = 300, checkpoint: str = 
             result.node_errors.append(text[text.index('Traceback'):][:2000])
         tmp.cleanup()
     if latencies:
-        from dialoc_ros.bench import stats_ms
+        from dialoc_ros.data.timing import stats_ms
 
         stats = stats_ms(latencies)
         result.latency_ms = {'median': stats['median_ms'], 'p95': stats['p95_ms']}
