@@ -569,7 +569,7 @@ def test_main_exits_1_with_one_line_for_a_bad_value(tiny_checkpoint):
 
 
 def test_sigterm_during_start_up_ends_without_a_traceback(tiny_checkpoint):
-    """Check SIGTERM while the checkpoint loads gives one line and no traceback."""
+    """Check SIGTERM while the checkpoint loads gives one line, no traceback, exit 1."""
     prelude = ('import os, signal\n'
                'from dialoc_ros.localizer import session\n'
                'original = session.LocalizerSession.__init__\n'
@@ -580,7 +580,7 @@ def test_sigterm_during_start_up_ends_without_a_traceback(tiny_checkpoint):
     result = _run_main(['-p', f'checkpoint:={tiny_checkpoint}'], prelude)
     output = result.stdout + result.stderr
     assert 'Traceback' not in output, output[-3000:]
-    assert result.returncode == 0 and 'stopped during start-up' in output
+    assert result.returncode == 1 and 'stopped during start-up' in output
 
 
 def test_a_prefix_only_turn_is_ignored(graph):

@@ -684,8 +684,9 @@ def main(args: list[str] | None = None) -> int:
         with unless_shut_down(node.context):
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        if node is None:
+        if node is None:                           # it never started: as a failed start
             logger.info('stopped during start-up')
+            return 1
     except StartupError as e:
         logger.fatal(f'cannot start: {e}')
         return 1
@@ -693,6 +694,7 @@ def main(args: list[str] | None = None) -> int:
         if rclpy.ok():
             raise
         logger.info(f'stopped during start-up ({type(e).__name__})')
+        return 1
     finally:
         if node is not None:
             node.destroy_node()
