@@ -18,6 +18,7 @@ import array
 import os
 import time
 
+from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.ros.localizer_node import latched_qos, LocalizerNode
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
@@ -787,7 +788,7 @@ def test_params_file_starts_the_node_in_a_namespace(tiny_checkpoint, tmp_path):
                                  parameter_overrides=overrides if file == source else [])
             got = {name: node.get_parameter(name).value for name in ('top_k', 'decode')}
             if file == source:
-                assert got == {'top_k': 5, 'decode': 'argmax'}
+                assert got == {'top_k': 5, 'decode': DEFAULT_DECODE}
             else:
                 assert got == {'top_k': 7, 'decode': 'le'} and node.session.decode == 'le'
                 assert list(node.get_parameter('map_image.origin').value) == [1.0, 2.0, 0.5]
