@@ -78,7 +78,8 @@ def _acc(errors: Sequence[float]) -> float | None:
     return round(100.0 * float(np.mean(np.asarray(errors) <= FOUND_M)), 2) if errors else None
 
 
-def _per_turn_acc(scores: Sequence[EpisodeScore]) -> list[float | None]:
+def per_turn_acc5(scores: Sequence[EpisodeScore]) -> list[float | None]:
+    """Acc@5 (%) after each turn index, over the episodes that have that turn."""
     longest = max((s.num_turns for s in scores), default=0)
     return [_acc([s.turn_errors_m[t] for s in scores if s.num_turns > t])
             for t in range(longest)]
@@ -103,7 +104,7 @@ def ceiling_report(dataset: WayDataset, episodes: Sequence[Episode],
         'acc5_pct': model_acc, 'ceiling_acc5_pct': ceiling_acc,
         'share_of_ceiling': round(model_acc / ceiling_acc, 4) if ceiling_acc else None,
         'ceiling_le_m': round(float(np.mean([s.error_m for s in oracle])), 4),
-        'per_turn': {'acc5_pct': _per_turn_acc(scores), 'ceiling_acc5_pct': _per_turn_acc(oracle)},
+        'per_turn': {'acc5_pct': per_turn_acc5(scores), 'ceiling_acc5_pct': per_turn_acc5(oracle)},
     }
     # Where the observer stands after the last turn: a room or the hallway.
     where: dict[str, list[EpisodeScore]] = {'room': [], 'hallway': []}
@@ -117,7 +118,7 @@ def ceiling_report(dataset: WayDataset, episodes: Sequence[Episode],
         right_type += guess.room_type == truth.room_type
     report['by_location'] = {
         name: {'episodes': len(group), 'acc5_pct': _acc([s.error_m for s in group]),
-               'acc5_pct_per_turn': _per_turn_acc(group)} for name, group in where.items()}
+               'acc5_pct_per_turn': per_turn_acc5(group)} for name, group in where.items()}
     report['right_room_pct'] = round(100.0 * right_room / max(1, len(scores)), 2)
     report['right_room_type_pct'] = round(100.0 * right_type / max(1, len(scores)), 2)
     report['found_then_lost'] = found_then_lost(scores, facts)

@@ -130,6 +130,7 @@ class EpisodeDataset(torch.utils.data.Dataset):
                  facts: BenchmarkFacts | None = None):
         self.dataset = dataset
         self.facts = facts
+        self._pixels: dict[str, dict] = {}
         self.episodes = list(episodes)
         self.config = config
         self.texts = texts
@@ -204,7 +205,9 @@ class EpisodeDataset(torch.utils.data.Dataset):
         assert self.facts is not None
         if e.episode_id not in self.facts:
             raise ValueError(f'episode {e.episode_id} has no facts in {self.facts.root}')
-        pixels = self.dataset.node_pixels(e.scan)
+        if e.scan not in self._pixels:          # read once per scan, not once per sample
+            self._pixels[e.scan] = self.dataset.node_pixels(e.scan)
+        pixels = self._pixels[e.scan]
         out = []
         for t in range(first, e.num_turns):
             floor = e.turn_location(t).floor

@@ -30,7 +30,7 @@ import time
 from typing import Any, Sequence
 
 from dialoc_ros.data.baselines import baseline_predictions
-from dialoc_ros.data.ceiling import ceiling_report, format_ceiling
+from dialoc_ros.data.ceiling import ceiling_report, format_ceiling, per_turn_acc5
 from dialoc_ros.data.facts import BenchmarkFacts, has_facts
 from dialoc_ros.data.scoring import (
     BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_episodes,
@@ -180,10 +180,7 @@ def against_ceiling(dataset: WayDataset, split: str, beliefs: list[EpisodeBelief
     report = ceiling_report(dataset, episodes, to_predictions(beliefs, per_turn=True), facts)
     centre = score_episodes(dataset, episodes, baseline_predictions(dataset, episodes, 'center'),
                             'centre')
-    longest = max(e.num_turns for e in episodes)
-    report['per_turn']['centre_acc5_pct'] = [
-        round(100.0 * float(np.mean([s.turn_errors_m[t] <= 5.0 for s in centre
-                                     if s.num_turns > t])), 2) for t in range(longest)]
+    report['per_turn']['centre_acc5_pct'] = per_turn_acc5(centre)
     return report
 
 
