@@ -23,11 +23,13 @@ setup(
     version='0.1.0',
     packages=find_packages(include=[PACKAGE, f'{PACKAGE}.*']),
     # The bundled DiaLoc-e checkpoint (scripts/rebuild_checkpoint.sh makes it again).
-    package_data={PACKAGE: ['checkpoints/*.pt', 'data/handwritten/*']},
+    package_data={PACKAGE: ['checkpoints/*.pt', 'data/handwritten/*',
+                            'ros/fastdds_profile.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', ['config/localizer.yaml']),
+        (f'share/{PACKAGE}/config',
+         ['config/localizer.yaml', 'config/fastdds_profile.xml']),
         (f'share/{PACKAGE}/launch', ['launch/localizer.launch.py']),
     ],
     install_requires=['setuptools'],

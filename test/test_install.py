@@ -128,6 +128,7 @@ def test_layout_is_what_ros2_run_resolves(installed):
     # ros2 run: lib/<package>/<executable> under the package's prefix.
     assert (Path(found) / 'lib/dialoc_ros/localizer').is_file()
     assert (Path(share) / 'config/localizer.yaml').is_file()
+    assert (Path(share) / 'config/fastdds_profile.xml').is_file()
     assert (Path(share) / 'launch/localizer.launch.py').is_file()
     where = subprocess.run([_python(prefix), '-c',
                             'import dialoc_ros; print(dialoc_ros.__file__)'],

@@ -54,7 +54,7 @@ from dialoc_ros.localizer.questions import match_question
 from dialoc_ros.localizer.session import (
     DEFAULT_CONFIDENCE_RADIUS_M, LocalizerSession, TurnError)
 from dialoc_ros.model.checkpoint import CheckpointError
-from dialoc_ros.ros import conversions
+from dialoc_ros.ros import conversions, transport
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import (
@@ -676,11 +676,15 @@ def unless_shut_down(context):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run dialoc_ros localizer`` (or the ``localizer`` console script)."""
+    profile = transport.use_packaged_profile()
     rclpy.init(args=args)
     logger = rclpy.logging.get_logger(NODE_NAME)
     node = None
     try:
         node = LocalizerNode()
+        if profile:
+            logger.info(f'Fast DDS profile {profile} (large outputs by shared memory; set '
+                        'FASTRTPS_DEFAULT_PROFILES_FILE to use your own)')
         with unless_shut_down(node.context):
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -1,0 +1,1 @@
+../dialoc_ros/ros/fastdds_profile.xml
