@@ -22,6 +22,7 @@
     decode: acc5                  # belief to pose: argmax, acc5 or le (DEFAULT_DECODE)
     free_space_only: true         # restrict the belief to free space before the pose
     confidence_radius: 5.0        # m around the pose whose belief mass is ~/confidence
+    overlay_max_side: 1024        # px: a larger map's ~/heatmap_overlay is scaled down (0: as is)
     initialpose.publish: false    # hand the pose to AMCL on /initialpose once confident
     initialpose.min_confidence: 0.5   # confidence at which the pose is handed over (0..1)
     initialpose.min_move: 2.0     # m the pose must move before it is handed over again

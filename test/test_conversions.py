@@ -204,3 +204,24 @@ def test_belief_grid_reads_back_within_one_level():
     kept = heat >= 0.01
     assert np.abs(back[kept] - heat[kept]).max() <= 0.5 / 97 + 1e-6
     assert (back[~kept] == 0).all()
+
+
+def test_overlay_is_scaled_to_the_display_size_and_matches_full_size():
+    """Check display_rgb caps the longest side, and the scaled overlay is the full one scaled."""
+    rgb = np.full((300, 500, 3), 128, np.uint8)
+    rgb[::10] = 0                                    # walls every 10 rows
+    assert conversions.display_rgb(rgb, 0) is rgb and conversions.display_rgb(rgb, 500) is rgb
+    small = conversions.display_rgb(rgb, 100)
+    assert small.shape == (60, 100, 3) and small.dtype == np.uint8
+    rows, cols = np.mgrid[0:300, 0:500]
+    heat = np.exp(-((rows - 150) ** 2 + (cols - 250) ** 2) / 5000.0).astype(np.float32)
+    header = Header(frame_id='map')
+    full = conversions.overlay_image(header, rgb, heat)
+    scaled = conversions.overlay_image(header, small, heat)
+    assert (full.width, full.height, scaled.width, scaled.height) == (500, 300, 100, 60)
+    full_px = np.frombuffer(bytes(full.data), np.uint8).reshape(300, 500, 3)
+    scaled_px = np.frombuffer(bytes(scaled.data), np.uint8).reshape(60, 100, 3)
+    # The belief's colour dominates the centre, the map the corners, at either size.
+    assert np.abs(scaled_px[30, 50].astype(int) - full_px[155, 250]).max() <= 30
+    assert np.abs(scaled_px[30, 50].astype(int) - small[30, 50]).max() > 60
+    assert np.abs(scaled_px[0, 0].astype(int) - small[0, 0]).max() <= 2

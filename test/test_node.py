@@ -171,6 +171,23 @@ def test_late_transient_local_subscriber_gets_the_last_pose(graph):
     assert graph.wait(lambda: len(late) == 1)
 
 
+@pytest.mark.parametrize('side, size', [(64, (64, 43)), (0, (120, 80))])
+def test_overlay_is_scaled_to_overlay_max_side(tiny_checkpoint, side, size):
+    """Check the overlay's longest side is capped (0: the map's size); the heatmap is not."""
+    g = Graph(tiny_checkpoint, overlay_max_side=side)
+    try:
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.spin(0.3)
+        g.say('Observer: I see a table.')
+        overlay, heat = g.received['heatmap_overlay'][-1], g.received['heatmap'][-1]
+        assert (overlay.width, overlay.height) == size and overlay.step == 3 * size[0]
+        assert len(overlay.data) == 3 * size[0] * size[1]
+        assert (heat.width, heat.height) == (120, 80)
+    finally:
+        g.close()
+
+
 def test_turns_before_the_map_are_queued_and_bounded(tiny_checkpoint):
     """Check turns wait for the map (oldest dropped past max_pending_turns), then apply."""
     g = Graph(tiny_checkpoint, max_pending_turns=2)

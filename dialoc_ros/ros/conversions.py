@@ -141,8 +141,26 @@ def heatmap_image(header: Header, heatmap: np.ndarray) -> Image:
                  is_bigendian=0, step=h.shape[1] * 4, data=_bytes(h))
 
 
+def display_rgb(rgb: np.ndarray, max_side: int) -> np.ndarray:
+    """Scale a map image down so that its longest side is at most ``max_side`` px (0: as is)."""
+    rows, cols = rgb.shape[:2]
+    if max_side <= 0 or max(rows, cols) <= max_side:
+        return rgb
+    scale = max_side / max(rows, cols)
+    size = (max(1, round(cols * scale)), max(1, round(rows * scale)))
+    return cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+
+
 def overlay_image(header: Header, rgb: np.ndarray, heatmap: np.ndarray) -> Image:
-    """Make an rgb8 Image: the map with the belief colour-mapped over it."""
+    """
+    Make an rgb8 Image: the map with the belief colour-mapped over it, at ``rgb``'s size.
+
+    A heatmap of another size (the map's pixel grid, ``rgb`` a :func:`display_rgb` of it) is
+    resized to ``rgb`` first.
+    """
+    if heatmap.shape != rgb.shape[:2]:
+        heatmap = cv2.resize(np.asarray(heatmap, dtype=np.float32), (rgb.shape[1], rgb.shape[0]),
+                             interpolation=cv2.INTER_LINEAR)
     out = overlay_rgb(rgb, heatmap)
     return Image(header=header, height=out.shape[0], width=out.shape[1], encoding='rgb8',
                  is_bigendian=0, step=out.shape[1] * 3, data=_bytes(out))

@@ -57,6 +57,7 @@ from dialoc_ros.model.checkpoint import CheckpointError
 from dialoc_ros.ros import conversions, transport
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
+import numpy as np
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 import rclpy
@@ -75,6 +76,8 @@ DEVICES = 'cpu, cuda, cuda:N, auto'
 # sent, also when queued turns are answered back to back. Late joiners of the transient_local
 # ones get up to this many, newest last.
 OUTPUT_DEPTH = 10
+# An operator's screen: a larger map's overlay is scaled down to this (the heatmap is not).
+DEFAULT_OVERLAY_MAX_SIDE = 1024
 INITIALPOSE_TOPIC = '/initialpose'
 INITIALPOSE_DEPTH = 10                     # what nav2 AMCL's subscription keeps
 
@@ -138,6 +141,10 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                         "plan's floor) before the pose is taken", False, {}),
     'confidence_radius': (DEFAULT_CONFIDENCE_RADIUS_M, 'metres around the pose whose belief '
                           'mass is the confidence', False, {'float_range': (0.1, 100.0)}),
+    'overlay_max_side': (DEFAULT_OVERLAY_MAX_SIDE, 'longest side (px) of ~/heatmap_overlay: a '
+                         "larger map's overlay is scaled down to it (0: the map's size; "
+                         "~/heatmap stays on the map's pixel grid)", False,
+                         {'int_range': (0, 100000)}),
     'initialpose.publish': (False, 'hand the pose to AMCL on /initialpose once confident',
                             False, {}),
     'initialpose.min_confidence': (0.5, 'confidence at which the pose is handed to AMCL',
@@ -276,6 +283,7 @@ class LocalizerNode(LifecycleNode):
         self._chooser_for: tuple = ()
         self._asked: list[str] = []
         self._suggestion = None
+        self._overlay_base: tuple = ((), None)
         self.get_logger().info(f'loaded {s.checkpoint} ({s.config.model.arch}-'
                                f'{s.config.model.mode}) on {s.device}; decode {s.decode}')
         self._clear_counters()
@@ -596,7 +604,8 @@ class LocalizerNode(LifecycleNode):
         if self.pub_heatmap.get_subscription_count():
             self.pub_heatmap.publish(conversions.heatmap_image(header, belief.heatmap))
         if self.pub_overlay.get_subscription_count():
-            self.pub_overlay.publish(conversions.overlay_image(header, grid.rgb, belief.heatmap))
+            self.pub_overlay.publish(conversions.overlay_image(header, self._overlay_map(grid),
+                                                               belief.heatmap))
         self._hand_off(belief, with_covariance)
         # Only for a listener: the first turn on a map reads every bank answer (seconds).
         if self.pub_question.get_subscription_count():
@@ -606,6 +615,13 @@ class LocalizerNode(LifecycleNode):
                 self._chooser_for = key
             self._suggestion = self.chooser.suggest(belief.probabilities, self._asked)
             self.pub_question.publish(String(data=self._suggestion.wording))
+
+    def _overlay_map(self, grid: GridMap) -> np.ndarray:
+        """Return the map image the overlay is drawn on, scaled once per map and size."""
+        key = (self._map_digest, self.get_parameter('overlay_max_side').value)
+        if self._overlay_base[0] != key:
+            self._overlay_base = (key, conversions.display_rgb(grid.rgb, key[1]))
+        return self._overlay_base[1]
 
     def _hand_off(self, belief, msg: PoseWithCovarianceStamped) -> None:
         """Give AMCL the pose once confident, and again when it has moved ``min_move``."""
