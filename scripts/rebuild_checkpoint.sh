@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe, 3 epochs). On a 2-core CPU
-# in fp32 the text features take about 15 minutes and an epoch about 30 minutes. The bundled run
-# trained its first two epochs under a 4-epoch schedule and was resumed for the third with
-# train.epochs=3, so this script's single 3-epoch run is close to it, not identical.
+# Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe: 3 epochs, then resumed to
+# 5 under a 5-epoch cosine, a warm restart; the selection kept epoch 4). On a 2-core CPU in fp32
+# the text features take about 15 minutes and an epoch about 30 minutes. The bundled run trained
+# its first two epochs under a 4-epoch schedule and was resumed for the third with
+# train.epochs=3, so this script's 3-epoch first stage is close to it, not identical.
 #   1. the training benchmark, seed 100: 300 buildings, 30000 episodes (skipped when it exists);
 #   2. the selection benchmark, seed 3 (24 unseen buildings, 1000 episodes; skipped when it
 #      exists): epochs are chosen on its valUnseen, Acc@5 under the acc5 decode;
@@ -10,7 +11,8 @@
 #      --out runs/pretrain_maps` makes it from scratch (several hours in fp32); by default the
 #      weights come out of the bundled checkpoint, whose ViT stays exactly as pre-trained since
 #      the recipe freezes it (VIT=runs/pretrain_maps/vit.pt to use your own);
-#   4. tiny-cpu-bayes training, training seed 0, then the best checkpoint into the package.
+#   4. tiny-cpu-bayes training, training seed 0, 3 epochs then resumed to 5, then the best
+#      checkpoint into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -36,6 +38,9 @@ fi
 .venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/bayes_post \
   --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=0 \
   --set train.threads=1 --set train.paraphrase_p=0 --set train.epochs=3 "$@"
+.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/bayes_post --resume \
+  --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=0 \
+  --set train.threads=1 --set train.paraphrase_p=0 --set train.epochs=5 "$@"
 mkdir -p dialoc_ros/checkpoints
 cp runs/bayes_post/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
