@@ -613,8 +613,8 @@ def add_coop(sub: Subparsers) -> None:
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
     p.add_argument('--decode', choices=DECODERS, default='argmax',
                    help='belief to waypoint, as in dialoc eval (default: argmax)')
-    p.add_argument('--criterion', choices=('entropy', 'acc5'), default='entropy',
-                   help='expected entropy drop (default) or expected mass within 5 m')
+    p.add_argument('--criterion', choices=('entropy', 'acc5'), default='acc5',
+                   help='expected mass within 5 m (default) or expected entropy drop')
     p.add_argument('--prior', choices=('frequency', 'em', 'flat'), default='frequency',
                    help="answer prior of the chooser's answer model (default frequency)")
     p.add_argument('--temperature', default='0.5',

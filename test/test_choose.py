@@ -78,12 +78,14 @@ def test_gains_are_the_expected_narrowing(chooser):
     rng = np.random.default_rng(0)
     n = len(chooser.session.waypoints_xy)
     belief = rng.dirichlet(np.full(n, 0.3))
-    entropy = chooser.scores(belief)
-    chooser.criterion = 'acc5'
+    default = chooser.criterion
     try:
+        chooser.criterion = 'entropy'
+        entropy = chooser.scores(belief)
+        chooser.criterion = 'acc5'
         acc5 = chooser.scores(belief)
     finally:
-        chooser.criterion = 'entropy'
+        chooser.criterion = default
     within = chooser._within
     r = chooser.answer_model
     ends = list(chooser.starts[1:]) + [len(r)]
@@ -183,3 +185,15 @@ def test_a_bayes_filter_model_gives_the_same_evidence(tiny_synth, tmp_path):
     alone = c.node_belief(session.add_turn(text).probabilities)
     assert np.allclose(row, alone, atol=1e-5)
     assert c.suggest(session.add_turn('Observer: a sofa').probabilities).question.qid in QIDS
+
+
+def test_the_default_chooser_proposes_no_through_questions(chooser):
+    """Check the default bank leaves out NOT_PROPOSED kinds, which the bank still asks."""
+    from dialoc_ros.localizer.choose import DEFAULT_CRITERION, NOT_PROPOSED, proposable
+    from dialoc_ros.localizer.questions import choosable
+
+    kinds = {q.kind for q in proposable()}
+    assert NOT_PROPOSED and not kinds & set(NOT_PROPOSED)
+    assert {q.kind for q in choosable()} - kinds == set(NOT_PROPOSED)
+    default = QuestionChooser(chooser.session)
+    assert default.questions == proposable() and default.criterion == DEFAULT_CRITERION

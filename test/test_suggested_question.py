@@ -56,8 +56,9 @@ def test_a_suggested_question_after_every_turn(tiny_checkpoint):
 
         assert graph.wait(lambda: any(v.get('suggested_question') == wordings[
             questions[1].data] for v in latest()))
-        values = next(v for v in latest() if 'suggested_question_gain_nats' in v)
-        assert float(values['suggested_question_gain_nats']) >= 0.0
+        values = next(v for v in latest() if 'suggested_question_gain' in v)
+        assert float(values['suggested_question_gain']) >= 0.0
+        assert values['suggested_question_criterion'] == 'acc5'
     finally:
         graph.close()
 

@@ -52,11 +52,22 @@ import numpy as np
 import torch
 
 CRITERIA = ('entropy', 'acc5')
+# The defaults the chooser runs with, picked on the seed-5 benchmark (docs/coop.md): the expected
+# belief mass within 5 m of the best waypoint, and no "what is through the door" questions,
+# whose gain its answer model over-rates (their answer is most often just the hallway).
+DEFAULT_CRITERION = 'acc5'
+NOT_PROPOSED = ('through',)
+GAIN_UNITS = {'entropy': 'nats', 'acc5': 'of belief mass within 5 m'}
 PRIORS = ('frequency', 'em', 'flat')
 _FLOOR = 1e-6
 # Text features of the bank's answers, per (text encoder, token limit, text), for the whole
 # process: the encoder is frozen, so every chooser (one per node or coop run) shares them.
 _FEATURES: dict[tuple[int, int, str], tuple[torch.Tensor, torch.Tensor]] = {}
+
+
+def proposable() -> tuple[Question, ...]:
+    """Return the bank questions the chooser proposes by default (all but NOT_PROPOSED kinds)."""
+    return tuple(q for q in choosable() if q.kind not in NOT_PROPOSED)
 
 
 @dataclass
@@ -81,7 +92,7 @@ class QuestionChooser:
     """Score the bank's questions against a session's belief; call :meth:`prepare` per map."""
 
     def __init__(self, session: LocalizerSession, questions: Sequence[Question] | None = None,
-                 criterion: str = 'entropy', prior: str = 'frequency',
+                 criterion: str = DEFAULT_CRITERION, prior: str = 'frequency',
                  temperature: float | Mapping[str, float] = 0.5,
                  radius_m: float = 5.0, variants: int = 1, cell_radius_m: float = 2.0,
                  batch_size: int = 64):
@@ -90,7 +101,7 @@ class QuestionChooser:
         if prior not in PRIORS:
             raise ValueError(f'prior {prior!r}: expected one of {", ".join(PRIORS)}')
         self.session = session
-        self.questions = tuple(questions if questions is not None else choosable())
+        self.questions = tuple(questions if questions is not None else proposable())
         self.criterion, self.prior, self.temperature = criterion, prior, temperature
         self.radius_m, self.variants = radius_m, variants
         self.cell_radius_m, self.batch_size = cell_radius_m, batch_size

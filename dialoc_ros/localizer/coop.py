@@ -45,9 +45,9 @@ from dialoc_ros.data.scoring import (
     write_predictions)
 from dialoc_ros.data.synth.observer import load_scenes, node_of, Observer, true_answers
 from dialoc_ros.data.way import Episode, WayDataset
-from dialoc_ros.localizer.choose import QuestionChooser
+from dialoc_ros.localizer.choose import DEFAULT_CRITERION, QuestionChooser
 from dialoc_ros.localizer.maps import from_image
-from dialoc_ros.localizer.questions import match_question, Question, question
+from dialoc_ros.localizer.questions import choosable, match_question, Question, question
 from dialoc_ros.localizer.session import LocalizerSession
 import numpy as np
 
@@ -77,7 +77,7 @@ def _entropy(p: np.ndarray) -> float:
 
 def play(data: Path | str, split: str, turns: int, out: Path | str,
          policies: Sequence[str] = POLICIES, checkpoint: str = 'default', limit: int = 0,
-         decode: str = 'argmax', seed: int = 0, criterion: str = 'entropy',
+         decode: str = 'argmax', seed: int = 0, criterion: str = DEFAULT_CRITERION,
          prior: str = 'frequency', temperature: float | dict[str, float] = 0.5,
          device: str = 'cpu',
          ceiling: Sequence[float] | None = None, questions: Sequence[str] = (),
@@ -85,8 +85,8 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     """
     Play the split's episodes under each policy; write and return the metrics.
 
-    ``questions`` (bank question ids) limits what chosen and random ask (default: every
-    choosable question).
+    ``questions`` (bank question ids) limits what chosen and random ask (default: the ones the
+    chooser proposes, :func:`~dialoc_ros.localizer.choose.proposable`).
     """
     import torch
     from tqdm import tqdm
@@ -365,7 +365,7 @@ def fit_answer_model(data: Path | str, split: str, checkpoint: str = 'default',
     scans = sorted({e.scan for e in dataset.episodes(split)})
     scenes = load_scenes(data, scans)
     session = LocalizerSession(checkpoint, device)
-    chooser = QuestionChooser(session)
+    chooser = QuestionChooser(session, choosable())       # every kind, proposed or not
     priors = frequencies(tuple((q.kind, q.subject) for q in chooser.questions))
     sums: dict[str, dict[str, list[float]]] = {}
     maps = [(scan, floor) for scan in scans for floor in dataset.floors(scan)]

@@ -79,7 +79,7 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
     from PIL import Image
 
     from dialoc_ros.localizer import DEFAULT_DECODE
-    from dialoc_ros.localizer.choose import QuestionChooser
+    from dialoc_ros.localizer.choose import GAIN_UNITS, QuestionChooser
     from dialoc_ros.localizer.session import LocalizerSession, TurnError
 
     grid, way_waypoints = load_any_map(map_path, resolution_m)
@@ -116,6 +116,7 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
         Image.fromarray(overlay_rgb(grid.rgb, belief.heatmap)).save(path)
         print(f'  overlay: {path}', file=echo, flush=True)
         s = chooser.suggest(belief.probabilities)
-        print(f'  next question: {s.wording} (expected gain {s.gain:.2f} nats, '
+        print(f'  next question: {s.wording} (expected gain {s.gain:.2f} '
+              f'{GAIN_UNITS[chooser.criterion]}, '
               f'{s.seconds * 1000:.0f} ms)', file=echo, flush=True)
     return applied

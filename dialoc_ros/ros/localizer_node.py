@@ -666,7 +666,8 @@ class LocalizerNode(LifecycleNode):
                   'checkpoint': s.checkpoint, 'device': str(s.device)}
         if self._suggestion is not None:
             values.update(suggested_question=self._suggestion.question.qid,
-                          suggested_question_gain_nats=f'{self._suggestion.gain:.4f}',
+                          suggested_question_gain=f'{self._suggestion.gain:.4f}',
+                          suggested_question_criterion=self.chooser.criterion,
                           suggest_ms=f'{self._suggestion.seconds * 1000:.1f}')
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
