@@ -180,7 +180,8 @@ def benchmark_grid(map_path: Path | str | None = None) -> tuple[np.ndarray, floa
 
 
 def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
-               map_path: Path | str | None = None) -> dict[str, Any]:
+               map_path: Path | str | None = None,
+               params: dict[str, Any] | None = None) -> dict[str, Any]:
     """
     Time a turn published to its answer, with the node in its own process.
 
@@ -188,7 +189,8 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
     :func:`benchmark_grid`'s, and the dialog restarts every 10 turns. Two passes of ``turns``:
     the pose only subscribed (turn to pose), then every output subscribed at default depth
     (turn to the last of its outputs, the full-resolution images included). The node's peak
-    resident memory (``VmHWM``) is read from ``/proc``.
+    resident memory (``VmHWM``) is read from ``/proc``. ``params`` are node parameters (e.g.
+    ``{'overlay_max_side': 0}`` for a full-size overlay).
     """
     import tempfile
 
@@ -200,7 +202,7 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
     driver = Driver(domain_id, '/bench')
     passes = {}
     with tempfile.TemporaryFile('w+') as log:
-        proc = start_node(checkpoint, domain_id, '/bench', log)
+        proc = start_node(checkpoint, domain_id, '/bench', log, params=params)
         try:
             driver.wait_for_node(proc, 120.0)
             driver.publish_map(occupancy_grid(Header(frame_id='map'), values, resolution,
