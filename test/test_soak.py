@@ -19,16 +19,21 @@ The full run (300 episodes with the bundled checkpoint) is marked slow and left 
 default test run: ``pytest -m slow test/test_soak.py`` or ``dialoc soak``.
 """
 
+import os
+
 from dialoc_ros.cli import main
 from dialoc_ros.ros.harness import OUTPUTS
 from dialoc_ros.ros.soak import soak, SoakResult
 import pytest
 
+# A DDS domain of this test process's own, so that two test runs on one machine never mix.
+DOMAIN = 40 + (os.getpid() + 30) % 150
+
 
 def test_soak_short_run(tiny_synth, tiny_checkpoint):
     """Check a short soak plays every turn once, a burst with every output, the hand-off."""
     result = soak(tiny_synth, episodes=6, checkpoint=str(tiny_checkpoint), warmup=2,
-                  domain_id=72, progress=False, burst_turns=40, handoff_confidence=0.0)
+                  domain_id=DOMAIN, progress=False, burst_turns=40, handoff_confidence=0.0)
     assert result.episodes == 6 and result.turns > 6 + 40
     assert result.poses == result.turns and result.extra_poses == 0
     assert result.burst_turns == 40 and set(result.burst_outputs) == set(OUTPUTS)
