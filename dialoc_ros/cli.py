@@ -31,7 +31,7 @@ import warnings
 
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import MAP_STYLES, SPLITS
-from dialoc_ros.localizer import DEFAULT_DECODE
+from dialoc_ros.localizer import DEFAULT_CRITERION, DEFAULT_DECODE
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -613,8 +613,9 @@ def add_coop(sub: Subparsers) -> None:
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
     p.add_argument('--decode', choices=DECODERS, default='argmax',
                    help='belief to waypoint, as in dialoc eval (default: argmax)')
-    p.add_argument('--criterion', choices=('entropy', 'acc5'), default='acc5',
-                   help='expected mass within 5 m (default) or expected entropy drop')
+    p.add_argument('--criterion', choices=('entropy', 'acc5'), default=DEFAULT_CRITERION,
+                   help='acc5: expected mass within 5 m; entropy: expected entropy drop '
+                   f'(default {DEFAULT_CRITERION})')
     p.add_argument('--prior', choices=('frequency', 'em', 'flat'), default='frequency',
                    help="answer prior of the chooser's answer model (default frequency)")
     p.add_argument('--temperature', default='0.5',

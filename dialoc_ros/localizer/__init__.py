@@ -18,3 +18,6 @@
 # demo alike (one of dialoc_ros.data.scoring.DECODERS): change it here. Kept in this light module
 # so that the CLI can show it without importing torch.
 DEFAULT_DECODE = 'acc5'
+# What the question chooser scores by (dialoc_ros.localizer.choose.CRITERIA), picked on the
+# seed-5 benchmark (docs/coop.md); here for the same reason.
+DEFAULT_CRITERION = 'acc5'

@@ -46,16 +46,15 @@ import time
 from typing import Mapping, Sequence
 
 from dialoc_ros.data.synth.observer import answer_frequencies, reference_scenes, word_answer
+from dialoc_ros.localizer import DEFAULT_CRITERION
 from dialoc_ros.localizer.questions import choosable, Question
 from dialoc_ros.localizer.session import LocalizerSession
 import numpy as np
 import torch
 
 CRITERIA = ('entropy', 'acc5')
-# The defaults the chooser runs with, picked on the seed-5 benchmark (docs/coop.md): the expected
-# belief mass within 5 m of the best waypoint, and no "what is through the door" questions,
-# whose gain its answer model over-rates (their answer is most often just the hallway).
-DEFAULT_CRITERION = 'acc5'
+# Picked on the seed-5 benchmark (docs/coop.md) with DEFAULT_CRITERION: no "what is through the
+# door" questions, whose gain the answer model over-rates (their answer is mostly the hallway).
 NOT_PROPOSED = ('through',)
 GAIN_UNITS = {'entropy': 'nats', 'acc5': 'of belief mass within 5 m'}
 PRIORS = ('frequency', 'em', 'flat')
