@@ -234,6 +234,21 @@ def test_text_encoder_and_cache(text_encoder, tmp_path):
     assert padded.shape[0] == 2 and m.sum(1).tolist() == lengths
 
 
+def test_text_encoder_single_turn_matches_transformers(text_encoder):
+    """Check the lean one-turn pass gives transformers' BertModel features, truncation too."""
+    assert text_encoder._lean is not None
+    for text, limit in (('Locator: hi\nObserver: a red sofa on my left', 100), ('word ' * 300, 40)):
+        features, mask = text_encoder([text], limit)
+        batch = text_encoder.tokenizer([text], truncation=True, max_length=limit,
+                                       return_tensors='pt')
+        with torch.no_grad():
+            ref = text_encoder.model(**batch).last_hidden_state
+        assert features.shape == ref.shape and bool(mask.all())
+        assert torch.allclose(features, ref, atol=1e-4), float((features - ref).abs().max())
+        pair, _ = text_encoder([text, 'a blue bed'], limit)   # a batch: transformers' own pass
+        assert torch.allclose(pair[0, :features.shape[1]], ref[0], atol=1e-4)
+
+
 def test_text_encoder_path_errors(tmp_path):
     """Check a text encoder folder without a model fails with the path and what to do."""
     from dialoc_ros.model.text import resolve_text_encoder

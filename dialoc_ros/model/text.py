@@ -130,6 +130,7 @@ class TextEncoder(nn.Module):
         for p in self.model.parameters():
             p.requires_grad_(False)
         self.dim = int(self.model.config.hidden_size)
+        self._lean = _LeanBert.of(self.model)
 
     @classmethod
     def shared(cls, name: str = '', device: str | torch.device = 'cpu') -> 'TextEncoder':
@@ -152,12 +153,68 @@ class TextEncoder(nn.Module):
     def forward(self, texts: Sequence[str], max_tokens: int) -> tuple[torch.Tensor, torch.Tensor]:
         batch = self.tokenizer(list(texts), padding=True, truncation=True,
                                max_length=max_tokens, return_tensors='pt').to(self.device)
+        if len(texts) == 1 and self._lean is not None and not self.model.training:
+            # One turn, as the node and a session encode them: nothing is padded, and the
+            # same arithmetic without transformers' per-layer bookkeeping takes 2/3 the time.
+            return self._lean(batch['input_ids']), batch['attention_mask'].bool()
         out = self.model(input_ids=batch['input_ids'], attention_mask=batch['attention_mask'])
         return out.last_hidden_state, batch['attention_mask'].bool()
 
     def count_tokens(self, text: str) -> int:
         """Count the tokens of ``text`` without truncation (to warn about long turns)."""
         return len(self.tokenizer(text, truncation=False)['input_ids'])
+
+
+class _LeanBert:
+    """
+    A BERT encoder's forward pass over one unpadded sequence, on the model's own weights.
+
+    It is transformers' BertModel arithmetic (post-norm layers, exact GELU, absolute positions,
+    token type 0) with the query, key and value projections fused into one matrix product;
+    :meth:`of` returns None for any model it does not describe, which then runs as it is.
+    """
+
+    def __init__(self, model):
+        self.model = model
+        config = model.config
+        self.heads = int(config.num_attention_heads)
+        self.dim = int(config.hidden_size)
+        self.eps = float(config.layer_norm_eps)
+        self.qkv = []
+        for layer in model.encoder.layer:
+            a = layer.attention.self
+            self.qkv.append((torch.cat([a.query.weight, a.key.weight, a.value.weight]),
+                             torch.cat([a.query.bias, a.key.bias, a.value.bias])))
+
+    @classmethod
+    def of(cls, model) -> '_LeanBert | None':
+        """Return the lean pass for a plain BertModel, else None."""
+        config = model.config
+        if type(model).__name__ != 'BertModel' or config.model_type != 'bert' or \
+                getattr(config, 'position_embedding_type', 'absolute') != 'absolute' or \
+                config.hidden_act != 'gelu' or getattr(config, 'is_decoder', False):
+            return None
+        return cls(model)
+
+    def __call__(self, ids: torch.Tensor) -> torch.Tensor:
+        """Encode token ids [1, N]; return the last hidden states [1, N, D]."""
+        import torch.nn.functional as F
+
+        e, n, d = self.model.embeddings, ids.shape[1], self.dim
+        x = e.word_embeddings(ids) + e.position_embeddings.weight[:n] + \
+            e.token_type_embeddings.weight[0]
+        x = F.layer_norm(x, (d,), e.LayerNorm.weight, e.LayerNorm.bias, self.eps)
+        for layer, (w, b) in zip(self.model.encoder.layer, self.qkv):
+            q, k, v = F.linear(x, w, b).view(1, n, 3, self.heads, d // self.heads) \
+                .permute(2, 0, 3, 1, 4)
+            a = F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(1, n, d)
+            out = layer.attention.output
+            x = F.layer_norm(out.dense(a) + x, (d,), out.LayerNorm.weight, out.LayerNorm.bias,
+                             self.eps)
+            h = layer.output.dense(F.gelu(layer.intermediate.dense(x)))
+            x = F.layer_norm(h + x, (d,), layer.output.LayerNorm.weight,
+                             layer.output.LayerNorm.bias, self.eps)
+        return x
 
 
 def fingerprint(path: Path) -> str:

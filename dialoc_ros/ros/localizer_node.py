@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from collections import deque
 import contextlib
+from concurrent.futures import Future
 import hashlib
 import math
 import re
@@ -267,13 +268,21 @@ class LocalizerNode(LifecycleNode):
 
     def _configure(self) -> None:
         g = self.get_parameter
+        settings = dict(checkpoint_path=g('checkpoint').value, device=g('device').value,
+                        top_k=g('top_k').value, waypoint_spacing_m=g('waypoint_spacing').value,
+                        separation_m=g('hypothesis_separation').value,
+                        decode=g('decode').value, free_space_only=g('free_space_only').value,
+                        confidence_radius_m=g('confidence_radius').value)
+        # The session is built on the worker thread that runs every turn: torch's OpenMP
+        # threads belong to the thread that first ran parallel work, and a model built on one
+        # thread and run on another took 1.5x as long per turn.
+        built: Future = Future()
+        self._stopping = False
+        self._worker = threading.Thread(target=self._work, args=(built, settings),
+                                        name='dialoc_localizer_worker', daemon=True)
+        self._worker.start()
         try:
-            self.session = LocalizerSession(
-                g('checkpoint').value, g('device').value, top_k=g('top_k').value,
-                waypoint_spacing_m=g('waypoint_spacing').value,
-                separation_m=g('hypothesis_separation').value, decode=g('decode').value,
-                free_space_only=g('free_space_only').value,
-                confidence_radius_m=g('confidence_radius').value)
+            self.session = built.result()
         except ValueError as e:                    # pick_device: no CUDA here
             raise StartupError(f'{e} (device: one of {DEVICES})') from None
         except (CheckpointError, FileNotFoundError) as e:
@@ -321,10 +330,6 @@ class LocalizerNode(LifecycleNode):
                            self.pub_initialpose, self.pub_diagnostics]
         add(self.create_service(Trigger, '~/reset', self._on_reset))
         add(self.create_timer(1.0, self._publish_diagnostics))
-        self._stopping = False
-        self._worker = threading.Thread(target=self._work, name='dialoc_localizer_worker',
-                                        daemon=True)
-        self._worker.start()
 
     def _teardown(self) -> None:
         with self._cv:
@@ -481,7 +486,12 @@ class LocalizerNode(LifecycleNode):
                 return event
         return None
 
-    def _work(self) -> None:
+    def _work(self, built: Future, settings: dict[str, Any]) -> None:
+        try:
+            built.set_result(LocalizerSession(**settings))
+        except BaseException as e:                 # noqa: B902 handed to _configure
+            built.set_exception(e)
+            return
         while True:
             with self._cv:
                 while True:
