@@ -225,3 +225,44 @@ def test_overlay_is_scaled_to_the_display_size_and_matches_full_size():
     assert np.abs(scaled_px[30, 50].astype(int) - full_px[155, 250]).max() <= 30
     assert np.abs(scaled_px[30, 50].astype(int) - small[30, 50]).max() > 60
     assert np.abs(scaled_px[0, 0].astype(int) - small[0, 0]).max() <= 2
+
+
+@pytest.mark.parametrize('frame', ['map', 'm', 'building_7/floor_2'])
+@pytest.mark.parametrize('shape', [(3, 5), (4, 4), (31, 17)])
+def test_serialized_outputs_are_the_messages(frame, shape):
+    """Check the one-copy CDR bytes of each map-sized output deserialize to its message."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    rng = np.random.default_rng(shape[0])
+    heat = rng.random(shape, dtype=np.float32)
+    heat[0, 0], heat[-1, -1] = 0.0, 1.0
+    grid = from_occupancy(np.zeros(shape[0] * shape[1], np.int8), shape[1], shape[0], 0.05,
+                          (1.5, -2.0, 0.3))
+    header = Header(frame_id=frame)
+    header.stamp.sec, header.stamp.nanosec = 17, 5
+    for parts, build, kind in (
+            (conversions.heatmap_parts(header, heat), conversions.heatmap_image(header, heat),
+             Image),
+            (conversions.overlay_parts(header, grid.rgb, heat),
+             conversions.overlay_image(header, grid.rgb, heat), Image),
+            (conversions.belief_grid_parts(header, heat, grid),
+             conversions.belief_grid(header, heat, grid), OccupancyGrid)):
+        data = conversions.serialized(parts)
+        assert isinstance(data, bytes)
+        # Both read back (a message holds a float32 field as the double it was given).
+        assert deserialize_message(data, kind) == deserialize_message(serialize_message(build),
+                                                                      kind)
+
+
+def test_belief_values_are_the_scaled_belief():
+    """Check the lookup route gives round(1 + 97 h), capped at 98, and 0 below negligible."""
+    rng = np.random.default_rng(3)
+    heat = np.concatenate([rng.random(5000, dtype=np.float32) * 0.03,
+                           rng.random(5000, dtype=np.float32), np.float32([0, 1, 1.2])])
+    for negligible in (0.01, 0.05, 0.001):
+        expected = np.minimum(np.rint(1.0 + 97.0 * heat.astype(np.float64)), 98)
+        expected[heat < negligible] = 0
+        got = conversions.belief_values(heat[None], negligible)[0]
+        assert got.dtype == np.uint8
+        assert np.abs(got.astype(int) - expected).max() <= 1          # round-half ties
+        assert np.array_equal(got == 0, heat < negligible)

@@ -208,13 +208,19 @@ def load_map_file(path: Path | str, resolution_m: float | None = None) -> GridMa
 
 
 def _overlay_luts() -> tuple[np.ndarray, np.ndarray]:
-    """Return the belief ramp's colours as an OpenCV colour map, and its blend weights."""
+    """
+    Return the belief ramp's blend as two lookups by belief level.
+
+    The map's share of a pixel (255 = all map) and the colour's contribution, already
+    weighted, as an OpenCV colour map: the overlay is then ``rgb * keep / 255 + colour``.
+    """
     colours, weights = belief_colour_lut()
-    return (np.ascontiguousarray(colours.astype(np.uint8)[:, None, :]),
-            (weights / 256.0).astype(np.float32))
+    w = weights / 256.0
+    return (np.rint(255.0 * (1.0 - w)).astype(np.uint8),
+            np.ascontiguousarray(np.rint(colours * w[:, None]).astype(np.uint8)[:, None, :]))
 
 
-_COLOURS, _WEIGHTS = _overlay_luts()
+_KEEP, _COLOURS = _overlay_luts()
 
 
 def belief_levels(heatmap: np.ndarray) -> np.ndarray:
@@ -225,6 +231,6 @@ def belief_levels(heatmap: np.ndarray) -> np.ndarray:
 def overlay_rgb(rgb: np.ndarray, heatmap: np.ndarray) -> np.ndarray:
     """Blend a [0, 1] belief colour-mapped over an RGB map (opaque where it is high), uint8."""
     level = belief_levels(heatmap)
-    colour = cv2.applyColorMap(level, _COLOURS)
-    weight = cv2.LUT(level, _WEIGHTS)
-    return cv2.blendLinear(np.ascontiguousarray(rgb), colour, 1.0 - weight, weight)
+    keep = cv2.cvtColor(cv2.LUT(level, _KEEP), cv2.COLOR_GRAY2RGB)
+    return cv2.add(cv2.multiply(np.ascontiguousarray(rgb), keep, scale=1.0 / 255),
+                   cv2.applyColorMap(level, _COLOURS))

@@ -265,7 +265,7 @@ class LocalizerSession:
             up *= grid.free
         peak = int(np.argmax(up))
         top = float(up.flat[peak])
-        heat = up * np.float32(1.0 / top) if top > 0 else up
+        heat = np.multiply(up, np.float32(1.0 / top), out=up) if top > 0 else up
         row, col = divmod(peak, grid.cols)
         if self.decode == 'argmax':
             peak_xy = grid.pixels_to_metres(np.array([col + 0.5]), np.array([row + 0.5]))[0]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import array
 import math
+import struct
 from typing import Sequence
 
 import cv2
@@ -33,11 +34,15 @@ from dialoc_ros.localizer.maps import (
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 IMAGE_CHANNELS = {'rgb8': 3, 'bgr8': 3, 'rgba8': 4, 'bgra8': 4, 'mono8': 1}
 YAW_VARIANCE = math.pi ** 2 / 3.0        # a heading uniform on [-pi, pi): none is estimated
+_CDR_LE = b'\x00\x01'                    # the encapsulation of little-endian plain CDR
+_BELIEF_LUT = np.minimum(np.arange(256), 98).astype(np.uint8)
+_BELIEF_LUT[1] = 0
 
 
 def yaw_of(q) -> float:
@@ -134,11 +139,40 @@ def _bytes(a: np.ndarray, typecode: str = 'B') -> array.array:
     return out
 
 
-def heatmap_image(header: Header, heatmap: np.ndarray) -> Image:
-    """Make a 32FC1 Image of the belief (peak-normalised floats, row 0 at the top)."""
+def message(parts: tuple) -> Image | OccupancyGrid:
+    """Fill a message from its parts: (the message, its ``data`` left empty; the data array)."""
+    shell, data = parts
+    shell.data = _bytes(data, 'b' if isinstance(shell, OccupancyGrid) else 'B')
+    return shell
+
+
+def serialized(parts: tuple) -> bytes | Image | OccupancyGrid:
+    """
+    Return a message given by its parts as the CDR bytes a publisher sends, or as the message.
+
+    ``data`` is the last field of an Image and of an OccupancyGrid, so the bytes are the
+    serialised message with empty data, whose trailing sequence length becomes the array's,
+    followed by the array: one copy of a map-sized array, where the message route makes three.
+    ``Publisher.publish`` takes either. On a big-endian host this returns the message.
+    """
+    shell, data = parts
+    head = serialize_message(shell)
+    if head[:2] != _CDR_LE or head[-4:] != bytes(4):
+        return message(parts)
+    view = memoryview(np.ascontiguousarray(data)).cast('B')
+    return b''.join((head[:-4], struct.pack('<I', view.nbytes), view))
+
+
+def heatmap_parts(header: Header, heatmap: np.ndarray) -> tuple[Image, np.ndarray]:
+    """Return the 32FC1 Image of the belief (peak-normalised floats, row 0 at the top) as parts."""
     h = np.asarray(heatmap, dtype=np.float32)
     return Image(header=header, height=h.shape[0], width=h.shape[1], encoding='32FC1',
-                 is_bigendian=0, step=h.shape[1] * 4, data=_bytes(h))
+                 is_bigendian=0, step=h.shape[1] * 4), h
+
+
+def heatmap_image(header: Header, heatmap: np.ndarray) -> Image:
+    """Make a 32FC1 Image of the belief (peak-normalised floats, row 0 at the top)."""
+    return message(heatmap_parts(header, heatmap))
 
 
 def display_rgb(rgb: np.ndarray, max_side: int) -> np.ndarray:
@@ -151,6 +185,17 @@ def display_rgb(rgb: np.ndarray, max_side: int) -> np.ndarray:
     return cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
 
 
+def overlay_parts(header: Header, rgb: np.ndarray, heatmap: np.ndarray
+                  ) -> tuple[Image, np.ndarray]:
+    """Return :func:`overlay_image`'s Image as parts."""
+    if heatmap.shape != rgb.shape[:2]:
+        heatmap = cv2.resize(np.asarray(heatmap, dtype=np.float32), (rgb.shape[1], rgb.shape[0]),
+                             interpolation=cv2.INTER_LINEAR)
+    out = overlay_rgb(rgb, heatmap)
+    return Image(header=header, height=out.shape[0], width=out.shape[1], encoding='rgb8',
+                 is_bigendian=0, step=out.shape[1] * 3), out
+
+
 def overlay_image(header: Header, rgb: np.ndarray, heatmap: np.ndarray) -> Image:
     """
     Make an rgb8 Image: the map with the belief colour-mapped over it, at ``rgb``'s size.
@@ -158,12 +203,21 @@ def overlay_image(header: Header, rgb: np.ndarray, heatmap: np.ndarray) -> Image
     A heatmap of another size (the map's pixel grid, ``rgb`` a :func:`display_rgb` of it) is
     resized to ``rgb`` first.
     """
-    if heatmap.shape != rgb.shape[:2]:
-        heatmap = cv2.resize(np.asarray(heatmap, dtype=np.float32), (rgb.shape[1], rgb.shape[0]),
-                             interpolation=cv2.INTER_LINEAR)
-    out = overlay_rgb(rgb, heatmap)
-    return Image(header=header, height=out.shape[0], width=out.shape[1], encoding='rgb8',
-                 is_bigendian=0, step=out.shape[1] * 3, data=_bytes(out))
+    return message(overlay_parts(header, rgb, heatmap))
+
+
+def occupancy_parts(header: Header, values: np.ndarray, resolution_m: float,
+                    origin: Sequence[float]) -> tuple[OccupancyGrid, np.ndarray]:
+    """Return :func:`occupancy_grid`'s message as parts (the data bottom row first)."""
+    rows, cols = values.shape
+    msg = OccupancyGrid(header=header)
+    msg.info.resolution = float(resolution_m)
+    msg.info.width, msg.info.height = cols, rows
+    msg.info.origin.position.x, msg.info.origin.position.y = float(origin[0]), float(origin[1])
+    yaw = float(origin[2])
+    msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(yaw / 2), \
+        math.cos(yaw / 2)
+    return msg, cv2.flip(np.ascontiguousarray(values, dtype=np.int8).view(np.uint8), 0)
 
 
 def occupancy_grid(header: Header, values: np.ndarray, resolution_m: float,
@@ -174,17 +228,28 @@ def occupancy_grid(header: Header, values: np.ndarray, resolution_m: float,
     The inverse of :func:`grid_from_occupancy`: the rows flip to the grid's bottom-up order and
     ``origin`` (x, y, yaw) becomes the pose of cell (0, 0).
     """
-    rows, cols = values.shape
-    msg = OccupancyGrid(header=header)
-    msg.info.resolution = float(resolution_m)
-    msg.info.width, msg.info.height = cols, rows
-    msg.info.origin.position.x, msg.info.origin.position.y = float(origin[0]), float(origin[1])
-    yaw = float(origin[2])
-    msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(yaw / 2), \
-        math.cos(yaw / 2)
-    flipped = cv2.flip(np.ascontiguousarray(values, dtype=np.int8).view(np.uint8), 0)
-    msg.data = _bytes(flipped, 'b')
-    return msg
+    return message(occupancy_parts(header, values, resolution_m, origin))
+
+
+def belief_values(heatmap: np.ndarray, negligible: float = 0.01) -> np.ndarray:
+    """Scale a [0, 1] belief to round(1 + 97 h) in 1..98, and 0 where h < ``negligible``."""
+    h = np.asarray(heatmap, dtype=np.float32)
+    if 1.0 + 97.0 * negligible < 1.5:          # a kept cell may round to 1: mask it directly
+        values = np.minimum(cv2.convertScaleAbs(h, alpha=97.0, beta=1.0), 98)
+        values[h < negligible] = 0
+        return values
+    # Cells below ``negligible`` go to 0 first and so come out as 1, which no kept cell does
+    # (1 + 97 h >= 1.5): one lookup maps 1 to 0 and caps at 98.
+    kept = cv2.threshold(h, float(np.nextafter(np.float32(negligible), np.float32(0))), 0.0,
+                         cv2.THRESH_TOZERO)[1]
+    return cv2.LUT(cv2.convertScaleAbs(kept, alpha=97.0, beta=1.0), _BELIEF_LUT)
+
+
+def belief_grid_parts(header: Header, heatmap: np.ndarray, grid: GridMap,
+                      negligible: float = 0.01) -> tuple[OccupancyGrid, np.ndarray]:
+    """Return :func:`belief_grid`'s message as parts."""
+    values = belief_values(heatmap, negligible).view(np.int8)
+    return occupancy_parts(header, values, grid.resolution_m, grid.origin)
 
 
 def belief_grid(header: Header, heatmap: np.ndarray, grid: GridMap,
@@ -194,11 +259,7 @@ def belief_grid(header: Header, heatmap: np.ndarray, grid: GridMap,
 
     RViz's "costmap" colour scheme draws it over the map.
     """
-    h = np.asarray(heatmap, dtype=np.float32)
-    values = np.minimum(cv2.convertScaleAbs(h, alpha=97.0, beta=1.0), 98)   # round(1 + 97 h)
-    values[h < negligible] = 0
-    values = values.view(np.int8)
-    return occupancy_grid(header, values, grid.resolution_m, grid.origin)
+    return message(belief_grid_parts(header, heatmap, grid, negligible))
 
 
 def heatmap_from_belief_grid(msg: OccupancyGrid) -> np.ndarray:

@@ -610,12 +610,15 @@ class LocalizerNode(LifecycleNode):
         self.pub_pose_cov.publish(with_covariance)
         self.pub_confidence.publish(Float32(data=float(belief.confidence)))
         self.pub_hypotheses.publish(conversions.pose_array(header, belief.hypotheses))
-        self.pub_grid.publish(conversions.belief_grid(header, belief.heatmap, grid))
+        # The map-sized outputs go out as CDR bytes built with one copy of their array.
+        self.pub_grid.publish(conversions.serialized(
+            conversions.belief_grid_parts(header, belief.heatmap, grid)))
         if self.pub_heatmap.get_subscription_count():
-            self.pub_heatmap.publish(conversions.heatmap_image(header, belief.heatmap))
+            self.pub_heatmap.publish(conversions.serialized(
+                conversions.heatmap_parts(header, belief.heatmap)))
         if self.pub_overlay.get_subscription_count():
-            self.pub_overlay.publish(conversions.overlay_image(header, self._overlay_map(grid),
-                                                               belief.heatmap))
+            self.pub_overlay.publish(conversions.serialized(
+                conversions.overlay_parts(header, self._overlay_map(grid), belief.heatmap)))
         self._hand_off(belief, with_covariance)
         # Only for a listener: the first turn on a map reads every bank answer (seconds).
         if self.pub_question.get_subscription_count():
