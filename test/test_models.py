@@ -237,7 +237,8 @@ def test_text_encoder_and_cache(text_encoder, tmp_path):
 def test_text_encoder_single_turn_matches_transformers(text_encoder):
     """Check the lean one-turn pass gives transformers' BertModel features, truncation too."""
     assert text_encoder._lean is not None
-    for text, limit in (('Locator: hi\nObserver: a red sofa on my left', 100), ('word ' * 300, 40)):
+    for text, limit in (('Locator: hi\nObserver: a red sofa on my left', 100),
+                        ('word ' * 300, 40)):
         features, mask = text_encoder([text], limit)
         batch = text_encoder.tokenizer([text], truncation=True, max_length=limit,
                                        return_tensors='pt')

@@ -146,6 +146,19 @@ def test_open_questions_vary_and_avoid_repeats(scenes):
     assert len(set(said)) == n >= 2
 
 
+def test_open_question_after_the_room_type_names_something_else(scenes):
+    """Check "describe where you are" after the room type was said names an object instead."""
+    scene = next(iter(scenes.values()))
+    nodes = [i for ids in scene.room_nodes.values() for i in ids
+             if scene.rooms[scene.room_of(i)].objects]
+    for node in nodes:
+        for seed in range(5):
+            observer = Observer(scene, node, np.random.default_rng([seed, node]))
+            first, _ = observer.answer('type')
+            again, _ = observer.answer('open')
+            assert first.kind == 'type' and again.kind != 'type', (node, seed, again)
+
+
 def test_scenes_are_the_benchmark_buildings(tiny_synth, scenes):
     """Check the rebuilt buildings carry the root's waypoints, and a wrong seed is refused."""
     dataset = WayDataset(tiny_synth)

@@ -37,8 +37,8 @@ drops logged and counted) instead of overflowing the subscription's history. The
 from __future__ import annotations
 
 from collections import deque
-import contextlib
 from concurrent.futures import Future
+import contextlib
 import hashlib
 import math
 import re
@@ -268,11 +268,11 @@ class LocalizerNode(LifecycleNode):
 
     def _configure(self) -> None:
         g = self.get_parameter
-        settings = dict(checkpoint_path=g('checkpoint').value, device=g('device').value,
-                        top_k=g('top_k').value, waypoint_spacing_m=g('waypoint_spacing').value,
-                        separation_m=g('hypothesis_separation').value,
-                        decode=g('decode').value, free_space_only=g('free_space_only').value,
-                        confidence_radius_m=g('confidence_radius').value)
+        settings = {'checkpoint_path': g('checkpoint').value, 'device': g('device').value,
+                    'top_k': g('top_k').value, 'waypoint_spacing_m': g('waypoint_spacing').value,
+                    'separation_m': g('hypothesis_separation').value,
+                    'decode': g('decode').value, 'free_space_only': g('free_space_only').value,
+                    'confidence_radius_m': g('confidence_radius').value}
         # The session is built on the worker thread that runs every turn: torch's OpenMP
         # threads belong to the thread that first ran parallel work, and a model built on one
         # thread and run on another took 1.5x as long per turn.

@@ -203,11 +203,14 @@ class Observer:
     def answer(self, kind: str, subject: str = '') -> tuple[Fact, str]:
         """Answer a question: the fact said and its wording."""
         options = true_answers(self.scene, self.node, kind, subject)
-        if kind == 'open' and len(options) > 1:
-            types = [f for f in options if f.kind == 'type']
-            objects = [f for f in options if f.kind != 'type']
-            options = types if (self.rng.random() < OPEN_TYPE_P or not objects) else objects
+        # Something not said yet, while there is one; an open question then gets the room
+        # type with the generator's odds (once it has been said, something else).
         fresh = [f for f in options if f not in self.said] or options
+        if kind == 'open' and len(fresh) > 1:
+            types = [f for f in fresh if f.kind == 'type']
+            objects = [f for f in fresh if f.kind != 'type']
+            fresh = types if types and (self.rng.random() < OPEN_TYPE_P or not objects) \
+                else objects
         fact = fresh[int(self.rng.integers(len(fresh)))]
         self.said.add(fact)
         written = bool(self.rng.random() < WRITTEN_P)
