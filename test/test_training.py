@@ -75,6 +75,23 @@ def test_resume_continues_after_the_last_epoch(run_e, tiny_synth, tmp_path):
                   'model.fusion_depth=2', resume=True) == 2
 
 
+def test_init_starts_from_a_checkpoints_weights(run_e, tiny_synth, tmp_path):
+    """Check train.init loads the weights (the first validation matches) and checks the arch."""
+    out = tmp_path / 'f'
+    init = run_e / 'best.pt'
+    assert _train(tiny_synth, out, run_e.parent / 'cache', 'train.epochs=1', 'train.lr=0',
+                  'train.warmup_steps=0', f'train.init={init}') == 0
+    start, _, _ = checkpoint.load(init)
+    tuned, _, _ = checkpoint.load(out / 'last.pt')
+    # At lr 0 nothing moves: the run's weights are the checkpoint's (BatchNorm statistics
+    # of a conv stem aside, which follow the training maps).
+    same = {k: torch.equal(v, tuned.state_dict()[k]) for k, v in start.state_dict().items()
+            if 'running_' not in k and 'num_batches' not in k}
+    assert all(same.values()), [k for k, v in same.items() if not v]
+    assert _train(tiny_synth, tmp_path / 'g', run_e.parent / 'cache', 'train.epochs=1',
+                  f'train.init={init}', 'model.fusion_depth=2') == 2
+
+
 def test_a_few_steps_learn_a_batch(tiny_synth, text_encoder):
     """Check the loss falls when fitting one small batch: gradients flow end to end."""
     config = override(preset('test'), ['train.max_turns=3'])

@@ -155,6 +155,9 @@ class TrainConfig:
     seed: int = 0
     workers: int = 0                     # DataLoader workers
     threads: int = 0                     # torch threads (0 = torch's default)
+    # A checkpoint whose weights the run starts from ('default': the bundled one), of the
+    # same architecture; the optimiser and schedule start afresh (fine-tuning). '' = none.
+    init: str = ''
 
     def __post_init__(self) -> None:
         if self.map_style not in MAP_STYLES + ('mixed',):   # mixed: either, drawn per sample

@@ -160,6 +160,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{fingerprint(encoder.path)}.pt'
     model = build_model(config.model)
+    if cfg.init and not (resume and (out / 'last.pt').is_file()):
+        model.load_state_dict(checkpoint.init_weights(cfg.init, config.model))
+        if main:
+            print(f'starting from the weights of {checkpoint.resolve(cfg.init)}')
     maps = MapStore(dataset, model.input_hw)
     texts = TextCache(encoder, cache_path if main else None)
     train_data = EpisodeDataset(dataset, episodes, config, texts, maps, cfg.map_style,
