@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe: 3 epochs, then resumed to
-# 5 under a 5-epoch cosine, a warm restart; the selection kept epoch 4). On a 2-core CPU in fp32
+# 5 under a 5-epoch cosine, a warm restart; the selection kept epoch 4; then one epoch with the
+# map encoder trained). On a 2-core CPU in fp32
 # the text features take about 15 minutes and an epoch about 30 minutes. The bundled run trained
 # its first two epochs under a 4-epoch schedule and was resumed for the third with
 # train.epochs=3, so this script's 3-epoch first stage is close to it, not identical.
@@ -9,10 +10,13 @@
 #      exists): epochs are chosen on its valUnseen, Acc@5 under the acc5 decode;
 #   3. the map encoder: the frozen, map-pre-trained ViT. `dialoc pretrain --preset tiny-cpu
 #      --out runs/pretrain_maps` makes it from scratch (several hours in fp32); by default the
-#      weights come out of the bundled checkpoint, whose ViT stays exactly as pre-trained since
-#      the recipe freezes it (VIT=runs/pretrain_maps/vit.pt to use your own);
-#   4. tiny-cpu-bayes training, training seed 0, 3 epochs then resumed to 5, then the best
-#      checkpoint into the package.
+#      weights come out of the checkpoint bundled at commit 8a01682 (read with git show, so a
+#      full clone is needed), whose ViT stayed as pre-trained since that recipe froze it
+#      (VIT=runs/pretrain_maps/vit.pt to use your own);
+#   4. tiny-cpu-bayes training, training seed 0, 3 epochs then resumed to 5;
+#   5. its best checkpoint fine-tuned one epoch with the map encoder trained at a tenth of the
+#      learning rate (training seed 1, about 40 minutes on 2 threads), the result into the
+#      package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,18 +26,24 @@ VIT=${VIT:-runs/vit_from_bundled/vit.pt}
   --val-unseen-buildings 2 --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10
 [ -f data/synth3/summary.json ] || .venv/bin/dialoc synth --out data/synth3 --seed 3 \
   --val-unseen-buildings 24 --val-unseen-episodes 1000
+# The pre-trained ViT as it was before any fine-tuning: the one inside the checkpoint bundled
+# at commit $VIT_FROM, which froze it (the checkpoint bundled now has trained it further).
+VIT_FROM=${VIT_FROM:-8a01682}
 if [ ! -f "$VIT" ]; then
   mkdir -p "$(dirname "$VIT")"
-  .venv/bin/python - "$VIT" <<'PY'
+  frozen=$(mktemp)
+  git show "$VIT_FROM:dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt" > "$frozen"
+  .venv/bin/python - "$frozen" "$VIT" <<'PY'
 import sys
 
 import torch
 
 from dialoc_ros.model import checkpoint
 
-state = checkpoint.read('default')['model']
-torch.save({k[4:]: v for k, v in state.items() if k.startswith('vit.')}, sys.argv[1])
+state = checkpoint.read(sys.argv[1])['model']
+torch.save({k[4:]: v for k, v in state.items() if k.startswith('vit.')}, sys.argv[2])
 PY
+  rm -f "$frozen"
 fi
 .venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/bayes_post \
   --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=0 \
@@ -41,6 +51,12 @@ fi
 .venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/bayes_post --resume \
   --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=0 \
   --set train.threads=1 --set train.paraphrase_p=0 --set train.epochs=5 "$@"
+# Then that checkpoint (epoch 4) fine-tuned for one epoch with its map encoder trained.
+.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/ft_enc \
+  --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=1 \
+  --set train.threads=2 --set train.paraphrase_p=0 --set train.epochs=1 \
+  --set train.init=runs/bayes_post/best.pt --set train.encoder_lr_scale=0.1 \
+  --set train.lr=2e-4 --set train.warmup_steps=200 "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/bayes_post/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/ft_enc/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
