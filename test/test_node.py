@@ -27,7 +27,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -616,8 +616,11 @@ def test_the_log_names_the_map_input(tiny_checkpoint):
     g = Graph(tiny_checkpoint)
     try:
         logs = []
+        # /rosout keeps its recent lines for late subscribers (transient local): the line is
+        # read even when the subscription matches after it was logged, as on a busy machine.
         g.probe.create_subscription(Log, '/rosout', logs.append, QoSProfile(
-            depth=100, reliability=ReliabilityPolicy.RELIABLE))
+            depth=100, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         g.spin(0.3)
         g.map_pub.publish(occupancy_grid())
         assert g.wait(lambda: any('encoded in' in m.msg for m in logs))
