@@ -27,7 +27,7 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -609,22 +609,20 @@ def test_a_prefix_only_turn_is_ignored(graph):
     assert graph.node._turns_ignored == 1 and not graph.received['pose']
 
 
-def test_the_log_names_the_map_input(tiny_checkpoint):
+def test_the_log_names_the_map_input(tiny_checkpoint, capfd):
     """Check the map line says which of map and map_image it came from (bug 7)."""
-    from rcl_interfaces.msg import Log
-
+    # Read from the node's console output, what `ros2 run` shows. (/rosout is not used here:
+    # in one test process, a logger name's rosout publisher is the first node's of that name.)
     g = Graph(tiny_checkpoint)
     try:
-        logs = []
-        # /rosout keeps its recent lines for late subscribers (transient local): the line is
-        # read even when the subscription matches after it was logged, as on a busy machine.
-        g.probe.create_subscription(Log, '/rosout', logs.append, QoSProfile(
-            depth=100, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        g.spin(0.3)
         g.map_pub.publish(occupancy_grid())
-        assert g.wait(lambda: any('encoded in' in m.msg for m in logs))
-        assert any('from map (nav_msgs/OccupancyGrid)' in m.msg for m in logs)
+        seen = []
+
+        def logged() -> bool:
+            seen.append(capfd.readouterr().err)
+            return 'encoded in' in ''.join(seen)
+        assert g.wait(logged)
+        assert 'from map (nav_msgs/OccupancyGrid)' in ''.join(seen)
     finally:
         g.close()
 
