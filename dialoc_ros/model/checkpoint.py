@@ -177,25 +177,6 @@ def save_resume(path: Path, model: TurnByTurn, config: Config, optimizer: Any, s
          scheduler=scheduler.state_dict(), epoch=epoch, best=best, step=step)
 
 
-def init_weights(path: str | Path, expected: ModelConfig) -> dict[str, Any]:
-    """
-    Return the model weights of checkpoint ``path`` for a run of architecture ``expected``.
-
-    ``train.init``: a run starts from them (a model checkpoint or a resume file); another
-    architecture is a CheckpointError naming the fields that differ.
-    """
-    path = resolve(path)
-    payload = _load_file(path)
-    if not isinstance(payload, dict) or 'model' not in payload:
-        raise CheckpointError(f'checkpoint {path}: no model weights to start from')
-    if 'format' in payload:
-        payload = read(path)
-    diff = arch_differences(_config(payload, path).model, expected)
-    if diff:
-        raise CheckpointError(f'train.init={path}: another architecture ({"; ".join(diff)})')
-    return payload['model']
-
-
 def load_resume(path: str | Path, expected: ModelConfig) -> dict[str, Any]:
     """
     Read a resume file written by :func:`save_resume` for a run of architecture ``expected``.

@@ -160,8 +160,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{fingerprint(encoder.path)}.pt'
     model = build_model(config.model)
-    if cfg.init and not (resume and (out / 'last.pt').is_file()):
-        model.load_state_dict(checkpoint.init_weights(cfg.init, config.model))
+    resuming = resume and (out / 'last.pt').is_file()
+    if cfg.init and not resuming:           # the same architecture, checked by load
+        model.load_state_dict(checkpoint.load(cfg.init, config.model)[0].state_dict())
         if main:
             print(f'starting from the weights of {checkpoint.resolve(cfg.init)}')
     maps = MapStore(dataset, model.input_hw)
@@ -211,7 +212,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer,
                                                   warmup_cosine(cfg.warmup_steps, total_steps))
     start_epoch, best, step = 0, -math.inf, 0
-    if resume and (out / 'last.pt').is_file():
+    if resuming:
         state = checkpoint.load_resume(out / 'last.pt', config.model)
         model.load_state_dict(state['model'])
         optimizer.load_state_dict(state['optimizer'])
