@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe: 3 epochs, then resumed to
 # 5 under a 5-epoch cosine, a warm restart; the selection kept epoch 4; then one epoch with the
-# map encoder trained). On a 2-core CPU in fp32
+# map encoder trained; then one more such epoch on 600 other buildings). On a 2-core CPU in fp32
 # the text features take about 15 minutes and an epoch about 30 minutes. The bundled run trained
 # its first two epochs under a 4-epoch schedule and was resumed for the third with
 # train.epochs=3, so this script's 3-epoch first stage is close to it, not identical.
@@ -15,14 +15,19 @@
 #      (VIT=runs/pretrain_maps/vit.pt to use your own);
 #   4. tiny-cpu-bayes training, training seed 0, 3 epochs then resumed to 5;
 #   5. its best checkpoint fine-tuned one epoch with the map encoder trained at a tenth of the
-#      learning rate (training seed 1, about 40 minutes on 2 threads), the result into the
-#      package.
+#      learning rate (training seed 1, about 40 minutes on 2 threads);
+#   6. that checkpoint fine-tuned again the same way on a fresh benchmark, seed 101 (600
+#      buildings; its first 15,000 dialogs, 25 per building; training seed 2, 980 steps,
+#      about 45 minutes on 2 threads), the result into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VIT=${VIT:-runs/vit_from_bundled/vit.pt}
 [ -f data/train100/summary.json ] || .venv/bin/dialoc synth --out data/train100 --seed 100 \
   --train-buildings 300 --train-episodes 30000 --val-seen-episodes 100 \
+  --val-unseen-buildings 2 --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10
+[ -f data/train101/summary.json ] || .venv/bin/dialoc synth --out data/train101 --seed 101 \
+  --train-buildings 600 --train-episodes 30000 --val-seen-episodes 100 \
   --val-unseen-buildings 2 --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10
 [ -f data/synth3/summary.json ] || .venv/bin/dialoc synth --out data/synth3 --seed 3 \
   --val-unseen-buildings 24 --val-unseen-episodes 1000
@@ -57,6 +62,12 @@ fi
   --set train.threads=2 --set train.paraphrase_p=0 --set train.epochs=1 \
   --set train.init=runs/bayes_post/best.pt --set train.encoder_lr_scale=0.1 \
   --set train.lr=2e-4 --set train.warmup_steps=200 "$@"
+# Then that one fine-tuned once more, the same way, on the 600 buildings of seed 101.
+.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train101 --out runs/ft_enc101 \
+  --set train.select_root=data/synth3 --set train.seed=2 \
+  --set train.threads=2 --set train.paraphrase_p=0 --set train.epochs=1 \
+  --set train.init=runs/ft_enc/best.pt --set train.encoder_lr_scale=0.1 \
+  --set train.lr=2e-4 --set train.warmup_steps=200 --set train.train_limit=15000 "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/ft_enc/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/ft_enc101/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
