@@ -56,18 +56,21 @@ fi
 .venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/bayes_post --resume \
   --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=0 \
   --set train.threads=1 --set train.paraphrase_p=0 --set train.epochs=5 "$@"
-# Then that checkpoint (epoch 4) fine-tuned for one epoch with its map encoder trained.
-.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/ft_enc \
-  --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=1 \
-  --set train.threads=2 --set train.paraphrase_p=0 --set train.epochs=1 \
-  --set train.init=runs/bayes_post/best.pt --set train.encoder_lr_scale=0.1 \
-  --set train.lr=2e-4 --set train.warmup_steps=200 "$@"
-# Then that one fine-tuned once more, the same way, on the 600 buildings of seed 101.
-.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train101 --out runs/ft_enc101 \
-  --set train.select_root=data/synth3 --set train.seed=2 \
-  --set train.threads=2 --set train.paraphrase_p=0 --set train.epochs=1 \
-  --set train.init=runs/ft_enc/best.pt --set train.encoder_lr_scale=0.1 \
-  --set train.lr=2e-4 --set train.warmup_steps=200 --set train.train_limit=15000 "$@"
+# One epoch from a checkpoint with its map encoder trained at a tenth of the learning rate:
+#   fine_tune DATA OUT INIT SEED [dialoc train arguments]
+fine_tune() {
+  local data=$1 out=$2 init=$3 seed=$4
+  shift 4
+  .venv/bin/dialoc train --preset tiny-cpu-bayes --data "$data" --out "$out" \
+    --set train.select_root=data/synth3 --set train.seed="$seed" \
+    --set train.threads=2 --set train.paraphrase_p=0 --set train.epochs=1 \
+    --set train.init="$init" --set train.encoder_lr_scale=0.1 \
+    --set train.lr=2e-4 --set train.warmup_steps=200 "$@"
+}
+# Then that checkpoint (epoch 4) fine-tuned for one epoch with its map encoder trained,
+fine_tune data/train100 runs/ft_enc runs/bayes_post/best.pt 1 --set model.vit_weights="$VIT" "$@"
+# and that one once more, the same way, on the first 15,000 dialogs of seed 101's 600 buildings.
+fine_tune data/train101 runs/ft_enc101 runs/ft_enc/best.pt 2 --set train.train_limit=15000 "$@"
 mkdir -p dialoc_ros/checkpoints
 cp runs/ft_enc101/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
