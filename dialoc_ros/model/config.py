@@ -151,6 +151,9 @@ class TrainConfig:
     eval_every: int = 1                  # epochs between validations
     val_limit: int = 0                   # episodes per validation (0 = all)
     train_limit: int = 0                 # episodes of train used (0 = all)
+    # Episodes of train skipped before train_limit counts (a later fine-tuning stage takes
+    # the dialogs an earlier one left out).
+    train_skip: int = 0
     bf16: bool = False                   # bf16 autocast on the CPU (fp32 in tests)
     seed: int = 0
     workers: int = 0                     # DataLoader workers
@@ -179,6 +182,9 @@ class TrainConfig:
                              f'got {self.encoder_lr_scale}')
         if self.optimizer not in ('adamw', 'adam'):
             raise ValueError(f'train.optimizer {self.optimizer!r}: adamw or adam')
+        if self.train_limit < 0 or self.train_skip < 0:
+            raise ValueError('train.train_limit and train.train_skip must be at least 0, '
+                             f'got {self.train_limit} and {self.train_skip}')
         if self.epochs < 1 or self.batch_size < 1:
             raise ValueError('train.epochs and train.batch_size must be at least 1')
 
@@ -204,6 +210,9 @@ class PretrainConfig:
             raise ValueError('pretrain: need at least 2 buildings and 1 <= held_out < '
                              f'buildings, got buildings={self.buildings}, '
                              f'held_out={self.held_out}')
+        if self.train_limit < 0 or self.train_skip < 0:
+            raise ValueError('train.train_limit and train.train_skip must be at least 0, '
+                             f'got {self.train_limit} and {self.train_skip}')
         if self.epochs < 1 or self.batch_size < 1:
             raise ValueError('pretrain: epochs and batch_size must be at least 1')
 

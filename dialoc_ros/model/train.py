@@ -145,9 +145,12 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
 
     # -- data: episodes, maps, cached text features ----------------------------------------
     dataset = WayDataset(data_root)
-    episodes = dataset.episodes('train')
+    episodes = dataset.episodes('train')[cfg.train_skip:]
     if cfg.train_limit:
         episodes = episodes[:cfg.train_limit]
+    if not episodes:
+        raise ValueError(f'train.train_skip={cfg.train_skip} leaves no training episode in '
+                         f'{data_root}')
     paraphrases = {}
     if cfg.paraphrase_p > 0:
         try:
