@@ -92,6 +92,21 @@ def test_init_starts_from_a_checkpoints_weights(run_e, tiny_synth, tmp_path):
                   f'train.init={init}', 'model.fusion_depth=2') == 2
 
 
+def test_train_skip_takes_the_episodes_after_the_first_ones(run_e, tiny_synth, tmp_path,
+                                                           capsys):
+    """Check train.train_skip drops the first episodes, and refuses to drop all of them."""
+    n = len(WayDataset(tiny_synth).episodes('train'))
+    cache = run_e.parent / 'cache'
+    assert _train(tiny_synth, tmp_path / 's', cache, 'train.epochs=1',
+                  f'train.train_skip={n - 1}') == 0
+    summary = json.loads((tmp_path / 's' / 'train_summary.json').read_text())
+    assert summary['steps'] == 1                 # one episode left: one batch
+    capsys.readouterr()
+    assert _train(tiny_synth, tmp_path / 't', cache, f'train.train_skip={n}') == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'train.train_skip' in err[0], err
+
+
 def test_a_few_steps_learn_a_batch(tiny_synth, text_encoder):
     """Check the loss falls when fitting one small batch: gradients flow end to end."""
     config = override(preset('test'), ['train.max_turns=3'])

@@ -180,11 +180,21 @@ class _LeanBert:
         self.heads = int(config.num_attention_heads)
         self.dim = int(config.hidden_size)
         self.eps = float(config.layer_norm_eps)
-        self.qkv = []
+        # Per layer: the fused query/key/value, attention output, intermediate and output
+        # projections, each as (weight transposed to [in, out] and made contiguous, bias).
+        # addmm on a contiguous [in, out] matrix takes about half the time of F.linear on the
+        # stored [out, in] one for a single short sequence (a different BLAS path, same sums).
+        self.layers = []
         for layer in model.encoder.layer:
             a = layer.attention.self
-            self.qkv.append((torch.cat([a.query.weight, a.key.weight, a.value.weight]),
-                             torch.cat([a.query.bias, a.key.bias, a.value.bias])))
+            qkv = (torch.cat([a.query.weight, a.key.weight, a.value.weight]),
+                   torch.cat([a.query.bias, a.key.bias, a.value.bias]))
+            self.layers.append(tuple(
+                (w.t().contiguous(), b) for w, b in (
+                    qkv,
+                    (layer.attention.output.dense.weight, layer.attention.output.dense.bias),
+                    (layer.intermediate.dense.weight, layer.intermediate.dense.bias),
+                    (layer.output.dense.weight, layer.output.dense.bias))))
 
     @classmethod
     def of(cls, model) -> '_LeanBert | None':
@@ -201,20 +211,20 @@ class _LeanBert:
         import torch.nn.functional as F
 
         e, n, d = self.model.embeddings, ids.shape[1], self.dim
-        x = e.word_embeddings(ids) + e.position_embeddings.weight[:n] + \
+        x = e.word_embeddings(ids[0]) + e.position_embeddings.weight[:n] + \
             e.token_type_embeddings.weight[0]
         x = F.layer_norm(x, (d,), e.LayerNorm.weight, e.LayerNorm.bias, self.eps)
-        for layer, (w, b) in zip(self.model.encoder.layer, self.qkv):
-            q, k, v = F.linear(x, w, b).view(1, n, 3, self.heads, d // self.heads) \
-                .permute(2, 0, 3, 1, 4)
-            a = F.scaled_dot_product_attention(q, k, v).transpose(1, 2).reshape(1, n, d)
-            out = layer.attention.output
-            x = F.layer_norm(out.dense(a) + x, (d,), out.LayerNorm.weight, out.LayerNorm.bias,
-                             self.eps)
-            h = layer.output.dense(F.gelu(layer.intermediate.dense(x)))
+        for layer, (qkv, attn_out, inter, out) in zip(self.model.encoder.layer, self.layers):
+            q, k, v = torch.addmm(qkv[1], x, qkv[0]).view(n, 3, self.heads, d // self.heads) \
+                .permute(1, 2, 0, 3)
+            a = F.scaled_dot_product_attention(q, k, v).transpose(0, 1).reshape(n, d)
+            x = F.layer_norm(torch.addmm(attn_out[1], a, attn_out[0]) + x, (d,),
+                             layer.attention.output.LayerNorm.weight,
+                             layer.attention.output.LayerNorm.bias, self.eps)
+            h = torch.addmm(out[1], F.gelu(torch.addmm(inter[1], x, inter[0])), out[0])
             x = F.layer_norm(h + x, (d,), layer.output.LayerNorm.weight,
                              layer.output.LayerNorm.bias, self.eps)
-        return x
+        return x.unsqueeze(0)
 
 
 def fingerprint(path: Path) -> str:
