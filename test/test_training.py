@@ -89,7 +89,37 @@ def test_init_starts_from_a_checkpoints_weights(run_e, tiny_synth, tmp_path):
             if 'running_' not in k and 'num_batches' not in k}
     assert all(same.values()), [k for k, v in same.items() if not v]
     assert _train(tiny_synth, tmp_path / 'g', run_e.parent / 'cache', 'train.epochs=1',
-                  f'train.init={init}', 'model.fusion_depth=2') == 2
+                  f'train.init={init}', 'model.head_channels=16') == 2
+
+
+def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, tmp_path):
+    """Check a depth-1 checkpoint starts a depth-2 run that first computes what it did."""
+    from dataclasses import replace
+
+    small, config, _ = checkpoint.load(run_e / 'best.pt')
+    grown = build_model(replace(config.model, fusion_depth=2)).eval()
+    grown.load_shallower(small.state_dict(), 1)
+    torch.manual_seed(0)
+    maps = torch.randn(1, 3, *small.input_hw)
+    text, mask = torch.randn(1, 5, config.model.text_dim), torch.ones(1, 5, dtype=torch.bool)
+    with torch.no_grad():
+        beliefs = []
+        for model in (small, grown):
+            v = model.encode_map(maps)
+            state = model.step(v, model.initial_state(v), text, mask)
+            beliefs.append(model.heatmap(model.step(v, state, text, mask)))
+    assert torch.allclose(beliefs[0], beliefs[1], atol=1e-5)
+    with pytest.raises(ValueError):
+        grown.load_shallower(small.state_dict(), 2)
+    # Through train.init, and on: at lr 0 the grown run's first block keeps the loaded one.
+    out = tmp_path / 'grown'
+    assert _train(tiny_synth, out, run_e.parent / 'cache', 'train.epochs=1', 'train.lr=0',
+                  'train.warmup_steps=0', f'train.init={run_e / "best.pt"}',
+                  'model.fusion_depth=2') == 0
+    tuned, tuned_config, _ = checkpoint.load(out / 'last.pt')
+    assert tuned_config.model.fusion_depth == 2
+    assert all(torch.equal(v, tuned.state_dict()[k]) for k, v in small.state_dict().items()
+               if k.startswith('fusion.0.'))
 
 
 def test_train_skip_takes_the_episodes_after_the_first_ones(run_e, tiny_synth, tmp_path,

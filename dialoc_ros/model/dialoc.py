@@ -160,6 +160,13 @@ class FusionBlock(nn.Module):
         return state + self.ff(self.norm_ff(state))
 
 
+    def make_identity(self) -> None:
+        """Zero the three residual branches' last layers, so the block passes its state on."""
+        for layer in (self.self_attn.out_proj, self.cross_attn.out_proj, self.ff[3]):
+            nn.init.zeros_(layer.weight)
+            nn.init.zeros_(layer.bias)
+
+
 class HeatmapHead(nn.Module):
     """Conv and transposed conv from the G x G' token grid to a 4G x 4G' map of logits."""
 
@@ -196,6 +203,23 @@ class DiaLoc(TurnByTurn):
         self.head = HeatmapHead(dim, config.head_channels)
         if config.accumulate == 'bayes':
             self.motion = MotionGate(dim, config.motion_kernel)
+
+    def load_shallower(self, state: dict[str, torch.Tensor], depth: int) -> None:
+        """
+        Load the weights of the same model with ``depth`` fusion blocks (fewer than this one's).
+
+        The blocks it lacks come after its own and start as the identity, so the grown model
+        computes what the loaded one did, and training then shapes the new blocks.
+        """
+        if not 0 < depth < len(self.fusion):
+            raise ValueError(f'a model of {len(self.fusion)} fusion blocks loads one of 1 to '
+                             f'{len(self.fusion) - 1}, not {depth}')
+        result = self.load_state_dict(state, strict=False)
+        new = tuple(f'fusion.{i}.' for i in range(depth, len(self.fusion)))
+        if result.unexpected_keys or any(not k.startswith(new) for k in result.missing_keys):
+            raise ValueError('the weights are not those of this model with fewer fusion blocks')
+        for block in list(self.fusion)[depth:]:
+            block.make_identity()
 
     def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
         """Encode maps [B, 3, rows, cols] (normalised) to patch tokens V [B, M, C]."""

@@ -91,6 +91,24 @@ def param_groups(model: TurnByTurn, lr: float, encoder_lr_scale: float
             {'params': [p for p in params if id(p) in encoder], 'lr': lr * encoder_lr_scale}]
 
 
+def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
+    """
+    Load ``train.init``'s weights: the same architecture, or DiaLoc with fewer fusion blocks.
+
+    A shallower DiaLoc grows into this one with its extra blocks starting as the identity
+    (``DiaLoc.load_shallower``); any other difference is refused by ``checkpoint.load``.
+    """
+    from dataclasses import replace
+
+    saved = checkpoint.config_of(path).model
+    if config.model.arch == 'dialoc' and saved.fusion_depth < config.model.fusion_depth:
+        expected = replace(config.model, fusion_depth=saved.fusion_depth)
+        start = checkpoint.load(path, expected)[0]
+        model.load_shallower(start.state_dict(), saved.fusion_depth)
+        return
+    model.load_state_dict(checkpoint.load(path, config.model)[0].state_dict())
+
+
 class EncodedMaps:
     """
     A frozen map encoder's output, computed once per map of a :class:`MapStore`.
@@ -164,8 +182,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     cache_path = cache_dir / f'text_{fingerprint(encoder.path)}.pt'
     model = build_model(config.model)
     resuming = resume and (out / 'last.pt').is_file()
-    if cfg.init and not resuming:           # the same architecture, checked by load
-        model.load_state_dict(checkpoint.load(cfg.init, config.model)[0].state_dict())
+    if cfg.init and not resuming:
+        _init_from(model, cfg.init, config)
         if main:
             print(f'starting from the weights of {checkpoint.resolve(cfg.init)}')
     maps = MapStore(dataset, model.input_hw)
