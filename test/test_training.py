@@ -123,7 +123,7 @@ def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, t
 
 
 def test_train_skip_takes_the_episodes_after_the_first_ones(run_e, tiny_synth, tmp_path,
-                                                           capsys):
+                                                            capsys):
     """Check train.train_skip drops the first episodes, and refuses to drop all of them."""
     n = len(WayDataset(tiny_synth).episodes('train'))
     cache = run_e.parent / 'cache'

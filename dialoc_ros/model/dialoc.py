@@ -159,7 +159,6 @@ class FusionBlock(nn.Module):
                                         need_weights=False)[0]
         return state + self.ff(self.norm_ff(state))
 
-
     def make_identity(self) -> None:
         """Zero the three residual branches' last layers, so the block passes its state on."""
         for layer in (self.self_attn.out_proj, self.cross_attn.out_proj, self.ff[3]):
@@ -282,7 +281,10 @@ class MotionGate(nn.Module):
         keep, spread = torch.sigmoid(self.gate(pooled)).unbind(-1)
         # Centre the log-belief first so that the decay shrinks its contrasts, not a constant.
         centred = belief - belief.flatten(1).logsumexp(-1)[:, None, None]
-        dilated = F.max_pool2d(centred[:, None], self.kernel, stride=1,
-                               padding=self.kernel // 2)[:, 0]
+        # A square window's maximum is the maximum along its rows of the maxima along its
+        # columns: two 1-D passes (2k comparisons a cell) give the k x k pass's values exactly.
+        k, pad = self.kernel, self.kernel // 2
+        dilated = F.max_pool2d(F.max_pool2d(centred[:, None], (k, 1), stride=1, padding=(pad, 0)),
+                               (1, k), stride=1, padding=(0, pad))[:, 0]
         mixed = (1 - spread)[:, None, None] * centred + spread[:, None, None] * dilated
         return keep[:, None, None] * mixed
