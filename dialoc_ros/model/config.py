@@ -210,9 +210,6 @@ class PretrainConfig:
             raise ValueError('pretrain: need at least 2 buildings and 1 <= held_out < '
                              f'buildings, got buildings={self.buildings}, '
                              f'held_out={self.held_out}')
-        if self.train_limit < 0 or self.train_skip < 0:
-            raise ValueError('train.train_limit and train.train_skip must be at least 0, '
-                             f'got {self.train_limit} and {self.train_skip}')
         if self.epochs < 1 or self.batch_size < 1:
             raise ValueError('pretrain: epochs and batch_size must be at least 1')
 
