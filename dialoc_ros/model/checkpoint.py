@@ -126,6 +126,14 @@ def arch_differences(a: ModelConfig, b: ModelConfig) -> list[str]:
             if da[k] != db[k] and k not in unused]
 
 
+def check_architecture(path: str | Path, saved: ModelConfig, expected: ModelConfig) -> None:
+    """Raise a CheckpointError naming ``path`` if ``saved`` is not ``expected``'s architecture."""
+    diff = arch_differences(saved, expected)
+    if diff:
+        raise CheckpointError(f'checkpoint {resolve(path)}: saved for another architecture '
+                              f'({"; ".join(diff)}; checkpoint vs expected)')
+
+
 def load(path: str | Path, expected: ModelConfig | None = None,
          device: str | torch.device = 'cpu') -> tuple[TurnByTurn, Config, dict[str, Any]]:
     """
@@ -138,10 +146,7 @@ def load(path: str | Path, expected: ModelConfig | None = None,
     payload = read(path)                       # the file is read once
     config = _config(payload, path)
     if expected is not None:
-        diff = arch_differences(config.model, expected)
-        if diff:
-            raise CheckpointError(f'checkpoint {path}: saved for another architecture '
-                                  f'({"; ".join(diff)}; checkpoint vs expected)')
+        check_architecture(path, config.model, expected)
     model_config = config.model
     if model_config.vit_weights:       # the weights are in the checkpoint already
         from dataclasses import replace

@@ -96,17 +96,19 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
     Load ``train.init``'s weights: the same architecture, or DiaLoc with fewer fusion blocks.
 
     A shallower DiaLoc grows into this one with its extra blocks starting as the identity
-    (``DiaLoc.load_shallower``); any other difference is refused by ``checkpoint.load``.
+    (``DiaLoc.load_shallower``); any other difference is refused. The file is read once.
     """
     from dataclasses import replace
 
-    saved = checkpoint.config_of(path).model
-    if config.model.arch == 'dialoc' and saved.fusion_depth < config.model.fusion_depth:
-        expected = replace(config.model, fusion_depth=saved.fusion_depth)
-        start = checkpoint.load(path, expected)[0]
-        model.load_shallower(start.state_dict(), saved.fusion_depth)
-        return
-    model.load_state_dict(checkpoint.load(path, config.model)[0].state_dict())
+    start, saved, _ = checkpoint.load(path)
+    depth = saved.model.fusion_depth
+    grow = config.model.arch == 'dialoc' and depth < config.model.fusion_depth
+    expected = replace(config.model, fusion_depth=depth) if grow else config.model
+    checkpoint.check_architecture(path, saved.model, expected)
+    if grow:
+        model.load_shallower(start.state_dict(), depth)
+    else:
+        model.load_state_dict(start.state_dict())
 
 
 class EncodedMaps:
@@ -166,7 +168,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     episodes = dataset.episodes('train')[cfg.train_skip:]
     if cfg.train_limit:
         episodes = episodes[:cfg.train_limit]
-    if not episodes:
+    if cfg.train_skip and not episodes:
         raise ValueError(f'train.train_skip={cfg.train_skip} leaves no training episode in '
                          f'{data_root}')
     paraphrases = {}
