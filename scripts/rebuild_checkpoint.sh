@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe: 3 epochs, then resumed to
 # 5 under a 5-epoch cosine, a warm restart; the selection kept epoch 4; then one epoch with the
-# map encoder trained; then one more such epoch on 600 other buildings; then one on their other
-# dialogs with a second fusion block). On a 2-core CPU in fp32
+# map encoder trained; then one more such epoch on 600 other buildings; then one on 600 more).
+# On a 2-core CPU in fp32
 # the text features take about 15 minutes and an epoch about 30 minutes. The bundled run trained
 # its first two epochs under a 4-epoch schedule and was resumed for the third with
 # train.epochs=3, so this script's 3-epoch first stage is close to it, not identical.
@@ -20,9 +20,9 @@
 #   6. that checkpoint fine-tuned again the same way on a fresh benchmark, seed 101 (600
 #      buildings; its first 15,000 dialogs, 25 per building; training seed 2, 980 steps,
 #      about 45 minutes on 2 threads);
-#   7. that checkpoint grown to two fusion blocks (the new one starts as the identity) and
-#      fine-tuned the same way on the other 15,000 dialogs of seed 101 (training seed 3,
-#      976 steps, about 47 minutes on 2 threads), the result into the package.
+#   7. that checkpoint fine-tuned once more the same way on another fresh benchmark, seed 102
+#      (600 buildings, 15,000 dialogs; training seed 4, 977 steps, about 40 minutes on 2
+#      threads), the result into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,6 +32,9 @@ VIT=${VIT:-runs/vit_from_bundled/vit.pt}
   --val-unseen-buildings 2 --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10
 [ -f data/train101/summary.json ] || .venv/bin/dialoc synth --out data/train101 --seed 101 \
   --train-buildings 600 --train-episodes 30000 --val-seen-episodes 100 \
+  --val-unseen-buildings 2 --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10
+[ -f data/train102/summary.json ] || .venv/bin/dialoc synth --out data/train102 --seed 102 \
+  --train-buildings 600 --train-episodes 15000 --val-seen-episodes 100 \
   --val-unseen-buildings 2 --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10
 [ -f data/synth3/summary.json ] || .venv/bin/dialoc synth --out data/synth3 --seed 3 \
   --val-unseen-buildings 24 --val-unseen-episodes 1000
@@ -75,10 +78,8 @@ fine_tune() {
 fine_tune data/train100 runs/ft_enc runs/bayes_post/best.pt 1 --set model.vit_weights="$VIT" "$@"
 # and that one once more, the same way, on the first 15,000 dialogs of seed 101's 600 buildings.
 fine_tune data/train101 runs/ft_enc101 runs/ft_enc/best.pt 2 --set train.train_limit=15000 "$@"
-# Last, on the other 15,000 of those dialogs, with a second fusion block that starts as the
-# identity (train.init grows the one-block checkpoint).
-fine_tune data/train101 runs/ft_depth2 runs/ft_enc101/best.pt 3 --set train.train_skip=15000 \
-  --set train.train_limit=15000 --set model.fusion_depth=2 "$@"
+# Last, on seed 102's 600 buildings, which no earlier stage saw.
+fine_tune data/train102 runs/ft_enc102 runs/ft_enc101/best.pt 4 "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/ft_depth2/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/ft_enc102/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

@@ -40,17 +40,15 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
     assert (config.model.arch, config.model.mode, config.model.accumulate) == \
         ('dialoc', 'e', 'bayes')
     recipe = preset('tiny-cpu-bayes')
-    # The preset's model with a second fusion block (grown from one in the last stage).
-    assert replace(config.model, vit_weights='') == replace(recipe.model, fusion_depth=2)
+    assert replace(config.model, vit_weights='') == recipe.model
     # scripts/rebuild_checkpoint.sh's overrides of the preset: 3 epochs, resumed to 5 (epoch 4
     # kept), then that checkpoint fine-tuned one epoch with its map encoder trained (seed 1,
     # lr 2e-4, the encoder at a tenth), then that one fine-tuned again the same way on the
     # first 15,000 dialogs of the 600-building seed-101 benchmark (seed 2), then once more on
-    # the other 15,000 with a second fusion block started as the identity (seed 3);
-    # selection on the seed-3 benchmark, no paraphrases.
+    # the 600 buildings of seed 102 (seed 4); selection on the seed-3 benchmark, no paraphrases.
     assert config.train.target == 'posterior' and config.train.encoder_lr_scale == 0.1
-    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 3, 0.0)
-    assert (config.train.train_skip, config.train.train_limit) == (15000, 15000)
+    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 4, 0.0)
+    assert (config.train.train_skip, config.train.train_limit) == (0, 0)
     assert config.train.lr == 2e-4 and config.train.init and meta['epoch'] == 1
     assert config.train.select_root == 'data/synth3' and config.train.select_decode == 'acc5'
     assert not model.training and {'epoch', 'metrics', 'versions'} <= set(meta)
