@@ -2,10 +2,10 @@
 # Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe: 3 epochs, then resumed to
 # 5 under a 5-epoch cosine, a warm restart; the selection kept epoch 4; then one epoch with the
 # map encoder trained; then one more such epoch on 600 other buildings; then one on 600 more).
-# On a 2-core CPU in fp32
-# the text features take about 15 minutes and an epoch about 30 minutes. The bundled run trained
-# its first two epochs under a 4-epoch schedule and was resumed for the third with
-# train.epochs=3, so this script's 3-epoch first stage is close to it, not identical.
+# On a 2-core CPU in fp32 the text features take about 15 minutes and an epoch about 30
+# minutes. The bundled run trained its first two epochs under a 4-epoch schedule and was
+# resumed for the third with train.epochs=3, so this script's 3-epoch first stage is close to
+# it, not identical.
 #   1. the training benchmark, seed 100: 300 buildings, 30000 episodes (skipped when it exists);
 #   2. the selection benchmark, seed 3 (24 unseen buildings, 1000 episodes; skipped when it
 #      exists): epochs are chosen on its valUnseen, Acc@5 under the acc5 decode;
