@@ -84,7 +84,15 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
             rows.append({'turns': length, 'incremental': stats_ms(inc),
                          'recompute': stats_ms(rec),
                          'ratio': round(statistics.median(rec) / statistics.median(inc), 2)})
-    return {'map_encoding': stats_ms(encode), 'per_length': rows}
+        # Where an incremental turn goes: the frozen text encoder, then the state update
+        # (fusion, head, Bayes filter) on features already encoded, at the last length.
+        f, m = text_encoder([TURN], limits[0])
+        parts = {'text_encoding': stats_ms(_timed(lambda: text_encoder([TURN], limits[0]),
+                                                  4 * repeats)),
+                 'state_update': stats_ms(_timed(
+                     lambda: model.heatmap(model.step(encoded, state, f, m)), 4 * repeats)),
+                 'text_layers': int(getattr(text_encoder, 'layers', 0))}
+    return {'map_encoding': stats_ms(encode), 'per_length': rows, 'turn_parts': parts}
 
 
 def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 24,
@@ -408,7 +416,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     from dialoc_ros.model.text import TextEncoder
 
     model, config, _ = ckpt.load(checkpoint)
-    text = TextEncoder.shared(config.model.text_encoder)
+    text = TextEncoder.shared(config.model.text_encoder, layers=config.model.text_layers)
     figures: dict[str, Any] = {
         'machine': machine(),
         'checkpoint': str(ckpt.resolve(checkpoint)),
@@ -454,6 +462,11 @@ def format_bench(figures: dict[str, Any]) -> str:
             lines.append(f'  {r["turns"]:>5} {r["incremental"]["median_ms"]:>12} '
                          f'({r["incremental"]["p95_ms"]:>7}) {r["recompute"]["median_ms"]:>10} '
                          f'({r["recompute"]["p95_ms"]:>7}) {r["ratio"]:>6}')
+        parts = f.get('turn_parts')
+        if parts:
+            lines.append(f'  a turn: text encoding ({parts["text_layers"]} layers) median '
+                         f'{parts["text_encoding"]["median_ms"]} ms, state update median '
+                         f'{parts["state_update"]["median_ms"]} ms')
     t = figures.get('training_step')
     if t:
         lines.append(f'training step of the same architecture, batch {t["batch"]}, '

@@ -30,6 +30,9 @@ def test_bench_model_shapes(tiny_checkpoint, text_encoder):
     assert [r['turns'] for r in figures['per_length']] == [1, 2, 3]
     assert all(r['incremental']['median_ms'] > 0 and r['ratio'] > 0
                for r in figures['per_length'])
+    parts = figures['turn_parts']
+    assert parts['text_layers'] == text_encoder.layers == 6
+    assert parts['text_encoding']['median_ms'] > 0 and parts['state_update']['median_ms'] > 0
 
 
 def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
@@ -52,6 +55,7 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
     assert figures['training_step']['padding']['ratio'] > 1.0
     printed = capsys.readouterr().out
     assert 'node end to end' in printed and 'map encoder frozen' in printed
+    assert 'a turn: text encoding (6 layers)' in printed
     assert 'incremental' in format_bench(figures)
 
 

@@ -250,6 +250,31 @@ def test_text_encoder_single_turn_matches_transformers(text_encoder):
         assert torch.allclose(pair[0, :features.shape[1]], ref[0], atol=1e-4)
 
 
+def test_text_layers_keep_the_encoders_first_layers(text_encoder):
+    """Check model.text_layers=N gives layer N's features, on both passes, and its errors."""
+    from dialoc_ros.model.text import TextEncoder
+
+    short = TextEncoder(layers=2)
+    assert (short.layers, short.full_layers, text_encoder.layers) == (2, 6, 6)
+    text = 'Locator: what do you see?\nObserver: a red bed and a plant on my left'
+    batch = text_encoder.tokenizer([text], return_tensors='pt')
+    with torch.no_grad():
+        layer_2 = text_encoder.model(**batch, output_hidden_states=True).hidden_states[2]
+    one, _ = short([text], 100)                          # the lean one-turn pass
+    pair, _ = short([text, 'a blue bed'], 100)           # transformers' batched pass
+    assert torch.allclose(one, layer_2, atol=1e-4)
+    assert torch.allclose(pair[0, :one.shape[1]], layer_2[0], atol=1e-4)
+    assert not torch.allclose(one, text_encoder([text], 100)[0], atol=1e-2)
+    # The features' identity names the layers, so no cache mixes them up.
+    assert short.fingerprint != text_encoder.fingerprint
+    assert text_encoder.gives('', 0) and text_encoder.gives('', 6)
+    assert short.gives('', 2) and not short.gives('', 0) and not text_encoder.gives('', 2)
+    with pytest.raises(ValueError, match=r'model.text_layers=7: .* has 6 layers'):
+        TextEncoder(layers=7)
+    with pytest.raises(ValueError, match='model.text_layers must be 0'):
+        replace(TEST.model, text_layers=-1)
+
+
 def test_text_encoder_path_errors(tmp_path):
     """Check a text encoder folder without a model fails with the path and what to do."""
     from dialoc_ros.model.text import resolve_text_encoder

@@ -122,6 +122,36 @@ def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, t
                if k.startswith('fusion.0.'))
 
 
+def test_text_layers_fine_tune_score_and_answer_on_their_own_features(
+        run_e, tiny_synth, tmp_path, text_encoder):
+    """
+    Check a run on fewer text-encoder layers starts from a full-encoder checkpoint, keeps them.
+
+    Its checkpoint records the layers; resuming it with others is refused; dialoc eval keys its
+    feature cache by the encoder, so a cache filled by the full encoder's model changes nothing;
+    and a session given the full encoder encodes with the checkpoint's own.
+    """
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    cache = run_e.parent / 'cache'
+    out = tmp_path / 'short'
+    assert _train(tiny_synth, out, cache, 'train.epochs=1', f'train.init={run_e / "best.pt"}',
+                  'model.text_layers=2') == 0
+    assert checkpoint.load(out / 'best.pt')[1].model.text_layers == 2
+    assert _train(tiny_synth, out, cache, 'train.epochs=2', 'model.text_layers=3',
+                  resume=True) == 2
+    scored = []
+    for name, where in (('full', cache), ('short', cache), ('short_fresh', tmp_path / 'c2')):
+        ckpt = run_e / 'best.pt' if name == 'full' else out / 'best.pt'
+        assert main(['eval', '--checkpoint', str(ckpt), '--data', str(tiny_synth), '--split',
+                     'valUnseen', '--out', str(tmp_path / name), '--cache', str(where),
+                     '--quiet']) == 0
+        scored.append(json.loads((tmp_path / name / 'predictions.json').read_text()))
+    assert scored[1] == scored[2]
+    session = LocalizerSession(str(out / 'best.pt'), text_encoder=text_encoder)
+    assert session.text.layers == 2 and session.text is not text_encoder
+
+
 def test_train_skip_takes_the_episodes_after_the_first_ones(run_e, tiny_synth, tmp_path,
                                                             capsys):
     """Check train.train_skip drops the first episodes, and refuses to drop all of them."""

@@ -105,8 +105,11 @@ class LocalizerSession:
         self.device = pick_device(device)          # 'auto', 'cpu', 'cuda[:N]' (ValueError)
         self.model, self.config, self.meta = checkpoint.load(checkpoint_path, device=self.device)
         self.checkpoint = str(checkpoint.resolve(checkpoint_path))
-        self.text = text_encoder or TextEncoder.shared(self.config.model.text_encoder,
-                                                       self.device)
+        name, layers = self.config.model.text_encoder, self.config.model.text_layers
+        if text_encoder is None or not text_encoder.gives(name, layers):
+            # A given encoder is used only if it gives the features this checkpoint read.
+            text_encoder = TextEncoder.shared(name, self.device, layers)
+        self.text = text_encoder
         self.top_k = top_k
         self.waypoint_spacing_m = waypoint_spacing_m
         self.separation_m = separation_m

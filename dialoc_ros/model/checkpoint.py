@@ -37,11 +37,12 @@ import torch
 
 FORMAT = 'dialoc_ros.checkpoint/1'
 BUNDLED = Path(__file__).resolve().parents[1] / 'checkpoints' / 'dialoc_e_tiny_cpu.pt'
-# Fields that make weights incompatible; the rest (weights file, dropout) may differ.
+# Fields that make weights incompatible (or, for text_layers, the features they read); the
+# rest (weights file, dropout) may differ.
 ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width',
-               'text_dim', 'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size',
-               'head_channels', 'accumulate', 'motion_kernel', 'lingunet_map_hw',
-               'lingunet_channels', 'lingunet_lstm')
+               'text_dim', 'text_layers', 'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio',
+               'heatmap_size', 'head_channels', 'accumulate', 'motion_kernel',
+               'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
 DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'fusion_depth',

@@ -50,6 +50,7 @@ class ModelConfig:
     # Text encoder: frozen, a transformers folder; '' = all-MiniLM-L6-v2 from its package.
     text_encoder: str = ''
     text_dim: int = 384                  # hidden size of the text encoder
+    text_layers: int = 0                 # use the encoder's first N layers; 0 = all of them
     max_turn_tokens: int = 100           # N, tokens of one turn
     max_dialog_tokens: int = 256         # single-shot: tokens of the whole dialog
     # Fusion encoder Phi.
@@ -106,6 +107,9 @@ class ModelConfig:
         if self.heatmap_size != 4 * (self.map_size // 16):
             raise ValueError('model.heatmap_size must be 4x the patch grid '
                              f'({4 * (self.map_size // 16)}), got {self.heatmap_size}')
+        if self.text_layers < 0:
+            raise ValueError(f'model.text_layers must be 0 (all) or a layer count, '
+                             f'got {self.text_layers}')
 
 
 @dataclass(frozen=True)

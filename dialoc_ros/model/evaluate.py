@@ -225,8 +225,9 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
-    encoder = TextEncoder(config.model.text_encoder, dev)
-    cache = cache_dir / f'text_{split}.pt' if cache_dir else None
+    encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
+    # Keyed by the encoder too: features of another encoder (or of more layers) do not fit.
+    cache = cache_dir / f'text_{encoder.fingerprint}_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
                            cache, progress=progress, episodes=episodes,
                            episode_ids=episode_ids)

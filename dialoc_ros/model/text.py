@@ -115,7 +115,7 @@ class TextEncoder(nn.Module):
     ``forward(texts, max_tokens)`` returns (features [B, N, D], mask [B, N] True on tokens).
     """
 
-    def __init__(self, name: str = '', device: str | torch.device = 'cpu'):
+    def __init__(self, name: str = '', device: str | torch.device = 'cpu', layers: int = 0):
         super().__init__()
         os.environ.setdefault('HF_HUB_OFFLINE', '1')
         os.environ.setdefault('TRANSFORMERS_OFFLINE', '1')
@@ -127,23 +127,37 @@ class TextEncoder(nn.Module):
         self.path = resolve_text_encoder(name)
         self.tokenizer = AutoTokenizer.from_pretrained(str(self.path))
         self.model = AutoModel.from_pretrained(str(self.path)).eval().to(device)
+        self.full_layers = int(getattr(self.model.config, 'num_hidden_layers', 0))
+        self.layers = keep_first_layers(self.model, layers, name)
         for p in self.model.parameters():
             p.requires_grad_(False)
         self.dim = int(self.model.config.hidden_size)
         self._lean = _LeanBert.of(self.model)
 
     @classmethod
-    def shared(cls, name: str = '', device: str | torch.device = 'cpu') -> 'TextEncoder':
+    def shared(cls, name: str = '', device: str | torch.device = 'cpu', layers: int = 0
+               ) -> 'TextEncoder':
         """
-        Return one encoder per (folder, device) for the whole process.
+        Return one encoder per (folder, device, layers) for the whole process.
 
         It is frozen, so sharing is safe, and sessions created again (tests, resets) skip the
         reload.
         """
-        key = (str(resolve_text_encoder(name)), str(torch.device(device)))
+        key = (str(resolve_text_encoder(name)), str(torch.device(device)), int(layers))
         if key not in _SHARED:
-            _SHARED[key] = cls(name, device)
+            _SHARED[key] = cls(name, device, layers)
         return _SHARED[key]
+
+    @property
+    def fingerprint(self) -> str:
+        """Identify what the features depend on: the folder's model and the layers kept."""
+        own = fingerprint(self.path)
+        return own if self.layers == self.full_layers else f'{own}_l{self.layers}'
+
+    def gives(self, name: str, layers: int) -> bool:
+        """Whether this encoder computes the features of ``model.text_encoder``/``text_layers``."""
+        return self.path == resolve_text_encoder(name) and \
+            self.layers == (layers or self.full_layers)
 
     @property
     def device(self) -> torch.device:
@@ -163,6 +177,28 @@ class TextEncoder(nn.Module):
     def count_tokens(self, text: str) -> int:
         """Count the tokens of ``text`` without truncation (to warn about long turns)."""
         return len(self.tokenizer(text, truncation=False)['input_ids'])
+
+
+def keep_first_layers(model, layers: int, name: str = '') -> int:
+    """
+    Cut a transformers encoder to its first ``layers`` layers (0 keeps all); return the count.
+
+    The features are then those of layer ``layers``: each layer's output is post-LayerNorm in
+    BERT-family models, so they keep the final features' scale. Fewer layers make a turn
+    cheaper; on a CPU the encoder's cost is mostly streaming its weights, layer by layer.
+    """
+    stack = getattr(getattr(model, 'encoder', None), 'layer', None)
+    if stack is None:
+        if layers:
+            raise ValueError(f'model.text_layers={layers}: the text encoder '
+                             f'{name or "all-MiniLM-L6-v2"} has no encoder.layer stack to cut')
+        return int(getattr(model.config, 'num_hidden_layers', 0))
+    if not 0 <= layers <= len(stack):
+        raise ValueError(f'model.text_layers={layers}: the text encoder '
+                         f'{name or "all-MiniLM-L6-v2"} has {len(stack)} layers (0 keeps all)')
+    if layers:
+        model.encoder.layer = nn.ModuleList(list(stack)[:layers])
+    return len(model.encoder.layer)
 
 
 class _LeanBert:

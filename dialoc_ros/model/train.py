@@ -41,7 +41,7 @@ from dialoc_ros.model.data import (
 from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
 from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.losses import belief_target, dialoc_loss
-from dialoc_ros.model.text import fingerprint, text_cache_dir, TextCache, TextEncoder
+from dialoc_ros.model.text import text_cache_dir, TextCache, TextEncoder
 import torch
 import torch.distributed as dist
 
@@ -96,7 +96,9 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
     Load ``train.init``'s weights: the same architecture, or DiaLoc with fewer fusion blocks.
 
     A shallower DiaLoc grows into this one with its extra blocks starting as the identity
-    (``DiaLoc.load_shallower``); any other difference is refused. The file is read once.
+    (``DiaLoc.load_shallower``). The text features may come from another number of encoder
+    layers (``model.text_layers``): the weights fit, and fine-tuning adapts them. Any other
+    difference is refused. The file is read once.
     """
     from dataclasses import replace
 
@@ -104,6 +106,7 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
     depth = saved.model.fusion_depth
     grow = config.model.arch == 'dialoc' and depth < config.model.fusion_depth
     expected = replace(config.model, fusion_depth=depth) if grow else config.model
+    expected = replace(expected, text_layers=saved.model.text_layers)
     checkpoint.check_architecture(path, saved.model, expected)
     if grow:
         model.load_shallower(start.state_dict(), depth)
@@ -179,9 +182,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             if main:
                 print('no paraphrased/train_data.json: training without paraphrases')
     facts = BenchmarkFacts(data_root, 'train') if cfg.target == 'posterior' else None
-    encoder = TextEncoder(config.model.text_encoder, dev)
+    encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
-    cache_path = cache_dir / f'text_{fingerprint(encoder.path)}.pt'
+    cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
     model = build_model(config.model)
     resuming = resume and (out / 'last.pt').is_file()
     if cfg.init and not resuming:
