@@ -196,7 +196,8 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
     The node is what ``ros2 run dialoc_ros localizer`` starts; the map is
     :func:`benchmark_grid`'s, and the dialog restarts every 10 turns. Two passes of ``turns``:
     the pose only subscribed (turn to pose), then every output subscribed at default depth
-    (turn to the last of its outputs, the full-resolution images included). The node's peak
+    (turn to the last of its outputs, the full-resolution images included; the subscriber keeps
+    freed memory as the node does, :mod:`dialoc_ros.ros.memory`). The node's peak
     resident memory (``VmHWM``) is read from ``/proc``. ``params`` are node parameters (e.g.
     ``{'overlay_max_side': 0}`` for a full-size overlay).
     """
@@ -204,8 +205,12 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
 
     from dialoc_ros.ros.conversions import occupancy_grid
     from dialoc_ros.ros.harness import Driver, start_node, stop_node, vm_rss_mb
+    from dialoc_ros.ros.memory import keep_freed_memory
     from std_msgs.msg import Header
 
+    # The subscriber here is Python too: like the node, it keeps the megabyte blocks it frees
+    # (a subscriber that gives them back spends about 15 ms a turn on a large map refaulting).
+    keep_freed_memory()
     values, resolution, origin = benchmark_grid(map_path)
     driver = Driver(domain_id, '/bench')
     passes = {}

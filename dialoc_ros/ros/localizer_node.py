@@ -55,7 +55,7 @@ from dialoc_ros.localizer.questions import match_question
 from dialoc_ros.localizer.session import (
     DEFAULT_CONFIDENCE_RADIUS_M, LocalizerSession, TurnError)
 from dialoc_ros.model.checkpoint import CheckpointError
-from dialoc_ros.ros import conversions, transport
+from dialoc_ros.ros import conversions, memory, transport
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
@@ -707,6 +707,7 @@ def unless_shut_down(context):
 def main(args: list[str] | None = None) -> int:
     """Run the node: ``ros2 run dialoc_ros localizer`` (or the ``localizer`` console script)."""
     profile = transport.use_packaged_profile()
+    memory.keep_freed_memory()
     rclpy.init(args=args)
     logger = rclpy.logging.get_logger(NODE_NAME)
     node = None
