@@ -210,6 +210,7 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
 
     # The subscriber here is Python too: like the node, it keeps the megabyte blocks it frees
     # (a subscriber that gives them back spends about 15 ms a turn on a large map refaulting).
+    # The setting holds for the rest of this process: bench()'s figures after this one too.
     keep_freed_memory()
     values, resolution, origin = benchmark_grid(map_path)
     driver = Driver(domain_id, '/bench')

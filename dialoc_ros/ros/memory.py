@@ -28,7 +28,6 @@ about one turn's worth of arrays).
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 from typing import Any, Mapping
 
@@ -45,9 +44,10 @@ USER_SETTINGS = ('MALLOC_MMAP_THRESHOLD_', 'MALLOC_TRIM_THRESHOLD_')
 
 def _glibc() -> Any | None:
     """Return glibc as a ctypes library, or None on another C library."""
-    name = ctypes.util.find_library('c')
     try:
-        libc = ctypes.CDLL(name or 'libc.so.6')
+        # The process's own symbols: the C library it runs on, with no library search (which
+        # for 'c' would start an ldconfig subprocess at every node start-up).
+        libc = ctypes.CDLL(None)
         libc.gnu_get_libc_version.restype = ctypes.c_char_p
         libc.gnu_get_libc_version()
     except (OSError, AttributeError):
