@@ -109,6 +109,26 @@ def test_total_loss_adds_beta_times_aux():
     assert parts['ms'] == pytest.approx(ms.item()) and parts['aux'] == pytest.approx(aux.item())
 
 
+def test_evidence_loss_weighs_every_turn_and_adds_with_gamma():
+    """Check L_ev: every turn of a dialog alike (whatever alpha), added to L as gamma * L_ev."""
+    from dialoc_ros.model.losses import evidence_loss, kl_loss
+
+    torch.manual_seed(2)
+    logits, evidence = torch.randn(2, 3, 6, 6), torch.randn(2, 3, 6, 6)
+    targets = torch.softmax(torch.randn(2, 3, 36), -1).view(2, 3, 6, 6)
+    alone = torch.softmax(torch.randn(2, 3, 36), -1).view(2, 3, 6, 6)
+    n = torch.tensor([3, 2])
+    kl = kl_loss(evidence, alone)
+    expected = (kl[0].sum() / 3 + kl[1, :2].sum() / 2) / 2
+    assert evidence_loss(evidence, alone, n).item() == pytest.approx(expected.item(), rel=1e-5)
+    base, _ = dialoc_loss(logits, targets, n, alpha=0.0, beta=0.0)
+    total, parts = dialoc_loss(logits, targets, n, 0.0, 0.0, evidence, alone, gamma=0.5)
+    assert total.item() == pytest.approx(base.item() + 0.5 * expected.item(), rel=1e-5)
+    assert parts['ev'] == pytest.approx(expected.item(), rel=1e-5)
+    with pytest.raises(ValueError, match='evidence'):
+        dialoc_loss(logits, targets, n, 0.0, 0.0, None, None, gamma=0.5)
+
+
 def test_consistent_target_gives_each_point_the_same_mass():
     """Check the posterior target: two far points half the mass each, padding ignored."""
     from dialoc_ros.model.losses import belief_target, consistent_target

@@ -93,6 +93,15 @@ def test_bayes_accumulation_adds_each_turns_evidence():
         expected = keep * ((1 - spread) * centred1 + spread * dilated) + e2
         assert torch.allclose(b2, expected, atol=1e-4)
         assert torch.equal(model.heatmap((s2, b2)), b2)
+        heatmaps, per_turn = model.run(v, texts[:, :2], masks[:, :2], with_evidence=True)
+        assert torch.allclose(per_turn[:, 0], evidence, atol=1e-5)
+        assert torch.allclose(per_turn[:, 1], e2, atol=1e-5)
+        assert torch.allclose(heatmaps[:, 1], b2, atol=1e-5)
+        assert torch.equal(model.run(v, texts[:, :2], masks[:, :2]), heatmaps)
+    plain = build_model(TEST.model).eval()
+    with torch.no_grad():
+        _, none = plain.run(plain.encode_map(maps), texts, masks, with_evidence=True)
+    assert none is None, 'only the Bayes filter has per-turn evidence'
     with pytest.raises(ValueError, match="accumulate='bayes' needs"):
         replace(TEST.model, accumulate='bayes', mode='single')
 

@@ -129,6 +129,30 @@ def test_dialogs_disambiguate():
     assert np.mean(last) < np.mean(first) / 1.5
 
 
+def test_alone_sets_hold_each_turns_facts_only():
+    """Check a turn's alone set: its facts hold there, the observer is in it, history is not."""
+    rng = np.random.default_rng(12)
+    building = make_building(rng, 'scanB', 1)
+    scene = Scene(building, build_graph(rng, building))
+    room_nodes = [i for nodes in scene.room_nodes.values() for i in nodes]
+    wider = 0
+    for _ in range(80):
+        plan = plan_episode(rng, scene)
+        for t, turn in enumerate(plan.turns):
+            here = turn.path[-1]
+            assert here in turn.alone
+            holds = {i for i in room_nodes
+                     if all(room_holds(f, scene.rooms[scene.room_of(i)]) if f.is_room_fact
+                            else scene.node_holds(f, i) for f in turn.facts)}
+            assert set(turn.alone) == holds
+            if t == 0:
+                assert turn.alone == turn.consistent
+            elif not turn.moved:
+                assert set(turn.consistent) <= set(turn.alone)
+                wider += len(turn.alone) > len(turn.consistent)
+    assert wider, 'a later turn alone allows more than the whole dialog'
+
+
 def test_summary_falls_with_turns(tiny_root):
     """Check the generator's summary: rooms consistent after each turn fall from turn 1 on."""
     summary = json.loads((tiny_root / 'summary.json').read_text())

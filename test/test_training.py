@@ -233,6 +233,42 @@ def test_bayes_posterior_recipe_trains_with_cached_maps(tiny_synth, tmp_path, mo
     assert config.model.accumulate == 'bayes' and config.train.target == 'posterior'
 
 
+def test_evidence_loss_trains_each_turns_evidence_towards_its_alone_set(tiny_synth, tmp_path):
+    """Check train.evidence_weight: logged as train_ev; it needs the Bayes filter (exit 2)."""
+    bayes = ('model.accumulate=bayes', 'model.motion_kernel=3', 'train.target=posterior',
+             'train.beta=0', 'train.evidence_weight=1.0')
+    out = tmp_path / 'ev'
+    assert _train(tiny_synth, out, tmp_path / 'cache', *bayes) == 0
+    log = [json.loads(x) for x in (out / 'log.jsonl').read_text().splitlines()]
+    assert log[-1]['train_ev'] > 0 and log[-1]['train_loss'] > log[-1]['train_ms']
+    assert _train(tiny_synth, tmp_path / 'plain', tmp_path / 'cache', 'train.target=posterior',
+                  'train.evidence_weight=1.0') == 2
+
+
+def test_alone_targets_differ_from_the_consistent_ones_after_turn_one(tiny_synth, text_encoder,
+                                                                      tmp_path):
+    """Check a sample's alone sets: the first turn's is the consistent set, later ones wider."""
+    from dialoc_ros.data.facts import BenchmarkFacts
+
+    config = override(preset('test'), ['train.evidence_weight=1.0', 'train.target=posterior'])
+    dataset = WayDataset(tiny_synth)
+    episodes = [e for e in dataset.episodes('train') if e.num_turns >= 2]
+    data = EpisodeDataset(dataset, episodes, config, TextCache(text_encoder),
+                          MapStore(dataset, (64, 64)), 'floorplan', 'turns',
+                          facts=BenchmarkFacts(tiny_synth, 'train'))
+    data.texts.fill_keys(data.text_keys(), progress=False)
+    wider = 0
+    for i in range(len(episodes)):
+        sample = data[i]
+        assert len(sample.alone_uv) == len(sample.consistent_uv)
+        assert torch.equal(sample.alone_uv[0], sample.consistent_uv[0]) or \
+            episodes[i].num_turns > config.train.max_turns
+        wider += any(len(a) > len(c) for a, c in zip(sample.alone_uv[1:], sample.consistent_uv[1:]))
+    assert wider
+    batch = collate([data[0], data[1]])
+    assert batch.alone_uv.shape[:2] == batch.consistent_uv.shape[:2]
+
+
 def test_posterior_target_needs_facts(tiny_synth, tmp_path):
     """Check train.target=posterior on a root without facts/ ends in one line, exit 2."""
     import shutil

@@ -23,7 +23,9 @@ that knowledge beside the WAY layout, in files the WAY reader never opens::
     facts/{split}_facts.json    {"format": ..., "split": ..., "episodes": {id: [turn, ...]}}
 
 where a turn is ``{"facts": [[kind, *values], ...], "moved": ""|"room"|"within",
-"consistent": [node index, ...]}`` with node indices into that scan's ``viewpoints``.
+"consistent": [node index, ...], "alone": [node index, ...]}`` with node indices into that
+scan's ``viewpoints``. ``alone`` (optional: benchmarks written before it lack it) holds the
+waypoints where that turn's own facts hold, whatever was said before: the turn's evidence.
 ``rooms[i]`` is the room of viewpoint ``i`` (room 0 of a floor is its hallway).
 
 The facts serve scoring (the ceiling, :mod:`dialoc_ros.data.ceiling`) and training targets
@@ -62,6 +64,7 @@ class TurnFacts:
     facts: tuple[tuple, ...]
     moved: str
     consistent: tuple[str, ...]
+    alone: tuple[str, ...] | None = None     # where this turn's facts hold (None: not written)
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -116,7 +119,9 @@ class BenchmarkFacts:
             self.scan_of[episode_id] = scan
             self.turns[episode_id] = [
                 TurnFacts(tuple(tuple(f) for f in t['facts']), t['moved'],
-                          tuple(vps[i] for i in t['consistent'])) for t in record['turns']]
+                          tuple(vps[i] for i in t['consistent']),
+                          tuple(vps[i] for i in t['alone']) if 'alone' in t else None)
+                for t in record['turns']]
 
     def __contains__(self, episode_id: str) -> bool:
         return episode_id in self.turns
@@ -130,6 +135,20 @@ class BenchmarkFacts:
         scan = self.scan_of[episode_id]
         return [vp for vp in self.turns[episode_id][turn].consistent
                 if self.rooms[scan][vp].floor == floor]
+
+
+    def alone_on_floor(self, episode_id: str, turn: int, floor: int) -> list[str]:
+        """
+        Return the viewpoints on ``floor`` where the facts of ``turn`` (0-based) alone hold.
+
+        Raises :class:`FactsMissing` for a benchmark written before these sets were.
+        """
+        alone = self.turns[episode_id][turn].alone
+        if alone is None:
+            raise FactsMissing(f'{self.root}: {self.split}_facts.json has no per-turn "alone" '
+                               'sets; write the benchmark again with this `dialoc synth`')
+        scan = self.scan_of[episode_id]
+        return [vp for vp in alone if self.rooms[scan][vp].floor == floor]
 
 
 def has_facts(root: Path | str, split: str) -> bool:

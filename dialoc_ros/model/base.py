@@ -111,27 +111,37 @@ class TurnByTurn(nn.Module):
         """Advance the state by one turn (``text`` [B, N, D] text-encoder features)."""
         raise NotImplementedError
 
+    def step_evidence(self, encoded: torch.Tensor, state, text: torch.Tensor,
+                      text_mask: torch.Tensor):
+        """:meth:`step`, with the turn's own evidence logits where the model has them (None)."""
+        return self.step(encoded, state, text, text_mask), None
+
     def heatmap(self, state: torch.Tensor) -> torch.Tensor:
         """Read a state as heatmap logits [B, rows, cols]."""
         raise NotImplementedError
 
-    def forward(self, maps: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor
-                ) -> torch.Tensor:
+    def forward(self, maps: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor,
+                with_evidence: bool = False):
         """
         Heatmap logits after each turn, [B, T, rows, cols].
 
         ``texts`` [B, T, N, D] and ``text_masks`` [B, T, N] hold the turns; a padded turn has
         one True token so that attention stays defined. In single-shot mode T is 1 and the one
-        "turn" is the whole dialog.
+        "turn" is the whole dialog. With ``with_evidence``, also each turn's own evidence
+        logits [B, T, rows, cols] (the Bayes filter's E_t; None for other models).
         """
-        return self.run(self.encode_map(maps), texts, text_masks)
+        return self.run(self.encode_map(maps), texts, text_masks, with_evidence)
 
-    def run(self, encoded: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor
-            ) -> torch.Tensor:
+    def run(self, encoded: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor,
+            with_evidence: bool = False):
         """:meth:`forward` on maps already encoded (a frozen encoder's cached output)."""
         state = self.initial_state(encoded)
-        out = []
+        out, evidence = [], []
         for t in range(texts.shape[1]):
-            state = self.step(encoded, state, texts[:, t], text_masks[:, t])
+            state, e = self.step_evidence(encoded, state, texts[:, t], text_masks[:, t])
             out.append(self.heatmap(state))
-        return torch.stack(out, dim=1)
+            evidence.append(e)
+        heatmaps = torch.stack(out, dim=1)
+        if not with_evidence:
+            return heatmaps
+        return heatmaps, (torch.stack(evidence, dim=1) if evidence[0] is not None else None)

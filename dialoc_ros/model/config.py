@@ -136,6 +136,11 @@ class TrainConfig:
     target: str = 'gaussian'
     target_truth_weight: float = 0.25
     alpha: float = 0.0                   # multi-shot decay
+    # Weight of the evidence loss (Bayes filter only): each turn's own evidence E_t, read as a
+    # heatmap, trained towards the waypoints where that turn's facts alone hold (facts/ 'alone'
+    # sets, mixed with the true spot by target_truth_weight), so that adding the turns' log
+    # evidence intersects what they say. 0 = off. Needs a synthetic root written with 'alone'.
+    evidence_weight: float = 0.0
     beta: float = 1.0                    # auxiliary loss weight
     map_style: str = 'floorplan'         # 'floorplan', 'occupancy' or 'mixed'
     paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog
@@ -176,6 +181,9 @@ class TrainConfig:
             raise ValueError(f'train.select_decode {self.select_decode!r}: argmax, acc5 or le')
         if self.target not in TARGETS:
             raise ValueError(f'train.target {self.target!r}: expected one of {TARGETS}')
+        if self.evidence_weight < 0:
+            raise ValueError(f'train.evidence_weight must be at least 0, '
+                             f'got {self.evidence_weight}')
         if not 0.0 <= self.target_truth_weight <= 1.0:
             raise ValueError('train.target_truth_weight must be in [0, 1], '
                              f'got {self.target_truth_weight}')

@@ -87,6 +87,7 @@ class Sample:
     floors: list[int]                # floor given at each turn
     map_id: int = -1                 # the map's number in the MapStore
     consistent_uv: list[torch.Tensor] | None = None   # per turn [K_t, 2], with facts
+    alone_uv: list[torch.Tensor] | None = None        # per turn: where its own facts hold
 
 
 def turn_texts(episode: Episode, paraphrased: bool, max_turns: int) -> list[str]:
@@ -192,16 +193,24 @@ class EpisodeDataset(torch.utils.data.Dataset):
         sigma = torch.stack([sigma_px / MAP_WIDTH_PX, sigma_px / MAP_HEIGHT_PX], 1).float()
         image = self.maps.get(e.scan, e.final.floor, style)
         consistent = self._consistent(e, first) if self.facts is not None else None
+        alone = self._consistent(e, first, alone=True) \
+            if self.facts is not None and cfg.evidence_weight > 0 else None
         if self.augment and cfg.augment:
             image, move = augment(image, center, rng, cfg.crop_scale, cfg.crop_ratio)
             center, sigma = move(center), move.scale(sigma)
             if consistent is not None:
                 consistent = [move(c) for c in consistent]
+            if alone is not None:
+                alone = [move(c) for c in alone]
         return Sample(index, image, texts, center, sigma, [loc.floor for loc in locations],
-                      self.maps.id_of(e.scan, e.final.floor, style), consistent)
+                      self.maps.id_of(e.scan, e.final.floor, style), consistent, alone)
 
-    def _consistent(self, e: Episode, first: int) -> list[torch.Tensor]:
-        """Each kept turn's consistent waypoints on the floor given, normalised [K, 2]."""
+    def _consistent(self, e: Episode, first: int, alone: bool = False) -> list[torch.Tensor]:
+        """
+        Each kept turn's consistent waypoints on the floor given, normalised [K, 2].
+
+        With ``alone``, the waypoints where that turn's own facts hold instead.
+        """
         assert self.facts is not None
         if e.episode_id not in self.facts:
             raise ValueError(f'episode {e.episode_id} has no facts in {self.facts.root}')
@@ -211,8 +220,8 @@ class EpisodeDataset(torch.utils.data.Dataset):
         out = []
         for t in range(first, e.num_turns):
             floor = e.turn_location(t).floor
-            vps = self.facts.consistent_on_floor(e.episode_id, t, floor) or \
-                [e.turn_location(t).viewpoint]
+            where = self.facts.alone_on_floor if alone else self.facts.consistent_on_floor
+            vps = where(e.episode_id, t, floor) or [e.turn_location(t).viewpoint]
             out.append(torch.tensor([[pixels[vp].pixel_xy[0] / MAP_WIDTH_PX,
                                       pixels[vp].pixel_xy[1] / MAP_HEIGHT_PX] for vp in vps],
                                     dtype=torch.float32))
@@ -299,6 +308,8 @@ class Batch:
     map_ids: torch.Tensor            # [B] the maps' numbers in the MapStore
     consistent_uv: torch.Tensor      # [B, T, K, 2] consistent waypoints (K = 0 without facts)
     consistent_mask: torch.Tensor    # [B, T, K]
+    alone_uv: torch.Tensor           # [B, T, K', 2] where each turn alone holds (K' = 0: none)
+    alone_mask: torch.Tensor         # [B, T, K']
 
     def to(self, device: torch.device) -> 'Batch':
         """Move every tensor to ``device``."""
@@ -321,17 +332,25 @@ def collate(samples: Sequence[Sample]) -> Batch:
     for i, s in enumerate(samples):
         center[i, :len(s.texts)] = s.center_uv
         sigma[i, :len(s.texts)] = s.sigma_uv
-    k = max((len(c) for s in samples for c in (s.consistent_uv or [])), default=0)
-    points = torch.zeros(len(samples), turns, k, 2)
-    point_mask = torch.zeros(len(samples), turns, k, dtype=torch.bool)
-    for i, s in enumerate(samples):
-        for t, c in enumerate(s.consistent_uv or []):
-            points[i, t, :len(c)] = c
-            point_mask[i, t, :len(c)] = True
     return Batch(torch.tensor([s.index for s in samples]),
                  torch.stack([s.map_u8 for s in samples]),
                  texts, masks, torch.tensor([len(s.texts) for s in samples]), center, sigma,
-                 torch.tensor([s.map_id for s in samples]), points, point_mask)
+                 torch.tensor([s.map_id for s in samples]),
+                 *_pad_points([s.consistent_uv for s in samples], turns),
+                 *_pad_points([s.alone_uv for s in samples], turns))
+
+
+def _pad_points(per_sample: Sequence[list[torch.Tensor] | None], turns: int
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pad each sample's per-turn point sets to [B, turns, K, 2] with a mask [B, turns, K]."""
+    k = max((len(c) for sets in per_sample for c in (sets or [])), default=0)
+    points = torch.zeros(len(per_sample), turns, k, 2)
+    mask = torch.zeros(len(per_sample), turns, k, dtype=torch.bool)
+    for i, sets in enumerate(per_sample):
+        for t, c in enumerate(sets or []):
+            points[i, t, :len(c)] = c
+            mask[i, t, :len(c)] = True
+    return points, mask
 
 
 class TurnBuckets(torch.utils.data.Sampler):

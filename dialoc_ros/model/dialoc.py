@@ -239,6 +239,10 @@ class DiaLoc(TurnByTurn):
 
     def step(self, v: torch.Tensor, state, text: torch.Tensor, text_mask: torch.Tensor):
         """Advance the state by one turn; ``text`` [B, N, text_dim] are encoder features."""
+        return self.step_evidence(v, state, text, text_mask)[0]
+
+    def step_evidence(self, v: torch.Tensor, state, text: torch.Tensor, text_mask: torch.Tensor):
+        """:meth:`step`, with the Bayes filter's evidence E_t of the turn (logits [B, H, W])."""
         s, belief = state if self.config.accumulate == 'bayes' else (state, None)
         x = self.explicit_input(v, s)
         t = self.text_proj(text)
@@ -246,9 +250,9 @@ class DiaLoc(TurnByTurn):
             x = block(x, t, text_mask)
         s = self.fusion_norm(x)
         if belief is None:
-            return s
+            return s, None
         evidence = self.head(s, self.vit.patch_embed.grid_size)
-        return s, self.motion(belief, t, text_mask) + evidence
+        return (s, self.motion(belief, t, text_mask) + evidence), evidence
 
     def heatmap(self, state) -> torch.Tensor:
         """Read a state as heatmap logits [B, H, W]."""

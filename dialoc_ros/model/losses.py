@@ -154,11 +154,31 @@ def aux_loss(logits: torch.Tensor, targets: torch.Tensor, num_turns: torch.Tenso
     return ((mse * valid).sum(1) / num_turns.float()).mean()
 
 
+def evidence_loss(evidence: torch.Tensor, targets: torch.Tensor, num_turns: torch.Tensor
+                  ) -> torch.Tensor:
+    """
+    L_ev = mean over the batch of 1/T sum_t KL(alone_t || softmax(E_t)).
+
+    ``evidence`` [B, T, rows, cols] are the Bayes filter's per-turn evidence logits and
+    ``targets`` the heatmaps of where each turn's own facts hold. Every turn weighs alike: the
+    first turn's evidence is its belief, and a later turn's is what it adds.
+    """
+    return multishot_loss(evidence, targets, num_turns, alpha=1.0)
+
+
 def dialoc_loss(logits: torch.Tensor, targets: torch.Tensor, num_turns: torch.Tensor,
-                alpha: float, beta: float) -> tuple[torch.Tensor, dict[str, float]]:
-    """Return L = L_ms + beta * L_aux and its parts (floats, for the log)."""
+                alpha: float, beta: float, evidence: torch.Tensor | None = None,
+                evidence_targets: torch.Tensor | None = None, gamma: float = 0.0
+                ) -> tuple[torch.Tensor, dict[str, float]]:
+    """Return L = L_ms + beta * L_aux (+ gamma * L_ev) and its parts (floats, for the log)."""
     ms = multishot_loss(logits, targets, num_turns, alpha)
     aux = aux_loss(logits, targets, num_turns) if beta else torch.zeros((), device=ms.device)
     total = ms + beta * aux
-    return total, {'loss': float(total.detach()), 'ms': float(ms.detach()),
-                   'aux': float(aux.detach())}
+    parts = {'ms': float(ms.detach()), 'aux': float(aux.detach())}
+    if gamma:
+        if evidence is None or evidence_targets is None:
+            raise ValueError('the evidence loss needs the per-turn evidence and its targets')
+        ev = evidence_loss(evidence, evidence_targets, num_turns)
+        total = total + gamma * ev
+        parts['ev'] = float(ev.detach())
+    return total, {'loss': float(total.detach()), **parts}

@@ -181,6 +181,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         except WayFormatError:
             if main:
                 print('no paraphrased/train_data.json: training without paraphrases')
+    if cfg.evidence_weight and (config.model.accumulate != 'bayes' or cfg.target != 'posterior'):
+        raise ValueError('train.evidence_weight needs the Bayes filter and posterior targets '
+                         '(model.accumulate=bayes, train.target=posterior)')
     facts = BenchmarkFacts(data_root, 'train') if cfg.target == 'posterior' else None
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -270,14 +273,20 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             batch = batch.to(dev)
             with autocast:
                 if cached is not None:
-                    logits = model.run(cached(batch), batch.texts, batch.text_masks)
+                    logits, evidence = model.run(cached(batch), batch.texts, batch.text_masks,
+                                                 with_evidence=True)
                 else:
-                    logits = net(normalise(batch.maps), batch.texts, batch.text_masks)
+                    logits, evidence = net(normalise(batch.maps), batch.texts,
+                                           batch.text_masks, with_evidence=True)
+            truth_weight = cfg.target_truth_weight if facts is not None else 1.0
             targets = belief_target(batch.center_uv, batch.sigma_uv, logits.shape[-2:],
-                                    batch.consistent_uv, batch.consistent_mask,
-                                    cfg.target_truth_weight if facts is not None else 1.0)
+                                    batch.consistent_uv, batch.consistent_mask, truth_weight)
+            evidence_targets = belief_target(
+                batch.center_uv, batch.sigma_uv, logits.shape[-2:], batch.alone_uv,
+                batch.alone_mask, truth_weight) if cfg.evidence_weight else None
             loss, parts = dialoc_loss(logits.float(), targets, batch.num_turns, cfg.alpha,
-                                      cfg.beta)
+                                      cfg.beta, None if evidence is None else evidence.float(),
+                                      evidence_targets, cfg.evidence_weight)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.grad_clip:

@@ -169,6 +169,13 @@ class Scene:
         keys = within if within is not None else set(self.rooms)
         return {k for k in keys if all(room_holds(f, self.rooms[k]) for f in facts)}
 
+    def alone(self, facts: list[Fact]) -> list[int]:
+        """The waypoints where ``facts`` hold, whatever was said before (one turn's evidence)."""
+        rooms = self.consistent([f for f in facts if f.is_room_fact])
+        position = [f for f in facts if not f.is_room_fact]
+        return sorted(i for k in rooms for i in self.room_nodes.get(k, [])
+                      if all(self.node_holds(f, i) for f in position))
+
     # -- position facts -----------------------------------------------------------------
 
     def nearest_item(self, node: int) -> Item | None:
@@ -254,6 +261,7 @@ class Turn:
     candidates: int = 0             # rooms still consistent after this turn
     candidate_nodes: int = 0        # waypoints still consistent after this turn
     consistent: list[int] = field(default_factory=list)   # those waypoints (node indices)
+    alone: list[int] = field(default_factory=list)   # waypoints where this turn's facts hold
 
 
 @dataclass
@@ -331,7 +339,8 @@ def plan_episode(rng: np.random.Generator, scene: Scene) -> EpisodePlan:
         nodes = [i for k in candidates for i in scene.room_nodes.get(k, [])]
         alive = [i for i in nodes if all(scene.node_holds(f, i) for f in pos_said)]
         plan.turns.append(Turn(intent or facts[0].kind, facts, path, moved,
-                               len(candidates), len(alive), sorted(alive)))
+                               len(candidates), len(alive), sorted(alive),
+                               scene.alone(facts)))
     plan.closing = rng.random() < 0.12
     return plan
 

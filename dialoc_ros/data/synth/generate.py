@@ -145,7 +145,8 @@ def episode_facts(sb: SynthBuilding, plan: EpisodePlan) -> dict[str, Any]:
     """Return an episode's entry of ``facts/{split}_facts.json``: facts, consistent sets."""
     return {'scan': sb.building.scan,
             'turns': [{'facts': [[f.kind, *f.values] for f in turn.facts], 'moved': turn.moved,
-                       'consistent': turn.consistent} for turn in plan.turns]}
+                       'consistent': turn.consistent, 'alone': turn.alone}
+                      for turn in plan.turns]}
 
 
 def _write_json(path: Path, obj: Any, indent: int | None = None) -> None:
