@@ -54,25 +54,13 @@ def _share(mass: np.ndarray, candidates: np.ndarray, index: dict[str, int],
     return float(mass[where].sum()), float(where.mean())
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--checkpoint', required=True)
-    parser.add_argument('--data', required=True, type=Path)
-    parser.add_argument('--facts', type=Path, help='root with the alone sets (default: --data)')
-    parser.add_argument('--split', default='valUnseen')
-    parser.add_argument('--limit', type=int, default=0)
-    parser.add_argument('--out', type=Path)
-    args = parser.parse_args()
-
-    model, config, _ = checkpoint.load(checkpoint.resolve(args.checkpoint))
-    if config.model.accumulate != 'bayes':
-        raise SystemExit(f'{args.checkpoint}: not a Bayes-filter checkpoint (no per-turn evidence)')
+def grounding(model, config, dataset: WayDataset, facts: BenchmarkFacts, split: str,
+              limit: int = 0) -> dict[str, dict[str, float]]:
+    """Return, per group of fact kinds, the evidence's and the belief's mass on their sets."""
     model.eval()
-    dataset = WayDataset(args.data)
-    facts = BenchmarkFacts(args.facts or args.data, args.split)
-    data = build_eval_data(dataset, args.split, config, TextEncoder(
+    data = build_eval_data(dataset, split, config, TextEncoder(
         config.model.text_encoder, torch.device('cpu'), config.model.text_layers),
-        'floorplan', multi=True, limit=args.limit, progress=False)
+        'floorplan', multi=True, limit=limit, progress=False)
     decoder = BeliefDecoder('acc5')
     rows: dict[str, list[tuple[float, float, float, float]]] = defaultdict(list)
     loader = torch.utils.data.DataLoader(data, batch_size=16, collate_fn=collate)
@@ -96,9 +84,8 @@ def main() -> None:
                         e.episode_id, first + t, floor))
                     on_b, share_b = _share(mass_b, cands, index, facts.consistent_on_floor(
                         e.episode_id, first + t, floor))
-                    rows[group].append((on_e, share_e, on_b, share_b))
-                    rows['later turns' if t else 'first turns'].append(
-                        (on_e, share_e, on_b, share_b))
+                    for key in (group, 'later turns' if first + t else 'first turns'):
+                        rows[key].append((on_e, share_e, on_b, share_b))
     report = {}
     for group, values in sorted(rows.items(), key=lambda kv: -len(kv[1])):
         a = np.array(values)
@@ -107,6 +94,25 @@ def main() -> None:
                          'evidence_lift': round(float(a[:, 0].mean() / a[:, 1].mean()), 2),
                          'belief_on_consistent': round(a[:, 2].mean(), 3),
                          'consistent_share': round(a[:, 3].mean(), 3)}
+    return report
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--checkpoint', required=True)
+    parser.add_argument('--data', required=True, type=Path)
+    parser.add_argument('--facts', type=Path, help='root with the alone sets (default: --data)')
+    parser.add_argument('--split', default='valUnseen')
+    parser.add_argument('--limit', type=int, default=0)
+    parser.add_argument('--out', type=Path)
+    args = parser.parse_args()
+    model, config, _ = checkpoint.load(checkpoint.resolve(args.checkpoint))
+    if config.model.accumulate != 'bayes':
+        raise SystemExit(f'{args.checkpoint}: not a Bayes-filter checkpoint (no per-turn '
+                         'evidence)')
+    report = grounding(model, config, WayDataset(args.data),
+                       BenchmarkFacts(args.facts or args.data, args.split), args.split,
+                       args.limit)
     print(f'{"turn says":38s} {"turns":>6s} {"E on alone":>10s} {"share":>6s} {"lift":>5s} '
           f'{"B on cons.":>10s} {"share":>6s}')
     for group, r in report.items():

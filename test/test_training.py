@@ -263,7 +263,8 @@ def test_alone_targets_differ_from_the_consistent_ones_after_turn_one(tiny_synth
         assert len(sample.alone_uv) == len(sample.consistent_uv)
         assert torch.equal(sample.alone_uv[0], sample.consistent_uv[0]) or \
             episodes[i].num_turns > config.train.max_turns
-        wider += any(len(a) > len(c) for a, c in zip(sample.alone_uv[1:], sample.consistent_uv[1:]))
+        wider += any(len(a) > len(c)
+                     for a, c in zip(sample.alone_uv[1:], sample.consistent_uv[1:]))
     assert wider
     batch = collate([data[0], data[1]])
     assert batch.alone_uv.shape[:2] == batch.consistent_uv.shape[:2]

@@ -136,7 +136,6 @@ class BenchmarkFacts:
         return [vp for vp in self.turns[episode_id][turn].consistent
                 if self.rooms[scan][vp].floor == floor]
 
-
     def alone_on_floor(self, episode_id: str, turn: int, floor: int) -> list[str]:
         """
         Return the viewpoints on ``floor`` where the facts of ``turn`` (0-based) alone hold.

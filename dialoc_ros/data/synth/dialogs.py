@@ -170,7 +170,7 @@ class Scene:
         return {k for k in keys if all(room_holds(f, self.rooms[k]) for f in facts)}
 
     def alone(self, facts: list[Fact]) -> list[int]:
-        """The waypoints where ``facts`` hold, whatever was said before (one turn's evidence)."""
+        """Return the waypoints where ``facts`` hold, whatever was said before (one turn)."""
         rooms = self.consistent([f for f in facts if f.is_room_fact])
         position = [f for f in facts if not f.is_room_fact]
         return sorted(i for k in rooms for i in self.room_nodes.get(k, [])
