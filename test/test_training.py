@@ -243,6 +243,18 @@ def test_evidence_loss_trains_each_turns_evidence_towards_its_alone_set(tiny_syn
     assert log[-1]['train_ev'] > 0 and log[-1]['train_loss'] > log[-1]['train_ms']
     assert _train(tiny_synth, tmp_path / 'plain', tmp_path / 'cache', 'train.target=posterior',
                   'train.evidence_weight=1.0') == 2
+    import shutil
+
+    old = tmp_path / 'old'
+    shutil.copytree(tiny_synth, old)
+    path = old / 'facts' / 'train_facts.json'
+    facts = json.loads(path.read_text())
+    for record in facts['episodes'].values():
+        for turn in record['turns']:
+            del turn['alone']
+    path.write_text(json.dumps(facts))
+    assert _train(old, tmp_path / 'old_run', tmp_path / 'cache', *bayes) == 2
+    assert not (tmp_path / 'old_run' / 'last.pt').exists()
 
 
 def test_alone_targets_differ_from_the_consistent_ones_after_turn_one(tiny_synth, text_encoder,

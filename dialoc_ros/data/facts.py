@@ -136,6 +136,10 @@ class BenchmarkFacts:
         return [vp for vp in self.turns[episode_id][turn].consistent
                 if self.rooms[scan][vp].floor == floor]
 
+    def has_alone(self) -> bool:
+        """Whether every turn carries its ``alone`` set (benchmarks written before lack them)."""
+        return all(t.alone is not None for turns in self.turns.values() for t in turns)
+
     def alone_on_floor(self, episode_id: str, turn: int, floor: int) -> list[str]:
         """
         Return the viewpoints on ``floor`` where the facts of ``turn`` (0-based) alone hold.

@@ -31,7 +31,7 @@ from pathlib import Path
 import time
 from typing import Any
 
-from dialoc_ros.data.facts import BenchmarkFacts
+from dialoc_ros.data.facts import BenchmarkFacts, FactsMissing
 from dialoc_ros.data.way import WayDataset, WayFormatError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
@@ -185,6 +185,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         raise ValueError('train.evidence_weight needs the Bayes filter and posterior targets '
                          '(model.accumulate=bayes, train.target=posterior)')
     facts = BenchmarkFacts(data_root, 'train') if cfg.target == 'posterior' else None
+    if cfg.evidence_weight and facts is not None and not facts.has_alone():
+        raise FactsMissing(f'{data_root}: train.evidence_weight needs the per-turn "alone" sets, '
+                           'which this root was written without; write it again with this '
+                           '`dialoc synth`')
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
