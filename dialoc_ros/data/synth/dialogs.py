@@ -169,9 +169,10 @@ class Scene:
         keys = within if within is not None else set(self.rooms)
         return {k for k in keys if all(room_holds(f, self.rooms[k]) for f in facts)}
 
-    def alone(self, facts: list[Fact]) -> list[int]:
-        """Return the waypoints where ``facts`` hold, whatever was said before (one turn)."""
-        rooms = self.consistent([f for f in facts if f.is_room_fact])
+    def waypoints_where(self, facts: list[Fact], within: set[tuple[int, int]] | None = None
+                        ) -> list[int]:
+        """Return the waypoints (of rooms ``within``, default all) where all ``facts`` hold."""
+        rooms = self.consistent([f for f in facts if f.is_room_fact], within)
         position = [f for f in facts if not f.is_room_fact]
         return sorted(i for k in rooms for i in self.room_nodes.get(k, [])
                       if all(self.node_holds(f, i) for f in position))
@@ -336,11 +337,10 @@ def plan_episode(rng: np.random.Generator, scene: Scene) -> EpisodePlan:
         room_said += [f for f in facts if f.is_room_fact]
         pos_said += [f for f in facts if not f.is_room_fact]
         candidates = candidates & scene.consistent(room_said)
-        nodes = [i for k in candidates for i in scene.room_nodes.get(k, [])]
-        alive = [i for i in nodes if all(scene.node_holds(f, i) for f in pos_said)]
+        alive = scene.waypoints_where(room_said + pos_said, candidates)
         plan.turns.append(Turn(intent or facts[0].kind, facts, path, moved,
-                               len(candidates), len(alive), sorted(alive),
-                               scene.alone(facts)))
+                               len(candidates), len(alive), alive,
+                               scene.waypoints_where(facts)))
     plan.closing = rng.random() < 0.12
     return plan
 
