@@ -196,6 +196,17 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_average(args: argparse.Namespace) -> int:
+    """Average the weights of fine-tunes of one checkpoint into one (a "model soup")."""
+    from dialoc_ros.model.checkpoint import average
+
+    if Path(args.out).exists() and not args.force:
+        raise CliError(f'--out {args.out}: exists (--force to overwrite)')
+    average(args.checkpoints, Path(args.out))
+    print(f'wrote {args.out}: the average of {len(args.checkpoints)} checkpoints')
+    return 0
+
+
 def cmd_pretrain(args: argparse.Namespace) -> int:
     """Pre-train DiaLoc's ViT on the maps of new synthetic buildings (room, furniture, colour)."""
     from dialoc_ros.model.config import override, preset, PretrainConfig
@@ -511,6 +522,16 @@ def add_train(sub: Subparsers) -> None:
     p.add_argument('--resume', action='store_true', help='continue from RUN/last.pt')
 
 
+def add_average(sub: Subparsers) -> None:
+    """``dialoc average``."""
+    p = _command(sub, 'average', cmd_average,
+                 'average the weights of fine-tunes of one checkpoint (a model soup)')
+    p.add_argument('checkpoints', nargs='+', metavar='CHECKPOINT',
+                   help="two or more checkpoints of one architecture ('default': the bundled)")
+    p.add_argument('--out', required=True, help='checkpoint file to write')
+    p.add_argument('--force', action='store_true', help='overwrite --out')
+
+
 def add_pretrain(sub: Subparsers) -> None:
     """``dialoc pretrain``."""
     from dialoc_ros.model.config import PretrainConfig
@@ -666,8 +687,8 @@ def add_demo(sub: Subparsers) -> None:
 # The commands in the order ``dialoc --help`` lists them; a new command is a ``cmd_<name>``,
 # an ``add_<name>`` and a line here.
 COMMANDS: tuple[Callable[[Subparsers], None], ...] = (
-    add_synth, add_score, add_baseline, add_show, add_train, add_pretrain, add_eval,
-    add_tables, add_localize, add_bag, add_coop, add_bench, add_soak, add_demo)
+    add_synth, add_score, add_baseline, add_show, add_train, add_average, add_pretrain,
+    add_eval, add_tables, add_localize, add_bag, add_coop, add_bench, add_soak, add_demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

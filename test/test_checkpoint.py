@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Checkpoints: read once, and the resume file in the same format as checkpoints."""
+"""Checkpoints: read once, the resume file in the same format, and weight averages."""
 
 from dataclasses import replace
 
@@ -95,3 +95,50 @@ def test_resume_reads_an_untagged_resume_file(tmp_path):
                 'optimizer': optimizer.state_dict(), 'scheduler': scheduler.state_dict(),
                 'epoch': 2, 'best': 1.0, 'step': 9}, path)
     assert checkpoint.load_resume(path, config.model)['step'] == 9
+
+
+def _saved(path, config, seed):
+    """Save a freshly initialised model of ``config`` (seed ``seed``) to ``path``."""
+    torch.manual_seed(seed)
+    model = build_model(config.model)
+    checkpoint.save(path, model, config, epoch=seed)
+    return model.state_dict()
+
+
+def test_average_is_the_mean_of_the_weights(tmp_path):
+    """Check `dialoc average` writes the elementwise mean as a checkpoint with its record."""
+    from dialoc_ros.cli import main
+
+    config = preset('test')
+    a = _saved(tmp_path / 'a.pt', config, 1)
+    b = _saved(tmp_path / 'b.pt', config, 2)
+    assert main(['average', str(tmp_path / 'a.pt'), str(tmp_path / 'b.pt'),
+                 '--out', str(tmp_path / 'avg.pt')]) == 0
+    model, _, meta = checkpoint.load(tmp_path / 'avg.pt', expected=config.model)
+    state = model.state_dict()
+    floats = [k for k, v in a.items() if v.is_floating_point()]
+    assert floats and any(not torch.equal(a[k], b[k]) for k in floats)
+    for k in floats:
+        torch.testing.assert_close(state[k], (a[k] + b[k]) / 2)
+    assert [r['epoch'] for r in meta['averaged_from']] == [1, 2]
+    # --out is not overwritten without --force
+    assert main(['average', str(tmp_path / 'a.pt'), str(tmp_path / 'b.pt'),
+                 '--out', str(tmp_path / 'avg.pt')]) == 2
+
+
+def test_average_refuses_what_cannot_be_averaged(tmp_path, capsys):
+    """Check one checkpoint, or two architectures, is refused in one line naming the file."""
+    from dialoc_ros.cli import main
+
+    config = preset('test')
+    _saved(tmp_path / 'a.pt', config, 1)
+    other = replace(config, model=replace(config.model, head_channels=config.model.head_channels
+                                          * 2))
+    _saved(tmp_path / 'wide.pt', other, 2)
+    assert main(['average', str(tmp_path / 'a.pt'), '--out', str(tmp_path / 'x.pt')]) == 2
+    assert 'at least two' in capsys.readouterr().err
+    assert main(['average', str(tmp_path / 'a.pt'), str(tmp_path / 'wide.pt'),
+                 '--out', str(tmp_path / 'x.pt')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'wide.pt' in err and 'head_channels' in err
+    assert not (tmp_path / 'x.pt').exists()

@@ -72,8 +72,14 @@ def versions() -> dict[str, str]:
 
 def save(path: Path, model: TurnByTurn, config: Config, **extra: Any) -> None:
     """Write ``model``'s weights with ``config``, the versions, and ``extra`` (metrics, epoch)."""
+    save_state(path, {k: v.detach().cpu() for k, v in model.state_dict().items()}, config,
+               **extra)
+
+
+def save_state(path: Path, state: dict[str, torch.Tensor], config: Config,
+               **extra: Any) -> None:
+    """Write a state dict as a checkpoint of ``config``'s model (see :func:`save`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     payload = {'format': FORMAT, 'config': config.to_dict(), 'versions': versions(),
                'model': state, **extra}
     tmp = path.with_suffix(path.suffix + '.tmp')
@@ -209,3 +215,51 @@ def load_resume(path: str | Path, expected: ModelConfig) -> dict[str, Any]:
         raise CheckpointError(f'{path}: cannot resume with another architecture '
                               f'({"; ".join(diff)})')
     return payload
+
+
+def average(paths: list[str | Path], out: Path) -> dict[str, Any]:
+    """
+    Write the uniform average of the weights of ``paths`` to ``out`` (a "model soup").
+
+    Averaging only makes sense for fine-tunes of one starting point; this checks what it can:
+    the architectures (as :func:`check_architecture`) and the weights' names and shapes agree,
+    and the tensors that are not floating point (indices) are equal; a batch norm's counter
+    takes the largest, its running statistics are averaged as the weights are. The first
+    file's config is kept; ``averaged_from`` records each ingredient (path, epoch, its stored
+    selection metrics). Returns that record.
+    """
+    if len(paths) < 2:
+        raise CheckpointError('average: needs at least two checkpoints')
+    first = resolve(paths[0])
+    payload = read(first)
+    config = _config(payload, first)
+    total = {k: v.double() if v.is_floating_point() else v for k, v in payload['model'].items()}
+    record = []
+    for i, path in enumerate(paths):
+        path = resolve(path)
+        other = payload if i == 0 else read(path)
+        if i:
+            check_architecture(path, _config(other, path).model, config.model)
+            state = other['model']
+            if state.keys() != total.keys():
+                missing = sorted(set(total) ^ set(state))[:3]
+                raise CheckpointError(f'checkpoint {path}: its weights are not named as those '
+                                      f'of {first} (e.g. {missing})')
+            for k, v in state.items():
+                if v.shape != total[k].shape:
+                    raise CheckpointError(f'checkpoint {path}: weight {k} has shape '
+                                          f'{tuple(v.shape)}, {first} has '
+                                          f'{tuple(total[k].shape)}')
+                if v.is_floating_point():
+                    total[k] += v.double()
+                elif k.endswith('num_batches_tracked'):       # a batch norm's counter
+                    total[k] = torch.maximum(total[k], v)
+                elif not torch.equal(v, total[k]):
+                    raise CheckpointError(f'checkpoint {path}: integer weight {k} differs '
+                                          f'from that of {first}; cannot average it')
+        record.append({'path': str(paths[i]), 'epoch': other.get('epoch'),
+                       'metrics': other.get('metrics')})
+    state = {k: (v / len(paths)).to(payload['model'][k].dtype) if v.is_floating_point() else v
+             for k, v in total.items()}
+    save_state(Path(out), state, config, averaged_from=record)
+    return {'averaged_from': record}
