@@ -19,7 +19,8 @@ from dataclasses import replace
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.config import preset, PretrainConfig
 from dialoc_ros.model.data import normalise
-from dialoc_ros.model.pretrain import make_maps, ROOM_CLASSES
+from dialoc_ros.model.map_labels import ROOM_CLASSES
+from dialoc_ros.model.pretrain import make_maps
 import numpy as np
 import pytest
 import torch

@@ -21,9 +21,9 @@ from dialoc_ros.cli import main
 from dialoc_ros.data.synth.buildings import Building, Floor, Item, Rect, Room
 from dialoc_ros.model.config import preset, PretrainConfig
 from dialoc_ros.model.factory import build_model
-from dialoc_ros.model.pretrain import (
-    COLOUR_CLASSES, floor_labels, IGNORE, ITEM_CLASSES, make_maps, MapPretrainer,
-    pretrain, pretrain_loss, ROOM_CLASSES)
+from dialoc_ros.model.map_labels import (
+    COLOUR_CLASSES, floor_labels, IGNORE, ITEM_CLASSES, pretrain_loss, ROOM_CLASSES)
+from dialoc_ros.model.pretrain import make_maps, MapPretrainer, pretrain
 import numpy as np
 import pytest
 import torch

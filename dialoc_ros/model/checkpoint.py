@@ -177,16 +177,17 @@ def load(path: str | Path, expected: ModelConfig | None = None,
 
 
 def save_resume(path: Path, model: TurnByTurn, config: Config, optimizer: Any, scheduler: Any,
-                epoch: int, best: float, step: int) -> None:
+                epoch: int, best: float, step: int, **extra: Any) -> None:
     """
     Write a training run's resume file (``RUN/last.pt``): a checkpoint with the run's state.
 
     It has the checkpoints' format tag, config and versions, so :func:`load` reads it as a
     model too; ``epoch`` is the last one finished (0-based), ``best`` the best selection
-    score so far and ``step`` the optimiser steps taken.
+    score so far and ``step`` the optimiser steps taken; ``extra`` is other training state (an
+    auxiliary read-out's weights).
     """
     save(path, model, config, resume=True, optimizer=optimizer.state_dict(),
-         scheduler=scheduler.state_dict(), epoch=epoch, best=best, step=step)
+         scheduler=scheduler.state_dict(), epoch=epoch, best=best, step=step, **extra)
 
 
 def load_resume(path: str | Path, expected: ModelConfig) -> dict[str, Any]:

@@ -141,6 +141,11 @@ class TrainConfig:
     # sets, mixed with the true spot by target_truth_weight), so that adding the turns' log
     # evidence intersects what they say. 0 = off. Needs a synthetic root written with 'alone'.
     evidence_weight: float = 0.0
+    # Weight of an auxiliary loss on the map encoder's tokens: a linear read-out of each token's
+    # cells learns what the generator drew there (room type, furniture, colour) and what a
+    # dialog can say of it (the room's window and doors, corner or middle); see map_labels.py.
+    # 0 = off. Needs a synthetic root, DiaLoc, a trained encoder and no geometric augmentation.
+    map_aux_weight: float = 0.0
     beta: float = 1.0                    # auxiliary loss weight
     map_style: str = 'floorplan'         # 'floorplan', 'occupancy' or 'mixed'
     paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog
@@ -184,6 +189,9 @@ class TrainConfig:
         if self.evidence_weight < 0:
             raise ValueError(f'train.evidence_weight must be at least 0, '
                              f'got {self.evidence_weight}')
+        if self.map_aux_weight < 0:
+            raise ValueError(f'train.map_aux_weight must be at least 0, '
+                             f'got {self.map_aux_weight}')
         if not 0.0 <= self.target_truth_weight <= 1.0:
             raise ValueError('train.target_truth_weight must be in [0, 1], '
                              f'got {self.target_truth_weight}')

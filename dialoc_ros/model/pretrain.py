@@ -38,52 +38,22 @@ from pathlib import Path
 import time
 from typing import Any
 
-from dialoc_ros.data.synth.buildings import Building, Floor, KINDS, make_building, \
-    ROOM_FURNITURE, scan_name
+from dialoc_ros.data.synth.buildings import make_building, scan_name
 from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
-from dialoc_ros.data.way import MAP_HEIGHT_PX, map_to_rgb, MAP_WIDTH_PX
+from dialoc_ros.data.way import map_to_rgb
 from dialoc_ros.model.base import bf16_autocast
 from dialoc_ros.model.config import ModelConfig, PretrainConfig
 from dialoc_ros.model.data import colour_jitter, normalise, resize_map
 from dialoc_ros.model.dialoc import build_vit
+from dialoc_ros.model.map_labels import CellReadout, floor_labels, IGNORE, LABEL_SIZES, \
+    pretrain_loss
 from dialoc_ros.model.train import warmup_cosine
 import numpy as np
 import torch
 from torch import nn
-import torch.nn.functional as F
 
-ROOM_CLASSES = ('outside',) + tuple(sorted(ROOM_FURNITURE))
-ITEM_CLASSES = ('none',) + tuple(sorted(KINDS))
-COLOUR_CLASSES = ('none',) + tuple(sorted({c for k in KINDS.values() for c in k.colours}))
-IGNORE = -1
 # The generator's stream for pre-training buildings; the benchmark's buildings use 0.
 _STREAM = 100
-
-
-def floor_labels(building: Building, floor: Floor, grid_hw: tuple[int, int]) -> np.ndarray:
-    """
-    Label the cell centres of a ``grid_hw`` grid over the 700 x 1200 map of ``floor``.
-
-    Returns int64 [3, rows, cols]: room type (``ROOM_CLASSES``), furniture kind
-    (``ITEM_CLASSES``) and its colour (``COLOUR_CLASSES``). Furniture stands on rugs, as drawn.
-    """
-    rows, cols = grid_hw
-    y = (np.arange(rows) + 0.5) * (MAP_HEIGHT_PX / rows) / building.px_per_m
-    x = (np.arange(cols) + 0.5) * (MAP_WIDTH_PX / cols) / building.px_per_m
-    xx, yy = np.meshgrid(x, y)
-    labels = np.zeros((3, rows, cols), np.int64)
-
-    def inside(r) -> np.ndarray:
-        return (xx >= r.x0) & (xx < r.x1) & (yy >= r.y0) & (yy < r.y1)
-
-    for room in floor.rooms:
-        labels[0][inside(room.rect)] = ROOM_CLASSES.index(room.room_type)
-    for room in floor.rooms:
-        for item in sorted(room.items, key=lambda i: i.obstacle):
-            cells = inside(item.rect)
-            labels[1][cells] = ITEM_CLASSES.index(item.kind)
-            labels[2][cells] = COLOUR_CLASSES.index(item.colour)
-    return labels
 
 
 def make_maps(config: PretrainConfig, input_hw: tuple[int, int], grid_hw: tuple[int, int],
@@ -119,24 +89,13 @@ class MapPretrainer(nn.Module):
     def __init__(self, model: ModelConfig):
         super().__init__()
         self.vit = build_vit(model)
-        self.sizes = (len(ROOM_CLASSES), len(ITEM_CLASSES), len(COLOUR_CLASSES))
-        self.readout = nn.Linear(self.vit.embed_dim, 16 * sum(self.sizes))
+        self.sizes = LABEL_SIZES
+        self.readout = CellReadout(self.vit.embed_dim, self.sizes)
 
     def forward(self, maps: torch.Tensor) -> list[torch.Tensor]:
         """Logits [B, classes, 4G, 4G'] for room type, furniture kind and colour."""
         tokens = self.vit.forward_features(maps)[:, self.vit.num_prefix_tokens:]
-        g = self.vit.patch_embed.grid_size
-        x = self.readout(tokens).transpose(1, 2).reshape(len(tokens), -1, *g)
-        return list(F.pixel_shuffle(x, 4).split(self.sizes, dim=1))
-
-
-def pretrain_loss(logits: list[torch.Tensor], labels: torch.Tensor) -> torch.Tensor:
-    """Sum of the three cross-entropies; colour only where there is furniture."""
-    colour = labels[:, 2].masked_fill(labels[:, 1] == 0, IGNORE)
-    targets = (labels[:, 0], labels[:, 1], colour)
-    # A term with no cell to learn from (a batch of occupancy maps has no colour) adds 0.
-    return sum(F.cross_entropy(x.float(), t, ignore_index=IGNORE) if (t != IGNORE).any()
-               else x.sum() * 0.0 for x, t in zip(logits, targets))
+        return self.readout(tokens, self.vit.patch_embed.grid_size)
 
 
 @torch.no_grad()

@@ -41,6 +41,8 @@ from dialoc_ros.model.data import (
 from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
 from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.losses import belief_target, dialoc_loss
+from dialoc_ros.model.map_labels import CellReadout, FACT_SIZES, LABEL_SIZES, map_fact_loss, \
+    MapFactTargets
 from dialoc_ros.model.text import text_cache_dir, TextCache, TextEncoder
 import torch
 import torch.distributed as dist
@@ -189,6 +191,11 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         raise FactsMissing(f'{data_root}: train.evidence_weight needs the per-turn "alone" sets, '
                            'which this root was written without; write it again with this '
                            '`dialoc synth`')
+    if cfg.map_aux_weight and (distributed or config.model.arch != 'dialoc'
+                               or cfg.encoder_lr_scale == 0 or cfg.augment):
+        raise ValueError('train.map_aux_weight needs DiaLoc on one process with its map '
+                         'encoder trained and no geometric augmentation (model.arch=dialoc, '
+                         'train.encoder_lr_scale > 0, train.augment=false, no torchrun)')
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
@@ -199,6 +206,11 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         if main:
             print(f'starting from the weights of {checkpoint.resolve(cfg.init)}')
     maps = MapStore(dataset, model.input_hw)
+    readout = map_facts = None
+    if cfg.map_aux_weight:
+        grid = tuple(4 * g for g in model.vit.patch_embed.grid_size)
+        map_facts = MapFactTargets(data_root, maps, grid)
+        readout = CellReadout(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
     texts = TextCache(encoder, cache_path if main else None)
     train_data = EpisodeDataset(dataset, episodes, config, texts, maps, cfg.map_style,
                                 text_form_for(config.model.mode), augment=True,
@@ -237,6 +249,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     # -- model, optimiser, schedule --------------------------------------------------------
     model.to(dev)
     groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale)   # before DDP sees the weights
+    if readout is not None:
+        readout.to(dev)
+        groups.append({'params': list(readout.parameters())})
     params = [p for group in groups for p in group['params']]
     net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
     opt_cls = torch.optim.AdamW if cfg.optimizer == 'adamw' else torch.optim.Adam
@@ -248,6 +263,11 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     if resuming:
         state = checkpoint.load_resume(out / 'last.pt', config.model)
         model.load_state_dict(state['model'])
+        if readout is not None:
+            if 'map_readout' not in state:
+                raise ValueError(f'{out / "last.pt"}: written without train.map_aux_weight; '
+                                 'resume it with the settings it was started with')
+            readout.load_state_dict(state['map_readout'])
         optimizer.load_state_dict(state['optimizer'])
         scheduler.load_state_dict(state['scheduler'])
         start_epoch, best, step = state['epoch'] + 1, state['best'], state['step']
@@ -279,6 +299,11 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                 if cached is not None:
                     logits, evidence = model.run(cached(batch), batch.texts, batch.text_masks,
                                                  with_evidence=True)
+                elif readout is not None:         # the tokens feed the read-out too
+                    tokens = model.encode_map(normalise(batch.maps))
+                    logits, evidence = model.run(tokens, batch.texts, batch.text_masks,
+                                                 with_evidence=True)
+                    cell_logits = readout(tokens, model.vit.patch_embed.grid_size)
                 else:
                     logits, evidence = net(normalise(batch.maps), batch.texts,
                                            batch.text_masks, with_evidence=True)
@@ -291,6 +316,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             loss, parts = dialoc_loss(logits.float(), targets, batch.num_turns, cfg.alpha,
                                       cfg.beta, None if evidence is None else evidence.float(),
                                       evidence_targets, cfg.evidence_weight)
+            if readout is not None:
+                aux = map_fact_loss(cell_logits, map_facts(batch.map_ids).to(dev))
+                loss = loss + cfg.map_aux_weight * aux
+                parts['map_aux'], parts['loss'] = float(aux.detach()), float(loss.detach())
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.grad_clip:
@@ -329,7 +358,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                   + (' (best)' if record.get('best') else '')
                   + f', {record["epoch_seconds"]:.0f} s')
             checkpoint.save_resume(out / 'last.pt', model, config, optimizer, scheduler,
-                                   epoch, best, step)
+                                   epoch, best, step, **({} if readout is None else
+                                                         {'map_readout': readout.state_dict()}))
         if distributed:
             dist.barrier()
     summary = {'epochs': cfg.epochs, 'steps': step, 'world_size': world,

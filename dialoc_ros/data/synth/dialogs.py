@@ -37,6 +37,10 @@ import numpy as np
 TURN_COUNT_P = {1: 0.07, 2: 0.24, 3: 0.31, 4: 0.22, 5: 0.10, 6: 0.06}
 MOVE_P = 0.2
 NEAR_M = 1.6
+# In a room, a spot is in a corner when two walls are nearer than CORNER_M, in the middle when
+# every wall is farther than MIDDLE_M (the hallway has no corners).
+CORNER_M = 1.3
+MIDDLE_M = 1.8
 
 ROOM_WORDS = {
     'bedroom': ('bedroom', 'bed room', 'bedroom', 'sleeping room'),
@@ -231,9 +235,9 @@ class Scene:
                         facts.append(Fact('facing', (anchor, other, side)))
         r = self.building.floors[key[0]].rooms[key[1]].rect
         walls = sorted((x - r.x0, r.x1 - x, y - r.y0, r.y1 - y))
-        if walls[1] < 1.3 and key[1] != 0:
+        if walls[1] < CORNER_M and key[1] != 0:
             facts.append(Fact('corner', ()))
-        elif walls[0] > 1.8:
+        elif walls[0] > MIDDLE_M:
             facts.append(Fact('middle', ()))
         if key[1] == 0:
             floor = self.building.floors[key[0]]

@@ -1,0 +1,172 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""
+Per-cell labels of a synthetic floor and the read-out that learns them from the map encoder.
+
+The generator knows what it drew in every cell of a floor's map: the room type, the furniture
+and its colour (:func:`floor_labels`), and what a dialog can say about the room and the spot,
+whether the room has a window, its number of doors, and whether the spot is in a corner or in
+the middle (:func:`room_fact_labels`). ``dialoc pretrain`` teaches the ViT the first three on
+maps of extra buildings; ``train.map_aux_weight`` keeps all six as an auxiliary loss while the
+localizer trains (:mod:`dialoc_ros.model.map_facts`). The labels live on the heatmap grid
+(4 x 4 cells per ViT token), which :class:`CellReadout` predicts linearly from the tokens.
+"""
+
+from __future__ import annotations
+
+from dialoc_ros.data.synth.buildings import Building, Floor, KINDS, ROOM_FURNITURE
+from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
+import numpy as np
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+ROOM_CLASSES = ('outside',) + tuple(sorted(ROOM_FURNITURE))
+ITEM_CLASSES = ('none',) + tuple(sorted(KINDS))
+COLOUR_CLASSES = ('none',) + tuple(sorted({c for k in KINDS.values() for c in k.colours}))
+# What a turn says about the room and the spot, as per-cell labels (room_fact_labels):
+# whether the room has a window, its doors, and where in it the cell lies (dialogs.py's rule).
+WINDOW_CLASSES = ('outside', 'no window', 'window')
+DOOR_CLASSES = ('outside', '1 door', '2 doors', '3 doors', '4+ doors')
+POSITION_CLASSES = ('outside', 'hallway', 'corner', 'between', 'middle')
+LABEL_SIZES = (len(ROOM_CLASSES), len(ITEM_CLASSES), len(COLOUR_CLASSES))
+FACT_SIZES = (len(WINDOW_CLASSES), len(DOOR_CLASSES), len(POSITION_CLASSES))
+IGNORE = -1
+
+
+def floor_labels(building: Building, floor: Floor, grid_hw: tuple[int, int]) -> np.ndarray:
+    """
+    Label the cell centres of a ``grid_hw`` grid over the 700 x 1200 map of ``floor``.
+
+    Returns int64 [3, rows, cols]: room type (``ROOM_CLASSES``), furniture kind
+    (``ITEM_CLASSES``) and its colour (``COLOUR_CLASSES``). Furniture stands on rugs, as drawn.
+    """
+    rows, cols = grid_hw
+    y = (np.arange(rows) + 0.5) * (MAP_HEIGHT_PX / rows) / building.px_per_m
+    x = (np.arange(cols) + 0.5) * (MAP_WIDTH_PX / cols) / building.px_per_m
+    xx, yy = np.meshgrid(x, y)
+    labels = np.zeros((3, rows, cols), np.int64)
+
+    def inside(r) -> np.ndarray:
+        return (xx >= r.x0) & (xx < r.x1) & (yy >= r.y0) & (yy < r.y1)
+
+    for room in floor.rooms:
+        labels[0][inside(room.rect)] = ROOM_CLASSES.index(room.room_type)
+    for room in floor.rooms:
+        for item in sorted(room.items, key=lambda i: i.obstacle):
+            cells = inside(item.rect)
+            labels[1][cells] = ITEM_CLASSES.index(item.kind)
+            labels[2][cells] = COLOUR_CLASSES.index(item.colour)
+    return labels
+
+
+def room_fact_labels(building: Building, floor: Floor, grid_hw: tuple[int, int]) -> np.ndarray:
+    """
+    Label the cell centres of a ``grid_hw`` grid over ``floor``'s map with its rooms' facts.
+
+    Returns int64 [3, rows, cols]: the room's window (``WINDOW_CLASSES``), its number of doors
+    (``DOOR_CLASSES``), and the cell's place in it (``POSITION_CLASSES``): corner, between or
+    middle by the distances to the room's walls, as the dialogs' ``corner`` and ``middle``
+    facts use them; every hallway cell is ``hallway``.
+    """
+    from dialoc_ros.data.synth.dialogs import CORNER_M, MIDDLE_M
+
+    rows, cols = grid_hw
+    y = (np.arange(rows) + 0.5) * (MAP_HEIGHT_PX / rows) / building.px_per_m
+    x = (np.arange(cols) + 0.5) * (MAP_WIDTH_PX / cols) / building.px_per_m
+    xx, yy = np.meshgrid(x, y)
+    labels = np.zeros((3, rows, cols), np.int64)
+    windowed = {w.room for w in floor.windows}
+    for room in floor.rooms:
+        r = room.rect
+        cells = (xx >= r.x0) & (xx < r.x1) & (yy >= r.y0) & (yy < r.y1)
+        labels[0][cells] = 2 if room.index in windowed else 1
+        labels[1][cells] = min(len(floor.doors_of(room.index)), len(DOOR_CLASSES) - 1)
+        walls = np.sort(np.stack([xx - r.x0, r.x1 - xx, yy - r.y0, r.y1 - yy]), axis=0)
+        place = np.where(walls[1] < CORNER_M, 2, np.where(walls[0] > MIDDLE_M, 4, 3))
+        labels[2][cells] = 1 if room.index == 0 else place[cells]
+    return labels
+
+
+class CellReadout(nn.Module):
+    """A linear read-out of each ViT token's 4 x 4 heatmap cells: logits for several labels."""
+
+    def __init__(self, dim: int, sizes: tuple[int, ...]):
+        super().__init__()
+        self.sizes = tuple(sizes)
+        self.linear = nn.Linear(dim, 16 * sum(self.sizes))
+
+    def forward(self, tokens: torch.Tensor, grid: tuple[int, int]) -> list[torch.Tensor]:
+        """Tokens [B, G * G', dim] to one logits tensor [B, classes, 4G, 4G'] per label."""
+        x = self.linear(tokens).transpose(1, 2).reshape(len(tokens), -1, *grid)
+        return list(F.pixel_shuffle(x, 4).split(self.sizes, dim=1))
+
+
+def pretrain_loss(logits: list[torch.Tensor], labels: torch.Tensor) -> torch.Tensor:
+    """Sum of the three cross-entropies; colour only where there is furniture."""
+    colour = labels[:, 2].masked_fill(labels[:, 1] == 0, IGNORE)
+    targets = (labels[:, 0], labels[:, 1], colour)
+    # A term with no cell to learn from (a batch of occupancy maps has no colour) adds 0.
+    return sum(F.cross_entropy(x.float(), t, ignore_index=IGNORE) if (t != IGNORE).any()
+               else x.sum() * 0.0 for x, t in zip(logits, targets))
+
+
+def map_fact_loss(logits: list[torch.Tensor], labels: torch.Tensor) -> torch.Tensor:
+    """
+    :func:`pretrain_loss` on the first three labels plus the cross-entropies of the room facts.
+
+    ``labels`` [B, 6, H, W]: :func:`floor_labels` then :func:`room_fact_labels`; ``IGNORE``
+    cells add nothing.
+    """
+    facts = sum(F.cross_entropy(x.float(), labels[:, 3 + k], ignore_index=IGNORE)
+                for k, x in enumerate(logits[3:]))
+    return pretrain_loss(logits[:3], labels[:, :3]) + facts
+
+
+class MapFactTargets:
+    """
+    The six per-cell labels of the maps a training run loads, for ``train.map_aux_weight``.
+
+    The buildings of the synthetic root are made again from its ``summary.json`` (as the
+    simulated observer does, refusing a root another generator version wrote). A map is named
+    by its number in the run's :class:`~dialoc_ros.model.data.MapStore`; its labels are
+    :func:`floor_labels` then :func:`room_fact_labels`, with the colour ignored on occupancy
+    maps, computed once per map.
+    """
+
+    def __init__(self, root, store, grid_hw: tuple[int, int]):
+        from dialoc_ros.data.synth.observer import load_scenes
+
+        self.scenes = load_scenes(root)
+        self.store, self.grid_hw = store, tuple(grid_hw)
+        self._labels: dict[int, torch.Tensor] = {}
+
+    def __call__(self, map_ids: torch.Tensor) -> torch.Tensor:
+        """Labels int64 [B, 6, *grid_hw] of the store's maps ``map_ids`` [B]."""
+        keys = {i: key for key, i in self.store.ids.items()}
+        out = []
+        for i in map_ids.tolist():
+            if i not in self._labels:
+                scan, level, style = keys[i]
+                building = self.scenes[scan].building
+                floor = next(f for f in building.floors if f.level == level)
+                labels = np.concatenate([floor_labels(building, floor, self.grid_hw),
+                                         room_fact_labels(building, floor, self.grid_hw)])
+                if style == 'occupancy':
+                    labels[2] = IGNORE
+                self._labels[i] = torch.from_numpy(labels)
+            out.append(self._labels[i])
+        return torch.stack(out)

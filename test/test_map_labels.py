@@ -1,0 +1,96 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Per-cell room facts, their targets for a training root, and train.map_aux_weight."""
+
+import json
+from pathlib import Path
+
+from dialoc_ros.cli import main
+from dialoc_ros.data.synth.buildings import Building, Door, Floor, Rect, Room, Window
+from dialoc_ros.data.synth.observer import load_scenes
+from dialoc_ros.data.way import WayDataset
+from dialoc_ros.model import checkpoint
+from dialoc_ros.model.data import MapStore
+from dialoc_ros.model.map_labels import (
+    DOOR_CLASSES, IGNORE, MapFactTargets, POSITION_CLASSES, room_fact_labels, WINDOW_CLASSES)
+import numpy as np
+import torch
+
+
+def test_room_fact_labels_by_hand():
+    """Check window, doors and corner/between/middle on a 12 x 7 m floor at 1 cell per metre."""
+    hall = Room(0, Rect(0.0, 5.0, 12.0, 6.0), 'hallway')
+    big = Room(1, Rect(0.0, 0.0, 6.0, 5.0), 'bedroom')
+    small = Room(2, Rect(6.0, 0.0, 12.0, 5.0), 'kitchen')
+    doors = [Door(0, 1, (3.0, 5.0), True), Door(0, 2, (9.0, 5.0), True),
+             Door(1, 2, (6.0, 2.0), False)]
+    floor = Floor(0, Rect(0.0, 0.0, 12.0, 6.0), [hall, big, small], doors,
+                  [Window(2, (7.0, 0.0), (8.0, 0.0))], {})
+    window, door, place = room_fact_labels(Building('scan', 100.0, [floor]), floor, (7, 12))
+    assert WINDOW_CLASSES[window[0, 0]] == 'no window' and WINDOW_CLASSES[window[0, 7]] == 'window'
+    assert DOOR_CLASSES[door[0, 0]] == '2 doors' and DOOR_CLASSES[door[5, 0]] == '2 doors'
+    assert (window[6] == 0).all() and (door[6] == 0).all() and (place[6] == 0).all()
+    # Cell (row 0, col 0) is 0.5 m from two walls, (0, 2) 0.5 m from one only, and (2, 2)
+    # 2.5 m from each of the bedroom's four.
+    assert POSITION_CLASSES[place[0, 0]] == 'corner'
+    assert POSITION_CLASSES[place[0, 2]] == 'between'
+    assert POSITION_CLASSES[place[2, 2]] == 'middle'
+    assert (place[5] == POSITION_CLASSES.index('hallway')).all()
+
+
+def test_targets_of_a_training_root_match_its_buildings(tiny_synth):
+    """Check the labels of a root's map agree with its building's rooms, styles apart."""
+    dataset = WayDataset(tiny_synth)
+    episode = dataset.episodes('train')[0]
+    store = MapStore(dataset, (64, 64))
+    store.get(episode.scan, episode.final.floor, 'floorplan')
+    store.get(episode.scan, episode.final.floor, 'occupancy')
+    targets = MapFactTargets(tiny_synth, store, (16, 16))
+    labels = targets(torch.tensor([0, 1]))
+    assert labels.shape == (2, 6, 16, 16) and labels.dtype == torch.int64
+    assert torch.equal(labels[0, :2], labels[1, :2]) and torch.equal(labels[0, 3:], labels[1, 3:])
+    assert (labels[1, 2] == IGNORE).all() and (labels[0, 2] >= 0).all()
+    scene = load_scenes(tiny_synth, [episode.scan])[episode.scan]
+    floor = next(f for f in scene.building.floors if f.level == episode.final.floor)
+    windowed = {w.room for w in floor.windows}
+    assert set(np.unique(labels[0, 3].numpy())) <= {0, 1, 2}
+    assert (2 in np.unique(labels[0, 3].numpy())) == bool(windowed)
+    assert (labels[0, 5] == POSITION_CLASSES.index('hallway')).any()
+
+
+def test_map_aux_weight_trains_a_read_out_beside_the_model(tiny_synth, tmp_path):
+    """Check train.map_aux_weight: logged, resumable, best.pt is a plain model; bad settings."""
+    def train(out: Path, *sets: str, resume: bool = False) -> int:
+        args = ['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
+                '--cache', str(tmp_path / 'cache'), '--quiet', '--device', 'cpu',
+                '--set', 'train.augment=false', '--set', 'train.map_style=mixed']
+        for s in sets:
+            args += ['--set', s]
+        return main(args + (['--resume'] if resume else []))
+
+    out = tmp_path / 'aux'
+    assert train(out, 'train.map_aux_weight=0.5') == 0
+    log = [json.loads(x) for x in (out / 'log.jsonl').read_text().splitlines()]
+    assert log[-1]['train_map_aux'] > 0
+    assert log[-1]['train_loss'] > 0.5 * log[-1]['train_map_aux']
+    model, config, _ = checkpoint.load(out / 'best.pt')        # strict: no read-out weights
+    assert config.train.map_aux_weight == 0.5
+    assert 'map_readout' in checkpoint.load_resume(out / 'last.pt', config.model)
+    assert train(out, 'train.map_aux_weight=0.5', 'train.epochs=2', resume=True) == 0
+    assert [json.loads(x)['epoch'] for x in (out / 'log.jsonl').read_text().splitlines()] \
+        == [1, 2]
+    assert train(tmp_path / 'aug', 'train.map_aux_weight=0.5', 'train.augment=true') == 2
+    assert train(tmp_path / 'frozen', 'train.map_aux_weight=0.5',
+                 'train.encoder_lr_scale=0') == 2
