@@ -102,3 +102,24 @@ def test_pretrain_refuses_bad_settings(tmp_path, capsys):
     assert 'held_out' in capsys.readouterr().err
     assert main(['pretrain', '--out', str(tmp_path / 'y'), '--bf16', 'maybe']) == 2
     assert 'expected true or false' in capsys.readouterr().err
+
+
+def test_pretrain_learns_the_room_facts_from_a_checkpoints_vit(tmp_path, tiny_checkpoint):
+    """Check --facts reads out six labels with their majority shares, --init starts from a ViT."""
+    from dialoc_ros.model import checkpoint
+
+    model, config, _ = checkpoint.load(tiny_checkpoint)
+    pre = PretrainConfig(buildings=3, held_out=1, epochs=1, batch_size=4, two_floor_share=0.0,
+                         facts=True, init=str(tiny_checkpoint))
+    net = MapPretrainer(config.model, facts=True)
+    assert len(net.sizes) == 6
+    summary = pretrain(config.model, replace(pre, lr=0.0), tmp_path / 'pre', progress=False)
+    saved = torch.load(summary['weights'], weights_only=True)
+    for name, value in model.vit.named_parameters():     # at lr 0 they stay the checkpoint's
+        assert torch.equal(saved[name], value), name
+    held = summary['final']['held_out']
+    assert {'window_pct', 'doors_pct', 'position_pct', 'window_majority_pct'} <= set(held)
+    assert 0 < held['window_majority_pct'] <= 100
+    other = replace(config.model, vit_depth=config.model.vit_depth + 1)
+    with pytest.raises(ValueError, match='vit_depth'):
+        pretrain(other, pre, tmp_path / 'bad', progress=False)

@@ -224,6 +224,8 @@ class PretrainConfig:
     seed: int = 1000
     bf16: bool = False                   # `dialoc pretrain` takes the preset's train.bf16
     threads: int = 0
+    facts: bool = False                  # also the room facts: window, doors, corner/middle
+    init: str = ''                       # a checkpoint whose ViT to start from ('' = random)
 
     def __post_init__(self) -> None:
         if self.buildings < 2 or not 1 <= self.held_out < self.buildings:

@@ -22,7 +22,9 @@ each floor in both styles, and labels every cell of the heatmap grid (4G x 4G', 
 with what the generator put there: the room type, the furniture kind, and its colour. The ViT
 and a linear read-out per token (its 4 x 4 cells times the classes) learn the three labels with
 cross-entropy. The colour is not learnt from occupancy maps (they hold none) nor where there is
-no furniture.
+no furniture. ``--facts true`` adds what a dialog says of a room and a spot (its window, its
+number of doors, corner, between or middle; ``map_labels.room_fact_labels``), and ``--init CK``
+starts from a checkpoint's ViT instead of random weights.
 
 ``dialoc pretrain --preset tiny-cpu --out DIR`` writes ``DIR/vit.pt`` (the ViT's state dict,
 stem included), which ``dialoc train --set model.vit_weights=DIR/vit.pt`` loads, and
@@ -45,8 +47,8 @@ from dialoc_ros.model.base import bf16_autocast
 from dialoc_ros.model.config import ModelConfig, PretrainConfig
 from dialoc_ros.model.data import colour_jitter, normalise, resize_map
 from dialoc_ros.model.dialoc import build_vit
-from dialoc_ros.model.map_labels import CellReadout, floor_labels, IGNORE, LABEL_SIZES, \
-    pretrain_loss
+from dialoc_ros.model.map_labels import CellReadout, FACT_SIZES, floor_labels, IGNORE, \
+    LABEL_SIZES, map_fact_loss, pretrain_loss, room_fact_labels
 from dialoc_ros.model.train import warmup_cosine
 import numpy as np
 import torch
@@ -54,6 +56,8 @@ from torch import nn
 
 # The generator's stream for pre-training buildings; the benchmark's buildings use 0.
 _STREAM = 100
+# What makes one DiaLoc's ViT weights fit another's.
+VIT_FIELDS = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width')
 
 
 def make_maps(config: PretrainConfig, input_hw: tuple[int, int], grid_hw: tuple[int, int],
@@ -62,19 +66,23 @@ def make_maps(config: PretrainConfig, input_hw: tuple[int, int], grid_hw: tuple[
     Render buildings ``first`` .. ``first + count - 1`` of the pre-training stream.
 
     Every floor comes in both styles: uint8 maps [K, 3, *input_hw] and int64 labels
-    [K, 3, *grid_hw], the occupancy maps' colours set to ``IGNORE``.
+    [K, 3, *grid_hw] (with ``config.facts``, [K, 6, ...]: the room facts after them), the
+    occupancy maps' colours set to ``IGNORE``.
     """
     # Filled in place: keeping each small result among the renders' large freed buffers
     # fragmented the heap (24 GB resident for 1500 buildings, where the maps take 1 GB).
     maps = torch.empty(4 * count, 3, *input_hw, dtype=torch.uint8)
-    labels = torch.empty(4 * count, 3, *grid_hw, dtype=torch.int64)
+    labels = torch.empty(4 * count, 6 if config.facts else 3, *grid_hw, dtype=torch.int64)
     k = 0
     for index in range(first, first + count):
         rng = np.random.default_rng([config.seed, _STREAM, index])
         name = scan_name(rng)
         building = make_building(rng, name, 2 if rng.random() < config.two_floor_share else 1)
         for floor in building.floors:
-            label = torch.from_numpy(floor_labels(building, floor, grid_hw))
+            label = floor_labels(building, floor, grid_hw)
+            if config.facts:
+                label = np.concatenate([label, room_fact_labels(building, floor, grid_hw)])
+            label = torch.from_numpy(label)
             for render in (render_floorplan, render_occupancy):
                 maps[k] = resize_map(map_to_rgb(render(building, floor)), input_hw)
                 labels[k] = label
@@ -86,14 +94,14 @@ def make_maps(config: PretrainConfig, input_hw: tuple[int, int], grid_hw: tuple[
 class MapPretrainer(nn.Module):
     """The DiaLoc ViT and a linear read-out of each token's 4 x 4 cells, for three labels."""
 
-    def __init__(self, model: ModelConfig):
+    def __init__(self, model: ModelConfig, facts: bool = False):
         super().__init__()
         self.vit = build_vit(model)
-        self.sizes = LABEL_SIZES
+        self.sizes = LABEL_SIZES + (FACT_SIZES if facts else ())
         self.readout = CellReadout(self.vit.embed_dim, self.sizes)
 
     def forward(self, maps: torch.Tensor) -> list[torch.Tensor]:
-        """Logits [B, classes, 4G, 4G'] for room type, furniture kind and colour."""
+        """Logits [B, classes, 4G, 4G'] for room type, furniture kind and colour (and facts)."""
         tokens = self.vit.forward_features(maps)[:, self.vit.num_prefix_tokens:]
         return self.readout(tokens, self.vit.patch_embed.grid_size)
 
@@ -101,21 +109,36 @@ class MapPretrainer(nn.Module):
 @torch.no_grad()
 def held_out_accuracy(model: MapPretrainer, maps: torch.Tensor, labels: torch.Tensor,
                       batch_size: int) -> dict[str, float]:
-    """Cell accuracy (%) of room type, of furniture kind on furniture cells, and of colour."""
+    """
+    Cell accuracy (%) of room type, of furniture kind on furniture cells, and of colour.
+
+    With the room facts, also the window's, the doors' and (outside the hallway) the
+    position's accuracy on the cells inside rooms, each with the share of its commonest class
+    there (``*_majority_pct``), which a read-out that ignores the map would score.
+    """
     model.eval()
-    hits, counts = np.zeros(3), np.zeros(3)
+    n = labels.shape[1]
+    hits, counts = np.zeros(n), np.zeros(n)
+    classes = [np.zeros(size) for size in model.sizes]
     for i in range(0, len(maps), batch_size):
         lab = labels[i:i + batch_size]
         preds = [x.argmax(1) for x in model(normalise(maps[i:i + batch_size]))]
-        furniture = lab[:, 1] > 0
-        where = (torch.ones_like(furniture), furniture, furniture & (lab[:, 2] != IGNORE))
-        for k in range(3):
+        furniture, rooms = lab[:, 1] > 0, lab[:, 0] > 0
+        where = [torch.ones_like(furniture), furniture, furniture & (lab[:, 2] != IGNORE)]
+        if n == 6:
+            where += [rooms, rooms, rooms & (lab[:, 5] != 1)]        # class 1: the hallway
+        for k in range(n):
             hits[k] += int(((preds[k] == lab[:, k]) & where[k]).sum())
             counts[k] += int(where[k].sum())
+            classes[k] += np.bincount(lab[:, k][where[k]].numpy(), minlength=model.sizes[k])
     model.train()
     acc = 100.0 * hits / np.maximum(counts, 1)
-    return {'room_pct': round(float(acc[0]), 2), 'furniture_pct': round(float(acc[1]), 2),
-            'colour_pct': round(float(acc[2]), 2)}
+    names = ('room', 'furniture', 'colour', 'window', 'doors', 'position')[:n]
+    out = {f'{name}_pct': round(float(acc[k]), 2) for k, name in enumerate(names)}
+    for k in range(3, n):
+        out[f'{names[k]}_majority_pct'] = round(100.0 * float(classes[k].max())
+                                                / max(1.0, float(classes[k].sum())), 2)
+    return out
 
 
 def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
@@ -131,7 +154,18 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     start = time.time()
-    net = MapPretrainer(model)
+    net = MapPretrainer(model, config.facts)
+    if config.init:                      # a checkpoint's ViT, of this architecture
+        from dialoc_ros.model import checkpoint
+
+        initial, saved, _ = checkpoint.load(config.init)
+        differ = [f'{k}: {getattr(saved.model, k)!r} vs {getattr(model, k)!r}'
+                  for k in VIT_FIELDS if getattr(saved.model, k) != getattr(model, k)]
+        if saved.model.arch != 'dialoc' or differ:
+            raise checkpoint.CheckpointError(
+                f'checkpoint {checkpoint.resolve(config.init)}: its map encoder is not this '
+                f'ViT ({"; ".join(differ) or "arch: " + saved.model.arch}; checkpoint vs preset)')
+        net.vit.load_state_dict(initial.map_encoder().state_dict())
     grid = tuple(4 * g for g in net.vit.patch_embed.grid_size)
     train_maps, train_labels = make_maps(config, model.input_hw, grid, config.held_out,
                                          config.buildings - config.held_out)
@@ -160,7 +194,9 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
                     maps[k], labels[k] = maps[k].flip(1, 2), labels[k].flip(1, 2)
                 maps[k] = colour_jitter(maps[k], rng)
             with bf16_autocast(config.bf16, torch.device('cpu')):
-                loss = pretrain_loss(net(normalise(maps)), labels)
+                logits = net(normalise(maps))
+                loss = map_fact_loss(logits, labels) if config.facts else \
+                    pretrain_loss(logits, labels)
             optim.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(net.parameters(), 1.0)
