@@ -405,9 +405,11 @@ def _flag(text: str) -> bool:
 
 
 def _kind(field_type) -> Callable[[str], Any]:
-    """Return the argparse ``type=`` of a dataclass field: flags, floats, else ints."""
+    """Return the argparse ``type=`` of a dataclass field: flags, floats, strings, else ints."""
     if field_type in (bool, 'bool'):
         return _flag
+    if field_type in (str, 'str'):
+        return str
     return float if field_type in (float, 'float') else int
 
 

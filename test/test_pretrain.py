@@ -102,6 +102,9 @@ def test_pretrain_refuses_bad_settings(tmp_path, capsys):
     assert 'held_out' in capsys.readouterr().err
     assert main(['pretrain', '--out', str(tmp_path / 'y'), '--bf16', 'maybe']) == 2
     assert 'expected true or false' in capsys.readouterr().err
+    assert main(['pretrain', '--preset', 'test', '--out', str(tmp_path / 'z'), '--buildings', '2',
+                 '--held-out', '1', '--init', str(tmp_path / 'none.pt'), '--quiet']) == 2
+    assert 'none.pt: file not found' in capsys.readouterr().err
 
 
 def test_pretrain_learns_the_room_facts_from_a_checkpoints_vit(tmp_path, tiny_checkpoint):
