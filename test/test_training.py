@@ -92,6 +92,28 @@ def test_init_starts_from_a_checkpoints_weights(run_e, tiny_synth, tmp_path):
                   f'train.init={init}', 'model.head_channels=16') == 2
 
 
+def test_init_with_vit_weights_swaps_in_that_map_encoder(run_e, tiny_synth, tmp_path):
+    """Check train.init plus model.vit_weights: the checkpoint's fusion and head, that ViT."""
+    init = run_e / 'best.pt'
+    torch.manual_seed(5)
+    other = build_model(preset('test').model)
+    vit_file = tmp_path / 'vit.pt'
+    torch.save(other.map_encoder().state_dict(), vit_file)
+    out = tmp_path / 'swap'
+    assert _train(tiny_synth, out, run_e.parent / 'cache', 'train.epochs=1', 'train.lr=0',
+                  'train.warmup_steps=0', f'train.init={init}',
+                  f'model.vit_weights={vit_file}') == 0
+    start, _, _ = checkpoint.load(init)
+    tuned, _, _ = checkpoint.load(out / 'last.pt')
+    moving = ('running_', 'num_batches')
+    for k, v in tuned.state_dict().items():
+        if any(m in k for m in moving):
+            continue
+        source = other.state_dict() if k.startswith('vit.') else start.state_dict()
+        assert torch.equal(v, source[k]), k
+    assert not torch.equal(other.state_dict()['vit.cls_token'], start.state_dict()['vit.cls_token'])
+
+
 def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, tmp_path):
     """Check a depth-1 checkpoint starts a depth-2 run that first computes what it did."""
     from dataclasses import replace

@@ -100,7 +100,9 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
     A shallower DiaLoc grows into this one with its extra blocks starting as the identity
     (``DiaLoc.load_shallower``). The text features may come from another number of encoder
     layers (``model.text_layers``): the weights fit, and fine-tuning adapts them. Any other
-    difference is refused. The file is read once.
+    difference is refused. The file is read once. With ``model.vit_weights`` too, the ViT is
+    then replaced by those weights (``dialoc pretrain``'s ``vit.pt``): the checkpoint's fusion
+    and head start on a map encoder pre-trained apart.
     """
     from dataclasses import replace
 
@@ -114,6 +116,10 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
         model.load_shallower(start.state_dict(), depth)
     else:
         model.load_state_dict(start.state_dict())
+    if config.model.arch == 'dialoc' and config.model.vit_weights:
+        from dialoc_ros.model.dialoc import load_vit_weights
+
+        load_vit_weights(model.map_encoder(), Path(config.model.vit_weights))
 
 
 class EncodedMaps:
