@@ -111,7 +111,8 @@ def test_init_with_vit_weights_swaps_in_that_map_encoder(run_e, tiny_synth, tmp_
             continue
         source = other.state_dict() if k.startswith('vit.') else start.state_dict()
         assert torch.equal(v, source[k]), k
-    assert not torch.equal(other.state_dict()['vit.cls_token'], start.state_dict()['vit.cls_token'])
+    token = 'vit.cls_token'
+    assert not torch.equal(other.state_dict()[token], start.state_dict()[token])
 
 
 def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, tmp_path):
