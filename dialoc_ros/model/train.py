@@ -210,7 +210,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     if cfg.init and not resuming:
         _init_from(model, cfg.init, config)
         if main:
-            print(f'starting from the weights of {checkpoint.resolve(cfg.init)}')
+            swapped = config.model.arch == 'dialoc' and config.model.vit_weights
+            print(f'starting from the weights of {checkpoint.resolve(cfg.init)}'
+                  + (f', the ViT from {config.model.vit_weights}' if swapped else ''))
     maps = MapStore(dataset, model.input_hw)
     readout = map_facts = None
     if cfg.map_aux_weight:
