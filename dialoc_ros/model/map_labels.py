@@ -19,10 +19,11 @@ Per-cell labels of a synthetic floor and the read-out that learns them from the 
 The generator knows what it drew in every cell of a floor's map: the room type, the furniture
 and its colour (:func:`floor_labels`), and what a dialog can say about the room and the spot,
 whether the room has a window, its number of doors, and whether the spot is in a corner or in
-the middle (:func:`room_fact_labels`). ``dialoc pretrain`` teaches the ViT the first three on
-maps of extra buildings; ``train.map_aux_weight`` keeps all six as an auxiliary loss while the
-localizer trains (:mod:`dialoc_ros.model.map_facts`). The labels live on the heatmap grid
-(4 x 4 cells per ViT token), which :class:`CellReadout` predicts linearly from the tokens.
+the middle (:func:`room_fact_labels`). ``dialoc pretrain`` teaches the ViT the first three (all
+six with ``--facts true``) on maps of extra buildings; ``train.map_aux_weight`` keeps all six
+as an auxiliary loss while the localizer trains, on the training root's maps
+(:class:`MapFactTargets`). The labels live on the heatmap grid (4 x 4 cells per ViT token),
+which :class:`CellReadout` predicts linearly from the tokens.
 """
 
 from __future__ import annotations
