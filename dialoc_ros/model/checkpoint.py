@@ -235,30 +235,29 @@ def average(paths: list[str | Path], out: Path) -> dict[str, Any]:
     payload = read(first)
     config = _config(payload, first)
     total = {k: v.double() if v.is_floating_point() else v for k, v in payload['model'].items()}
-    record = []
-    for i, path in enumerate(paths):
-        path = resolve(path)
-        other = payload if i == 0 else read(path)
-        if i:
-            check_architecture(path, _config(other, path).model, config.model)
-            state = other['model']
-            if state.keys() != total.keys():
-                missing = sorted(set(total) ^ set(state))[:3]
-                raise CheckpointError(f'checkpoint {path}: its weights are not named as those '
-                                      f'of {first} (e.g. {missing})')
-            for k, v in state.items():
-                if v.shape != total[k].shape:
-                    raise CheckpointError(f'checkpoint {path}: weight {k} has shape '
-                                          f'{tuple(v.shape)}, {first} has '
-                                          f'{tuple(total[k].shape)}')
-                if v.is_floating_point():
-                    total[k] += v.double()
-                elif k.endswith('num_batches_tracked'):       # a batch norm's counter
-                    total[k] = torch.maximum(total[k], v)
-                elif not torch.equal(v, total[k]):
-                    raise CheckpointError(f'checkpoint {path}: integer weight {k} differs '
-                                          f'from that of {first}; cannot average it')
-        record.append({'path': str(paths[i]), 'epoch': other.get('epoch'),
+    record = [{'path': str(paths[0]), 'epoch': payload.get('epoch'),
+               'metrics': payload.get('metrics')}]
+    for name in paths[1:]:
+        path = resolve(name)
+        other = read(path)
+        check_architecture(path, _config(other, path).model, config.model)
+        state = other['model']
+        if state.keys() != total.keys():
+            missing = sorted(set(total) ^ set(state))[:3]
+            raise CheckpointError(f'checkpoint {path}: its weights are not named as those '
+                                  f'of {first} (e.g. {missing})')
+        for k, v in state.items():
+            if v.shape != total[k].shape:
+                raise CheckpointError(f'checkpoint {path}: weight {k} has shape '
+                                      f'{tuple(v.shape)}, {first} has {tuple(total[k].shape)}')
+            if v.is_floating_point():
+                total[k] += v.double()
+            elif k.endswith('num_batches_tracked'):       # a batch norm's counter
+                total[k] = torch.maximum(total[k], v)
+            elif not torch.equal(v, total[k]):
+                raise CheckpointError(f'checkpoint {path}: integer weight {k} differs '
+                                      f'from that of {first}; cannot average it')
+        record.append({'path': str(name), 'epoch': other.get('epoch'),
                        'metrics': other.get('metrics')})
     state = {k: (v / len(paths)).to(payload['model'][k].dtype) if v.is_floating_point() else v
              for k, v in total.items()}

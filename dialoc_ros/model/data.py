@@ -60,6 +60,7 @@ class MapStore:
         self.size_hw = size_hw
         self.maps: dict[tuple[str, int, str], torch.Tensor] = {}
         self.ids: dict[tuple[str, int, str], int] = {}
+        self._keys: list[tuple[str, int, str]] = []      # by number
 
     def get(self, scan: str, floor: int, style: str) -> torch.Tensor:
         """Return the map of ``scan`` at ``floor`` in ``style`` as uint8 [3, rows, cols]."""
@@ -68,11 +69,16 @@ class MapStore:
             rgb = map_to_rgb(self.dataset.load_map(scan, floor, style))
             self.maps[key] = resize_map(rgb, self.size_hw)
             self.ids[key] = len(self.ids)
+            self._keys.append(key)
         return self.maps[key]
 
     def id_of(self, scan: str, floor: int, style: str) -> int:
         """Return the store's number of a map it has loaded (stable for the store's life)."""
         return self.ids[(scan, floor, style)]
+
+    def key_of(self, map_id: int) -> tuple[str, int, str]:
+        """Return the (scan, floor, style) of the store's map number ``map_id``."""
+        return self._keys[map_id]
 
 
 @dataclass

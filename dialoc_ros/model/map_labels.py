@@ -48,6 +48,19 @@ FACT_SIZES = (len(WINDOW_CLASSES), len(DOOR_CLASSES), len(POSITION_CLASSES))
 IGNORE = -1
 
 
+def _cell_centres(building: Building, grid_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Return x and y [rows, cols] in metres of the cell centres of a grid over the map."""
+    rows, cols = grid_hw
+    y = (np.arange(rows) + 0.5) * (MAP_HEIGHT_PX / rows) / building.px_per_m
+    x = (np.arange(cols) + 0.5) * (MAP_WIDTH_PX / cols) / building.px_per_m
+    return np.meshgrid(x, y)
+
+
+def _inside(rect, xx: np.ndarray, yy: np.ndarray) -> np.ndarray:
+    """Return which of the points (xx, yy) lie in ``rect``."""
+    return (xx >= rect.x0) & (xx < rect.x1) & (yy >= rect.y0) & (yy < rect.y1)
+
+
 def floor_labels(building: Building, floor: Floor, grid_hw: tuple[int, int]) -> np.ndarray:
     """
     Label the cell centres of a ``grid_hw`` grid over the 700 x 1200 map of ``floor``.
@@ -55,20 +68,13 @@ def floor_labels(building: Building, floor: Floor, grid_hw: tuple[int, int]) -> 
     Returns int64 [3, rows, cols]: room type (``ROOM_CLASSES``), furniture kind
     (``ITEM_CLASSES``) and its colour (``COLOUR_CLASSES``). Furniture stands on rugs, as drawn.
     """
-    rows, cols = grid_hw
-    y = (np.arange(rows) + 0.5) * (MAP_HEIGHT_PX / rows) / building.px_per_m
-    x = (np.arange(cols) + 0.5) * (MAP_WIDTH_PX / cols) / building.px_per_m
-    xx, yy = np.meshgrid(x, y)
-    labels = np.zeros((3, rows, cols), np.int64)
-
-    def inside(r) -> np.ndarray:
-        return (xx >= r.x0) & (xx < r.x1) & (yy >= r.y0) & (yy < r.y1)
-
+    xx, yy = _cell_centres(building, grid_hw)
+    labels = np.zeros((3, *grid_hw), np.int64)
     for room in floor.rooms:
-        labels[0][inside(room.rect)] = ROOM_CLASSES.index(room.room_type)
+        labels[0][_inside(room.rect, xx, yy)] = ROOM_CLASSES.index(room.room_type)
     for room in floor.rooms:
         for item in sorted(room.items, key=lambda i: i.obstacle):
-            cells = inside(item.rect)
+            cells = _inside(item.rect, xx, yy)
             labels[1][cells] = ITEM_CLASSES.index(item.kind)
             labels[2][cells] = COLOUR_CLASSES.index(item.colour)
     return labels
@@ -85,21 +91,27 @@ def room_fact_labels(building: Building, floor: Floor, grid_hw: tuple[int, int])
     """
     from dialoc_ros.data.synth.dialogs import CORNER_M, MIDDLE_M
 
-    rows, cols = grid_hw
-    y = (np.arange(rows) + 0.5) * (MAP_HEIGHT_PX / rows) / building.px_per_m
-    x = (np.arange(cols) + 0.5) * (MAP_WIDTH_PX / cols) / building.px_per_m
-    xx, yy = np.meshgrid(x, y)
-    labels = np.zeros((3, rows, cols), np.int64)
+    xx, yy = _cell_centres(building, grid_hw)
+    labels = np.zeros((3, *grid_hw), np.int64)
     windowed = {w.room for w in floor.windows}
     for room in floor.rooms:
         r = room.rect
-        cells = (xx >= r.x0) & (xx < r.x1) & (yy >= r.y0) & (yy < r.y1)
+        cells = _inside(r, xx, yy)
         labels[0][cells] = 2 if room.index in windowed else 1
         labels[1][cells] = min(len(floor.doors_of(room.index)), len(DOOR_CLASSES) - 1)
         walls = np.sort(np.stack([xx - r.x0, r.x1 - xx, yy - r.y0, r.y1 - yy]), axis=0)
         place = np.where(walls[1] < CORNER_M, 2, np.where(walls[0] > MIDDLE_M, 4, 3))
         labels[2][cells] = 1 if room.index == 0 else place[cells]
     return labels
+
+
+def cell_labels(building: Building, floor: Floor, grid_hw: tuple[int, int],
+                facts: bool) -> np.ndarray:
+    """:func:`floor_labels`, then with ``facts`` :func:`room_fact_labels`: [3 or 6, ...]."""
+    labels = floor_labels(building, floor, grid_hw)
+    if not facts:
+        return labels
+    return np.concatenate([labels, room_fact_labels(building, floor, grid_hw)])
 
 
 class CellReadout(nn.Module):
@@ -157,15 +169,13 @@ class MapFactTargets:
 
     def __call__(self, map_ids: torch.Tensor) -> torch.Tensor:
         """Labels int64 [B, 6, *grid_hw] of the store's maps ``map_ids`` [B]."""
-        keys = {i: key for key, i in self.store.ids.items()}
         out = []
         for i in map_ids.tolist():
             if i not in self._labels:
-                scan, level, style = keys[i]
+                scan, level, style = self.store.key_of(i)
                 building = self.scenes[scan].building
                 floor = next(f for f in building.floors if f.level == level)
-                labels = np.concatenate([floor_labels(building, floor, self.grid_hw),
-                                         room_fact_labels(building, floor, self.grid_hw)])
+                labels = cell_labels(building, floor, self.grid_hw, facts=True)
                 if style == 'occupancy':
                     labels[2] = IGNORE
                 self._labels[i] = torch.from_numpy(labels)

@@ -47,8 +47,8 @@ from dialoc_ros.model.base import bf16_autocast
 from dialoc_ros.model.config import ModelConfig, PretrainConfig
 from dialoc_ros.model.data import colour_jitter, normalise, resize_map
 from dialoc_ros.model.dialoc import build_vit
-from dialoc_ros.model.map_labels import CellReadout, FACT_SIZES, floor_labels, IGNORE, \
-    LABEL_SIZES, map_fact_loss, pretrain_loss, room_fact_labels
+from dialoc_ros.model.map_labels import cell_labels, CellReadout, FACT_SIZES, IGNORE, \
+    LABEL_SIZES, map_fact_loss, pretrain_loss
 from dialoc_ros.model.train import warmup_cosine
 import numpy as np
 import torch
@@ -79,10 +79,7 @@ def make_maps(config: PretrainConfig, input_hw: tuple[int, int], grid_hw: tuple[
         name = scan_name(rng)
         building = make_building(rng, name, 2 if rng.random() < config.two_floor_share else 1)
         for floor in building.floors:
-            label = floor_labels(building, floor, grid_hw)
-            if config.facts:
-                label = np.concatenate([label, room_fact_labels(building, floor, grid_hw)])
-            label = torch.from_numpy(label)
+            label = torch.from_numpy(cell_labels(building, floor, grid_hw, config.facts))
             for render in (render_floorplan, render_occupancy):
                 maps[k] = resize_map(map_to_rgb(render(building, floor)), input_hw)
                 labels[k] = label
@@ -154,18 +151,20 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     start = time.time()
-    net = MapPretrainer(model, config.facts)
-    if config.init:                      # a checkpoint's ViT, of this architecture
+    vit_model = model
+    if config.init:          # a checkpoint's ViT, of this one's shape: model.vit_weights loads it
         from dialoc_ros.model import checkpoint
 
-        initial, saved, _ = checkpoint.load(config.init)
-        differ = [f'{k}: {getattr(saved.model, k)!r} vs {getattr(model, k)!r}'
-                  for k in VIT_FIELDS if getattr(saved.model, k) != getattr(model, k)]
-        if saved.model.arch != 'dialoc' or differ:
+        path = checkpoint.resolve(config.init)
+        saved = checkpoint.config_of(path).model
+        differ = [f'{k}: {getattr(saved, k)!r} vs {getattr(model, k)!r}'
+                  for k in VIT_FIELDS if getattr(saved, k) != getattr(model, k)]
+        if saved.arch != 'dialoc' or differ:
             raise checkpoint.CheckpointError(
-                f'checkpoint {checkpoint.resolve(config.init)}: its map encoder is not this '
-                f'ViT ({"; ".join(differ) or "arch: " + saved.model.arch}; checkpoint vs preset)')
-        net.vit.load_state_dict(initial.map_encoder().state_dict())
+                f'checkpoint {path}: its map encoder is not this ViT '
+                f'({"; ".join(differ) or "arch: " + saved.arch}; checkpoint vs preset)')
+        vit_model = replace(model, vit_weights=str(path))
+    net = MapPretrainer(vit_model, config.facts)
     grid = tuple(4 * g for g in net.vit.patch_embed.grid_size)
     train_maps, train_labels = make_maps(config, model.input_hw, grid, config.held_out,
                                          config.buildings - config.held_out)
