@@ -24,6 +24,7 @@ Run it as ``dialoc train --preset tiny-cpu --data ROOT --out RUN`` or, on severa
 
 from __future__ import annotations
 
+from dataclasses import replace
 import json
 import math
 import os
@@ -104,8 +105,6 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
     then replaced by those weights (``dialoc pretrain``'s ``vit.pt``): the checkpoint's fusion
     and head start on a map encoder pre-trained apart.
     """
-    from dataclasses import replace
-
     start, saved, _ = checkpoint.load(path)
     depth = saved.model.fusion_depth
     grow = config.model.arch == 'dialoc' and depth < config.model.fusion_depth
@@ -205,9 +204,12 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
-    model = build_model(config.model)
     resuming = resume and (out / 'last.pt').is_file()
-    if cfg.init and not resuming:
+    starting = cfg.init and not resuming
+    # train.init gives every weight, then _init_from loads model.vit_weights itself: build
+    # without reading that file first.
+    model = build_model(replace(config.model, vit_weights='') if starting else config.model)
+    if starting:
         _init_from(model, cfg.init, config)
         if main:
             swapped = config.model.arch == 'dialoc' and config.model.vit_weights
