@@ -126,3 +126,10 @@ def test_pretrain_learns_the_room_facts_from_a_checkpoints_vit(tmp_path, tiny_ch
     other = replace(config.model, vit_depth=config.model.vit_depth + 1)
     with pytest.raises(ValueError, match='vit_depth'):
         pretrain(other, pre, tmp_path / 'bad', progress=False)
+    # Another input width: the checkpoint's position embeddings are resampled to its grid.
+    wide = replace(config.model, map_width=2 * config.model.map_size)
+    summary = pretrain(wide, replace(pre, lr=0.0), tmp_path / 'wide', progress=False)
+    saved = torch.load(summary['weights'], weights_only=True)
+    rows, cols = (s // 16 for s in wide.input_hw)
+    assert saved['pos_embed'].shape[1] == model.vit.num_prefix_tokens + rows * cols
+    assert torch.equal(saved['blocks.0.attn.qkv.weight'], model.vit.blocks[0].attn.qkv.weight)

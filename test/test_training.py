@@ -92,17 +92,28 @@ def test_init_starts_from_a_checkpoints_weights(run_e, tiny_synth, tmp_path):
                   f'train.init={init}', 'model.head_channels=16') == 2
 
 
-def test_init_with_vit_weights_swaps_in_that_map_encoder(run_e, tiny_synth, tmp_path):
-    """Check train.init plus model.vit_weights: the checkpoint's fusion and head, that ViT."""
+@pytest.mark.parametrize('width', [0, 128])
+def test_init_with_vit_weights_swaps_in_that_map_encoder(run_e, tiny_synth, tmp_path, width):
+    """
+    Check train.init plus model.vit_weights: the checkpoint's fusion and head, that ViT.
+
+    That ViT may take another map input size (here twice as wide) than the checkpoint did;
+    without vit_weights the other size is refused.
+    """
+    from dataclasses import replace
+
     init = run_e / 'best.pt'
     torch.manual_seed(5)
-    other = build_model(preset('test').model)
+    other = build_model(replace(preset('test').model, map_width=width))
     vit_file = tmp_path / 'vit.pt'
     torch.save(other.map_encoder().state_dict(), vit_file)
     out = tmp_path / 'swap'
     assert _train(tiny_synth, out, run_e.parent / 'cache', 'train.epochs=1', 'train.lr=0',
-                  'train.warmup_steps=0', f'train.init={init}',
+                  'train.warmup_steps=0', f'train.init={init}', f'model.map_width={width}',
                   f'model.vit_weights={vit_file}') == 0
+    if width:
+        assert _train(tiny_synth, tmp_path / 'no', run_e.parent / 'cache', 'train.epochs=1',
+                      f'train.init={init}', f'model.map_width={width}') == 2
     start, _, _ = checkpoint.load(init)
     tuned, _, _ = checkpoint.load(out / 'last.pt')
     moving = ('running_', 'num_batches')

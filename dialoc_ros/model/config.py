@@ -31,6 +31,9 @@ MODES = ('e', 'i', 'single')
 ACCUMULATIONS = ('state', 'bayes')
 TARGETS = ('gaussian', 'posterior')
 VIT_STEMS = ('patch', 'conv', 'resnet')
+# The DiaLoc map input's size: a ViT's weights fit any of them (its position embeddings are
+# resampled), and so do the fusion and the convolutional head.
+INPUT_FIELDS = ('map_size', 'map_width', 'heatmap_size')
 
 
 @dataclass(frozen=True)

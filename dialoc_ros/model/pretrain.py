@@ -56,8 +56,9 @@ from torch import nn
 
 # The generator's stream for pre-training buildings; the benchmark's buildings use 0.
 _STREAM = 100
-# What makes one DiaLoc's ViT weights fit another's.
-VIT_FIELDS = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width')
+# What makes one DiaLoc's ViT weights fit another's; the input size may differ
+# (``config.INPUT_FIELDS``: ``load_vit_weights`` resamples the position embeddings).
+VIT_FIELDS = ('vit', 'vit_depth', 'vit_stem')
 
 
 def make_maps(config: PretrainConfig, input_hw: tuple[int, int], grid_hw: tuple[int, int],
@@ -152,7 +153,7 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
     torch.manual_seed(config.seed)
     start = time.time()
     vit_model = model
-    if config.init:          # a checkpoint's ViT, of this one's shape: model.vit_weights loads it
+    if config.init:          # a checkpoint's ViT of this variant: model.vit_weights loads it
         from dialoc_ros.model import checkpoint
 
         path = checkpoint.resolve(config.init)

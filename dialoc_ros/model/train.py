@@ -36,7 +36,7 @@ from dialoc_ros.data.facts import BenchmarkFacts, FactsMissing
 from dialoc_ros.data.way import WayDataset, WayFormatError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
-from dialoc_ros.model.config import Config
+from dialoc_ros.model.config import Config, INPUT_FIELDS
 from dialoc_ros.model.data import (
     Batch, collate, EpisodeDataset, MapStore, normalise, text_form_for, TurnBuckets)
 from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
@@ -102,20 +102,28 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
     (``DiaLoc.load_shallower``). The text features may come from another number of encoder
     layers (``model.text_layers``): the weights fit, and fine-tuning adapts them. Any other
     difference is refused. The file is read once. With ``model.vit_weights`` too, the ViT is
-    then replaced by those weights (``dialoc pretrain``'s ``vit.pt``): the checkpoint's fusion
-    and head start on a map encoder pre-trained apart.
+    those weights (``dialoc pretrain``'s ``vit.pt``): the checkpoint's fusion and head start on
+    a map encoder pre-trained apart, which may take another map input size (``INPUT_FIELDS``;
+    the fusion and the convolutional head work on any token grid).
     """
     start, saved, _ = checkpoint.load(path)
     depth = saved.model.fusion_depth
     grow = config.model.arch == 'dialoc' and depth < config.model.fusion_depth
     expected = replace(config.model, fusion_depth=depth) if grow else config.model
     expected = replace(expected, text_layers=saved.model.text_layers)
+    swap = config.model.arch == 'dialoc' and bool(config.model.vit_weights)
+    if swap:     # the ViT comes from vit_weights, so the checkpoint's map input size is free
+        expected = replace(expected, **{k: getattr(saved.model, k) for k in INPUT_FIELDS})
     checkpoint.check_architecture(path, saved.model, expected)
+    state = start.state_dict()
+    if swap:
+        state = {k: v for k, v in state.items() if not k.startswith('vit.')}
+        state.update({f'vit.{k}': v for k, v in model.map_encoder().state_dict().items()})
     if grow:
-        model.load_shallower(start.state_dict(), depth)
+        model.load_shallower(state, depth)
     else:
-        model.load_state_dict(start.state_dict())
-    if config.model.arch == 'dialoc' and config.model.vit_weights:
+        model.load_state_dict(state)
+    if swap:
         from dialoc_ros.model.dialoc import load_vit_weights
 
         load_vit_weights(model.map_encoder(), Path(config.model.vit_weights))
