@@ -216,6 +216,47 @@ def test_wide_map_keeps_its_aspect(tmp_path):
         replace(TEST.model, map_width=100)
 
 
+def test_detail_stem_reads_twice_the_map_and_starts_as_the_plain_stem(tmp_path):
+    """
+    Check model.map_detail=2: a map of twice the rows and columns, the same tokens and heatmap.
+
+    Loaded from a plain conv stem's weights it computes what that stem does on the map averaged
+    2 x 2; a training step then reaches the detail branch; bad settings are refused.
+    """
+    import torch.nn.functional as F
+
+    conv = replace(TEST.model, vit_stem='conv')
+    plain = build_model(conv).eval()
+    path = tmp_path / 'vit.pth'
+    torch.save(plain.vit.state_dict(), path)
+    detail = build_model(replace(conv, map_detail=2, vit_weights=str(path))).eval()
+    assert detail.input_hw == (128, 128) and plain.input_hw == (64, 64)
+    maps, texts, masks = _inputs(detail)
+    with torch.no_grad():
+        assert torch.allclose(detail.encode_map(maps), plain.encode_map(F.avg_pool2d(maps, 2)),
+                              atol=1e-5)
+        assert detail(maps, texts, masks).shape == plain(F.avg_pool2d(maps, 2), texts,
+                                                         masks).shape
+    detail.train()
+    opt = torch.optim.SGD(detail.parameters(), lr=0.1)
+    for _ in range(2):             # the first step opens the zero weights, the second the branch
+        opt.zero_grad()
+        detail(maps, texts, masks).square().mean().backward()
+        opt.step()
+    first = detail.vit.patch_embed.proj.detail[0].weight
+    assert first.grad is not None and first.grad.abs().sum() > 0
+    saved = tmp_path / 'detail.pt'
+    checkpoint.save(saved, detail, Config(model=replace(conv, map_detail=2), train=TEST.train))
+    again, _, _ = checkpoint.load(saved)
+    assert torch.equal(again.vit.patch_embed.proj.detail[0].weight, first)
+    with pytest.raises(checkpoint.CheckpointError, match='map_detail'):
+        checkpoint.load(saved, expected=conv)
+    with pytest.raises(ValueError, match='map_detail'):
+        replace(conv, map_detail=3)
+    with pytest.raises(ValueError, match='map_detail=2 needs'):
+        replace(TEST.model, vit_stem='patch', map_detail=2)
+
+
 def test_vit_drop_path_is_training_only():
     """Check model.vit_drop_path: stochastic depth while training, deterministic in eval."""
     torch.manual_seed(0)

@@ -126,6 +126,36 @@ def test_init_with_vit_weights_swaps_in_that_map_encoder(run_e, tiny_synth, tmp_
     assert not torch.equal(other.state_dict()[token], start.state_dict()[token])
 
 
+def test_init_grows_a_detail_stem_from_a_plain_checkpoint(run_e, tiny_synth, tmp_path):
+    """
+    Check model.map_detail=2 from a 1x checkpoint: its weights, the stem's detail channels at 0.
+
+    The checkpoint is its own model.vit_weights (a checkpoint's ViT loads as one), so its
+    stem moves into the detail stem and the run trains on maps of twice the size.
+    """
+    from dataclasses import replace
+
+    torch.manual_seed(3)
+    config = preset('test')
+    conv = replace(config, model=replace(config.model, vit_stem='conv'))
+    init = tmp_path / 'conv.pt'
+    checkpoint.save(init, build_model(conv.model), conv)
+    out = tmp_path / 'detail'
+    assert _train(tiny_synth, out, run_e.parent / 'cache', 'train.epochs=1', 'train.lr=0',
+                  'train.warmup_steps=0', f'train.init={init}', 'model.vit_stem=conv',
+                  'model.map_detail=2', f'model.vit_weights={init}') == 0
+    start, _, _ = checkpoint.load(init)
+    tuned, saved, _ = checkpoint.load(out / 'last.pt')
+    assert saved.model.map_detail == 2 and tuned.input_hw == (128, 128)
+    tuned_state, start_state = tuned.state_dict(), start.state_dict()
+    first = tuned_state['vit.patch_embed.proj.stem.0.weight']
+    assert torch.equal(first[:, :3], start_state['vit.patch_embed.proj.0.weight'])
+    assert not first[:, 3:].any()
+    for k, v in start_state.items():
+        if not k.startswith('vit.patch_embed.') and 'running_' not in k and 'num_batches' not in k:
+            assert torch.equal(v, tuned_state[k]), k
+
+
 def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, tmp_path):
     """Check a depth-1 checkpoint starts a depth-2 run that first computes what it did."""
     from dataclasses import replace

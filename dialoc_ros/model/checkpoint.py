@@ -40,13 +40,13 @@ BUNDLED = Path(__file__).resolve().parents[1] / 'checkpoints' / 'dialoc_e_tiny_c
 # Fields that make weights incompatible (or, for text_layers, the features they read); the
 # rest (weights file, dropout) may differ.
 ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width',
-               'text_dim', 'text_layers', 'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio',
-               'heatmap_size', 'head_channels', 'accumulate', 'motion_kernel',
+               'map_detail', 'text_dim', 'text_layers', 'fusion_depth', 'fusion_heads',
+               'fusion_mlp_ratio', 'heatmap_size', 'head_channels', 'accumulate', 'motion_kernel',
                'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
-DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'fusion_depth',
-               'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels',
+DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'map_detail',
+               'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels',
                'accumulate', 'motion_kernel')
 LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 

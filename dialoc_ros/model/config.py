@@ -33,7 +33,7 @@ TARGETS = ('gaussian', 'posterior')
 VIT_STEMS = ('patch', 'conv', 'resnet')
 # The DiaLoc map input's size: a ViT's weights fit any of them (its position embeddings are
 # resampled), and so do the fusion and the convolutional head.
-INPUT_FIELDS = ('map_size', 'map_width', 'heatmap_size')
+INPUT_FIELDS = ('map_size', 'map_width', 'map_detail', 'heatmap_size')
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,9 @@ class ModelConfig:
     vit_drop_path: float = 0.0           # stochastic depth in the ViT blocks (training only)
     map_size: int = 224                  # DiaLoc input rows (anisotropic resize)
     map_width: int = 0                   # DiaLoc input columns; 0 = square (map_size)
+    # 2: the conv stem reads the map at twice map_size x map_width through a fine-detail
+    # branch beside it (the same token grid, so the same cost per turn); 1: no branch.
+    map_detail: int = 1
     # Text encoder: frozen, a transformers folder; '' = all-MiniLM-L6-v2 from its package.
     text_encoder: str = ''
     text_dim: int = 384                  # hidden size of the text encoder
@@ -82,6 +85,11 @@ class ModelConfig:
         """(rows, cols) of the map this architecture takes."""
         if self.arch == 'lingunet':
             return tuple(self.lingunet_map_hw)  # type: ignore[return-value]
+        return self.map_detail * self.map_size, self.map_detail * (self.map_width or self.map_size)
+
+    @property
+    def token_hw(self) -> tuple[int, int]:
+        """(rows, cols) of the map a DiaLoc ViT's 16 x 16 patches tile: its token grid x 16."""
         return self.map_size, self.map_width or self.map_size
 
     def __post_init__(self) -> None:
@@ -107,6 +115,11 @@ class ModelConfig:
         if self.map_width % 16 or self.map_width < 0:
             raise ValueError('model.map_width must be 0 (square) or a multiple of 16, '
                              f'got {self.map_width}')
+        if self.map_detail not in (1, 2):
+            raise ValueError(f'model.map_detail must be 1 or 2, got {self.map_detail}')
+        if self.map_detail == 2 and self.vit_stem != 'conv':
+            raise ValueError("model.map_detail=2 needs model.vit_stem='conv', "
+                             f'got {self.vit_stem!r}')
         if self.heatmap_size != 4 * (self.map_size // 16):
             raise ValueError('model.heatmap_size must be 4x the patch grid '
                              f'({4 * (self.map_size // 16)}), got {self.heatmap_size}')

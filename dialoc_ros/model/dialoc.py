@@ -51,12 +51,15 @@ def build_vit(config: ModelConfig) -> nn.Module:
     """Create the timm ViT map encoder, loading local weights when ``vit_weights`` is set."""
     import timm
 
-    kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.input_hw,
+    kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.token_hw,
               'drop_path_rate': config.vit_drop_path}
     if config.vit_depth:
         kwargs['depth'] = config.vit_depth
     vit = timm.create_model(config.vit, **kwargs)
-    if config.vit_stem == 'conv':
+    if config.vit_stem == 'conv' and config.map_detail == 2:
+        vit.patch_embed.proj = DetailStem(conv_stem(vit.embed_dim))
+        vit.patch_embed.strict_img_size = False       # it takes twice the patches' input
+    elif config.vit_stem == 'conv':
         vit.patch_embed.proj = conv_stem(vit.embed_dim)
     elif config.vit_stem == 'resnet':
         vit.patch_embed.proj = resnet_stem(vit.embed_dim)
@@ -79,6 +82,61 @@ def conv_stem(dim: int) -> nn.Sequential:
         layers += [nn.Conv2d(c_in, c_out, 3, stride=2, padding=1, bias=False),
                    nn.BatchNorm2d(c_out), nn.ReLU(inplace=True)]
     return nn.Sequential(*layers, nn.Conv2d(dim, dim, 1))
+
+
+class DetailStem(nn.Module):
+    """
+    The conv stem on a map at twice its resolution (``model.map_detail=2``), the same tokens out.
+
+    The stem reads the map averaged 2 x 2 (the input it was made for) and, on extra input
+    channels, a fine-detail branch: a 3 x 3 convolution at the full resolution and a stride-2
+    one down to the stem's. A window's colour on one room's wall or a door's swing is a pixel
+    or two at 224 rows and blurs into the next room's; at 448 it is not. The extra channels'
+    weights in the stem start at zero, so a stem loaded from a 1x model first computes what it
+    did (``adapt``), and training opens the branch.
+    """
+
+    def __init__(self, stem: nn.Sequential, channels: int = 16):
+        super().__init__()
+        self.detail = nn.Sequential(
+            nn.Conv2d(3, channels, 3, padding=1, bias=False), nn.BatchNorm2d(channels),
+            nn.ReLU(inplace=True), nn.Conv2d(channels, channels, 2, stride=2, bias=False),
+            nn.BatchNorm2d(channels), nn.ReLU(inplace=True))
+        first = stem[0]
+        wide = nn.Conv2d(3 + channels, first.out_channels, first.kernel_size, first.stride,
+                         first.padding, bias=False)
+        with torch.no_grad():
+            wide.weight.zero_()
+            wide.weight[:, :3] = first.weight
+        stem[0] = wide
+        self.stem = stem
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Map [B, 3, 2H, 2W] to the stem's [B, C, H / 16, W / 16]."""
+        return self.stem(torch.cat([F.avg_pool2d(x, 2), self.detail(x)], 1))
+
+    def adapt(self, state: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+        """
+        Fit a plain conv stem's weights (``prefix`` + ``N.*``) into this one, in a ViT state.
+
+        The stem's weights move under ``stem.``, its first convolution gains the detail
+        channels at zero, and the branch keeps this module's weights. A state saved from a
+        DetailStem is returned as it is.
+        """
+        if any(k.startswith(prefix + 'stem.') for k in state):
+            return state
+        own = {prefix + k: v for k, v in self.state_dict().items()}
+        out = {k: v for k, v in state.items() if not k.startswith(prefix)}
+        for k, v in state.items():
+            if k.startswith(prefix):
+                out[prefix + 'stem.' + k[len(prefix):]] = v
+        first = prefix + 'stem.0.weight'
+        if first in out and out[first].shape[1] == 3:
+            wide = torch.zeros_like(own[first])
+            wide[:, :3] = out[first]
+            out[first] = wide
+        out.update({k: v for k, v in own.items() if k.startswith(prefix + 'detail.')})
+        return out
 
 
 def resnet_stem(dim: int) -> nn.Sequential:
@@ -115,9 +173,11 @@ def load_vit_weights(vit: nn.Module, path: Path) -> None:
             state = {k[4:]: v for k, v in state.items() if k.startswith('vit.')}
     # A conv or ResNet stem keeps its weights only from a file made for the same stem (such as
     # `dialoc pretrain`'s); an original ViT's 16 x 16 patch projection does not fit it.
+    if isinstance(vit.patch_embed.proj, DetailStem):   # a 1x conv stem grows the branch
+        state = vit.patch_embed.proj.adapt(state, 'patch_embed.proj.')
     own = vit.state_dict()
     stem = [k for k in own if k.startswith('patch_embed.proj.')]
-    conv = isinstance(vit.patch_embed.proj, nn.Sequential)
+    conv = isinstance(vit.patch_embed.proj, (nn.Sequential, DetailStem))
     keep_stem = not conv or all(k in state and state[k].shape == own[k].shape for k in stem)
     state = {k: v for k, v in state.items() if not k.startswith('head.') and
              (keep_stem or not k.startswith('patch_embed.proj.'))}
