@@ -89,18 +89,18 @@ class DetailStem(nn.Module):
     The conv stem on a map at twice its resolution (``model.map_detail=2``), the same tokens out.
 
     The stem reads the map averaged 2 x 2 (the input it was made for) and, on extra input
-    channels, a fine-detail branch: a 3 x 3 convolution at the full resolution and a stride-2
-    one down to the stem's. A window's colour on one room's wall or a door's swing is a pixel
-    or two at 224 rows and blurs into the next room's; at 448 it is not. The extra channels'
-    weights in the stem start at zero, so a stem loaded from a 1x model first computes what it
-    did (``adapt``), and training opens the branch.
+    channels, a fine-detail branch: one 4 x 4 stride-2 convolution over the full resolution
+    (BatchNorm, ReLU), down to the stem's. A window's colour on one room's wall or a door's
+    swing is a pixel or two at 224 rows and blurs into the next room's; at 448 it is not. The
+    extra channels' weights in the stem start at zero, so a stem loaded from a 1x model first
+    computes what it did (``adapt``), and training opens the branch. The branch works at the
+    stem's resolution, not the map's, so it costs a fraction of the stem.
     """
 
     def __init__(self, stem: nn.Sequential, channels: int = 16):
         super().__init__()
         self.detail = nn.Sequential(
-            nn.Conv2d(3, channels, 3, padding=1, bias=False), nn.BatchNorm2d(channels),
-            nn.ReLU(inplace=True), nn.Conv2d(channels, channels, 2, stride=2, bias=False),
+            nn.Conv2d(3, channels, 4, stride=2, padding=1, bias=False),
             nn.BatchNorm2d(channels), nn.ReLU(inplace=True))
         first = stem[0]
         wide = nn.Conv2d(3 + channels, first.out_channels, first.kernel_size, first.stride,
