@@ -40,6 +40,7 @@ ABLATIONS = (('model', 'fusion_depth', 'fusion depth'), ('model', 'mode', 'e vs 
              ('train', 'sigma_m', 'target sigma (m)'),
              ('model', 'vit_stem', 'ViT stem (patch projection, convolutional or ResNet)'),
              ('model', 'map_width', 'map columns (0 = square, map_size)'),
+             ('model', 'map_detail', 'map read at 1x or 2x through a detail branch'),
              ('train', 'epochs', 'training epochs'),
              ('train', 'seed', 'training seed (run-to-run noise)'),
              ('model', 'vit_weights', 'ViT weights (none: from scratch)'),
