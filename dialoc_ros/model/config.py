@@ -85,7 +85,8 @@ class ModelConfig:
         """(rows, cols) of the map this architecture takes."""
         if self.arch == 'lingunet':
             return tuple(self.lingunet_map_hw)  # type: ignore[return-value]
-        return self.map_detail * self.map_size, self.map_detail * (self.map_width or self.map_size)
+        rows, cols = self.token_hw
+        return self.map_detail * rows, self.map_detail * cols
 
     @property
     def token_hw(self) -> tuple[int, int]:

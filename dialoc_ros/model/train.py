@@ -94,7 +94,7 @@ def param_groups(model: TurnByTurn, lr: float, encoder_lr_scale: float
             {'params': [p for p in params if id(p) in encoder], 'lr': lr * encoder_lr_scale}]
 
 
-def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
+def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     """
     Load ``train.init``'s weights: the same architecture, or DiaLoc with fewer fusion blocks.
 
@@ -104,7 +104,8 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
     difference is refused. The file is read once. With ``model.vit_weights`` too, the ViT is
     those weights (``dialoc pretrain``'s ``vit.pt``): the checkpoint's fusion and head start on
     a map encoder pre-trained apart, which may take another map input size (``INPUT_FIELDS``;
-    the fusion and the convolutional head work on any token grid).
+    the fusion and the convolutional head work on any token grid). Returns whether the ViT came
+    from ``model.vit_weights``.
     """
     start, saved, _ = checkpoint.load(path)
     depth = saved.model.fusion_depth
@@ -127,6 +128,7 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> None:
         from dialoc_ros.model.dialoc import load_vit_weights
 
         load_vit_weights(model.map_encoder(), Path(config.model.vit_weights))
+    return swap
 
 
 class EncodedMaps:
@@ -218,9 +220,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     # without reading that file first.
     model = build_model(replace(config.model, vit_weights='') if starting else config.model)
     if starting:
-        _init_from(model, cfg.init, config)
+        swapped = _init_from(model, cfg.init, config)
         if main:
-            swapped = config.model.arch == 'dialoc' and config.model.vit_weights
             print(f'starting from the weights of {checkpoint.resolve(cfg.init)}'
                   + (f', the ViT from {config.model.vit_weights}' if swapped else ''))
     maps = MapStore(dataset, model.input_hw)
