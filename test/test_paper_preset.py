@@ -31,11 +31,16 @@ def _paper(data: Path, out: Path, *sets: str) -> int:
 
 
 def test_paper_preset_follows_the_text_encoder(tiny_synth, tmp_path):
-    """Check the paper preset trains with MiniLM: text_dim follows the encoder (384, not 768)."""
+    """Check the paper preset trains with MiniLM: text_dim follows the encoder (384, not 768).
+
+    Two of ViT-B's twelve blocks and one fusion block of three keep its checkpoints (and the
+    run's disk) small; the widths and the rest of the preset are the paper's.
+    """
     out = tmp_path / 'paper'
     assert _paper(tiny_synth, out, 'train.epochs=1', 'train.train_limit=2',
                   'train.batch_size=2', 'train.val_limit=2', 'train.max_turns=2',
-                  'train.augment=false') == 0
+                  'train.augment=false', 'model.vit_depth=2',
+                  'model.fusion_depth=1') == 0
     from dialoc_ros.model import checkpoint
 
     _, saved, _ = checkpoint.load(out / 'best.pt')
