@@ -243,6 +243,9 @@ class PretrainConfig:
     threads: int = 0
     facts: bool = False                  # also the room facts: window, doors, corner/middle
     init: str = ''                       # a checkpoint whose ViT to start from ('' = random)
+    # model.map_detail > 1: the stem's weights on the detail channels start at random, with
+    # this share of the spread of its colour channels' weights (0: at zero, as the model does)
+    detail_open: float = 0.0
 
     def __post_init__(self) -> None:
         if self.buildings < 2 or not 1 <= self.held_out < self.buildings:
@@ -251,6 +254,8 @@ class PretrainConfig:
                              f'held_out={self.held_out}')
         if self.epochs < 1 or self.batch_size < 1:
             raise ValueError('pretrain: epochs and batch_size must be at least 1')
+        if not 0.0 <= self.detail_open <= 1.0:
+            raise ValueError(f'pretrain: detail_open must be in [0, 1], got {self.detail_open}')
 
 
 @dataclass(frozen=True)

@@ -26,9 +26,11 @@ no furniture. ``--facts true`` adds what a dialog says of a room and a spot (its
 number of doors, corner, between or middle; ``map_labels.room_fact_labels``), and ``--init CK``
 starts from a checkpoint's ViT instead of random weights.
 
-``dialoc pretrain --preset tiny-cpu --out DIR`` writes ``DIR/vit.pt`` (the ViT's state dict,
-stem included), which ``dialoc train --set model.vit_weights=DIR/vit.pt`` loads, and
-``DIR/log.jsonl`` (loss and held-out accuracies per epoch).
+``dialoc pretrain --preset tiny-cpu --out DIR`` writes ``DIR/vit.pt`` after every epoch (the
+ViT's state dict, stem included), which ``dialoc train --set model.vit_weights=DIR/vit.pt``
+loads, and ``DIR/log.jsonl`` (loss and held-out accuracies per epoch; with the detail branch,
+the mean |weight| the stem gives its colour and its detail inputs). ``--detail-open S`` starts
+the latter at random, S times the spread of the former, instead of at zero.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from dialoc_ros.data.way import map_to_rgb
 from dialoc_ros.model.base import bf16_autocast
 from dialoc_ros.model.config import ModelConfig, PretrainConfig
 from dialoc_ros.model.data import colour_jitter, normalise, resize_map
-from dialoc_ros.model.dialoc import build_vit
+from dialoc_ros.model.dialoc import build_vit, DetailStem
 from dialoc_ros.model.map_labels import cell_labels, CellReadout, FACT_SIZES, IGNORE, \
     LABEL_SIZES, map_fact_loss, pretrain_loss
 from dialoc_ros.model.train import warmup_cosine
@@ -166,6 +168,14 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
                 f'({"; ".join(differ) or "arch: " + saved.arch}; checkpoint vs preset)')
         vit_model = replace(model, vit_weights=str(path))
     net = MapPretrainer(vit_model, config.facts)
+    stem = net.vit.patch_embed.proj
+    if not isinstance(stem, DetailStem):
+        if config.detail_open:
+            raise ValueError('pretrain: detail_open needs the detail branch (model.map_detail=2, '
+                             f'model.vit_stem=conv); this model has map_detail={model.map_detail}')
+        stem = None
+    elif config.detail_open:
+        stem.open_branch(config.detail_open)
     grid = tuple(4 * g for g in net.vit.patch_embed.grid_size)
     train_maps, train_labels = make_maps(config, model.input_hw, grid, config.held_out,
                                          config.buildings - config.held_out)
@@ -207,12 +217,14 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
         record = {'epoch': epoch, 'loss': round(total / batches, 5),
                   'held_out': held_out_accuracy(net, test_maps, test_labels, config.batch_size),
                   'epoch_seconds': round(time.time() - t0, 1)}
+        if stem is not None:      # how far the detail branch is used: mean |w| in the stem
+            record['stem_weights'] = stem.opening()
         log.write(json.dumps(record) + '\n')
         log.flush()
+        torch.save(net.vit.state_dict(), out / 'vit.pt')     # a stopped run keeps its last
         if progress:
             print(f'epoch {epoch}: loss {record["loss"]:.4f}, held out {record["held_out"]}')
     log.close()
-    torch.save(net.vit.state_dict(), out / 'vit.pt')
     summary = {'maps': len(train_maps), 'held_out_maps': len(test_maps),
                'render_seconds': round(render_s, 1),
                'seconds': round(time.time() - start, 1), 'final': record,
