@@ -133,3 +133,22 @@ def test_pretrain_learns_the_room_facts_from_a_checkpoints_vit(tmp_path, tiny_ch
     rows, cols = (s // 16 for s in wide.input_hw)
     assert saved['pos_embed'].shape[1] == model.vit.num_prefix_tokens + rows * cols
     assert torch.equal(saved['blocks.0.attn.qkv.weight'], model.vit.blocks[0].attn.qkv.weight)
+
+
+def test_pretrain_opens_the_detail_branch_on_request(tmp_path):
+    """Check --detail-open: the stem's detail weights start at random, not 0; it needs the branch."""
+    detail = replace(TEST, map_detail=2)
+    pre = PretrainConfig(buildings=2, held_out=1, epochs=1, batch_size=4, two_floor_share=0.0,
+                         lr=0.0)
+    closed = pretrain(detail, pre, tmp_path / 'closed', progress=False)
+    opened = pretrain(detail, replace(pre, detail_open=0.5), tmp_path / 'open', progress=False)
+    shut, used = closed['final']['stem_weights'], opened['final']['stem_weights']
+    assert shut['detail'] == 0.0 and shut['colour'] > 0
+    assert 0 < used['detail'] < used['colour'] == shut['colour']
+    weight = torch.load(opened['weights'], weights_only=True)['patch_embed.proj.stem.0.weight']
+    assert weight.shape[1] == 3 + 16 and float(weight[:, 3:].abs().mean()) > 0
+    with pytest.raises(ValueError, match='detail_open needs the detail branch'):
+        pretrain(TEST, replace(pre, detail_open=0.5), tmp_path / 'x', progress=False)
+    with pytest.raises(ValueError, match='detail_open must be in'):
+        PretrainConfig(detail_open=2.0)
+    assert 'stem_weights' not in pretrain(TEST, pre, tmp_path / 'plain', progress=False)['final']

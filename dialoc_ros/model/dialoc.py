@@ -116,14 +116,14 @@ class DetailStem(nn.Module):
         return self.stem(torch.cat([F.avg_pool2d(x, 2), self.detail(x)], 1))
 
     def open_branch(self, share: float) -> None:
-        """Start the stem's detail-channel weights at random, ``share`` of the colour ones' spread."""
+        """Start the stem's detail-input weights at random, ``share`` of the colour ones' spread."""
         weight = self.stem[0].weight
         with torch.no_grad():
             spread = float(weight[:, :3].std())
             weight[:, 3:] = torch.randn_like(weight[:, 3:]) * (share * spread)
 
     def opening(self) -> dict[str, float]:
-        """Return the mean |weight| of the stem's first convolution on its colour and detail inputs."""
+        """Return the mean |weight| of the stem's first convolution on colour and detail inputs."""
         weight = self.stem[0].weight.detach()
         return {'colour': round(float(weight[:, :3].abs().mean()), 5),
                 'detail': round(float(weight[:, 3:].abs().mean()), 5)}
