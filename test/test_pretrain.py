@@ -136,7 +136,7 @@ def test_pretrain_learns_the_room_facts_from_a_checkpoints_vit(tmp_path, tiny_ch
 
 
 def test_pretrain_opens_the_detail_branch_on_request(tmp_path):
-    """Check --detail-open: the stem's detail weights start at random, not 0; it needs the branch."""
+    """Check --detail-open: the stem's detail weights start at random, not 0; needs the branch."""
     detail = replace(TEST, map_detail=2)
     pre = PretrainConfig(buildings=2, held_out=1, epochs=1, batch_size=4, two_floor_share=0.0,
                          lr=0.0)
