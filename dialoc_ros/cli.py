@@ -219,7 +219,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
             values['bf16'] = run.train.bf16
         config = config_from_args(values)
         model = run.model
-        summary = pretrain(model, config, args.out, progress=not args.quiet)
+        summary = pretrain(model, config, args.out, progress=not args.quiet, resume=args.resume)
     except ValueError as e:
         raise CliError(str(e)) from None
     print(f'pre-trained on {summary["maps"]} maps in {summary["seconds"]} s; held out: '
@@ -544,6 +544,8 @@ def add_pretrain(sub: Subparsers) -> None:
     p.add_argument('--set', dest='overrides', action='append', default=[],
                    metavar='model.NAME=VALUE', help='override a model setting (repeatable)')
     p.add_argument('--out', required=True, help='folder for vit.pt, log.jsonl, summary.json')
+    p.add_argument('--resume', action='store_true',
+                   help='go on from OUT/state.pt (the same settings; --epochs may grow)')
     for f in fields(PretrainConfig):
         p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name, type=_kind(f.type),
                        help="(default: the preset's train.bf16)" if f.name == 'bf16'

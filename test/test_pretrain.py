@@ -152,3 +152,39 @@ def test_pretrain_opens_the_detail_branch_on_request(tmp_path):
     with pytest.raises(ValueError, match='detail_open must be in'):
         PretrainConfig(detail_open=2.0)
     assert 'stem_weights' not in pretrain(TEST, pre, tmp_path / 'plain', progress=False)['final']
+
+
+def test_pretrain_resumes_a_stopped_run_to_the_same_weights(tmp_path, monkeypatch, capsys):
+    """Check --resume: a run stopped after its first epoch goes on to the uninterrupted weights."""
+    from dialoc_ros.model import pretrain as module
+
+    pre = PretrainConfig(buildings=3, held_out=1, epochs=2, batch_size=4, warmup_steps=1,
+                         two_floor_share=0.0)
+    whole = pretrain(TEST, pre, tmp_path / 'whole', progress=False)
+    scored = module.held_out_accuracy
+    calls = []
+
+    def stop_in_the_second_epoch(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return scored(*args, **kwargs)
+
+    monkeypatch.setattr(module, 'held_out_accuracy', stop_in_the_second_epoch)
+    with pytest.raises(KeyboardInterrupt):
+        pretrain(TEST, pre, tmp_path / 'stopped', progress=False)
+    monkeypatch.setattr(module, 'held_out_accuracy', scored)
+    assert torch.load(tmp_path / 'stopped' / 'state.pt', weights_only=False)['epoch'] == 1
+    resumed = pretrain(TEST, pre, tmp_path / 'stopped', progress=False, resume=True)
+    a = torch.load(whole['weights'], weights_only=True)
+    b = torch.load(resumed['weights'], weights_only=True)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    log = (tmp_path / 'stopped' / 'log.jsonl').read_text().splitlines()
+    assert [json.loads(line)['epoch'] for line in log] == [1, 2]
+    assert resumed['final']['held_out'] == whole['final']['held_out']
+    with pytest.raises(ValueError, match=r'pretrain\.lr=0\.0005, not 0\.001'):
+        pretrain(TEST, replace(pre, lr=1e-3), tmp_path / 'stopped', progress=False, resume=True)
+    assert main(['pretrain', '--preset', 'test', '--out', str(tmp_path / 'none'), '--resume',
+                 '--buildings', '3', '--held-out', '1', '--quiet']) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'state.pt not found' in err

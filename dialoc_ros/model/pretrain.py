@@ -141,14 +141,46 @@ def held_out_accuracy(model: MapPretrainer, maps: torch.Tensor, labels: torch.Te
     return out
 
 
+# Settings a resumed pre-training may change: the schedule's length and the threads.
+_RESUMABLE = ('epochs', 'threads')
+
+
+def _resume_state(out: Path, model: ModelConfig, config: PretrainConfig) -> dict[str, Any]:
+    """
+    Read ``out/state.pt`` for ``--resume``, after checking ``out/config.json`` matches the run.
+
+    Only ``epochs`` and ``threads`` may differ (a longer cosine restarts at its own step's rate,
+    as ``dialoc train --resume`` does). A missing state or another setting is a ValueError.
+    """
+    state, written = out / 'state.pt', out / 'config.json'
+    if not state.is_file() or not written.is_file():
+        raise ValueError(f'pretrain --resume: {state} not found; start the run without --resume')
+    saved = json.loads(written.read_text())
+    now = json.loads(json.dumps({'model': asdict(model), 'pretrain': asdict(config)}))
+    differ = [f'{part}.{k}={saved[part].get(k)!r}, not {v!r}'
+              for part in ('model', 'pretrain') for k, v in now[part].items()
+              if saved[part].get(k) != v and not (part == 'pretrain' and k in _RESUMABLE)]
+    if differ:
+        raise ValueError(f'pretrain --resume: {written} was written with {differ[0]}; resume '
+                         'it with the settings it was started with')
+    return torch.load(state, weights_only=False)
+
+
 def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
-             progress: bool = True) -> dict[str, Any]:
-    """Pre-train the ViT of ``model`` on maps of new buildings into ``out``; return a summary."""
+             progress: bool = True, resume: bool = False) -> dict[str, Any]:
+    """
+    Pre-train the ViT of ``model`` on maps of new buildings into ``out``; return a summary.
+
+    After every epoch ``out/state.pt`` holds the whole run's state (ViT, read-out, optimiser,
+    schedule, random streams); ``resume`` goes on from it, so a stopped run and one that was
+    never stopped write the same weights.
+    """
     from tqdm import tqdm
 
     if model.arch != 'dialoc':
         raise ValueError(f'pretrain: model.arch is {model.arch!r}; only DiaLoc has a ViT')
     out = Path(out)
+    state = _resume_state(out, model, config) if resume else None
     out.mkdir(parents=True, exist_ok=True)
     if config.threads:
         torch.set_num_threads(config.threads)
@@ -188,9 +220,16 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
     optim = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(optim, warmup_cosine(config.warmup_steps, steps))
     rng = np.random.default_rng(config.seed)
-    log = (out / 'log.jsonl').open('w', encoding='utf-8')
-    record: dict[str, Any] = {}
-    for epoch in range(1, config.epochs + 1):
+    first, record = 1, {}
+    if state is not None:
+        net.load_state_dict(state['net'])
+        optim.load_state_dict(state['optimizer'])
+        sched.load_state_dict(state['scheduler'])
+        rng.bit_generator.state = state['rng']
+        torch.set_rng_state(state['torch_rng'])
+        first, record = state['epoch'] + 1, state['record']
+    log = (out / 'log.jsonl').open('a' if state is not None else 'w', encoding='utf-8')
+    for epoch in range(first, config.epochs + 1):
         t0 = time.time()
         order = torch.from_numpy(rng.permutation(len(train_maps)))
         total, batches = 0.0, 0
@@ -222,6 +261,12 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
         log.write(json.dumps(record) + '\n')
         log.flush()
         torch.save(net.vit.state_dict(), out / 'vit.pt')     # a stopped run keeps its last
+        partial = out / 'state.pt.partial'
+        torch.save({'net': net.state_dict(), 'optimizer': optim.state_dict(),
+                    'scheduler': sched.state_dict(), 'rng': rng.bit_generator.state,
+                    'torch_rng': torch.get_rng_state(), 'epoch': epoch, 'record': record},
+                   partial)
+        partial.replace(out / 'state.pt')
         if progress:
             print(f'epoch {epoch}: loss {record["loss"]:.4f}, held out {record["held_out"]}')
     log.close()
