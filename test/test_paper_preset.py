@@ -31,7 +31,8 @@ def _paper(data: Path, out: Path, *sets: str) -> int:
 
 
 def test_paper_preset_follows_the_text_encoder(tiny_synth, tmp_path):
-    """Check the paper preset trains with MiniLM: text_dim follows the encoder (384, not 768).
+    """
+    Check the paper preset trains with MiniLM: text_dim follows the encoder (384, not 768).
 
     Two of ViT-B's twelve blocks and one fusion block of three keep its checkpoints (and the
     run's disk) small; the widths and the rest of the preset are the paper's.

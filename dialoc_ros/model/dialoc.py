@@ -116,7 +116,7 @@ class DetailStem(nn.Module):
         return self.stem(torch.cat([F.avg_pool2d(x, 2), self.detail(x)], 1))
 
     def open_branch(self, share: float) -> None:
-        """Start the stem's detail-input weights at random, ``share`` of the colour ones' spread."""
+        """Start the stem's detail-input weights at random, ``share`` of the colour spread."""
         weight = self.stem[0].weight
         with torch.no_grad():
             spread = float(weight[:, :3].std())
