@@ -175,6 +175,8 @@ def test_pretrain_resumes_a_stopped_run_to_the_same_weights(tmp_path, monkeypatc
         pretrain(TEST, pre, tmp_path / 'stopped', progress=False)
     monkeypatch.setattr(module, 'held_out_accuracy', scored)
     assert torch.load(tmp_path / 'stopped' / 'state.pt', weights_only=False)['epoch'] == 1
+    with (tmp_path / 'stopped' / 'log.jsonl').open('a') as log:     # as if stopped mid-save
+        log.write(json.dumps({'epoch': 2}) + '\n')
     resumed = pretrain(TEST, pre, tmp_path / 'stopped', progress=False, resume=True)
     a = torch.load(whole['weights'], weights_only=True)
     b = torch.load(resumed['weights'], weights_only=True)

@@ -228,7 +228,12 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
         rng.bit_generator.state = state['rng']
         torch.set_rng_state(state['torch_rng'])
         first, record = state['epoch'] + 1, state['record']
-    log = (out / 'log.jsonl').open('a' if state is not None else 'w', encoding='utf-8')
+    kept = []       # a resumed run's log: the epochs its state holds (one stopped mid-save)
+    if state is not None and (out / 'log.jsonl').is_file():
+        kept = [line for line in (out / 'log.jsonl').read_text().splitlines()
+                if line.strip() and json.loads(line)['epoch'] < first]
+    log = (out / 'log.jsonl').open('w', encoding='utf-8')
+    log.writelines(line + '\n' for line in kept)
     for epoch in range(first, config.epochs + 1):
         t0 = time.time()
         order = torch.from_numpy(rng.permutation(len(train_maps)))
