@@ -80,11 +80,15 @@ def save_state(path: Path, state: dict[str, torch.Tensor], config: Config,
                **extra: Any) -> None:
     """Write a state dict as a checkpoint of ``config``'s model (see :func:`save`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {'format': FORMAT, 'config': config.to_dict(), 'versions': versions(),
-               'model': state, **extra}
+    write_atomic(path, {'format': FORMAT, 'config': config.to_dict(), 'versions': versions(),
+                        'model': state, **extra})
+
+
+def write_atomic(path: Path, payload: Any) -> None:
+    """``torch.save`` ``payload`` to ``path`` through a temporary file, never half-written."""
     tmp = path.with_suffix(path.suffix + '.tmp')
     torch.save(payload, tmp)
-    tmp.replace(path)                  # never leave a half-written checkpoint behind
+    tmp.replace(path)
 
 
 def _load_file(path: Path) -> Any:

@@ -46,6 +46,7 @@ from dialoc_ros.data.synth.buildings import make_building, scan_name
 from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
 from dialoc_ros.data.way import map_to_rgb
 from dialoc_ros.model.base import bf16_autocast
+from dialoc_ros.model.checkpoint import write_atomic
 from dialoc_ros.model.config import ModelConfig, PretrainConfig
 from dialoc_ros.model.data import colour_jitter, normalise, resize_map
 from dialoc_ros.model.dialoc import build_vit, DetailStem
@@ -220,7 +221,7 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
     optim = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(optim, warmup_cosine(config.warmup_steps, steps))
     rng = np.random.default_rng(config.seed)
-    first, record = 1, {}
+    first, record, kept = 1, {}, []
     if state is not None:
         net.load_state_dict(state['net'])
         optim.load_state_dict(state['optimizer'])
@@ -228,10 +229,9 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
         rng.bit_generator.state = state['rng']
         torch.set_rng_state(state['torch_rng'])
         first, record = state['epoch'] + 1, state['record']
-    kept = []       # a resumed run's log: the epochs its state holds (one stopped mid-save)
-    if state is not None and (out / 'log.jsonl').is_file():
-        kept = [line for line in (out / 'log.jsonl').read_text().splitlines()
-                if line.strip() and json.loads(line)['epoch'] < first]
+        if (out / 'log.jsonl').is_file():   # the epochs the state holds (one stopped mid-save)
+            kept = [line for line in (out / 'log.jsonl').read_text().splitlines()
+                    if line.strip() and json.loads(line)['epoch'] < first]
     log = (out / 'log.jsonl').open('w', encoding='utf-8')
     log.writelines(line + '\n' for line in kept)
     for epoch in range(first, config.epochs + 1):
@@ -265,13 +265,11 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
             record['stem_weights'] = stem.opening()
         log.write(json.dumps(record) + '\n')
         log.flush()
-        torch.save(net.vit.state_dict(), out / 'vit.pt')     # a stopped run keeps its last
-        partial = out / 'state.pt.partial'
-        torch.save({'net': net.state_dict(), 'optimizer': optim.state_dict(),
-                    'scheduler': sched.state_dict(), 'rng': rng.bit_generator.state,
-                    'torch_rng': torch.get_rng_state(), 'epoch': epoch, 'record': record},
-                   partial)
-        partial.replace(out / 'state.pt')
+        write_atomic(out / 'vit.pt', net.vit.state_dict())     # a stopped run keeps its last
+        write_atomic(out / 'state.pt', {
+            'net': net.state_dict(), 'optimizer': optim.state_dict(),
+            'scheduler': sched.state_dict(), 'rng': rng.bit_generator.state,
+            'torch_rng': torch.get_rng_state(), 'epoch': epoch, 'record': record})
         if progress:
             print(f'epoch {epoch}: loss {record["loss"]:.4f}, held out {record["held_out"]}')
     log.close()
