@@ -12,8 +12,9 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Per-cell room facts, their targets for a training root, and train.map_aux_weight."""
+"""Per-cell room facts, their targets for a training root, train.map_aux_weight and the oracle."""
 
+import importlib.util
 import json
 from pathlib import Path
 
@@ -24,9 +25,13 @@ from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import MapStore
 from dialoc_ros.model.map_labels import (
-    DOOR_CLASSES, IGNORE, MapFactTargets, POSITION_CLASSES, room_fact_labels, WINDOW_CLASSES)
+    CellWriter, DOOR_CLASSES, IGNORE, MapFactTargets, POSITION_CLASSES, room_fact_labels,
+    WINDOW_CLASSES)
 import numpy as np
+import pytest
 import torch
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_room_fact_labels_by_hand():
@@ -94,3 +99,85 @@ def test_map_aux_weight_trains_a_read_out_beside_the_model(tiny_synth, tmp_path)
     assert train(tmp_path / 'aug', 'train.map_aux_weight=0.5', 'train.augment=true') == 2
     assert train(tmp_path / 'frozen', 'train.map_aux_weight=0.5',
                  'train.encoder_lr_scale=0') == 2
+
+
+def test_cell_writer_writes_each_cell_into_its_own_token():
+    """Check CellWriter: zero at the start, a cell's class reaches its token only, IGNORE none."""
+    writer = CellWriter(4, (3, 2))
+    labels = torch.zeros(1, 2, 8, 12, dtype=torch.int64)      # a 2 x 3 token grid
+    labels[0, 0, 5, 6] = 2                                     # token (1, 1), sub-cell (1, 2)
+    labels[0, 1, 0, 0] = IGNORE
+    assert torch.equal(writer(labels), torch.zeros(1, 6, 4))
+    with torch.no_grad():
+        writer.linear.weight.zero_()
+        writer.linear.weight[0, 2 * 16 + 1 * 4 + 2] = 1.0       # label 0, class 2, sub-cell
+        writer.linear.weight[1, (3 + 0) * 16 + 0] = 1.0         # label 1, class 0, sub-cell 0
+    out = writer(labels)[0]
+    assert out[:, 0].tolist() == [0, 0, 0, 0, 1, 0]
+    # Label 1 is class 0 at sub-cell (0, 0) of every token but the ignored one, token 0.
+    assert out[:, 1].tolist() == [0, 1, 1, 1, 1, 1]
+
+
+def test_oracle_map_facts_trains_a_diagnostic_no_localizer_loads(tiny_synth, tmp_path, capsys):
+    """Check train.oracle_map_facts: trained, resumable, refused by eval, scored by its script."""
+    def train(out: Path, *sets: str, resume: bool = False) -> int:
+        args = ['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
+                '--cache', str(tmp_path / 'cache'), '--quiet', '--device', 'cpu',
+                '--set', 'train.augment=false', '--set', 'train.encoder_lr_scale=0',
+                '--set', 'train.oracle_map_facts=true']
+        for s in sets:
+            args += ['--set', s]
+        return main(args + (['--resume'] if resume else []))
+
+    out = tmp_path / 'oracle'
+    assert train(out) == 0
+    with pytest.raises(checkpoint.CheckpointError, match='oracle_map_facts'):
+        checkpoint.load(out / 'best.pt')
+    model, config, meta = checkpoint.load(out / 'best.pt', oracle=True)
+    assert config.train.oracle_map_facts and meta['oracle_writer']['linear.weight'].abs().sum() > 0
+    assert 'oracle_writer' in checkpoint.load_resume(out / 'last.pt', config.model)
+    assert train(out, 'train.epochs=2', resume=True) == 0
+    assert [json.loads(x)['epoch'] for x in (out / 'log.jsonl').read_text().splitlines()] \
+        == [1, 2]
+    capsys.readouterr()
+    assert main(['eval', '--checkpoint', str(out / 'best.pt'), '--data', str(tiny_synth),
+                 '--split', 'valUnseen', '--out', str(tmp_path / 'ev'), '--quiet']) == 2
+    assert 'scripts/oracle_map_facts.py' in capsys.readouterr().err
+
+    spec = importlib.util.spec_from_file_location('oracle', ROOT / 'scripts/oracle_map_facts.py')
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main(['--checkpoint', str(out / 'best.pt'), '--data', str(tiny_synth),
+                        '--split', 'valUnseen', '--out', str(tmp_path / 'scored'),
+                        '--decode', 'acc5', 'argmax']) == 0
+    scored = json.loads((tmp_path / 'scored/acc5/metrics.json').read_text())
+    assert scored['decode'] == 'acc5' and 'ceiling' in scored
+    # A writer at zero leaves the beliefs as the plain model's; the trained one changes them.
+    with torch.no_grad():
+        for w in meta['oracle_writer'].values():
+            w.zero_()
+    zero = tmp_path / 'zero.pt'
+    checkpoint.save(zero, model, config, oracle_writer=meta['oracle_writer'])
+    assert script.main(['--checkpoint', str(zero), '--data', str(tiny_synth), '--split',
+                        'valUnseen', '--out', str(tmp_path / 'zeroed'), '--decode', 'acc5']) == 0
+    assert main(['eval', '--checkpoint', str(_plain(zero, tmp_path)), '--data',
+                 str(tiny_synth), '--split', 'valUnseen', '--out', str(tmp_path / 'plain'),
+                 '--decode', 'acc5', '--quiet']) == 0
+
+    def beliefs(folder: str):
+        return json.loads((tmp_path / folder / 'metrics.json').read_text())['per_turn']
+
+    assert beliefs('zeroed') == beliefs('plain') != beliefs('scored/acc5')
+    assert script.main(['--checkpoint', str(_plain(zero, tmp_path)), '--data', str(tiny_synth),
+                        '--out', str(tmp_path / 'no')]) == 2
+
+
+def _plain(path: Path, tmp_path: Path) -> Path:
+    """Write ``path``'s model again as a plain checkpoint (no oracle setting, no writer)."""
+    from dataclasses import replace
+
+    model, config, _ = checkpoint.load(path, oracle=True)
+    plain = tmp_path / 'plain.pt'
+    checkpoint.save(plain, model, replace(config, train=replace(config.train,
+                                                                oracle_map_facts=False)))
+    return plain

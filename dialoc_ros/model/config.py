@@ -163,6 +163,12 @@ class TrainConfig:
     # dialog can say of it (the room's window and doors, corner or middle); see map_labels.py.
     # 0 = off. Needs a synthetic root, DiaLoc, a trained encoder and no geometric augmentation.
     map_aux_weight: float = 0.0
+    # A diagnostic, never a localizer: the same six per-cell labels are handed to the fusion,
+    # written into the map tokens by a linear layer that starts at zero (map_labels.CellWriter),
+    # in training and in its validation. It measures what a perfect reading of the map would
+    # give; every command that localizes refuses such a checkpoint (checkpoint.load), and
+    # scripts/oracle_map_facts.py scores it. Needs a synthetic root, DiaLoc and one process.
+    oracle_map_facts: bool = False
     beta: float = 1.0                    # auxiliary loss weight
     map_style: str = 'floorplan'         # 'floorplan', 'occupancy' or 'mixed'
     paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog

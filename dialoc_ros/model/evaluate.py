@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 import json
 from pathlib import Path
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.ceiling import ceiling_report, format_ceiling, per_turn_acc5
@@ -39,7 +39,7 @@ from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.data import (
-    collate, EpisodeDataset, MapStore, normalise, text_form_for)
+    Batch, collate, EpisodeDataset, MapStore, normalise, text_form_for)
 from dialoc_ros.model.text import TextCache, TextEncoder
 import numpy as np
 import torch
@@ -100,8 +100,14 @@ def snap_batch(probs: torch.Tensor, episodes: list[Episode], floors: list[list[i
 @torch.no_grad()
 def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
             batch_size: int = 16, progress: bool = True, bf16: bool = False,
-            decode: str = 'argmax') -> list[EpisodeBelief]:
-    """Run ``model`` over ``data`` and decode each turn's belief to a waypoint (``decode``)."""
+            decode: str = 'argmax', map_extra: Callable[[Batch], torch.Tensor] | None = None
+            ) -> list[EpisodeBelief]:
+    """
+    Run ``model`` over ``data`` and decode each turn's belief to a waypoint (``decode``).
+
+    ``map_extra`` (the ``train.oracle_map_facts`` diagnostic only) adds its output for a batch
+    to the map tokens before the dialog is read.
+    """
     from tqdm import tqdm
 
     model.eval()
@@ -119,6 +125,9 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                 logits = torch.cat([model(maps, batch.texts[:, t:t + 1],
                                           batch.text_masks[:, t:t + 1])
                                     for t in range(batch.texts.shape[1])], dim=1)
+            elif map_extra is not None:
+                logits = model.run(model.encode_map(maps) + map_extra(batch), batch.texts,
+                                   batch.text_masks)
             else:
                 logits = model(maps, batch.texts, batch.text_masks)
         probs = torch.softmax(logits.float().flatten(-2), -1).view_as(logits)
@@ -213,7 +222,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
              device: str = 'cpu', limit: int = 0, figures: bool = True,
              cache_dir: Path | None = None, progress: bool = True,
              decode: str | Sequence[str] = 'argmax', episodes: list[Episode] | None = None,
-             episode_ids: Sequence[str] = ()) -> dict[str, Any]:
+             episode_ids: Sequence[str] = (), maps: MapStore | None = None,
+             map_extra: Callable[[Batch], torch.Tensor] | None = None) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
@@ -221,7 +231,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     is ``argmax``. Given several rules, the beliefs are computed once and each rule writes to
     ``out/<rule>/``; the result is then {rule: metrics}. ``episodes`` replaces the split's own
     (hand-written dialogs of its buildings, :mod:`dialoc_ros.data.handwritten`);
-    ``episode_ids`` keeps only those episodes (before ``limit``).
+    ``episode_ids`` keeps only those episodes (before ``limit``). ``maps`` is the root's map
+    store when the caller holds one; ``map_extra`` is :func:`predict`'s.
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
@@ -229,11 +240,12 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     # Keyed by the encoder too: features of another encoder (or of more layers) do not fit.
     cache = cache_dir / f'text_{encoder.fingerprint}_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
-                           cache, progress=progress, episodes=episodes,
+                           cache, maps=maps, progress=progress, episodes=episodes,
                            episode_ids=episode_ids)
     decodes = [decode] if isinstance(decode, str) else list(decode)
     started = time.perf_counter()
-    beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0])
+    beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0],
+                      map_extra=map_extra)
     seconds = time.perf_counter() - started
     results = {}
     for rule in decodes:

@@ -128,6 +128,30 @@ class CellReadout(nn.Module):
         return list(F.pixel_shuffle(x, 4).split(self.sizes, dim=1))
 
 
+class CellWriter(nn.Module):
+    """
+    The read-out turned round: labels of each token's 4 x 4 cells written into the token.
+
+    For ``train.oracle_map_facts``, a diagnostic: the labels are one-hot per label (an
+    ``IGNORE`` cell writes nothing), pixel-unshuffled to the token grid and mapped linearly to
+    the token width. The map starts at zero, so a model given it starts as it was.
+    """
+
+    def __init__(self, dim: int, sizes: tuple[int, ...]):
+        super().__init__()
+        self.sizes = tuple(sizes)
+        self.linear = nn.Linear(16 * sum(self.sizes), dim)
+        nn.init.zeros_(self.linear.weight)
+        nn.init.zeros_(self.linear.bias)
+
+    def forward(self, labels: torch.Tensor) -> torch.Tensor:
+        """Labels int64 [B, len(sizes), 4G, 4G'] to token additions [B, G * G', dim]."""
+        hot = torch.cat([F.one_hot(x.clamp(min=0), n).masked_fill((x < 0)[..., None], 0)
+                         for x, n in zip(labels.unbind(1), self.sizes)], dim=-1)
+        grid = F.pixel_unshuffle(hot.permute(0, 3, 1, 2).float(), 4)   # [B, 16 C, G, G']
+        return self.linear(grid.flatten(2).transpose(1, 2))
+
+
 def pretrain_loss(logits: list[torch.Tensor], labels: torch.Tensor) -> torch.Tensor:
     """Sum of the three cross-entropies; colour only where there is furniture."""
     colour = labels[:, 2].masked_fill(labels[:, 1] == 0, IGNORE)

@@ -42,8 +42,8 @@ from dialoc_ros.model.data import (
 from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
 from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.losses import belief_target, dialoc_loss
-from dialoc_ros.model.map_labels import CellReadout, FACT_SIZES, LABEL_SIZES, map_fact_loss, \
-    MapFactTargets
+from dialoc_ros.model.map_labels import CellReadout, CellWriter, FACT_SIZES, LABEL_SIZES, \
+    map_fact_loss, MapFactTargets
 from dialoc_ros.model.text import text_cache_dir, TextCache, TextEncoder
 import torch
 import torch.distributed as dist
@@ -131,6 +131,24 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     return swap
 
 
+def extras(readout: CellReadout | None = None, writer: CellWriter | None = None
+           ) -> dict[str, Any]:
+    """Return the weights a checkpoint keeps beside the model's: the read-out's, the writer's."""
+    out = {}
+    if readout is not None:
+        out['map_readout'] = readout.state_dict()
+    if writer is not None:
+        out['oracle_writer'] = writer.state_dict()
+    return out
+
+
+def oracle_tokens(writer: CellWriter, facts: MapFactTargets):
+    """For ``predict``'s ``map_extra``: a batch's map facts written as token additions."""
+    def extra(batch: Batch) -> torch.Tensor:
+        return writer(facts(batch.map_ids).to(batch.maps.device))
+    return extra
+
+
 class EncodedMaps:
     """
     A frozen map encoder's output, computed once per map of a :class:`MapStore`.
@@ -211,6 +229,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         raise ValueError('train.map_aux_weight needs DiaLoc on one process with its map '
                          'encoder trained and no geometric augmentation (model.arch=dialoc, '
                          'train.encoder_lr_scale > 0, train.augment=false, no torchrun)')
+    if cfg.oracle_map_facts and (distributed or config.model.arch != 'dialoc'):
+        raise ValueError('train.oracle_map_facts needs DiaLoc on one process '
+                         '(model.arch=dialoc, no torchrun)')
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
@@ -225,11 +246,14 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             print(f'starting from the weights of {checkpoint.resolve(cfg.init)}'
                   + (f', the ViT from {config.model.vit_weights}' if swapped else ''))
     maps = MapStore(dataset, model.input_hw)
-    readout = map_facts = None
-    if cfg.map_aux_weight:
+    readout = map_facts = writer = None
+    if cfg.map_aux_weight or cfg.oracle_map_facts:
         grid = tuple(4 * g for g in model.vit.patch_embed.grid_size)
         map_facts = MapFactTargets(data_root, maps, grid)
+    if cfg.map_aux_weight:
         readout = CellReadout(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
+    if cfg.oracle_map_facts:
+        writer = CellWriter(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
     texts = TextCache(encoder, cache_path if main else None)
     train_data = EpisodeDataset(dataset, episodes, config, texts, maps, cfg.map_style,
                                 text_form_for(config.model.mode), augment=True,
@@ -249,6 +273,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                                multi=config.model.mode != 'single', limit=cfg.val_limit,
                                cache_path=cache_path if main else None, maps=val_maps,
                                progress=progress and main) if main else None
+    # The oracle's validation is handed the selection root's facts, as training is its own.
+    val_extra = oracle_tokens(writer, MapFactTargets(select_dataset.root, val_maps, grid)) \
+        if writer is not None and main else None
 
     sampler = torch.utils.data.DistributedSampler(train_data, shuffle=True, seed=cfg.seed) \
         if distributed else None
@@ -268,9 +295,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     # -- model, optimiser, schedule --------------------------------------------------------
     model.to(dev)
     groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale)   # before DDP sees the weights
-    if readout is not None:
-        readout.to(dev)
-        groups.append({'params': list(readout.parameters())})
+    for extra in (readout, writer):
+        if extra is not None:
+            extra.to(dev)
+            groups.append({'params': list(extra.parameters())})
     params = [p for group in groups for p in group['params']]
     net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
     opt_cls = torch.optim.AdamW if cfg.optimizer == 'adamw' else torch.optim.Adam
@@ -282,11 +310,13 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     if resuming:
         state = checkpoint.load_resume(out / 'last.pt', config.model)
         model.load_state_dict(state['model'])
-        if readout is not None:
-            if 'map_readout' not in state:
-                raise ValueError(f'{out / "last.pt"}: written without train.map_aux_weight; '
-                                 'resume it with the settings it was started with')
-            readout.load_state_dict(state['map_readout'])
+        for extra, key, knob in ((readout, 'map_readout', 'train.map_aux_weight'),
+                                 (writer, 'oracle_writer', 'train.oracle_map_facts')):
+            if extra is not None:
+                if key not in state:
+                    raise ValueError(f'{out / "last.pt"}: written without {knob}; resume it '
+                                     'with the settings it was started with')
+                extra.load_state_dict(state[key])
         optimizer.load_state_dict(state['optimizer'])
         scheduler.load_state_dict(state['scheduler'])
         start_epoch, best, step = state['epoch'] + 1, state['best'], state['step']
@@ -315,14 +345,15 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         for batch in bar:
             batch = batch.to(dev)
             with autocast:
-                if cached is not None:
-                    logits, evidence = model.run(cached(batch), batch.texts, batch.text_masks,
-                                                 with_evidence=True)
-                elif readout is not None:         # the tokens feed the read-out too
-                    tokens = model.encode_map(normalise(batch.maps))
+                if cached is not None or readout is not None or writer is not None:
+                    tokens = cached(batch) if cached is not None else \
+                        model.encode_map(normalise(batch.maps))
+                    if readout is not None:       # the encoder's own tokens feed the read-out
+                        cell_logits = readout(tokens, model.vit.patch_embed.grid_size)
+                    if writer is not None:
+                        tokens = tokens + writer(map_facts(batch.map_ids).to(dev))
                     logits, evidence = model.run(tokens, batch.texts, batch.text_masks,
                                                  with_evidence=True)
-                    cell_logits = readout(tokens, model.vit.patch_embed.grid_size)
                 else:
                     logits, evidence = net(normalise(batch.maps), batch.texts,
                                            batch.text_masks, with_evidence=True)
@@ -355,7 +386,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             'epoch_seconds': round(time.perf_counter() - epoch_started, 1)}
         if main and ((epoch + 1) % cfg.eval_every == 0 or epoch + 1 == cfg.epochs):
             beliefs = predict(model, val_data, dev, cfg.batch_size, progress=False,
-                              decode=cfg.select_decode)
+                              decode=cfg.select_decode, map_extra=val_extra)
             metrics = score_beliefs(select_dataset, beliefs,
                                     per_turn=val_data.text_form != 'dialog')
             record['val'] = {'split': cfg.select_split, 'root': str(select_dataset.root),
@@ -365,7 +396,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             if score > best:
                 best = score
                 checkpoint.save(out / 'best.pt', model, config, epoch=epoch + 1,
-                                metrics=record['val'])
+                                metrics=record['val'], **extras(writer=writer))
                 record['best'] = True
         if main:
             with (out / 'log.jsonl').open('a', encoding='utf-8') as f:
@@ -377,8 +408,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                   + (' (best)' if record.get('best') else '')
                   + f', {record["epoch_seconds"]:.0f} s')
             checkpoint.save_resume(out / 'last.pt', model, config, optimizer, scheduler,
-                                   epoch, best, step, **({} if readout is None else
-                                                         {'map_readout': readout.state_dict()}))
+                                   epoch, best, step, **extras(readout, writer))
         if distributed:
             dist.barrier()
     summary = {'epochs': cfg.epochs, 'steps': step, 'world_size': world,
