@@ -279,9 +279,23 @@ def test_text_encoder_and_cache(text_encoder, tmp_path):
     cache.fill(['a blue bed', 'a green plant'], 100, progress=False)
     again = TextCache(text_encoder, tmp_path / 'c.pt')
     assert torch.equal(again.get('a blue bed', 100), cache.get('a blue bed', 100))
+    assert not (tmp_path / 'c.pt.tmp').exists()
     padded, m = pad_features([cache.get('a blue bed', 100), cache.get('a green plant', 100)])
     lengths = [len(cache.get('a blue bed', 100)), len(cache.get('a green plant', 100))]
     assert padded.shape[0] == 2 and m.sum(1).tolist() == lengths
+
+
+def test_a_broken_text_cache_is_said_and_made_again(text_encoder, tmp_path, capsys):
+    """Check a cut-off cache file gives one line and is encoded afresh, not a crash."""
+    path = tmp_path / 'c.pt'
+    TextCache(text_encoder, path).fill(['a blue bed', 'a green plant'], 100, progress=False)
+    path.write_bytes(path.read_bytes()[:100])          # a run killed while writing it
+    cache = TextCache(text_encoder, path)
+    line = capsys.readouterr().out
+    assert line.count('\n') == 1 and f'text cache {path}: not readable' in line
+    assert not cache.entries
+    cache.fill(['a blue bed'], 100, progress=False)
+    assert TextCache(text_encoder, path).get('a blue bed', 100).shape[1] == 384
 
 
 def test_text_encoder_single_turn_matches_transformers(text_encoder):

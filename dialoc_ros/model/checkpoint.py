@@ -33,6 +33,7 @@ from typing import Any
 from dialoc_ros.model.base import TurnByTurn
 from dialoc_ros.model.config import Config, ModelConfig
 from dialoc_ros.model.factory import build_model
+from dialoc_ros.model.saving import write_atomic
 import torch
 
 FORMAT = 'dialoc_ros.checkpoint/1'
@@ -82,13 +83,6 @@ def save_state(path: Path, state: dict[str, torch.Tensor], config: Config,
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(path, {'format': FORMAT, 'config': config.to_dict(), 'versions': versions(),
                         'model': state, **extra})
-
-
-def write_atomic(path: Path, payload: Any) -> None:
-    """``torch.save`` ``payload`` to ``path`` through a temporary file, never half-written."""
-    tmp = path.with_suffix(path.suffix + '.tmp')
-    torch.save(payload, tmp)
-    tmp.replace(path)
 
 
 def _load_file(path: Path) -> Any:

@@ -46,12 +46,12 @@ from dialoc_ros.data.synth.buildings import make_building, scan_name
 from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
 from dialoc_ros.data.way import map_to_rgb
 from dialoc_ros.model.base import bf16_autocast
-from dialoc_ros.model.checkpoint import write_atomic
 from dialoc_ros.model.config import ModelConfig, PretrainConfig
 from dialoc_ros.model.data import colour_jitter, normalise, resize_map
 from dialoc_ros.model.dialoc import build_vit, DetailStem
 from dialoc_ros.model.map_labels import cell_labels, CellReadout, FACT_SIZES, IGNORE, \
     LABEL_SIZES, map_fact_loss, pretrain_loss
+from dialoc_ros.model.saving import write_atomic
 from dialoc_ros.model.train import warmup_cosine
 import numpy as np
 import torch

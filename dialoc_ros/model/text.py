@@ -28,6 +28,7 @@ import os
 from pathlib import Path
 from typing import Sequence, TYPE_CHECKING
 
+from dialoc_ros.model.saving import write_atomic
 import torch
 from torch import nn
 
@@ -284,7 +285,12 @@ class TextCache:
         self.path = path
         self.entries: dict[tuple[str, int], torch.Tensor] = {}
         if path is not None and path.is_file():
-            self.entries = torch.load(path, weights_only=True)
+            try:
+                self.entries = torch.load(path, weights_only=True)
+            except Exception as e:  # torch raises several types for a broken file
+                # A cache holds nothing that cannot be made again: say so, and encode afresh.
+                print(f'text cache {path}: not readable ({str(e).splitlines()[0][:120]}); '
+                      'encoding its texts again')
 
     def fill(self, texts: Sequence[str], max_tokens: int, batch_size: int = 64,
              progress: bool = True) -> None:
@@ -304,7 +310,7 @@ class TextCache:
         bar.close()
         if todo and self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            torch.save(self.entries, self.path)
+            write_atomic(self.path, self.entries)
 
     def fill_keys(self, keys: Sequence[tuple[str, int]], progress: bool = True) -> None:
         """Encode every (text, token limit) not cached yet, one pass per limit."""
