@@ -131,6 +131,9 @@ def test_oracle_map_facts_trains_a_diagnostic_no_localizer_loads(tiny_synth, tmp
 
     out = tmp_path / 'oracle'
     assert train(out) == 0
+    capsys.readouterr()
+    assert train(tmp_path / 'single', 'model.mode=single') == 2   # predict's prefixes: no facts
+    assert 'needs multi-turn DiaLoc' in capsys.readouterr().err
     with pytest.raises(checkpoint.CheckpointError, match='oracle_map_facts'):
         checkpoint.load(out / 'best.pt')
     model, config, meta = checkpoint.load(out / 'best.pt', oracle=True)

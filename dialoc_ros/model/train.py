@@ -229,9 +229,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         raise ValueError('train.map_aux_weight needs DiaLoc on one process with its map '
                          'encoder trained and no geometric augmentation (model.arch=dialoc, '
                          'train.encoder_lr_scale > 0, train.augment=false, no torchrun)')
-    if cfg.oracle_map_facts and (distributed or config.model.arch != 'dialoc'):
-        raise ValueError('train.oracle_map_facts needs DiaLoc on one process '
-                         '(model.arch=dialoc, no torchrun)')
+    if cfg.oracle_map_facts and (distributed or config.model.arch != 'dialoc'
+                                 or config.model.mode == 'single'):
+        raise ValueError('train.oracle_map_facts needs multi-turn DiaLoc on one process '
+                         '(model.arch=dialoc, model.mode e or i, no torchrun)')
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
