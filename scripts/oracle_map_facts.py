@@ -34,7 +34,8 @@ from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import MapStore
 from dialoc_ros.model.evaluate import evaluate
-from dialoc_ros.model.map_labels import CellWriter, FACT_SIZES, LABEL_SIZES, MapFactTargets
+from dialoc_ros.model.map_labels import cell_grid, CellWriter, FACT_SIZES, LABEL_SIZES, \
+    MapFactTargets
 from dialoc_ros.model.text import text_cache_dir
 from dialoc_ros.model.train import oracle_tokens
 import torch
@@ -51,8 +52,7 @@ def score(path: str, root: str, split: str, out: str, decodes: list[str], limit:
     writer.load_state_dict(meta['oracle_writer'])
     writer.eval()
     maps = MapStore(WayDataset(root), model.input_hw)
-    grid = tuple(4 * g for g in model.vit.patch_embed.grid_size)
-    extra = oracle_tokens(writer, MapFactTargets(root, maps, grid))
+    extra = oracle_tokens(writer, MapFactTargets(root, maps, cell_grid(model.vit)))
     return evaluate(model, config, root, split, out, device='cpu', limit=limit,
                     cache_dir=text_cache_dir(), progress=progress,
                     decode=decodes[0] if len(decodes) == 1 else decodes, maps=maps,

@@ -48,6 +48,11 @@ FACT_SIZES = (len(WINDOW_CLASSES), len(DOOR_CLASSES), len(POSITION_CLASSES))
 IGNORE = -1
 
 
+def cell_grid(vit: nn.Module) -> tuple[int, int]:
+    """Return the label grid (rows, cols) of a ViT's token grid: 4 x 4 cells per token."""
+    return tuple(4 * g for g in vit.patch_embed.grid_size)
+
+
 def _cell_centres(building: Building, grid_hw: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Return x and y [rows, cols] in metres of the cell centres of a grid over the map."""
     rows, cols = grid_hw

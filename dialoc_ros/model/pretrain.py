@@ -49,7 +49,7 @@ from dialoc_ros.model.base import bf16_autocast
 from dialoc_ros.model.config import ModelConfig, PretrainConfig
 from dialoc_ros.model.data import colour_jitter, normalise, resize_map
 from dialoc_ros.model.dialoc import build_vit, DetailStem
-from dialoc_ros.model.map_labels import cell_labels, CellReadout, FACT_SIZES, IGNORE, \
+from dialoc_ros.model.map_labels import cell_grid, cell_labels, CellReadout, FACT_SIZES, IGNORE, \
     LABEL_SIZES, map_fact_loss, pretrain_loss
 from dialoc_ros.model.saving import write_atomic
 from dialoc_ros.model.train import warmup_cosine
@@ -209,7 +209,7 @@ def pretrain(model: ModelConfig, config: PretrainConfig, out: Path | str,
         stem = None
     elif config.detail_open:
         stem.open_branch(config.detail_open)
-    grid = tuple(4 * g for g in net.vit.patch_embed.grid_size)
+    grid = cell_grid(net.vit)
     train_maps, train_labels = make_maps(config, model.input_hw, grid, config.held_out,
                                          config.buildings - config.held_out)
     test_maps, test_labels = make_maps(config, model.input_hw, grid, 0, config.held_out)

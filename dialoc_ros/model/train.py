@@ -42,8 +42,8 @@ from dialoc_ros.model.data import (
 from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
 from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.losses import belief_target, dialoc_loss
-from dialoc_ros.model.map_labels import CellReadout, CellWriter, FACT_SIZES, LABEL_SIZES, \
-    map_fact_loss, MapFactTargets
+from dialoc_ros.model.map_labels import cell_grid, CellReadout, CellWriter, FACT_SIZES, \
+    LABEL_SIZES, map_fact_loss, MapFactTargets
 from dialoc_ros.model.text import text_cache_dir, TextCache, TextEncoder
 import torch
 import torch.distributed as dist
@@ -143,7 +143,7 @@ def extras(readout: CellReadout | None = None, writer: CellWriter | None = None
 
 
 def oracle_tokens(writer: CellWriter, facts: MapFactTargets):
-    """For ``predict``'s ``map_extra``: a batch's map facts written as token additions."""
+    """Return the oracle's token additions per batch, for training and ``predict``."""
     def extra(batch: Batch) -> torch.Tensor:
         return writer(facts(batch.map_ids).to(batch.maps.device))
     return extra
@@ -247,14 +247,14 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             print(f'starting from the weights of {checkpoint.resolve(cfg.init)}'
                   + (f', the ViT from {config.model.vit_weights}' if swapped else ''))
     maps = MapStore(dataset, model.input_hw)
-    readout = map_facts = writer = None
+    readout = map_facts = writer = train_extra = None
     if cfg.map_aux_weight or cfg.oracle_map_facts:
-        grid = tuple(4 * g for g in model.vit.patch_embed.grid_size)
-        map_facts = MapFactTargets(data_root, maps, grid)
+        map_facts = MapFactTargets(data_root, maps, cell_grid(model.vit))
     if cfg.map_aux_weight:
         readout = CellReadout(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
     if cfg.oracle_map_facts:
         writer = CellWriter(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
+        train_extra = oracle_tokens(writer, map_facts)
     texts = TextCache(encoder, cache_path if main else None)
     train_data = EpisodeDataset(dataset, episodes, config, texts, maps, cfg.map_style,
                                 text_form_for(config.model.mode), augment=True,
@@ -275,7 +275,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                                cache_path=cache_path if main else None, maps=val_maps,
                                progress=progress and main) if main else None
     # The oracle's validation is handed the selection root's facts, as training is its own.
-    val_extra = oracle_tokens(writer, MapFactTargets(select_dataset.root, val_maps, grid)) \
+    val_extra = oracle_tokens(writer, MapFactTargets(select_dataset.root, val_maps,
+                                                     cell_grid(model.vit))) \
         if writer is not None and main else None
 
     sampler = torch.utils.data.DistributedSampler(train_data, shuffle=True, seed=cfg.seed) \
@@ -346,18 +347,18 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         for batch in bar:
             batch = batch.to(dev)
             with autocast:
-                if cached is not None or readout is not None or writer is not None:
+                if distributed:                   # DDP syncs gradients in its own forward
+                    logits, evidence = net(normalise(batch.maps), batch.texts,
+                                           batch.text_masks, with_evidence=True)
+                else:
                     tokens = cached(batch) if cached is not None else \
                         model.encode_map(normalise(batch.maps))
                     if readout is not None:       # the encoder's own tokens feed the read-out
                         cell_logits = readout(tokens, model.vit.patch_embed.grid_size)
-                    if writer is not None:
-                        tokens = tokens + writer(map_facts(batch.map_ids).to(dev))
+                    if train_extra is not None:
+                        tokens = tokens + train_extra(batch)
                     logits, evidence = model.run(tokens, batch.texts, batch.text_masks,
                                                  with_evidence=True)
-                else:
-                    logits, evidence = net(normalise(batch.maps), batch.texts,
-                                           batch.text_masks, with_evidence=True)
             truth_weight = cfg.target_truth_weight if facts is not None else 1.0
             targets = belief_target(batch.center_uv, batch.sigma_uv, logits.shape[-2:],
                                     batch.consistent_uv, batch.consistent_mask, truth_weight)
