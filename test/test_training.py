@@ -186,6 +186,35 @@ def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, t
                if k.startswith('fusion.0.'))
 
 
+def test_init_adds_the_plain_map_path_at_zero_and_training_moves_it(run_e, tiny_synth, tmp_path):
+    """Check model.plain_map: a run from a checkpoint without it starts as it; training moves A."""
+    plain_run = tmp_path / 'plain'
+    assert _train(tiny_synth, plain_run, run_e.parent / 'cache', 'train.epochs=1',
+                  f'train.init={run_e / "best.pt"}', 'model.plain_map=true') == 0
+    base, _, _ = checkpoint.load(run_e / 'best.pt')
+    tuned, tuned_config, _ = checkpoint.load(plain_run / 'last.pt')
+    assert tuned_config.model.plain_map and tuned.plain.weight.abs().sum() > 0
+    # The same weights with A at zero compute what the checkpoint without A computes.
+    tuned.load_state_dict({**base.state_dict(), **{f'plain.{k}': torch.zeros_like(v)
+                                                   for k, v in tuned.plain.state_dict().items()}})
+    torch.manual_seed(0)
+    maps = torch.randn(1, 3, *base.input_hw)
+    text, mask = torch.randn(1, 5, tuned_config.model.text_dim), torch.ones(1, 5, dtype=torch.bool)
+    with torch.no_grad():
+        beliefs = []
+        for model in (base, tuned):
+            v = model.encode_map(maps)
+            state = model.step(v, model.initial_state(v), text, mask)
+            beliefs.append(model.heatmap(model.step(v, state, text, mask)))
+    assert torch.equal(beliefs[0], beliefs[1])
+    # A checkpoint with the path is another architecture for one without it, and the path is
+    # DiaLoc-e's only.
+    with pytest.raises(checkpoint.CheckpointError, match='plain_map'):
+        checkpoint.load(plain_run / 'last.pt', expected=checkpoint.load(run_e / 'best.pt')[1].model)
+    with pytest.raises(ValueError, match='plain_map'):
+        override(preset('test'), ['model.plain_map=true', 'model.mode=i'])
+
+
 def test_text_layers_fine_tune_score_and_answer_on_their_own_features(
         run_e, tiny_synth, tmp_path, text_encoder):
     """

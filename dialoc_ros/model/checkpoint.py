@@ -43,12 +43,12 @@ BUNDLED = Path(__file__).resolve().parents[1] / 'checkpoints' / 'dialoc_e_tiny_c
 ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width',
                'map_detail', 'text_dim', 'text_layers', 'fusion_depth', 'fusion_heads',
                'fusion_mlp_ratio', 'heatmap_size', 'head_channels', 'accumulate', 'motion_kernel',
-               'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
+               'plain_map', 'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
 DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'map_detail',
                'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels',
-               'accumulate', 'motion_kernel')
+               'accumulate', 'motion_kernel', 'plain_map')
 LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 

@@ -64,6 +64,9 @@ class ModelConfig:
     fusion_heads: int = 3
     fusion_mlp_ratio: float = 2.0
     dropout: float = 0.0
+    # DiaLoc-e: also hand the fusion V itself every turn, x_t = V * S_{t-1} + A V, with A a
+    # linear layer that starts at zero (a checkpoint without it loads and computes the same).
+    plain_map: bool = False
     # How turns add up. 'state': the heatmap is read from S_t alone (the paper). 'bayes': the
     # head reads each S_t as that turn's evidence, and the belief is a Bayes filter over turns
     # in log space, B_t = motion_t(B_{t-1}) + E_t, whose motion step (a learnt, text-gated
@@ -104,6 +107,9 @@ class ModelConfig:
         if self.accumulate == 'bayes' and (self.arch != 'dialoc' or self.mode == 'single'):
             raise ValueError("model.accumulate='bayes' needs model.arch=dialoc and a "
                              "multi-shot model.mode ('e' or 'i')")
+        if self.plain_map and (self.arch != 'dialoc' or self.mode != 'e'):
+            raise ValueError('model.plain_map=true needs model.arch=dialoc and model.mode=e '
+                             f'(got {self.arch}, {self.mode})')
         if self.motion_kernel < 1 or self.motion_kernel % 2 == 0:
             raise ValueError(f'model.motion_kernel must be odd and positive, '
                              f'got {self.motion_kernel}')

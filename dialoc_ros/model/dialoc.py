@@ -25,6 +25,10 @@ them followed by a LayerNorm (which keeps S at unit scale across turns). The sta
 - DiaLoc-i (implicit): S_0 = V, S_t = Phi(S_{t-1}, L_t)
 - single-shot: one step with the whole dialog as L.
 
+With ``plain_map`` DiaLoc-e reads V itself beside V * S_{t-1}: S_t = Phi(V * S_{t-1} + A V,
+L_t), A linear and zero at the start. The state then rescales the map's features only in the
+first term, and a later turn's words can still meet the map as the first turn's did.
+
 With ``accumulate='bayes'`` the head reads each S_t as the evidence E_t of turn t, and the
 heatmap is a Bayes filter over turns in log space: B_0 = 0, B_t = motion_t(B_{t-1}) + E_t. The
 motion step is gated by the turn's text: a decay keep_t in (0, 1) of the old belief (facts of a
@@ -273,6 +277,10 @@ class DiaLoc(TurnByTurn):
         # compounds and the state grew about 2x per turn, flattening later beliefs.
         self.fusion_norm = nn.LayerNorm(dim)
         self.head = HeatmapHead(dim, config.head_channels)
+        self.plain = None
+        if config.plain_map:
+            self.plain = nn.Linear(dim, dim)
+            self.start_plain()
         if config.accumulate == 'bayes':
             self.motion = MotionGate(dim, config.motion_kernel)
 
@@ -292,6 +300,11 @@ class DiaLoc(TurnByTurn):
             raise ValueError('the weights are not those of this model with fewer fusion blocks')
         for block in list(self.fusion)[depth:]:
             block.make_identity()
+
+    def start_plain(self) -> None:
+        """Zero the plain map path A, so that the model computes what it did without it."""
+        nn.init.zeros_(self.plain.weight)
+        nn.init.zeros_(self.plain.bias)
 
     def encode_map(self, maps: torch.Tensor) -> torch.Tensor:
         """Encode maps [B, 3, rows, cols] (normalised) to patch tokens V [B, M, C]."""
@@ -318,6 +331,8 @@ class DiaLoc(TurnByTurn):
         """:meth:`step`, with the Bayes filter's evidence E_t of the turn (logits [B, H, W])."""
         s, belief = state if self.config.accumulate == 'bayes' else (state, None)
         x = self.explicit_input(v, s)
+        if self.plain is not None:
+            x = x + self.plain(v)
         t = self.text_proj(text)
         for block in self.fusion:
             x = block(x, t, text_mask)

@@ -99,8 +99,10 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     Load ``train.init``'s weights: the same architecture, or DiaLoc with fewer fusion blocks.
 
     A shallower DiaLoc grows into this one with its extra blocks starting as the identity
-    (``DiaLoc.load_shallower``). The text features may come from another number of encoder
-    layers (``model.text_layers``): the weights fit, and fine-tuning adapts them. Any other
+    (``DiaLoc.load_shallower``); a DiaLoc-e without ``model.plain_map`` gets the plain map path
+    at zero (``DiaLoc.start_plain``), so the run starts as the loaded model. The text features
+    may come from another number of encoder layers (``model.text_layers``): the weights fit,
+    and fine-tuning adapts them. Any other
     difference is refused. The file is read once. With ``model.vit_weights`` too, the ViT is
     those weights (``dialoc pretrain``'s ``vit.pt``): the checkpoint's fusion and head start on
     a map encoder pre-trained apart, which may take another map input size (``INPUT_FIELDS``;
@@ -112,6 +114,9 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     grow = config.model.arch == 'dialoc' and depth < config.model.fusion_depth
     expected = replace(config.model, fusion_depth=depth) if grow else config.model
     expected = replace(expected, text_layers=saved.model.text_layers)
+    add_plain = config.model.plain_map and not saved.model.plain_map
+    if add_plain:
+        expected = replace(expected, plain_map=False)
     swap = config.model.arch == 'dialoc' and bool(config.model.vit_weights)
     if swap:     # the ViT comes from vit_weights, so the checkpoint's map input size is free
         expected = replace(expected, **{k: getattr(saved.model, k) for k in INPUT_FIELDS})
@@ -120,6 +125,9 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     if swap:
         state = {k: v for k, v in state.items() if not k.startswith('vit.')}
         state.update({f'vit.{k}': v for k, v in model.map_encoder().state_dict().items()})
+    if add_plain:     # the file has no A: it starts at zero
+        model.start_plain()
+        state.update({f'plain.{k}': v for k, v in model.plain.state_dict().items()})
     if grow:
         model.load_shallower(state, depth)
     else:
