@@ -106,6 +106,38 @@ def test_bayes_accumulation_adds_each_turns_evidence():
         replace(TEST.model, accumulate='bayes', mode='single')
 
 
+
+def test_state_input_false_reads_every_turn_from_the_map_alone():
+    """Check model.state_input=false: E_t is the turn read from S_0, whatever came before."""
+    config = replace(TEST.model, accumulate='bayes', motion_kernel=3)
+    alone = build_model(replace(config, state_input=False)).eval()
+    through = build_model(config).eval()
+    through.load_state_dict(alone.state_dict())      # the same weights: only the input differs
+    maps, texts, masks = _inputs(alone)
+    with torch.no_grad():
+        v = alone.encode_map(maps)
+        start = alone.initial_state(v)
+        read_alone = alone.step_evidence(v, start, texts[:, 1], masks[:, 1])[1]
+        after_one = alone.step(v, start, texts[:, 0], masks[:, 0])
+        second, e2 = alone.step_evidence(v, after_one, texts[:, 1], masks[:, 1])
+        assert torch.equal(e2, read_alone)
+        assert torch.allclose(second[1], alone.motion(after_one[1], alone.text_proj(texts[:, 1]),
+                                                     masks[:, 1]) + e2, atol=1e-5)
+        # Through the state (DiaLoc-e as the paper has it) the second turn reads otherwise.
+        _, e2_through = through.step_evidence(v, through.step(v, start, texts[:, 0], masks[:, 0]),
+                                              texts[:, 1], masks[:, 1])
+        assert not torch.allclose(e2_through, read_alone, atol=1e-4)
+        # The first turn reads V either way.
+        assert torch.equal(through.step_evidence(v, start, texts[:, 0], masks[:, 0])[1],
+                           alone.step_evidence(v, start, texts[:, 0], masks[:, 0])[1])
+    # The same weights either way: train.init starts such a run from any Bayes DiaLoc-e.
+    assert checkpoint.arch_differences(config, replace(config, state_input=False)) == []
+    with pytest.raises(ValueError, match='state_input=false needs'):
+        replace(TEST.model, state_input=False)               # the state-read heatmap
+    with pytest.raises(ValueError, match='state_input=false needs'):
+        replace(config, state_input=False, plain_map=True)
+
+
 def test_text_changes_the_belief():
     """Check the turn's text reaches the heatmap through the cross-attention."""
     model = build_model(TEST.model).eval()

@@ -67,6 +67,10 @@ class ModelConfig:
     # DiaLoc-e: also hand the fusion V itself every turn, x_t = V * S_{t-1} + A V, with A a
     # linear layer that starts at zero (a checkpoint without it loads and computes the same).
     plain_map: bool = False
+    # DiaLoc-e with the Bayes filter: false reads V alone every turn (x_t = V, as the first turn
+    # always does), so a turn's evidence depends on the map and its own words only and the
+    # filter's sum does all the accumulating.
+    state_input: bool = True
     # How turns add up. 'state': the heatmap is read from S_t alone (the paper). 'bayes': the
     # head reads each S_t as that turn's evidence, and the belief is a Bayes filter over turns
     # in log space, B_t = motion_t(B_{t-1}) + E_t, whose motion step (a learnt, text-gated
@@ -110,6 +114,12 @@ class ModelConfig:
         if self.plain_map and (self.arch != 'dialoc' or self.mode != 'e'):
             raise ValueError('model.plain_map=true needs model.arch=dialoc and model.mode=e '
                              f'(got {self.arch}, {self.mode})')
+        if not self.state_input and (self.arch != 'dialoc' or self.mode != 'e'
+                                     or self.accumulate != 'bayes' or self.plain_map):
+            raise ValueError('model.state_input=false needs model.arch=dialoc, model.mode=e, '
+                             "model.accumulate='bayes' and no model.plain_map (got "
+                             f'{self.arch}, {self.mode}, {self.accumulate}, '
+                             f'plain_map={self.plain_map})')
         if self.motion_kernel < 1 or self.motion_kernel % 2 == 0:
             raise ValueError(f'model.motion_kernel must be odd and positive, '
                              f'got {self.motion_kernel}')

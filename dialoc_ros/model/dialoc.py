@@ -27,7 +27,9 @@ them followed by a LayerNorm (which keeps S at unit scale across turns). The sta
 
 With ``plain_map`` DiaLoc-e reads V itself beside V * S_{t-1}: S_t = Phi(V * S_{t-1} + A V,
 L_t), A linear and zero at the start. The state then rescales the map's features only in the
-first term, and a later turn's words can still meet the map as the first turn's did.
+first term, and a later turn's words can still meet the map as the first turn's did. With
+``state_input`` false (Bayes only) every turn reads V alone, x_t = V: E_t depends on the map and
+the turn's own words, and the filter below does all the accumulating.
 
 With ``accumulate='bayes'`` the head reads each S_t as the evidence E_t of turn t, and the
 heatmap is a Bayes filter over turns in log space: B_0 = 0, B_t = motion_t(B_{t-1}) + E_t. The
@@ -330,7 +332,7 @@ class DiaLoc(TurnByTurn):
     def step_evidence(self, v: torch.Tensor, state, text: torch.Tensor, text_mask: torch.Tensor):
         """:meth:`step`, with the Bayes filter's evidence E_t of the turn (logits [B, H, W])."""
         s, belief = state if self.config.accumulate == 'bayes' else (state, None)
-        x = self.explicit_input(v, s)
+        x = self.explicit_input(v, s) if self.config.state_input else v
         if self.plain is not None:
             x = x + self.plain(v)
         t = self.text_proj(text)
