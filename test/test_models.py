@@ -106,7 +106,6 @@ def test_bayes_accumulation_adds_each_turns_evidence():
         replace(TEST.model, accumulate='bayes', mode='single')
 
 
-
 def test_state_input_false_reads_every_turn_from_the_map_alone():
     """Check model.state_input=false: E_t is the turn read from S_0, whatever came before."""
     config = replace(TEST.model, accumulate='bayes', motion_kernel=3)
@@ -121,8 +120,8 @@ def test_state_input_false_reads_every_turn_from_the_map_alone():
         after_one = alone.step(v, start, texts[:, 0], masks[:, 0])
         second, e2 = alone.step_evidence(v, after_one, texts[:, 1], masks[:, 1])
         assert torch.equal(e2, read_alone)
-        assert torch.allclose(second[1], alone.motion(after_one[1], alone.text_proj(texts[:, 1]),
-                                                     masks[:, 1]) + e2, atol=1e-5)
+        moved = alone.motion(after_one[1], alone.text_proj(texts[:, 1]), masks[:, 1])
+        assert torch.allclose(second[1], moved + e2, atol=1e-5)
         # Through the state (DiaLoc-e as the paper has it) the second turn reads otherwise.
         _, e2_through = through.step_evidence(v, through.step(v, start, texts[:, 0], masks[:, 0]),
                                               texts[:, 1], masks[:, 1])

@@ -210,7 +210,8 @@ def test_init_adds_the_plain_map_path_at_zero_and_training_moves_it(run_e, tiny_
     # A checkpoint with the path is another architecture for one without it, and the path is
     # DiaLoc-e's only.
     with pytest.raises(checkpoint.CheckpointError, match='plain_map'):
-        checkpoint.load(plain_run / 'last.pt', expected=checkpoint.load(run_e / 'best.pt')[1].model)
+        checkpoint.load(plain_run / 'last.pt',
+                        expected=checkpoint.load(run_e / 'best.pt')[1].model)
     with pytest.raises(ValueError, match='plain_map'):
         override(preset('test'), ['model.plain_map=true', 'model.mode=i'])
 
