@@ -156,6 +156,21 @@ def test_init_grows_a_detail_stem_from_a_plain_checkpoint(run_e, tiny_synth, tmp
             assert torch.equal(v, tuned_state[k]), k
 
 
+def _two_turn_beliefs(*models) -> list:
+    """Each model's belief after two turns of the same random map and text."""
+    torch.manual_seed(0)
+    maps = torch.randn(1, 3, *models[0].input_hw)
+    dim = models[0].config.text_dim
+    text, mask = torch.randn(1, 5, dim), torch.ones(1, 5, dtype=torch.bool)
+    beliefs = []
+    with torch.no_grad():
+        for model in models:
+            v = model.encode_map(maps)
+            state = model.step(v, model.initial_state(v), text, mask)
+            beliefs.append(model.heatmap(model.step(v, state, text, mask)))
+    return beliefs
+
+
 def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, tmp_path):
     """Check a depth-1 checkpoint starts a depth-2 run that first computes what it did."""
     from dataclasses import replace
@@ -163,15 +178,7 @@ def test_init_grows_a_shallower_fusion_with_identity_blocks(run_e, tiny_synth, t
     small, config, _ = checkpoint.load(run_e / 'best.pt')
     grown = build_model(replace(config.model, fusion_depth=2)).eval()
     grown.load_shallower(small.state_dict(), 1)
-    torch.manual_seed(0)
-    maps = torch.randn(1, 3, *small.input_hw)
-    text, mask = torch.randn(1, 5, config.model.text_dim), torch.ones(1, 5, dtype=torch.bool)
-    with torch.no_grad():
-        beliefs = []
-        for model in (small, grown):
-            v = model.encode_map(maps)
-            state = model.step(v, model.initial_state(v), text, mask)
-            beliefs.append(model.heatmap(model.step(v, state, text, mask)))
+    beliefs = _two_turn_beliefs(small, grown)
     assert torch.allclose(beliefs[0], beliefs[1], atol=1e-5)
     with pytest.raises(ValueError):
         grown.load_shallower(small.state_dict(), 2)
@@ -197,15 +204,7 @@ def test_init_adds_the_plain_map_path_at_zero_and_training_moves_it(run_e, tiny_
     # The same weights with A at zero compute what the checkpoint without A computes.
     tuned.load_state_dict({**base.state_dict(), **{f'plain.{k}': torch.zeros_like(v)
                                                    for k, v in tuned.plain.state_dict().items()}})
-    torch.manual_seed(0)
-    maps = torch.randn(1, 3, *base.input_hw)
-    text, mask = torch.randn(1, 5, tuned_config.model.text_dim), torch.ones(1, 5, dtype=torch.bool)
-    with torch.no_grad():
-        beliefs = []
-        for model in (base, tuned):
-            v = model.encode_map(maps)
-            state = model.step(v, model.initial_state(v), text, mask)
-            beliefs.append(model.heatmap(model.step(v, state, text, mask)))
+    beliefs = _two_turn_beliefs(base, tuned)
     assert torch.equal(beliefs[0], beliefs[1])
     # A checkpoint with the path is another architecture for one without it, and the path is
     # DiaLoc-e's only.
