@@ -282,10 +282,13 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                                multi=config.model.mode != 'single', limit=cfg.val_limit,
                                cache_path=cache_path if main else None, maps=val_maps,
                                progress=progress and main) if main else None
-    # The oracle's validation is handed the selection root's facts, as training is its own.
-    val_extra = oracle_tokens(writer, MapFactTargets(select_dataset.root, val_maps,
-                                                     cell_grid(model.vit))) \
-        if writer is not None and main else None
+    # The oracle's validation is handed the selection root's facts, as training is its own
+    # (the training root's own targets when it selects on itself).
+    val_extra = None
+    if writer is not None and main:
+        val_facts = map_facts if select_dataset is dataset else \
+            MapFactTargets(select_dataset.root, val_maps, map_facts.grid_hw)
+        val_extra = oracle_tokens(writer, val_facts)
 
     sampler = torch.utils.data.DistributedSampler(train_data, shuffle=True, seed=cfg.seed) \
         if distributed else None
