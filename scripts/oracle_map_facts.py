@@ -13,16 +13,19 @@
 # limitations under the License.
 
 """
-Score a ``train.oracle_map_facts`` checkpoint: a diagnostic handed the generator's map facts.
+Score a checkpoint trained as a diagnostic handed the generator's facts: map and/or turn facts.
 
     python scripts/oracle_map_facts.py --checkpoint RUN/best.pt --data ROOT --split valUnseen \
         --out DIR [--decode acc5 ...] [--limit N] [--threads N]
 
 It writes what ``dialoc eval`` writes (``predictions.json``, ``metrics.json`` with the
-ceiling's breakdown, per decode rule), but every belief is made with the root's per-cell facts
-written into the map tokens, as in the checkpoint's training. Its figures bound what a perfect
-reading of the map would give that fusion; they are not a localizer's, and every command that
-localizes refuses such a checkpoint. ROOT must be a synthetic root (its ``summary.json``).
+ceiling's breakdown, per decode rule), but every belief is made with what the checkpoint was
+trained with: the root's per-cell facts written into the map tokens
+(``train.oracle_map_facts``), each turn's planned facts written into its text tokens
+(``train.oracle_turn_facts``), or both. Its figures bound what a perfect reading of the map, of
+the words, or of both would give that fusion; they are not a localizer's, and every command
+that localizes refuses such a checkpoint. ROOT must be a synthetic root (its ``summary.json``
+and ``facts/``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from dialoc_ros.data.facts import BenchmarkFacts
 from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import MapStore
@@ -37,7 +41,8 @@ from dialoc_ros.model.evaluate import evaluate
 from dialoc_ros.model.map_labels import cell_grid, CellWriter, FACT_SIZES, LABEL_SIZES, \
     MapFactTargets
 from dialoc_ros.model.text import text_cache_dir
-from dialoc_ros.model.train import oracle_tokens
+from dialoc_ros.model.train import oracle_texts, oracle_tokens
+from dialoc_ros.model.turn_facts import TurnFactVectors, TurnFactWriter
 import torch
 
 
@@ -45,18 +50,33 @@ def score(path: str, root: str, split: str, out: str, decodes: list[str], limit:
           progress: bool = True):
     """Evaluate the oracle checkpoint ``path`` on ``root``'s ``split``; return the metrics."""
     model, config, meta = checkpoint.load(path, oracle=True)
-    if not config.train.oracle_map_facts or 'oracle_writer' not in meta:
+    on_map = config.train.oracle_map_facts and 'oracle_writer' in meta
+    on_turns = config.train.oracle_turn_facts and 'oracle_text_writer' in meta
+    if not (on_map or on_turns):
         raise checkpoint.CheckpointError(f'checkpoint {path}: not trained with '
-                                         'train.oracle_map_facts; score it with dialoc eval')
-    writer = CellWriter(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
-    writer.load_state_dict(meta['oracle_writer'])
-    writer.eval()
+                                         'train.oracle_map_facts or train.oracle_turn_facts; '
+                                         'score it with dialoc eval')
     maps = MapStore(WayDataset(root), model.input_hw)
-    extra = oracle_tokens(writer, MapFactTargets(root, maps, cell_grid(model.vit)))
+    map_extra = None
+    if on_map:
+        writer = CellWriter(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
+        writer.load_state_dict(meta['oracle_writer'])
+        writer.eval()
+        map_extra = oracle_tokens(writer, MapFactTargets(root, maps, cell_grid(model.vit)))
+    if on_turns:
+        text_writer = TurnFactWriter(config.model.text_dim)
+        text_writer.load_state_dict(meta['oracle_text_writer'])
+        text_writer.eval()
+        facts = BenchmarkFacts(root, split)
+
+        def text_extra_for(episodes):
+            return oracle_texts(text_writer, TurnFactVectors(facts, episodes))
+    else:
+        text_extra_for = None
     return evaluate(model, config, root, split, out, device='cpu', limit=limit,
                     cache_dir=text_cache_dir(), progress=progress,
                     decode=decodes[0] if len(decodes) == 1 else decodes, maps=maps,
-                    map_extra=extra)
+                    map_extra=map_extra, text_extra_for=text_extra_for)
 
 
 def main(argv: list[str] | None = None) -> int:

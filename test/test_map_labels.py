@@ -181,6 +181,48 @@ def _plain(path: Path, tmp_path: Path) -> Path:
 
     model, config, _ = checkpoint.load(path, oracle=True)
     plain = tmp_path / 'plain.pt'
-    checkpoint.save(plain, model, replace(config, train=replace(config.train,
-                                                                oracle_map_facts=False)))
+    checkpoint.save(plain, model, replace(config, train=replace(
+        config.train, oracle_map_facts=False, oracle_turn_facts=False)))
     return plain
+
+
+def test_oracle_turn_facts_scores_as_it_validated(tiny_synth, tmp_path, capsys):
+    """Check train.oracle_turn_facts: refused as a localizer, scored as training validated it."""
+    out = tmp_path / 'words'
+    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
+                 '--cache', str(tmp_path / 'cache'), '--quiet', '--device', 'cpu',
+                 '--set', 'train.augment=false', '--set', 'train.encoder_lr_scale=0',
+                 '--set', 'train.oracle_turn_facts=true']) == 0
+    with pytest.raises(checkpoint.CheckpointError, match='oracle_turn_facts'):
+        checkpoint.load(out / 'best.pt')
+    model, config, meta = checkpoint.load(out / 'best.pt', oracle=True)
+    assert 'oracle_writer' not in meta
+    assert meta['oracle_text_writer']['linear.weight'].abs().sum() > 0
+    assert 'oracle_text_writer' in checkpoint.load_resume(out / 'last.pt', config.model)
+    spec = importlib.util.spec_from_file_location('oracle', ROOT / 'scripts/oracle_map_facts.py')
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main(['--checkpoint', str(out / 'best.pt'), '--data', str(tiny_synth),
+                        '--split', 'valUnseen', '--out', str(tmp_path / 'scored'),
+                        '--decode', 'argmax', '--limit', str(config.train.val_limit)]) == 0
+    scored = json.loads((tmp_path / 'scored/metrics.json').read_text())
+    validated = json.loads((out / 'log.jsonl').read_text().splitlines()[-1])['val']
+    assert scored['final']['acc_pct'] == validated['acc_pct']
+    assert scored['final']['le_m'] == validated['le_m']
+    # The plain model (the same weights, no facts) gives the beliefs of a writer at zero, and a
+    # writer made strong moves them: the facts reach the fusion.
+
+    def score_with(scale: float, folder: str) -> dict:
+        writer = {k: v * scale for k, v in meta['oracle_text_writer'].items()}
+        path = tmp_path / f'{folder}.pt'
+        checkpoint.save(path, model, config, oracle_text_writer=writer)
+        assert script.main(['--checkpoint', str(path), '--data', str(tiny_synth), '--split',
+                            'valUnseen', '--out', str(tmp_path / folder), '--decode', 'argmax',
+                            '--limit', str(config.train.val_limit)]) == 0
+        return json.loads((tmp_path / folder / 'metrics.json').read_text())['per_turn']
+
+    assert main(['eval', '--checkpoint', str(_plain(out / 'best.pt', tmp_path)), '--data',
+                 str(tiny_synth), '--split', 'valUnseen', '--out', str(tmp_path / 'plain'),
+                 '--decode', 'argmax', '--limit', str(config.train.val_limit), '--quiet']) == 0
+    plain = json.loads((tmp_path / 'plain/metrics.json').read_text())['per_turn']
+    assert score_with(0.0, 'zero') == plain != score_with(1000.0, 'strong')

@@ -146,17 +146,18 @@ def load(path: str | Path, expected: ModelConfig | None = None,
     Build the model a checkpoint declares and load its weights.
 
     With ``expected``, the checkpoint's architecture must match it. A checkpoint trained with
-    ``train.oracle_map_facts`` is refused unless ``oracle`` (its scoring script): without the
-    generator's facts it is not the model it was trained as. Returns (model in eval mode,
-    config, payload without the weights).
+    ``train.oracle_map_facts`` or ``train.oracle_turn_facts`` is refused unless ``oracle``
+    (their scoring script): without the generator's facts it is not the model it was trained
+    as. Returns (model in eval mode, config, payload without the weights).
     """
     path = resolve(path)
     payload = read(path)                       # the file is read once
     config = _config(payload, path)
-    if config.train.oracle_map_facts and not oracle:
-        raise CheckpointError(f"checkpoint {path}: trained with the generator's map facts as "
-                              'an input (train.oracle_map_facts, a diagnostic), so it cannot '
-                              'localize from a map alone; score it with '
+    handed = [k for k in ('oracle_map_facts', 'oracle_turn_facts') if getattr(config.train, k)]
+    if handed and not oracle:
+        raise CheckpointError(f"checkpoint {path}: trained with the generator's facts as an "
+                              f'input (train.{handed[0]}, a diagnostic), so it cannot localize '
+                              'from a map and a dialog alone; score it with '
                               'scripts/oracle_map_facts.py')
     if expected is not None:
         check_architecture(path, config.model, expected)

@@ -185,6 +185,10 @@ class TrainConfig:
     # give; every command that localizes refuses such a checkpoint (checkpoint.load), and
     # scripts/oracle_map_facts.py scores it. Needs a synthetic root, DiaLoc and one process.
     oracle_map_facts: bool = False
+    # The same diagnostic on the words' side: each turn's facts, as the generator planned them,
+    # are written into every text token of that turn (turn_facts.TurnFactWriter, zero at the
+    # start), in training and in its validation; refused and scored as oracle_map_facts is.
+    oracle_turn_facts: bool = False
     beta: float = 1.0                    # auxiliary loss weight
     map_style: str = 'floorplan'         # 'floorplan', 'occupancy' or 'mixed'
     paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog

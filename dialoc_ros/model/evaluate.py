@@ -100,13 +100,14 @@ def snap_batch(probs: torch.Tensor, episodes: list[Episode], floors: list[list[i
 @torch.no_grad()
 def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
             batch_size: int = 16, progress: bool = True, bf16: bool = False,
-            decode: str = 'argmax', map_extra: Callable[[Batch], torch.Tensor] | None = None
-            ) -> list[EpisodeBelief]:
+            decode: str = 'argmax', map_extra: Callable[[Batch], torch.Tensor] | None = None,
+            text_extra: Callable[[Batch], torch.Tensor] | None = None) -> list[EpisodeBelief]:
     """
     Run ``model`` over ``data`` and decode each turn's belief to a waypoint (``decode``).
 
     ``map_extra`` (the ``train.oracle_map_facts`` diagnostic only) adds its output for a batch
-    to the map tokens before the dialog is read.
+    to the map tokens before the dialog is read; ``text_extra`` (``train.oracle_turn_facts``)
+    adds its output to the turns' text features.
     """
     from tqdm import tqdm
 
@@ -125,9 +126,12 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                 logits = torch.cat([model(maps, batch.texts[:, t:t + 1],
                                           batch.text_masks[:, t:t + 1])
                                     for t in range(batch.texts.shape[1])], dim=1)
-            elif map_extra is not None:
-                logits = model.run(model.encode_map(maps) + map_extra(batch), batch.texts,
-                                   batch.text_masks)
+            elif map_extra is not None or text_extra is not None:
+                tokens = model.encode_map(maps)
+                if map_extra is not None:
+                    tokens = tokens + map_extra(batch)
+                texts = batch.texts if text_extra is None else batch.texts + text_extra(batch)
+                logits = model.run(tokens, texts, batch.text_masks)
             else:
                 logits = model(maps, batch.texts, batch.text_masks)
         probs = torch.softmax(logits.float().flatten(-2), -1).view_as(logits)
@@ -223,7 +227,9 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
              cache_dir: Path | None = None, progress: bool = True,
              decode: str | Sequence[str] = 'argmax', episodes: list[Episode] | None = None,
              episode_ids: Sequence[str] = (), maps: MapStore | None = None,
-             map_extra: Callable[[Batch], torch.Tensor] | None = None) -> dict[str, Any]:
+             map_extra: Callable[[Batch], torch.Tensor] | None = None,
+             text_extra_for: Callable[[list[Episode]], Callable[[Batch], torch.Tensor]]
+             | None = None) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
@@ -232,7 +238,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     ``out/<rule>/``; the result is then {rule: metrics}. ``episodes`` replaces the split's own
     (hand-written dialogs of its buildings, :mod:`dialoc_ros.data.handwritten`);
     ``episode_ids`` keeps only those episodes (before ``limit``). ``maps`` is the root's map
-    store when the caller holds one; ``map_extra`` is :func:`predict`'s.
+    store when the caller holds one; ``map_extra`` is :func:`predict`'s, and
+    ``text_extra_for`` makes its ``text_extra`` from the episodes being scored.
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
@@ -245,7 +252,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     decodes = [decode] if isinstance(decode, str) else list(decode)
     started = time.perf_counter()
     beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0],
-                      map_extra=map_extra)
+                      map_extra=map_extra,
+                      text_extra=text_extra_for(data.episodes) if text_extra_for else None)
     seconds = time.perf_counter() - started
     results = {}
     for rule in decodes:

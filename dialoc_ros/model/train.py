@@ -45,6 +45,7 @@ from dialoc_ros.model.losses import belief_target, dialoc_loss
 from dialoc_ros.model.map_labels import cell_grid, CellReadout, CellWriter, FACT_SIZES, \
     LABEL_SIZES, map_fact_loss, MapFactTargets
 from dialoc_ros.model.text import text_cache_dir, TextCache, TextEncoder
+from dialoc_ros.model.turn_facts import TurnFactVectors, TurnFactWriter
 import torch
 import torch.distributed as dist
 
@@ -139,14 +140,16 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     return swap
 
 
-def extras(readout: CellReadout | None = None, writer: CellWriter | None = None
-           ) -> dict[str, Any]:
-    """Return the weights a checkpoint keeps beside the model's: the read-out's, the writer's."""
+def extras(readout: CellReadout | None = None, writer: CellWriter | None = None,
+           text_writer: TurnFactWriter | None = None) -> dict[str, Any]:
+    """Return the weights a checkpoint keeps beside the model's: the read-out's, the writers'."""
     out = {}
     if readout is not None:
         out['map_readout'] = readout.state_dict()
     if writer is not None:
         out['oracle_writer'] = writer.state_dict()
+    if text_writer is not None:
+        out['oracle_text_writer'] = text_writer.state_dict()
     return out
 
 
@@ -154,6 +157,14 @@ def oracle_tokens(writer: CellWriter, facts: MapFactTargets):
     """Return the oracle's token additions per batch, for training and ``predict``."""
     def extra(batch: Batch) -> torch.Tensor:
         return writer(facts(batch.map_ids).to(batch.maps.device))
+    return extra
+
+
+def oracle_texts(writer: TurnFactWriter, vectors: TurnFactVectors):
+    """Return the oracle's text additions per batch [B, T, 1, D], for training and ``predict``."""
+    def extra(batch: Batch) -> torch.Tensor:
+        turns = batch.texts.shape[1]
+        return writer(vectors(batch.index, batch.num_turns, turns).to(batch.texts.device))
     return extra
 
 
@@ -237,10 +248,11 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         raise ValueError('train.map_aux_weight needs DiaLoc on one process with its map '
                          'encoder trained and no geometric augmentation (model.arch=dialoc, '
                          'train.encoder_lr_scale > 0, train.augment=false, no torchrun)')
-    if cfg.oracle_map_facts and (distributed or config.model.arch != 'dialoc'
-                                 or config.model.mode == 'single'):
-        raise ValueError('train.oracle_map_facts needs multi-turn DiaLoc on one process '
-                         '(model.arch=dialoc, model.mode e or i, no torchrun)')
+    for knob in ('oracle_map_facts', 'oracle_turn_facts'):
+        if getattr(cfg, knob) and (distributed or config.model.arch != 'dialoc'
+                                   or config.model.mode == 'single'):
+            raise ValueError(f'train.{knob} needs multi-turn DiaLoc on one process '
+                             '(model.arch=dialoc, model.mode e or i, no torchrun)')
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
@@ -255,7 +267,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             print(f'starting from the weights of {checkpoint.resolve(cfg.init)}'
                   + (f', the ViT from {config.model.vit_weights}' if swapped else ''))
     maps = MapStore(dataset, model.input_hw)
-    readout = map_facts = writer = train_extra = None
+    readout = map_facts = writer = train_extra = text_writer = train_text_extra = None
     if cfg.map_aux_weight or cfg.oracle_map_facts:
         map_facts = MapFactTargets(data_root, maps, cell_grid(model.vit))
     if cfg.map_aux_weight:
@@ -263,10 +275,15 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     if cfg.oracle_map_facts:
         writer = CellWriter(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
         train_extra = oracle_tokens(writer, map_facts)
+    if cfg.oracle_turn_facts:
+        text_writer = TurnFactWriter(config.model.text_dim)
     texts = TextCache(encoder, cache_path if main else None)
     train_data = EpisodeDataset(dataset, episodes, config, texts, maps, cfg.map_style,
                                 text_form_for(config.model.mode), augment=True,
                                 paraphrases=paraphrases, facts=facts)
+    if text_writer is not None:
+        train_text_extra = oracle_texts(text_writer, TurnFactVectors(
+            facts if facts is not None else BenchmarkFacts(data_root, 'train'), episodes))
     keys = train_data.text_keys()
     if main:
         texts.fill_keys(keys, progress=progress)
@@ -289,6 +306,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         val_facts = map_facts if select_dataset is dataset else \
             MapFactTargets(select_dataset.root, val_maps, map_facts.grid_hw)
         val_extra = oracle_tokens(writer, val_facts)
+    val_text_extra = None
+    if text_writer is not None and main:
+        val_text_extra = oracle_texts(text_writer, TurnFactVectors(
+            BenchmarkFacts(select_dataset.root, cfg.select_split), val_data.episodes))
 
     sampler = torch.utils.data.DistributedSampler(train_data, shuffle=True, seed=cfg.seed) \
         if distributed else None
@@ -308,7 +329,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     # -- model, optimiser, schedule --------------------------------------------------------
     model.to(dev)
     groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale)   # before DDP sees the weights
-    for extra in (readout, writer):
+    for extra in (readout, writer, text_writer):
         if extra is not None:
             extra.to(dev)
             groups.append({'params': list(extra.parameters())})
@@ -324,7 +345,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         state = checkpoint.load_resume(out / 'last.pt', config.model)
         model.load_state_dict(state['model'])
         for extra, key, knob in ((readout, 'map_readout', 'train.map_aux_weight'),
-                                 (writer, 'oracle_writer', 'train.oracle_map_facts')):
+                                 (writer, 'oracle_writer', 'train.oracle_map_facts'),
+                                 (text_writer, 'oracle_text_writer', 'train.oracle_turn_facts')):
             if extra is not None:
                 if key not in state:
                     raise ValueError(f'{out / "last.pt"}: written without {knob}; resume it '
@@ -368,7 +390,9 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                         cell_logits = readout(tokens, model.vit.patch_embed.grid_size)
                     if train_extra is not None:
                         tokens = tokens + train_extra(batch)
-                    logits, evidence = model.run(tokens, batch.texts, batch.text_masks,
+                    texts = batch.texts if train_text_extra is None else \
+                        batch.texts + train_text_extra(batch)
+                    logits, evidence = model.run(tokens, texts, batch.text_masks,
                                                  with_evidence=True)
             truth_weight = cfg.target_truth_weight if facts is not None else 1.0
             targets = belief_target(batch.center_uv, batch.sigma_uv, logits.shape[-2:],
@@ -399,7 +423,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             'epoch_seconds': round(time.perf_counter() - epoch_started, 1)}
         if main and ((epoch + 1) % cfg.eval_every == 0 or epoch + 1 == cfg.epochs):
             beliefs = predict(model, val_data, dev, cfg.batch_size, progress=False,
-                              decode=cfg.select_decode, map_extra=val_extra)
+                              decode=cfg.select_decode, map_extra=val_extra,
+                              text_extra=val_text_extra)
             metrics = score_beliefs(select_dataset, beliefs,
                                     per_turn=val_data.text_form != 'dialog')
             record['val'] = {'split': cfg.select_split, 'root': str(select_dataset.root),
@@ -409,7 +434,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             if score > best:
                 best = score
                 checkpoint.save(out / 'best.pt', model, config, epoch=epoch + 1,
-                                metrics=record['val'], **extras(writer=writer))
+                                metrics=record['val'],
+                                **extras(writer=writer, text_writer=text_writer))
                 record['best'] = True
         if main:
             with (out / 'log.jsonl').open('a', encoding='utf-8') as f:
@@ -421,7 +447,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                   + (' (best)' if record.get('best') else '')
                   + f', {record["epoch_seconds"]:.0f} s')
             checkpoint.save_resume(out / 'last.pt', model, config, optimizer, scheduler,
-                                   epoch, best, step, **extras(readout, writer))
+                                   epoch, best, step, **extras(readout, writer, text_writer))
         if distributed:
             dist.barrier()
     summary = {'epochs': cfg.epochs, 'steps': step, 'world_size': world,
