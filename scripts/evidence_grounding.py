@@ -21,6 +21,8 @@ and the script reports how much of it falls where the turn's facts alone hold (t
 sets of ``facts/``), against that set's share of the waypoints: a lift of 1 is a turn the
 evidence ignores, 1 / share the most it can be. The accumulated belief B_t is read the same way
 against the consistent set after the turn. Turns are grouped by the kinds of their facts.
+A diagnostic checkpoint handed the generator's facts (``train.oracle_map_facts``,
+``train.oracle_turn_facts``) is read with them, as ``scripts/oracle_map_facts.py`` scores it.
 
     python scripts/evidence_grounding.py --checkpoint CK --data ROOT --split valUnseen \
         [--facts ROOT_WITH_ALONE] [--limit N] [--out FILE.json]
@@ -40,9 +42,10 @@ from dialoc_ros.data.facts import BenchmarkFacts, FACT_GROUPS
 from dialoc_ros.data.scoring import BeliefDecoder
 from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
-from dialoc_ros.model.data import collate, normalise
+from dialoc_ros.model.data import collate, MapStore, normalise
 from dialoc_ros.model.evaluate import build_eval_data
 from dialoc_ros.model.text import TextEncoder
+from dialoc_ros.model.train import oracle_inputs
 import numpy as np
 import torch
 
@@ -55,19 +58,33 @@ def _share(mass: np.ndarray, candidates: np.ndarray, index: dict[str, int],
 
 
 def grounding(model, config, dataset: WayDataset, facts: BenchmarkFacts, split: str,
-              limit: int = 0) -> dict[str, dict[str, float]]:
-    """Return, per group of fact kinds, the evidence's and the belief's mass on their sets."""
+              limit: int = 0, meta: dict | None = None) -> dict[str, dict[str, float]]:
+    """
+    Return, per group of fact kinds, the evidence's and the belief's mass on their sets.
+
+    ``meta`` is an oracle checkpoint's payload: its writers then hand it what it was trained
+    with.
+    """
     model.eval()
+    maps = MapStore(dataset, model.input_hw)
     data = build_eval_data(dataset, split, config, TextEncoder(
         config.model.text_encoder, torch.device('cpu'), config.model.text_layers),
-        'floorplan', multi=True, limit=limit, progress=False)
+        'floorplan', multi=True, limit=limit, progress=False, maps=maps)
+    map_extra = text_extra = None
+    if meta is not None:
+        map_extra, text_extra_for = oracle_inputs(model, config, meta, dataset.root, split,
+                                                  maps)
+        text_extra = text_extra_for(data.episodes) if text_extra_for else None
     decoder = BeliefDecoder('acc5')
     rows: dict[str, list[tuple[float, float, float, float]]] = defaultdict(list)
     loader = torch.utils.data.DataLoader(data, batch_size=16, collate_fn=collate)
     with torch.no_grad():
         for batch in loader:
-            beliefs, evidence = model(normalise(batch.maps), batch.texts, batch.text_masks,
-                                      with_evidence=True)
+            tokens = model.encode_map(normalise(batch.maps))
+            if map_extra is not None:
+                tokens = tokens + map_extra(batch)
+            texts = batch.texts if text_extra is None else batch.texts + text_extra(batch)
+            beliefs, evidence = model.run(tokens, texts, batch.text_masks, with_evidence=True)
             beliefs = torch.softmax(beliefs.flatten(-2), -1).view_as(beliefs).numpy()
             evidence = torch.softmax(evidence.flatten(-2), -1).view_as(evidence).numpy()
             for i, k in enumerate(batch.index.tolist()):
@@ -106,13 +123,14 @@ def main() -> None:
     parser.add_argument('--limit', type=int, default=0)
     parser.add_argument('--out', type=Path)
     args = parser.parse_args()
-    model, config, _ = checkpoint.load(checkpoint.resolve(args.checkpoint))
+    model, config, meta = checkpoint.load(checkpoint.resolve(args.checkpoint), oracle=True)
+    oracle = config.train.oracle_map_facts or config.train.oracle_turn_facts
     if config.model.accumulate != 'bayes':
         raise SystemExit(f'{args.checkpoint}: not a Bayes-filter checkpoint (no per-turn '
                          'evidence)')
     report = grounding(model, config, WayDataset(args.data),
                        BenchmarkFacts(args.facts or args.data, args.split), args.split,
-                       args.limit)
+                       args.limit, meta if oracle else None)
     print(f'{"turn says":38s} {"turns":>6s} {"E on alone":>10s} {"share":>6s} {"lift":>5s} '
           f'{"B on cons.":>10s} {"share":>6s}')
     for group, r in report.items():

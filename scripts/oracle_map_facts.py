@@ -33,16 +33,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from dialoc_ros.data.facts import BenchmarkFacts
 from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import MapStore
 from dialoc_ros.model.evaluate import evaluate
-from dialoc_ros.model.map_labels import cell_grid, CellWriter, FACT_SIZES, LABEL_SIZES, \
-    MapFactTargets
 from dialoc_ros.model.text import text_cache_dir
-from dialoc_ros.model.train import oracle_texts, oracle_tokens
-from dialoc_ros.model.turn_facts import TurnFactVectors, TurnFactWriter
+from dialoc_ros.model.train import oracle_inputs
 import torch
 
 
@@ -50,29 +46,11 @@ def score(path: str, root: str, split: str, out: str, decodes: list[str], limit:
           progress: bool = True):
     """Evaluate the oracle checkpoint ``path`` on ``root``'s ``split``; return the metrics."""
     model, config, meta = checkpoint.load(path, oracle=True)
-    on_map = config.train.oracle_map_facts and 'oracle_writer' in meta
-    on_turns = config.train.oracle_turn_facts and 'oracle_text_writer' in meta
-    if not (on_map or on_turns):
-        raise checkpoint.CheckpointError(f'checkpoint {path}: not trained with '
-                                         'train.oracle_map_facts or train.oracle_turn_facts; '
-                                         'score it with dialoc eval')
     maps = MapStore(WayDataset(root), model.input_hw)
-    map_extra = None
-    if on_map:
-        writer = CellWriter(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
-        writer.load_state_dict(meta['oracle_writer'])
-        writer.eval()
-        map_extra = oracle_tokens(writer, MapFactTargets(root, maps, cell_grid(model.vit)))
-    if on_turns:
-        text_writer = TurnFactWriter(config.model.text_dim)
-        text_writer.load_state_dict(meta['oracle_text_writer'])
-        text_writer.eval()
-        facts = BenchmarkFacts(root, split)
-
-        def text_extra_for(episodes):
-            return oracle_texts(text_writer, TurnFactVectors(facts, episodes))
-    else:
-        text_extra_for = None
+    try:
+        map_extra, text_extra_for = oracle_inputs(model, config, meta, root, split, maps)
+    except checkpoint.CheckpointError as e:
+        raise checkpoint.CheckpointError(f'checkpoint {path}: {e}') from None
     return evaluate(model, config, root, split, out, device='cpu', limit=limit,
                     cache_dir=text_cache_dir(), progress=progress,
                     decode=decodes[0] if len(decodes) == 1 else decodes, maps=maps,

@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 
 from dialoc_ros.cli import main
+from dialoc_ros.data.facts import BenchmarkFacts
 from dialoc_ros.data.synth.buildings import Building, Door, Floor, Rect, Room, Window
 from dialoc_ros.data.synth.observer import load_scenes
 from dialoc_ros.data.way import WayDataset
@@ -192,13 +193,18 @@ def test_oracle_turn_facts_scores_as_it_validated(tiny_synth, tmp_path, capsys):
     assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
                  '--cache', str(tmp_path / 'cache'), '--quiet', '--device', 'cpu',
                  '--set', 'train.augment=false', '--set', 'train.encoder_lr_scale=0',
-                 '--set', 'train.oracle_turn_facts=true']) == 0
+                 '--set', 'train.oracle_turn_facts=true',
+                 '--set', 'train.turn_facts_lr_scale=30',
+                 '--set', 'model.accumulate=bayes', '--set', 'model.motion_kernel=3']) == 0
     with pytest.raises(checkpoint.CheckpointError, match='oracle_turn_facts'):
         checkpoint.load(out / 'best.pt')
     model, config, meta = checkpoint.load(out / 'best.pt', oracle=True)
     assert 'oracle_writer' not in meta
     assert meta['oracle_text_writer']['linear.weight'].abs().sum() > 0
-    assert 'oracle_text_writer' in checkpoint.load_resume(out / 'last.pt', config.model)
+    resume = checkpoint.load_resume(out / 'last.pt', config.model)
+    assert 'oracle_text_writer' in resume
+    rates = [g['initial_lr'] for g in resume['optimizer']['param_groups']]
+    assert rates == [config.train.lr, 30 * config.train.lr]      # the model's, the writer's
     spec = importlib.util.spec_from_file_location('oracle', ROOT / 'scripts/oracle_map_facts.py')
     script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(script)
@@ -226,3 +232,17 @@ def test_oracle_turn_facts_scores_as_it_validated(tiny_synth, tmp_path, capsys):
                  '--decode', 'argmax', '--limit', str(config.train.val_limit), '--quiet']) == 0
     plain = json.loads((tmp_path / 'plain/metrics.json').read_text())['per_turn']
     assert score_with(0.0, 'zero') == plain != score_with(1000.0, 'strong')
+    # scripts/evidence_grounding.py reads such a checkpoint with its facts too.
+    spec = importlib.util.spec_from_file_location('grounding',
+                                                  ROOT / 'scripts/evidence_grounding.py')
+    grounding = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(grounding)
+
+    def ground(scale: float | None) -> dict:
+        payload = None if scale is None else {'oracle_text_writer': {
+            k: v * scale for k, v in meta['oracle_text_writer'].items()}}
+        return grounding.grounding(model, config, WayDataset(tiny_synth),
+                                   BenchmarkFacts(tiny_synth, 'valUnseen'), 'valUnseen',
+                                   limit=8, meta=payload)
+
+    assert ground(None) == ground(0.0) != ground(1000.0)

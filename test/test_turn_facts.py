@@ -91,3 +91,11 @@ def test_the_writer_starts_at_zero():
     assert writer(vectors).shape == (2, 3, 1, 8) and not writer(vectors).any()
     torch.nn.init.normal_(writer.linear.weight)
     assert writer(vectors).abs().sum() > 0
+
+
+def test_the_writers_rate_must_be_positive():
+    """Check train.turn_facts_lr_scale is refused at 0, in one line naming it."""
+    from dialoc_ros.model.config import override, preset
+
+    with pytest.raises(ValueError, match='train.turn_facts_lr_scale must be above 0'):
+        override(preset('test'), ['train.turn_facts_lr_scale=0'])

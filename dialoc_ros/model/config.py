@@ -189,6 +189,9 @@ class TrainConfig:
     # are written into every text token of that turn (turn_facts.TurnFactWriter, zero at the
     # start), in training and in its validation; refused and scored as oracle_map_facts is.
     oracle_turn_facts: bool = False
+    # The turn-fact writer's learning rate as a multiple of train.lr: its rows for a slot learn
+    # only on the turns that say it, so at the model's rate it hardly opens in an epoch.
+    turn_facts_lr_scale: float = 1.0
     beta: float = 1.0                    # auxiliary loss weight
     map_style: str = 'floorplan'         # 'floorplan', 'occupancy' or 'mixed'
     paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog
@@ -235,6 +238,9 @@ class TrainConfig:
         if self.map_aux_weight < 0:
             raise ValueError(f'train.map_aux_weight must be at least 0, '
                              f'got {self.map_aux_weight}')
+        if self.turn_facts_lr_scale <= 0:
+            raise ValueError('train.turn_facts_lr_scale must be above 0, '
+                             f'got {self.turn_facts_lr_scale}')
         if not 0.0 <= self.target_truth_weight <= 1.0:
             raise ValueError('train.target_truth_weight must be in [0, 1], '
                              f'got {self.target_truth_weight}')

@@ -168,6 +168,41 @@ def oracle_texts(writer: TurnFactWriter, vectors: TurnFactVectors):
     return extra
 
 
+def oracle_inputs(model: TurnByTurn, config: Config, meta: dict[str, Any], root: Path | str,
+                  split: str, maps: MapStore):
+    """
+    Rebuild what an oracle checkpoint was handed, for scoring it on ``root``'s ``split``.
+
+    Returns (``map_extra``, ``text_extra_for``): the map tokens' additions per batch
+    (``train.oracle_map_facts``) and a maker of the text additions from the episodes scored
+    (``train.oracle_turn_facts``); each is None where the checkpoint was not handed it.
+    Raises :class:`~dialoc_ros.model.checkpoint.CheckpointError` for a checkpoint handed
+    neither.
+    """
+    on_map = config.train.oracle_map_facts and 'oracle_writer' in meta
+    on_turns = config.train.oracle_turn_facts and 'oracle_text_writer' in meta
+    if not (on_map or on_turns):
+        raise checkpoint.CheckpointError('not trained with train.oracle_map_facts '
+                                         'or train.oracle_turn_facts; score it with dialoc eval')
+    map_extra = None
+    if on_map:
+        writer = CellWriter(model.vit.embed_dim, LABEL_SIZES + FACT_SIZES)
+        writer.load_state_dict(meta['oracle_writer'])
+        map_extra = oracle_tokens(writer.eval(), MapFactTargets(root, maps,
+                                                                cell_grid(model.vit)))
+    if on_turns:
+        text_writer = TurnFactWriter(config.model.text_dim)
+        text_writer.load_state_dict(meta['oracle_text_writer'])
+        text_writer.eval()
+        facts = BenchmarkFacts(root, split)
+
+        def text_extra_for(episodes):
+            return oracle_texts(text_writer, TurnFactVectors(facts, episodes))
+    else:
+        text_extra_for = None
+    return map_extra, text_extra_for
+
+
 class EncodedMaps:
     """
     A frozen map encoder's output, computed once per map of a :class:`MapStore`.
@@ -332,7 +367,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     for extra in (readout, writer, text_writer):
         if extra is not None:
             extra.to(dev)
-            groups.append({'params': list(extra.parameters())})
+            rate = cfg.lr * (cfg.turn_facts_lr_scale if extra is text_writer else 1.0)
+            groups.append({'params': list(extra.parameters()), 'lr': rate})
     params = [p for group in groups for p in group['params']]
     net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
     opt_cls = torch.optim.AdamW if cfg.optimizer == 'adamw' else torch.optim.Adam
