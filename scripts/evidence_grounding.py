@@ -43,7 +43,7 @@ from dialoc_ros.data.scoring import BeliefDecoder
 from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import collate, MapStore, normalise
-from dialoc_ros.model.evaluate import build_eval_data
+from dialoc_ros.model.evaluate import build_eval_data, handed
 from dialoc_ros.model.text import TextEncoder
 from dialoc_ros.model.train import oracle_inputs
 import numpy as np
@@ -80,10 +80,8 @@ def grounding(model, config, dataset: WayDataset, facts: BenchmarkFacts, split: 
     loader = torch.utils.data.DataLoader(data, batch_size=16, collate_fn=collate)
     with torch.no_grad():
         for batch in loader:
-            tokens = model.encode_map(normalise(batch.maps))
-            if map_extra is not None:
-                tokens = tokens + map_extra(batch)
-            texts = batch.texts if text_extra is None else batch.texts + text_extra(batch)
+            tokens, texts = handed(model.encode_map(normalise(batch.maps)), batch, map_extra,
+                                   text_extra)
             beliefs, evidence = model.run(tokens, texts, batch.text_masks, with_evidence=True)
             beliefs = torch.softmax(beliefs.flatten(-2), -1).view_as(beliefs).numpy()
             evidence = torch.softmax(evidence.flatten(-2), -1).view_as(evidence).numpy()
@@ -124,13 +122,12 @@ def main() -> None:
     parser.add_argument('--out', type=Path)
     args = parser.parse_args()
     model, config, meta = checkpoint.load(checkpoint.resolve(args.checkpoint), oracle=True)
-    oracle = config.train.oracle_map_facts or config.train.oracle_turn_facts
     if config.model.accumulate != 'bayes':
         raise SystemExit(f'{args.checkpoint}: not a Bayes-filter checkpoint (no per-turn '
                          'evidence)')
     report = grounding(model, config, WayDataset(args.data),
                        BenchmarkFacts(args.facts or args.data, args.split), args.split,
-                       args.limit, meta if oracle else None)
+                       args.limit, meta if config.train.oracle_facts else None)
     print(f'{"turn says":38s} {"turns":>6s} {"E on alone":>10s} {"share":>6s} {"lift":>5s} '
           f'{"B on cons.":>10s} {"share":>6s}')
     for group, r in report.items():

@@ -153,7 +153,7 @@ def load(path: str | Path, expected: ModelConfig | None = None,
     path = resolve(path)
     payload = read(path)                       # the file is read once
     config = _config(payload, path)
-    handed = [k for k in ('oracle_map_facts', 'oracle_turn_facts') if getattr(config.train, k)]
+    handed = config.train.oracle_facts
     if handed and not oracle:
         raise CheckpointError(f"checkpoint {path}: trained with the generator's facts as an "
                               f'input (train.{handed[0]}, a diagnostic), so it cannot localize '

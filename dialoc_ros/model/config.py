@@ -222,6 +222,11 @@ class TrainConfig:
     # same architecture; the optimiser and schedule start afresh (fine-tuning). '' = none.
     init: str = ''
 
+    @property
+    def oracle_facts(self) -> tuple[str, ...]:
+        """Return the oracle diagnostics set (``oracle_map_facts``, ``oracle_turn_facts``)."""
+        return tuple(k for k in ('oracle_map_facts', 'oracle_turn_facts') if getattr(self, k))
+
     def __post_init__(self) -> None:
         if self.map_style not in MAP_STYLES + ('mixed',):   # mixed: either, drawn per sample
             raise ValueError(f'train.map_style {self.map_style!r}: expected floorplan, '

@@ -97,6 +97,17 @@ def snap_batch(probs: torch.Tensor, episodes: list[Episode], floors: list[list[i
     return out
 
 
+def handed(tokens: torch.Tensor, batch: Batch,
+           map_extra: Callable[[Batch], torch.Tensor] | None = None,
+           text_extra: Callable[[Batch], torch.Tensor] | None = None
+           ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Return the map tokens and the batch's text features with the oracle's additions."""
+    if map_extra is not None:
+        tokens = tokens + map_extra(batch)
+    texts = batch.texts if text_extra is None else batch.texts + text_extra(batch)
+    return tokens, texts
+
+
 @torch.no_grad()
 def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
             batch_size: int = 16, progress: bool = True, bf16: bool = False,
@@ -127,10 +138,7 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                                           batch.text_masks[:, t:t + 1])
                                     for t in range(batch.texts.shape[1])], dim=1)
             elif map_extra is not None or text_extra is not None:
-                tokens = model.encode_map(maps)
-                if map_extra is not None:
-                    tokens = tokens + map_extra(batch)
-                texts = batch.texts if text_extra is None else batch.texts + text_extra(batch)
+                tokens, texts = handed(model.encode_map(maps), batch, map_extra, text_extra)
                 logits = model.run(tokens, texts, batch.text_masks)
             else:
                 logits = model(maps, batch.texts, batch.text_masks)

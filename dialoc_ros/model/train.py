@@ -39,7 +39,7 @@ from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config, INPUT_FIELDS
 from dialoc_ros.model.data import (
     Batch, collate, EpisodeDataset, MapStore, normalise, text_form_for, TurnBuckets)
-from dialoc_ros.model.evaluate import build_eval_data, predict, score_beliefs
+from dialoc_ros.model.evaluate import build_eval_data, handed, predict, score_beliefs
 from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.losses import belief_target, dialoc_loss
 from dialoc_ros.model.map_labels import cell_grid, CellReadout, CellWriter, FACT_SIZES, \
@@ -283,11 +283,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         raise ValueError('train.map_aux_weight needs DiaLoc on one process with its map '
                          'encoder trained and no geometric augmentation (model.arch=dialoc, '
                          'train.encoder_lr_scale > 0, train.augment=false, no torchrun)')
-    for knob in ('oracle_map_facts', 'oracle_turn_facts'):
-        if getattr(cfg, knob) and (distributed or config.model.arch != 'dialoc'
-                                   or config.model.mode == 'single'):
-            raise ValueError(f'train.{knob} needs multi-turn DiaLoc on one process '
-                             '(model.arch=dialoc, model.mode e or i, no torchrun)')
+    if cfg.oracle_facts and (distributed or config.model.arch != 'dialoc'
+                             or config.model.mode == 'single'):
+        raise ValueError(f'train.{cfg.oracle_facts[0]} needs multi-turn DiaLoc on one process '
+                         '(model.arch=dialoc, model.mode e or i, no torchrun)')
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
@@ -424,10 +423,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                         model.encode_map(normalise(batch.maps))
                     if readout is not None:       # the encoder's own tokens feed the read-out
                         cell_logits = readout(tokens, model.vit.patch_embed.grid_size)
-                    if train_extra is not None:
-                        tokens = tokens + train_extra(batch)
-                    texts = batch.texts if train_text_extra is None else \
-                        batch.texts + train_text_extra(batch)
+                    tokens, texts = handed(tokens, batch, train_extra, train_text_extra)
                     logits, evidence = model.run(tokens, texts, batch.text_masks,
                                                  with_evidence=True)
             truth_weight = cfg.target_truth_weight if facts is not None else 1.0
