@@ -1,0 +1,231 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Rooms read from a map image alone: a morphological room segmentation and what it tells.
+
+A dialog says things about the observer's room as a whole ("two doors", "a window on my left",
+"I'm in a corner"). Whether a room has a window, how many doors it has and where a spot lies in
+it are facts about the room's extent, which a ViT at 224 pixels reads poorly (a window is a
+pixel wide there and it cannot tell whose wall it is on). This module reads them from the map at
+its own resolution, as a robot's room segmentation does:
+
+1. Barriers: walls (and windows) on a floor plan drawn in this benchmark's convention, occupied
+   and unknown cells on an occupancy map, and the white outside of a floor plan.
+2. Door gaps are closed by a morphological closing along each axis, a little longer than a
+   door (:data:`DOOR_CLOSING_M`); the free space left falls into connected rooms, and the pixels
+   the closing added are the doorways.
+3. Per room: its doorways, whether a window pixel lies on its walls (floor plans only), and,
+   per spot, the distances to the room's bounding walls; the widest room is the hallway.
+
+:func:`parse_rooms` gives the segmentation; :func:`room_cells` the per-cell labels of a grid
+over the map, in the classes of :mod:`dialoc_ros.model.map_labels`' room facts (window, doors,
+corner/between/middle), which ``model.room_facts`` writes into the map tokens. Nothing here
+knows the generator: it uses the map's pixels and its scale only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dialoc_ros.data.geometry import OCC_UNKNOWN
+import numpy as np
+from scipy import ndimage
+
+# The floor plan's drawing convention (dialoc_ros.data.synth.render draws in it).
+WALL_RGB = (58, 58, 62)
+WINDOW_RGB = (150, 204, 240)
+OCCUPIED_GREY = 100         # an occupancy grey at or under this is occupied (about 60 %)
+DOOR_CLOSING_M = 1.25       # longer than a doorway (0.95 m), shorter than any room or hallway
+WALL_HALF_M = 0.075         # half an inner wall: where no wall is seen behind a room's edge
+WINDOW_REACH_M = 0.2        # a window pixel this near a room's free space is on its wall
+MIN_ROOM_M2 = 1.0           # free regions smaller than this are clutter, not rooms
+MIN_DOOR_M2 = 0.04          # closed gaps smaller than this are not doorways
+FURNITURE_M = 0.35          # thicker than any wall: an occupied square this wide is furniture
+CORNER_M, MIDDLE_M = 1.3, 1.8   # the dialogs' corner and middle rule (dialogs.py)
+
+
+class RoomParseError(ValueError):
+    """A map that cannot be segmented; the message names the map and what is wrong."""
+
+
+@dataclass
+class Rooms:
+    """The rooms of a map: ``member`` [rows, cols] int (0: outside), and per room 1..n."""
+
+    member: np.ndarray         # the room each pixel inside the building belongs to
+    doors: np.ndarray          # int [n + 1]: doorways touching each room (index 0 unused)
+    window: np.ndarray         # bool [n + 1]: a window on the room's walls
+    boxes: np.ndarray          # float [n + 1, 4]: row0, col0, row1, col1, at its walls' centres
+    hallway: int               # the widest room, or 0 where there is none
+    occupancy: bool            # read as an occupancy map (no windows drawn)
+
+    @property
+    def count(self) -> int:
+        """Count the rooms."""
+        return len(self.doors) - 1
+
+
+def is_occupancy(rgb: np.ndarray) -> bool:
+    """Whether an RGB map is an occupancy map: grey everywhere (a floor plan has colour)."""
+    return bool(((rgb[..., 0] == rgb[..., 1]) & (rgb[..., 1] == rgb[..., 2])).all())
+
+
+def _colour(rgb: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
+    return (rgb == np.asarray(colour, np.uint8)).all(axis=-1)
+
+
+def _closed(barrier: np.ndarray, length: int) -> np.ndarray:
+    """Close ``barrier`` along rows and along columns by a line ``length`` long."""
+    pad = length + 1
+    padded = np.pad(barrier, pad, constant_values=True).view(np.uint8)
+    out = np.zeros(padded.shape, bool)
+    for axis in (0, 1):
+        grown = ndimage.maximum_filter1d(padded, length, axis=axis)
+        out |= ndimage.minimum_filter1d(grown, length, axis=axis, origin=-1 + length % 2
+                                        ).astype(bool)
+    return out[pad:-pad, pad:-pad]
+
+
+def _wall_centres(walls: np.ndarray, box: tuple[slice, slice], px_per_m: float
+                  ) -> tuple[float, float, float, float]:
+    """
+    Move a room's free-space box (row0, col0, row1, col1) out to its walls' centre lines.
+
+    Each side moves by half its wall's thickness: the median run of wall pixels behind it
+    (outer walls are drawn thicker than inner ones), or :data:`WALL_HALF_M` where none is seen.
+    """
+    r0, r1, c0, c1 = box[0].start, box[0].stop, box[1].start, box[1].stop
+    reach = int(round(4 * WALL_HALF_M * px_per_m)) + 1
+    h, w = walls.shape
+    strips = (walls[max(r0 - reach, 0):r0, c0:c1][::-1], walls[r1:r1 + reach, c0:c1],
+              walls[r0:r1, max(c0 - reach, 0):c0][:, ::-1].T, walls[r0:r1, c1:c1 + reach].T)
+    half = []
+    for strip in strips:
+        # The run of wall pixels from the room's edge outwards, per column of the strip.
+        runs = np.argmin(np.vstack([strip, np.zeros((1, strip.shape[1]), bool)]), axis=0)
+        runs = runs[runs > 0]
+        half.append(np.median(runs) / 2 if len(runs) else WALL_HALF_M * px_per_m)
+    return r0 - half[0], c0 - half[2], r1 + half[1], c1 + half[3]
+
+
+def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
+    """
+    Segment a map into rooms and read their doorways, windows and walls.
+
+    ``rgb`` is uint8 [rows, cols, 3], as :func:`~dialoc_ros.data.way.map_to_rgb` gives it, at
+    ``px_per_m`` map pixels per metre; ``source`` names it in an error.
+    """
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise RoomParseError(f'{source}: expected an RGB uint8 image, got shape {rgb.shape} '
+                             f'{rgb.dtype}')
+    if not (np.isfinite(px_per_m) and px_per_m > 0):
+        raise RoomParseError(f'{source}: pixels per metre must be positive, got {px_per_m}')
+    occupancy = is_occupancy(rgb)
+    square = max(2, int(round(FURNITURE_M * px_per_m)))
+    if occupancy:
+        grey = rgb[..., 0]
+        outside = grey == OCC_UNKNOWN
+        occupied = grey <= OCCUPIED_GREY
+        # Walls are thin; what a square wider than a wall fits into is furniture (or the wall
+        # it stands against), which bounds the free space but does not split rooms.
+        obstacles = ndimage.binary_opening(occupied, np.ones((square, square), bool))
+        walls = occupied & ~obstacles
+        window = np.zeros(grey.shape, bool)
+    else:
+        white = _colour(rgb, (255, 255, 255))
+        regions, _ = ndimage.label(white)
+        edge = np.unique(np.concatenate([regions[0], regions[-1], regions[:, 0],
+                                         regions[:, -1]]))
+        outside = np.isin(regions, edge[edge > 0])
+        window = _colour(rgb, WINDOW_RGB)
+        walls = _colour(rgb, WALL_RGB) | window
+        obstacles = np.zeros(walls.shape, bool)
+    barrier = walls | outside
+    closed = _closed(barrier, max(2, int(round(DOOR_CLOSING_M * px_per_m))))
+    area = px_per_m ** 2
+    label, n = ndimage.label(~(closed | obstacles))
+    sizes = np.bincount(label.ravel(), minlength=n + 1)
+    keep = sizes >= MIN_ROOM_M2 * area
+    keep[0] = False
+    remap = np.zeros(n + 1, np.int64)
+    remap[keep] = np.arange(1, int(keep.sum()) + 1)
+    label = remap[label]
+    n = int(keep.sum())
+    # Every pixel of the building belongs to its nearest room: furniture, walls and doorways.
+    ir, ic = ndimage.distance_transform_edt(label == 0, return_distances=False,
+                                            return_indices=True)
+    member = label[ir, ic] if n else np.zeros_like(label)
+    member[outside] = 0
+    boxes = np.zeros((n + 1, 4))
+    body = np.where(closed & ~obstacles, 0, member)   # free space and furniture
+    for i, sl in enumerate(ndimage.find_objects(body, max_label=n), start=1):
+        if sl is not None:
+            boxes[i] = _wall_centres(walls, sl, px_per_m)
+    # Doorways: the pixels the closing filled, in pieces large enough to walk through, that
+    # join two rooms (a gap between furniture and a wall touches one).
+    gaps, g = ndimage.label(closed & ~barrier & ~obstacles)
+    gap_sizes = np.bincount(gaps.ravel(), minlength=g + 1)
+    grown = ndimage.grey_dilation(label, size=(3, 3))
+    shrunk = -ndimage.grey_dilation(-np.where(label > 0, label, n + 1), size=(3, 3))
+    doors = np.zeros(n + 1, np.int64)
+    sides: dict[int, set[int]] = {}
+    at = gaps > 0
+    for gap, hi, lo in zip(gaps[at], grown[at], shrunk[at]):
+        if gap_sizes[gap] >= MIN_DOOR_M2 * area:
+            sides.setdefault(int(gap), set()).update(x for x in (int(hi), int(lo))
+                                                     if 0 < x <= n)
+    for rooms in sides.values():
+        if len(rooms) >= 2:
+            for room in rooms:
+                doors[room] += 1
+    windowed = np.zeros(n + 1, bool)
+    if window.any() and n:
+        reach = max(1, int(round(WINDOW_REACH_M * px_per_m)))
+        near = ndimage.grey_dilation(label, size=(2 * reach + 1, 2 * reach + 1))
+        windowed[np.unique(near[window])] = True
+        windowed[0] = False
+    widths = boxes[:, 3] - boxes[:, 1]
+    hallway = int(np.argmax(widths)) if n else 0
+    return Rooms(member, doors, windowed, boxes, hallway, occupancy)
+
+
+# Classes as in dialoc_ros.model.map_labels (WINDOW_CLASSES, DOOR_CLASSES, POSITION_CLASSES).
+def room_cells(rooms: Rooms, grid_hw: tuple[int, int], px_per_m: float) -> np.ndarray:
+    """
+    Label the centres of a ``grid_hw`` grid over the map with its rooms' facts.
+
+    Returns int64 [4, rows, cols]: the room's window (0 outside, 1 none, 2 a window; -1, unknown,
+    on an occupancy map, which draws none), its doorways (0 outside, then 1, 2, 3, 4 or more),
+    the cell's place (0 outside, 1 hallway, 2 corner, 3 between, 4 middle), and the room's
+    number (0 outside, 1 to ``rooms.count``). A centre on a wall, in a doorway or on furniture
+    takes its nearest room.
+    """
+    rows, cols = grid_hw
+    h, w = rooms.member.shape
+    rr, cc = np.meshgrid((np.arange(rows) + 0.5) * h / rows, (np.arange(cols) + 0.5) * w / cols,
+                         indexing='ij')
+    room = rooms.member[rr.astype(int), cc.astype(int)]
+    out = np.zeros((4, rows, cols), np.int64)
+    inside = room > 0
+    out[0][inside] = -1 if rooms.occupancy else 1 + rooms.window[room[inside]]
+    out[1][inside] = np.clip(rooms.doors[room[inside]], 1, 4)
+    box = rooms.boxes[room]
+    walls = np.sort(np.stack([rr - box[..., 0], box[..., 2] - rr, cc - box[..., 1],
+                              box[..., 3] - cc]), axis=0) / px_per_m
+    place = np.where(walls[1] < CORNER_M, 2, np.where(walls[0] > MIDDLE_M, 4, 3))
+    place[room == rooms.hallway] = 1
+    out[2][inside] = place[inside]
+    out[3] = room
+    return out
