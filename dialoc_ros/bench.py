@@ -62,9 +62,11 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
     h, w = model.input_hw
     image = normalise(torch.randint(0, 255, (1, 3, h, w), dtype=torch.uint8))
     limits = (model.config.max_turn_tokens, model.config.max_dialog_tokens)
+    # A model.room_facts model adds its map's room facts (here none: all cells outside).
+    rooms = torch.zeros(1, 3, *model.config.cell_hw, dtype=torch.long)
     with torch.no_grad():
-        encode = _timed(lambda: model.encode_map(image), repeats)
-        encoded = model.encode_map(image)
+        encode = _timed(lambda: model.with_rooms(model.encode_map(image), rooms), repeats)
+        encoded = model.with_rooms(model.encode_map(image), rooms)
         rows = []
         for length in range(1, max_turns + 1):
             state = model.initial_state(encoded)
@@ -77,7 +79,7 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
                 model.heatmap(model.step(encoded, state, f, m))
 
             def recompute(length=length):
-                v = model.encode_map(image)
+                v = model.with_rooms(model.encode_map(image), rooms)
                 f, m = text_encoder(['\n'.join([TURN] * length)], limits[1])
                 model.heatmap(model.step(v, model.initial_state(v), f, m))
             inc, rec = _timed(incremental, repeats), _timed(recompute, repeats)
@@ -130,13 +132,14 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
         masks = torch.ones(batch, turns, tokens, dtype=torch.bool)
         num_turns = torch.full((batch,), turns)
         centres = torch.rand(batch * turns, 2)
+        rooms = torch.zeros(batch, 3, *model_config.cell_hw, dtype=torch.long)
         with torch.no_grad():
             encoded = model.encode_map(maps) if encoder == 'cached' else None
         for precision in precisions:
             def step() -> None:
                 with bf16_autocast(precision == 'bf16', torch.device('cpu')):
-                    logits = model(maps, texts, masks) if encoded is None else \
-                        model.run(encoded, texts, masks)
+                    logits = model(maps, texts, masks, rooms=rooms) if encoded is None else \
+                        model.run(model.with_rooms(encoded, rooms), texts, masks)
                 targets = gaussian_target(centres, torch.full_like(centres, 0.05),
                                           logits.shape[-2:]).view(logits.shape)
                 loss, _ = dialoc_loss(logits.float(), targets, num_turns, 1.0, 1.0)

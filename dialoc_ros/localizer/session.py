@@ -37,6 +37,7 @@ from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
+from dialoc_ros.model.map_labels import room_input
 from dialoc_ros.model.text import TextEncoder
 from dialoc_ros.model.train import pick_device
 import numpy as np
@@ -147,7 +148,11 @@ class LocalizerSession:
         started = time.perf_counter()
         size = self.model.input_hw
         image = resize_map(grid.rgb, size)[None].to(self.device)
-        self._encoded = self.model.encode_map(normalise(image))
+        rooms = None
+        if self.config.model.room_facts:     # read from the map at its own resolution
+            rooms = room_input(grid.rgb, 1.0 / grid.resolution_m, self.config.model.cell_hw,
+                               source=grid.source)[None].to(self.device)
+        self._encoded = self.model.with_rooms(self.model.encode_map(normalise(image)), rooms)
         self.map = grid
         self._cells_hw = (0, 0)
         self.map_encode_s = time.perf_counter() - started

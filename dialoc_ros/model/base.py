@@ -85,6 +85,10 @@ class TurnByTurn(nn.Module):
         """Encode maps [B, 3, rows, cols]; computed once per map."""
         raise NotImplementedError
 
+    def with_rooms(self, tokens: torch.Tensor, rooms: torch.Tensor | None) -> torch.Tensor:
+        """Add the map's parsed room facts to its encoding (``model.room_facts``; else none)."""
+        return tokens
+
     def map_encoder(self) -> nn.Module:
         """Return the module that ``encode_map`` runs (DiaLoc's ViT, LingUNet's ResNet)."""
         raise NotImplementedError
@@ -121,16 +125,18 @@ class TurnByTurn(nn.Module):
         raise NotImplementedError
 
     def forward(self, maps: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor,
-                with_evidence: bool = False):
+                with_evidence: bool = False, rooms: torch.Tensor | None = None):
         """
         Heatmap logits after each turn, [B, T, rows, cols].
 
         ``texts`` [B, T, N, D] and ``text_masks`` [B, T, N] hold the turns; a padded turn has
         one True token so that attention stays defined. In single-shot mode T is 1 and the one
         "turn" is the whole dialog. With ``with_evidence``, also each turn's own evidence
-        logits [B, T, rows, cols] (the Bayes filter's E_t; None for other models).
+        logits [B, T, rows, cols] (the Bayes filter's E_t; None for other models). ``rooms``:
+        the map's parsed room facts, for a ``model.room_facts`` model (:meth:`with_rooms`).
         """
-        return self.run(self.encode_map(maps), texts, text_masks, with_evidence)
+        return self.run(self.with_rooms(self.encode_map(maps), rooms), texts, text_masks,
+                        with_evidence)
 
     def run(self, encoded: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor,
             with_evidence: bool = False):

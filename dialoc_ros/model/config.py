@@ -71,6 +71,15 @@ class ModelConfig:
     # always does), so a turn's evidence depends on the map and its own words only and the
     # filter's sum does all the accumulating.
     state_input: bool = True
+    # DiaLoc: read the rooms from the map itself (dialoc_ros.data.rooms, a morphological room
+    # segmentation at the map's own resolution) and write three facts per heatmap cell into the
+    # map tokens through a linear layer that starts at zero: whether its room has a window, the
+    # room's doors, and corner, between or middle (map_labels.RoomWriter).
+    room_facts: bool = False
+    # With room_facts: every token is also handed the mean of its room's tokens, through a linear
+    # layer that starts at zero (map_labels.RoomPool), so what is seen anywhere in a room reaches
+    # all of it.
+    room_pool: bool = False
     # How turns add up. 'state': the heatmap is read from S_t alone (the paper). 'bayes': the
     # head reads each S_t as that turn's evidence, and the belief is a Bayes filter over turns
     # in log space, B_t = motion_t(B_{t-1}) + E_t, whose motion step (a learnt, text-gated
@@ -94,6 +103,12 @@ class ModelConfig:
             return tuple(self.lingunet_map_hw)  # type: ignore[return-value]
         rows, cols = self.token_hw
         return self.map_detail * rows, self.map_detail * cols
+
+    @property
+    def cell_hw(self) -> tuple[int, int]:
+        """(rows, cols) of a DiaLoc heatmap: 4 x 4 cells per ViT token."""
+        rows, cols = self.token_hw
+        return rows // 4, cols // 4
 
     @property
     def token_hw(self) -> tuple[int, int]:
@@ -120,6 +135,10 @@ class ModelConfig:
                              "model.accumulate='bayes' and no model.plain_map (got "
                              f'{self.arch}, {self.mode}, {self.accumulate}, '
                              f'plain_map={self.plain_map})')
+        if self.room_pool and not self.room_facts:
+            raise ValueError('model.room_pool=true needs model.room_facts=true')
+        if self.room_facts and self.arch != 'dialoc':
+            raise ValueError(f'model.room_facts=true needs model.arch=dialoc, got {self.arch}')
         if self.motion_kernel < 1 or self.motion_kernel % 2 == 0:
             raise ValueError(f'model.motion_kernel must be odd and positive, '
                              f'got {self.motion_kernel}')

@@ -61,6 +61,7 @@ class MapStore:
         self.maps: dict[tuple[str, int, str], torch.Tensor] = {}
         self.ids: dict[tuple[str, int, str], int] = {}
         self._keys: list[tuple[str, int, str]] = []      # by number
+        self._rooms: dict[tuple[str, int, str], torch.Tensor] = {}
 
     def get(self, scan: str, floor: int, style: str) -> torch.Tensor:
         """Return the map of ``scan`` at ``floor`` in ``style`` as uint8 [3, rows, cols]."""
@@ -71,6 +72,22 @@ class MapStore:
             self.ids[key] = len(self.ids)
             self._keys.append(key)
         return self.maps[key]
+
+    def rooms(self, scan: str, floor: int, style: str, cell_hw: tuple[int, int]
+              ) -> torch.Tensor:
+        """
+        Return the room facts read from that map at its own resolution (``model.room_facts``).
+
+        int64 [3, *cell_hw], :func:`~dialoc_ros.model.map_labels.room_input`; computed once.
+        """
+        from dialoc_ros.model.map_labels import room_input
+
+        key = (scan, floor, style)
+        if key not in self._rooms:
+            rgb = map_to_rgb(self.dataset.load_map(scan, floor, style))
+            self._rooms[key] = room_input(rgb, self.dataset.px_per_m(scan, floor), cell_hw,
+                                          source=str(self.dataset.map_path(scan, floor, style)))
+        return self._rooms[key]
 
     def id_of(self, scan: str, floor: int, style: str) -> int:
         """Return the store's number of a map it has loaded (stable for the store's life)."""
@@ -94,6 +111,7 @@ class Sample:
     map_id: int = -1                 # the map's number in the MapStore
     consistent_uv: list[torch.Tensor] | None = None   # per turn [K_t, 2], with facts
     alone_uv: list[torch.Tensor] | None = None        # per turn: where its own facts hold
+    rooms: torch.Tensor | None = None                 # [3, h, w] model.room_facts' input
 
 
 def turn_texts(episode: Episode, paraphrased: bool, max_turns: int) -> list[str]:
@@ -208,8 +226,11 @@ class EpisodeDataset(torch.utils.data.Dataset):
                 consistent = [move(c) for c in consistent]
             if alone is not None:
                 alone = [move(c) for c in alone]
+        rooms = None
+        if self.config.model.room_facts:
+            rooms = self.maps.rooms(e.scan, e.final.floor, style, self.config.model.cell_hw)
         return Sample(index, image, texts, center, sigma, [loc.floor for loc in locations],
-                      self.maps.id_of(e.scan, e.final.floor, style), consistent, alone)
+                      self.maps.id_of(e.scan, e.final.floor, style), consistent, alone, rooms)
 
     def _consistent(self, e: Episode, first: int, alone: bool = False) -> list[torch.Tensor]:
         """
@@ -316,6 +337,7 @@ class Batch:
     consistent_mask: torch.Tensor    # [B, T, K]
     alone_uv: torch.Tensor           # [B, T, K', 2] where each turn alone holds (K' = 0: none)
     alone_mask: torch.Tensor         # [B, T, K']
+    rooms: torch.Tensor              # [B, 3, h, w] model.room_facts' input ([B, 0]: none)
 
     def to(self, device: torch.device) -> 'Batch':
         """Move every tensor to ``device``."""
@@ -343,7 +365,9 @@ def collate(samples: Sequence[Sample]) -> Batch:
                  texts, masks, torch.tensor([len(s.texts) for s in samples]), center, sigma,
                  torch.tensor([s.map_id for s in samples]),
                  *_pad_points([s.consistent_uv for s in samples], turns),
-                 *_pad_points([s.alone_uv for s in samples], turns))
+                 *_pad_points([s.alone_uv for s in samples], turns),
+                 torch.stack([s.rooms for s in samples]) if samples[0].rooms is not None
+                 else torch.zeros(len(samples), 0, dtype=torch.int64))
 
 
 def _pad_points(per_sample: Sequence[list[torch.Tensor] | None], turns: int

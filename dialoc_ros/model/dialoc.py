@@ -48,6 +48,7 @@ from pathlib import Path
 
 from dialoc_ros.model.base import resnet_stages, TurnByTurn
 from dialoc_ros.model.config import ModelConfig
+from dialoc_ros.model.map_labels import RoomPool, RoomWriter
 import torch
 from torch import nn
 import torch.nn.functional as F
@@ -285,6 +286,8 @@ class DiaLoc(TurnByTurn):
             self.start_plain()
         if config.accumulate == 'bayes':
             self.motion = MotionGate(dim, config.motion_kernel)
+        self.room_writer = RoomWriter(dim) if config.room_facts else None
+        self.room_pool = RoomPool(dim) if config.room_pool else None
 
     def load_shallower(self, state: dict[str, torch.Tensor], depth: int) -> None:
         """
@@ -312,6 +315,23 @@ class DiaLoc(TurnByTurn):
         """Encode maps [B, 3, rows, cols] (normalised) to patch tokens V [B, M, C]."""
         tokens = self.vit.forward_features(maps)
         return tokens[:, self.vit.num_prefix_tokens:]
+
+    def with_rooms(self, tokens: torch.Tensor, rooms: torch.Tensor | None) -> torch.Tensor:
+        """
+        Add the room facts parsed from the map (``model.room_facts``) to its tokens V.
+
+        ``rooms`` int64 [B, 3, 4G, 4G'] (:func:`~dialoc_ros.model.map_labels.room_input`); a
+        model without room facts returns ``tokens`` as they are and ignores it.
+        """
+        if self.room_writer is None:
+            return tokens
+        if rooms is None or rooms.numel() == 0:
+            raise ValueError('model.room_facts: this model needs the room facts of its map '
+                             '(map_labels.room_input), and none were given')
+        out = tokens + self.room_writer(rooms).to(tokens.dtype)
+        if self.room_pool is not None:
+            out = out + self.room_pool(tokens, rooms).to(tokens.dtype)
+        return out
 
     def map_encoder(self) -> nn.Module:
         """Return the ViT."""

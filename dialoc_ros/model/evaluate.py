@@ -135,13 +135,14 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
             maps = normalise(batch.maps)
             if data.text_form == 'prefixes':   # single-shot per turn: recompute every prefix
                 logits = torch.cat([model(maps, batch.texts[:, t:t + 1],
-                                          batch.text_masks[:, t:t + 1])
+                                          batch.text_masks[:, t:t + 1], rooms=batch.rooms)
                                     for t in range(batch.texts.shape[1])], dim=1)
             elif map_extra is not None or text_extra is not None:
-                tokens, texts = handed(model.encode_map(maps), batch, map_extra, text_extra)
+                tokens = model.with_rooms(model.encode_map(maps), batch.rooms)
+                tokens, texts = handed(tokens, batch, map_extra, text_extra)
                 logits = model.run(tokens, texts, batch.text_masks)
             else:
-                logits = model(maps, batch.texts, batch.text_masks)
+                logits = model(maps, batch.texts, batch.text_masks, rooms=batch.rooms)
         probs = torch.softmax(logits.float().flatten(-2), -1).view_as(logits)
         samples = [data[int(i)] for i in batch.index]
         episodes = [data.episodes[int(i)] for i in batch.index]

@@ -101,7 +101,8 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
 
     A shallower DiaLoc grows into this one with its extra blocks starting as the identity
     (``DiaLoc.load_shallower``); a DiaLoc-e without ``model.plain_map`` gets the plain map path
-    at zero (``DiaLoc.start_plain``), so the run starts as the loaded model. The text features
+    at zero (``DiaLoc.start_plain``), and one without ``model.room_facts`` or ``model.room_pool``
+    gets those at zero, so the run starts as the loaded model. The text features
     may come from another number of encoder layers (``model.text_layers``): the weights fit,
     and fine-tuning adapts them. Any other
     difference is refused. The file is read once. With ``model.vit_weights`` too, the ViT is
@@ -118,6 +119,10 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     add_plain = config.model.plain_map and not saved.model.plain_map
     if add_plain:
         expected = replace(expected, plain_map=False)
+    add_rooms = config.model.room_facts and not saved.model.room_facts
+    add_pool = config.model.room_pool and not saved.model.room_pool
+    if add_rooms or add_pool:
+        expected = replace(expected, room_facts=saved.model.room_facts, room_pool=False)
     swap = config.model.arch == 'dialoc' and bool(config.model.vit_weights)
     if swap:     # the ViT comes from vit_weights, so the checkpoint's map input size is free
         expected = replace(expected, **{k: getattr(saved.model, k) for k in INPUT_FIELDS})
@@ -129,6 +134,10 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     if add_plain:     # the file has no A: it starts at zero
         model.start_plain()
         state.update({f'plain.{k}': v for k, v in model.plain.state_dict().items()})
+    if add_rooms:     # nor the room facts' writer, which starts at zero too
+        state.update({f'room_writer.{k}': v for k, v in model.room_writer.state_dict().items()})
+    if add_pool:      # nor the room pool, zero as well
+        state.update({f'room_pool.{k}': v for k, v in model.room_pool.state_dict().items()})
     if grow:
         model.load_shallower(state, depth)
     else:
@@ -287,6 +296,10 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                              or config.model.mode == 'single'):
         raise ValueError(f'train.{cfg.oracle_facts[0]} needs multi-turn DiaLoc on one process '
                          '(model.arch=dialoc, model.mode e or i, no torchrun)')
+    if config.model.room_facts and (distributed or cfg.augment):
+        raise ValueError('model.room_facts needs one process and no geometric augmentation '
+                         '(train.augment=false, no torchrun): its room facts are read from '
+                         'the map as it is')
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
     cache_dir.mkdir(parents=True, exist_ok=True)
     cache_path = cache_dir / f'text_{encoder.fingerprint}.pt'
@@ -423,6 +436,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
                         model.encode_map(normalise(batch.maps))
                     if readout is not None:       # the encoder's own tokens feed the read-out
                         cell_logits = readout(tokens, model.vit.patch_embed.grid_size)
+                    tokens = model.with_rooms(tokens, batch.rooms)
                     tokens, texts = handed(tokens, batch, train_extra, train_text_extra)
                     logits, evidence = model.run(tokens, texts, batch.text_masks,
                                                  with_evidence=True)

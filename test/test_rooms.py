@@ -1,0 +1,201 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Rooms read from the map alone (data/rooms.py) and the model.room_facts model that uses them."""
+
+from dataclasses import replace
+
+from dialoc_ros.data.rooms import parse_rooms, room_cells, RoomParseError
+from dialoc_ros.data.synth.buildings import Building, Door, Floor, Item, Rect, Room, Window
+from dialoc_ros.data.synth.observer import load_scenes
+from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
+from dialoc_ros.data.way import map_to_rgb, WayDataset
+from dialoc_ros.model import checkpoint
+from dialoc_ros.model.config import preset
+from dialoc_ros.model.factory import build_model
+from dialoc_ros.model.map_labels import (
+    DOOR_CLASSES, POSITION_CLASSES, room_fact_labels, room_input, WINDOW_CLASSES)
+import numpy as np
+import pytest
+import torch
+
+PX_PER_M = 90.0
+
+
+def _floor() -> tuple[Building, Floor]:
+    """Build a 12 x 6 m floor: a hallway below two rooms, three doors, a window on the kitchen."""
+    hall = Room(0, Rect(0.5, 5.0, 12.5, 7.0), 'hallway')
+    big = Room(1, Rect(0.5, 0.5, 6.5, 5.0), 'bedroom',
+               [Item('wardrobe', 'brown', Rect(0.6, 0.6, 3.6, 1.2), 'n')])
+    small = Room(2, Rect(6.5, 0.5, 12.5, 5.0), 'kitchen')
+    doors = [Door(0, 1, (3.0, 5.0), True), Door(0, 2, (9.0, 5.0), True),
+             Door(1, 2, (6.5, 2.5), False)]
+    tones = {'hallway': (226, 226, 226), 'bedroom': (236, 222, 196), 'kitchen': (214, 230, 206)}
+    floor = Floor(0, Rect(0.5, 0.5, 12.5, 7.0), [hall, big, small], doors,
+                  [Window(2, (8.0, 0.5), (10.0, 0.5))], tones)
+    return Building('scan', PX_PER_M, [floor]), floor
+
+
+def test_rooms_of_a_floor_plan_by_hand():
+    """Check rooms, doorways, the window and the hallway on a floor plan drawn from a plan."""
+    building, floor = _floor()
+    rooms = parse_rooms(map_to_rgb(render_floorplan(building, floor)), PX_PER_M)
+    assert rooms.count == 3 and not rooms.occupancy
+
+    def room_at(x_m, y_m):
+        return rooms.member[int(y_m * PX_PER_M), int(x_m * PX_PER_M)]
+
+    bed, kitchen, hall = room_at(2.0, 3.0), room_at(10.0, 3.0), room_at(6.0, 6.0)
+    assert len({bed, kitchen, hall}) == 3 and 0 not in (bed, kitchen, hall)
+    assert rooms.hallway == hall
+    assert rooms.doors[bed] == 2 and rooms.doors[kitchen] == 2 and rooms.doors[hall] == 2
+    assert rooms.window[kitchen] and not rooms.window[bed] and not rooms.window[hall]
+    assert room_at(0.1, 0.1) == 0                   # outside the building
+    assert room_at(2.0, 0.9) == bed                 # on the wardrobe: still the bedroom
+
+
+def test_room_cells_agree_with_the_generator_labels_by_hand():
+    """Check every cell inside a room against the generator's own labels of the same floor."""
+    building, floor = _floor()
+    want = room_fact_labels(building, floor, (28, 56))
+    for render, facts in ((render_floorplan, (0, 1, 2)), (render_occupancy, (1, 2))):
+        rgb = map_to_rgb(render(building, floor))
+        got = room_cells(parse_rooms(rgb, PX_PER_M), (28, 56), PX_PER_M)
+        inside = want[2] > 0
+        for k in facts:
+            assert (got[k][inside] == want[k][inside]).mean() > 0.97, (render.__name__, k)
+        if render is render_occupancy:              # no window is drawn: unknown, not 'none'
+            assert (got[0][inside] == -1).all()
+    assert WINDOW_CLASSES[want[0, 5, 40]] == 'window' and DOOR_CLASSES[want[1, 5, 40]] == '2 doors'
+    assert POSITION_CLASSES[want[2, 5, 40]] == 'between'
+
+
+def test_room_cells_agree_with_a_benchmark_root(tiny_synth):
+    """Check the parse against the generator's labels on every map of a generated root."""
+    dataset = WayDataset(tiny_synth)
+    scenes = load_scenes(tiny_synth)
+    agree, count = np.zeros((2, 3)), np.zeros((2, 3))
+    for scan, scene in scenes.items():
+        for floor in scene.building.floors:
+            want = room_fact_labels(scene.building, floor, (56, 56))
+            inside = want[2] > 0
+            for s, style in enumerate(('floorplan', 'occupancy')):
+                got = room_input(map_to_rgb(dataset.load_map(scan, floor.level, style)),
+                                 dataset.px_per_m(scan, floor.level), (56, 56)).numpy()
+                for k in range(3):
+                    known = inside & (got[k] >= 0)
+                    agree[s, k] += (got[k][known] == want[k][known]).sum()
+                    count[s, k] += known.sum()
+    share = agree / np.maximum(count, 1)
+    assert (share[0] > 0.95).all(), share                     # floor plans: all three
+    assert count[1, 0] == 0 and (share[1, 1:] > 0.9).all(), share   # occupancy: no windows
+
+
+def test_bad_maps_are_refused_in_one_line():
+    """Check a map that is not RGB uint8, or a scale that is not positive, is named and refused."""
+    with pytest.raises(RoomParseError, match=r'^m\.png: expected an RGB uint8 image'):
+        parse_rooms(np.zeros((4, 4), np.uint8), 10.0, 'm.png')
+    with pytest.raises(RoomParseError, match=r'^m\.png: pixels per metre must be positive'):
+        parse_rooms(np.zeros((4, 4, 3), np.uint8), 0.0, 'm.png')
+    rooms = parse_rooms(np.full((40, 60, 3), 205, np.uint8), 10.0)   # all unknown: no rooms
+    assert rooms.count == 0 and rooms.occupancy and (room_cells(rooms, (8, 8), 10.0) == 0).all()
+    white = np.full((40, 60, 3), 255, np.uint8)
+    white[20, 30] = (200, 40, 40)                   # a floor plan, all outside but a speck
+    assert parse_rooms(white, 10.0).count == 0
+
+
+def test_room_facts_model_starts_as_the_plain_one_and_needs_its_rooms():
+    """Check the writer starts at zero, changes the belief once trained, and is required."""
+    config = preset('test')
+    torch.manual_seed(0)
+    plain = build_model(config.model).eval()
+    rooms_config = replace(config.model, room_facts=True)
+    model = build_model(rooms_config).eval()
+    model.load_state_dict({**model.state_dict(), **plain.state_dict()})
+    maps = torch.randn(2, 3, *model.input_hw)
+    texts = torch.randn(2, 2, 5, config.model.text_dim)
+    masks = torch.ones(2, 2, 5, dtype=torch.bool)
+    rooms = torch.randint(0, 3, (2, 4, *rooms_config.cell_hw))
+    with torch.no_grad():
+        assert torch.allclose(model(maps, texts, masks, rooms=rooms), plain(maps, texts, masks))
+        with pytest.raises(ValueError, match='needs the room facts of its map'):
+            model(maps, texts, masks)
+        torch.nn.init.normal_(model.room_writer.linear.weight)
+        assert not torch.allclose(model(maps, texts, masks, rooms=rooms),
+                                  plain(maps, texts, masks))
+    with pytest.raises(ValueError, match='model.room_facts=true needs model.arch=dialoc'):
+        replace(config.model, arch='lingunet', room_facts=True)
+
+
+def test_room_facts_train_evaluate_and_localize(tiny_synth, tmp_path, text_encoder, capsys):
+    """Train from a plain checkpoint, score it, and run a session on a map with its rooms."""
+    from dialoc_ros.cli import main
+    from dialoc_ros.localizer.maps import from_image
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    plain = tmp_path / 'plain'
+    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(plain),
+                 '--set', 'train.max_turns=2']) == 0
+    out = tmp_path / 'rooms'
+    args = ['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
+            '--set', 'train.max_turns=2', '--set', 'model.room_facts=true',
+            '--set', f'train.init={plain / "best.pt"}']
+    assert main(args) == 0
+    model, config, _ = checkpoint.load(out / 'best.pt')
+    assert config.model.room_facts and model.room_writer.linear.weight.abs().sum() > 0
+    assert main(['eval', '--checkpoint', str(out / 'best.pt'), '--data', str(tiny_synth),
+                 '--split', 'valUnseen', '--out', str(tmp_path / 'eval')]) == 0
+    assert main(args[:-2] + ['--set', 'train.augment=true', '--out', str(tmp_path / 'aug')]) == 2
+    assert 'model.room_facts needs one process and no geometric augmentation' in \
+        capsys.readouterr().err
+    dataset = WayDataset(tiny_synth)
+    episode = dataset.episodes('valUnseen')[0]
+    rgb = map_to_rgb(dataset.load_map(episode.scan, episode.final.floor))
+    session = LocalizerSession(str(out / 'best.pt'), text_encoder=text_encoder)
+    session.set_map(from_image(rgb, 1.0 / dataset.px_per_m(episode.scan, episode.final.floor)))
+    belief = session.add_turn('I am in a room with two doors.')
+    assert np.isfinite(belief.heatmap).all()
+
+
+def test_room_pool_hands_every_token_its_rooms_mean():
+    """Check RoomPool by hand: a token's room is its cells' commonest; outside tokens get 0."""
+    from dialoc_ros.model.map_labels import RoomPool
+
+    pool = RoomPool(2)
+    assert pool(torch.ones(1, 4, 2), torch.zeros(1, 4, 8, 8, dtype=torch.long)).abs().sum() == 0
+    torch.nn.init.eye_(pool.linear.weight)
+    rooms = torch.zeros(1, 4, 8, 8, dtype=torch.long)   # a 2 x 2 token grid of 4 x 4 cells
+    rooms[0, 3, :4, :] = 1                              # the top two tokens: room 1
+    rooms[0, 3, 4:, :4] = 2                             # bottom left: room 2
+    rooms[0, 3, 4:5, 4:] = 2                            # bottom right: 4 of 16 cells in room 2
+    tokens = torch.tensor([[[1.0, 0.0], [3.0, 2.0], [5.0, 5.0], [7.0, 1.0]]])
+    out = pool(tokens, rooms)
+    assert torch.allclose(out, torch.tensor([[[2.0, 1.0], [2.0, 1.0], [5.0, 5.0], [0.0, 0.0]]]))
+
+
+def test_room_pool_needs_room_facts_and_loads_from_a_room_facts_model():
+    """Check model.room_pool's config rule, and that it starts as the model it grew from."""
+    config = preset('test')
+    with pytest.raises(ValueError, match='model.room_pool=true needs model.room_facts=true'):
+        replace(config.model, room_pool=True)
+    torch.manual_seed(0)
+    facts = build_model(replace(config.model, room_facts=True)).eval()
+    pooled = build_model(replace(config.model, room_facts=True, room_pool=True)).eval()
+    pooled.load_state_dict({**pooled.state_dict(), **facts.state_dict()})
+    maps = torch.randn(1, 3, *pooled.input_hw)
+    texts, masks = torch.randn(1, 2, 5, config.model.text_dim), torch.ones(1, 2, 5, dtype=bool)
+    rooms = torch.randint(0, 3, (1, 4, *pooled.config.cell_hw))
+    with torch.no_grad():
+        assert torch.allclose(pooled(maps, texts, masks, rooms=rooms),
+                              facts(maps, texts, masks, rooms=rooms))
