@@ -446,7 +446,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
 
         dataset = WayDataset(data)
         eval_data = build_eval_data(dataset, 'valUnseen', config, text, 'floorplan', True,
-                                    limit=100, progress=False)
+                                    limit=100, progress=False, model=model)
         started = time.perf_counter()
         predict(model, eval_data, torch.device('cpu'), progress=False)
         figures['eval_episodes_per_s'] = round(100 / (time.perf_counter() - started), 2)

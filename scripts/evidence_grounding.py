@@ -66,7 +66,7 @@ def grounding(model, config, dataset: WayDataset, facts: BenchmarkFacts, split: 
     with.
     """
     model.eval()
-    maps = MapStore(dataset, model.input_hw)
+    maps = MapStore(dataset, model.input_hw).use_model(model)
     data = build_eval_data(dataset, split, config, TextEncoder(
         config.model.text_encoder, torch.device('cpu'), config.model.text_layers),
         'floorplan', multi=True, limit=limit, progress=False, maps=maps)

@@ -199,3 +199,79 @@ def test_room_pool_needs_room_facts_and_loads_from_a_room_facts_model():
     with torch.no_grad():
         assert torch.allclose(pooled(maps, texts, masks, rooms=rooms),
                               facts(maps, texts, masks, rooms=rooms))
+
+
+def test_room_reader_trains_reads_and_refuses_bad_weights(tiny_synth, tmp_path):
+    """Train the room reader a little; it names a type per room; bad weights are refused."""
+    from dialoc_ros.model.room_reader import (
+        load_reader_weights, read_room_types, room_crops, RoomReader, train_room_reader, CROP)
+
+    summary = train_room_reader(tiny_synth, tmp_path / 'reader', held_out=tiny_synth, epochs=2,
+                                progress=False)
+    assert summary['rooms'] > 0 and len(summary['history']) == 2
+    assert {'floorplan_acc_pct', 'occupancy_acc_pct'} <= set(summary['history'][-1])
+    reader = RoomReader()
+    load_reader_weights(reader, tmp_path / 'reader' / 'reader.pt')
+    building, floor = _floor()
+    rgb = map_to_rgb(render_floorplan(building, floor))
+    rooms = parse_rooms(rgb, PX_PER_M)
+    assert room_crops(rgb, rooms, PX_PER_M).shape == (3, 3, CROP, CROP)
+    types = read_room_types(reader, rgb, rooms, PX_PER_M)
+    assert types.shape == (4,) and types[0] == 0 and (types[1:] > 0).all()
+    cells = room_input(rgb, PX_PER_M, (28, 56), reader=reader)
+    assert cells.shape == (5, 28, 56)
+    assert torch.equal(cells[4], torch.from_numpy(types)[cells[3]])
+    bad = tmp_path / 'bad.pt'
+    torch.save({'x': torch.zeros(1)}, bad)
+    with pytest.raises(ValueError, match=r'^model.room_reader: .*bad.pt is not a room reader'):
+        load_reader_weights(reader, bad)
+    with pytest.raises(FileNotFoundError, match='model.room_reader: .* not found'):
+        load_reader_weights(reader, tmp_path / 'none.pt')
+
+
+def test_room_types_model_trains_from_a_room_facts_one_and_localizes(tiny_synth, tmp_path,
+                                                                      text_encoder):
+    """model.room_types: starts as the room-facts model, needs the types, runs in a session."""
+    from dialoc_ros.cli import main
+    from dialoc_ros.localizer.maps import from_image
+    from dialoc_ros.localizer.session import LocalizerSession
+    from dialoc_ros.model.room_reader import train_room_reader
+
+    train_room_reader(tiny_synth, tmp_path / 'reader', epochs=1, progress=False)
+    weights = tmp_path / 'reader' / 'reader.pt'
+    config = preset('test')
+    with pytest.raises(ValueError, match='model.room_types=true needs model.room_facts=true'):
+        replace(config.model, room_types=True)
+    with pytest.raises(ValueError, match='model.room_reader needs model.room_types=true'):
+        replace(config.model, room_facts=True, room_reader=str(weights))
+    torch.manual_seed(0)
+    facts = build_model(replace(config.model, room_facts=True)).eval()
+    typed = build_model(replace(config.model, room_facts=True, room_types=True,
+                                room_reader=str(weights))).eval()
+    typed.load_state_dict({**typed.state_dict(), **facts.state_dict()})
+    maps = torch.randn(1, 3, *typed.input_hw)
+    texts, masks = torch.randn(1, 2, 5, config.model.text_dim), torch.ones(1, 2, 5, dtype=bool)
+    rooms = torch.randint(0, 3, (1, 5, *typed.config.cell_hw))
+    with torch.no_grad():
+        assert torch.allclose(typed(maps, texts, masks, rooms=rooms),
+                              facts(maps, texts, masks, rooms=rooms))
+        with pytest.raises(ValueError, match="lack the rooms' types"):
+            typed(maps, texts, masks, rooms=rooms[:, :4])
+    plain = tmp_path / 'facts'
+    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(plain),
+                 '--set', 'train.max_turns=2', '--set', 'model.room_facts=true']) == 0
+    out = tmp_path / 'typed'
+    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
+                 '--set', 'train.max_turns=2', '--set', 'model.room_facts=true',
+                 '--set', 'model.room_types=true', '--set', f'model.room_reader={weights}',
+                 '--set', f'train.init={plain / "best.pt"}']) == 0
+    model, saved, _ = checkpoint.load(out / 'best.pt')
+    reader = torch.load(weights, weights_only=True)
+    assert all(torch.equal(v, model.room_reader.state_dict()[k]) for k, v in reader.items())
+    assert model.room_type_writer.linear.weight.abs().sum() > 0
+    dataset = WayDataset(tiny_synth)
+    episode = dataset.episodes('valUnseen')[0]
+    rgb = map_to_rgb(dataset.load_map(episode.scan, episode.final.floor))
+    session = LocalizerSession(str(out / 'best.pt'), text_encoder=text_encoder)
+    session.set_map(from_image(rgb, 1.0 / dataset.px_per_m(episode.scan, episode.final.floor)))
+    assert np.isfinite(session.add_turn('I am in a kitchen.').heatmap).all()

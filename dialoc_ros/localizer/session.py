@@ -151,7 +151,8 @@ class LocalizerSession:
         rooms = None
         if self.config.model.room_facts:     # read from the map at its own resolution
             rooms = room_input(grid.rgb, 1.0 / grid.resolution_m, self.config.model.cell_hw,
-                               source=grid.source)[None].to(self.device)
+                               source=grid.source, reader=self.model.room_reader
+                               )[None].to(self.device)
         self._encoded = self.model.with_rooms(self.model.encode_map(normalise(image)), rooms)
         self.map = grid
         self._cells_hw = (0, 0)

@@ -80,6 +80,12 @@ class ModelConfig:
     # layer that starts at zero (map_labels.RoomPool), so what is seen anywhere in a room reaches
     # all of it.
     room_pool: bool = False
+    # With room_facts: the room reader (room_reader.py, a CNN on each room's crop of the map at
+    # its own resolution, trained apart and frozen) names every room's type, written into its
+    # cells through a linear layer that starts at zero. room_reader: the reader's weights file
+    # (dialoc room-reader's reader.pt), read when the model is built; a checkpoint holds them.
+    room_types: bool = False
+    room_reader: str = ''
     # How turns add up. 'state': the heatmap is read from S_t alone (the paper). 'bayes': the
     # head reads each S_t as that turn's evidence, and the belief is a Bayes filter over turns
     # in log space, B_t = motion_t(B_{t-1}) + E_t, whose motion step (a learnt, text-gated
@@ -135,8 +141,11 @@ class ModelConfig:
                              "model.accumulate='bayes' and no model.plain_map (got "
                              f'{self.arch}, {self.mode}, {self.accumulate}, '
                              f'plain_map={self.plain_map})')
-        if self.room_pool and not self.room_facts:
-            raise ValueError('model.room_pool=true needs model.room_facts=true')
+        if (self.room_pool or self.room_types) and not self.room_facts:
+            raise ValueError(f'model.{"room_pool" if self.room_pool else "room_types"}=true '
+                             'needs model.room_facts=true')
+        if self.room_reader and not self.room_types:
+            raise ValueError('model.room_reader needs model.room_types=true')
         if self.room_facts and self.arch != 'dialoc':
             raise ValueError(f'model.room_facts=true needs model.arch=dialoc, got {self.arch}')
         if self.motion_kernel < 1 or self.motion_kernel % 2 == 0:

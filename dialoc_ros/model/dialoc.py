@@ -48,7 +48,7 @@ from pathlib import Path
 
 from dialoc_ros.model.base import resnet_stages, TurnByTurn
 from dialoc_ros.model.config import ModelConfig
-from dialoc_ros.model.map_labels import RoomPool, RoomWriter
+from dialoc_ros.model.map_labels import CellWriter, ROOM_CLASSES, RoomPool, RoomWriter
 import torch
 from torch import nn
 import torch.nn.functional as F
@@ -288,6 +288,14 @@ class DiaLoc(TurnByTurn):
             self.motion = MotionGate(dim, config.motion_kernel)
         self.room_writer = RoomWriter(dim) if config.room_facts else None
         self.room_pool = RoomPool(dim) if config.room_pool else None
+        self.room_reader = self.room_type_writer = None
+        if config.room_types:
+            from dialoc_ros.model.room_reader import load_reader_weights, RoomReader
+
+            self.room_reader = RoomReader().requires_grad_(False)
+            if config.room_reader:
+                load_reader_weights(self.room_reader, config.room_reader)
+            self.room_type_writer = CellWriter(dim, (len(ROOM_CLASSES),))
 
     def load_shallower(self, state: dict[str, torch.Tensor], depth: int) -> None:
         """
@@ -331,6 +339,11 @@ class DiaLoc(TurnByTurn):
         out = tokens + self.room_writer(rooms).to(tokens.dtype)
         if self.room_pool is not None:
             out = out + self.room_pool(tokens, rooms).to(tokens.dtype)
+        if self.room_type_writer is not None:
+            if rooms.shape[1] < 5:
+                raise ValueError("model.room_types: the room facts lack the rooms' types "
+                                 "(map_labels.room_input with the model's room_reader)")
+            out = out + self.room_type_writer(rooms[:, 4:5]).to(tokens.dtype)
         return out
 
     def map_encoder(self) -> nn.Module:

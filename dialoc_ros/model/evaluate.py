@@ -210,18 +210,20 @@ def build_eval_data(dataset: WayDataset, split: str, config: Config, encoder: Te
                     style: str, multi: bool, limit: int = 0, cache_path: Path | None = None,
                     maps: MapStore | None = None, progress: bool = True,
                     episodes: list[Episode] | None = None,
-                    episode_ids: Sequence[str] = ()) -> EpisodeDataset:
+                    episode_ids: Sequence[str] = (), model: TurnByTurn | None = None
+                    ) -> EpisodeDataset:
     """
     Episodes of ``split`` (or ``episodes``) with their text features encoded (cached).
 
-    ``episode_ids`` keeps only those episodes (before ``limit``).
+    ``episode_ids`` keeps only those episodes (before ``limit``). ``model`` reads the rooms of
+    a new map store with its room reader (``model.room_types``).
     """
     episodes = dataset.episodes(split) if episodes is None else list(episodes)
     if episode_ids:
         episodes = [e for e in episodes if e.episode_id in set(episode_ids)]
     if limit:
         episodes = episodes[:limit]
-    maps = maps or MapStore(dataset, config.model.input_hw)
+    maps = maps or MapStore(dataset, config.model.input_hw).use_model(model)
     texts = TextCache(encoder, cache_path)
     data = EpisodeDataset(dataset, episodes, config, texts, maps, style,
                           text_form_for(config.model.mode, multi))
@@ -257,7 +259,7 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     cache = cache_dir / f'text_{encoder.fingerprint}_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
                            cache, maps=maps, progress=progress, episodes=episodes,
-                           episode_ids=episode_ids)
+                           episode_ids=episode_ids, model=model)
     decodes = [decode] if isinstance(decode, str) else list(decode)
     started = time.perf_counter()
     beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0],

@@ -256,16 +256,24 @@ class RoomPool(nn.Module):
 
 
 def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
-               source: str = 'map') -> torch.Tensor:
+               source: str = 'map', reader: nn.Module | None = None) -> torch.Tensor:
     """
     Read a map's room facts from its pixels alone, as a ``model.room_facts`` model takes them.
 
     ``rgb`` uint8 [rows, cols, 3] at its own resolution (``px_per_m`` pixels per metre);
     returns int64 [4, *cell_hw]: three labels in the classes of ``FACT_SIZES`` (``IGNORE`` where
     the map cannot show a fact, the window on occupancy maps), then the cell's room number (0
-    outside), as :func:`dialoc_ros.data.rooms.room_cells` gives them.
+    outside), as :func:`dialoc_ros.data.rooms.room_cells` gives them. With a ``reader``
+    (``model.room_types``' :class:`~dialoc_ros.model.room_reader.RoomReader`), a fifth channel:
+    the room's type as the reader names it (``ROOM_CLASSES``; 0 outside).
     """
     from dialoc_ros.data.rooms import parse_rooms, room_cells
 
     rooms = parse_rooms(rgb, px_per_m, source)
-    return torch.from_numpy(room_cells(rooms, cell_hw, px_per_m))
+    cells = room_cells(rooms, cell_hw, px_per_m)
+    if reader is not None:
+        from dialoc_ros.model.room_reader import read_room_types
+
+        types = read_room_types(reader, rgb, rooms, px_per_m)
+        cells = np.concatenate([cells, types[cells[3]][None]])
+    return torch.from_numpy(cells)

@@ -121,8 +121,12 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
         expected = replace(expected, plain_map=False)
     add_rooms = config.model.room_facts and not saved.model.room_facts
     add_pool = config.model.room_pool and not saved.model.room_pool
-    if add_rooms or add_pool:
-        expected = replace(expected, room_facts=saved.model.room_facts, room_pool=False)
+    add_types = config.model.room_types and not saved.model.room_types
+    if add_rooms or add_pool or add_types:
+        expected = replace(expected, room_facts=not add_rooms and config.model.room_facts,
+                           room_pool=not add_pool and config.model.room_pool,
+                           room_types=not add_types and config.model.room_types,
+                           room_reader='')
     swap = config.model.arch == 'dialoc' and bool(config.model.vit_weights)
     if swap:     # the ViT comes from vit_weights, so the checkpoint's map input size is free
         expected = replace(expected, **{k: getattr(saved.model, k) for k in INPUT_FIELDS})
@@ -138,6 +142,10 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
         state.update({f'room_writer.{k}': v for k, v in model.room_writer.state_dict().items()})
     if add_pool:      # nor the room pool, zero as well
         state.update({f'room_pool.{k}': v for k, v in model.room_pool.state_dict().items()})
+    if add_types:     # the room reader as model.room_reader loaded it, its writer at zero
+        for name in ('room_reader', 'room_type_writer'):
+            state.update({f'{name}.{k}': v
+                          for k, v in getattr(model, name).state_dict().items()})
     if grow:
         model.load_shallower(state, depth)
     else:
@@ -313,7 +321,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         if main:
             print(f'starting from the weights of {checkpoint.resolve(cfg.init)}'
                   + (f', the ViT from {config.model.vit_weights}' if swapped else ''))
-    maps = MapStore(dataset, model.input_hw)
+    maps = MapStore(dataset, model.input_hw).use_model(model)
     readout = map_facts = writer = train_extra = text_writer = train_text_extra = None
     if cfg.map_aux_weight or cfg.oracle_map_facts:
         map_facts = MapFactTargets(data_root, maps, cell_grid(model.vit))
@@ -341,7 +349,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             train_data.texts = texts
     val_style = 'floorplan' if cfg.map_style == 'mixed' else cfg.map_style
     select_dataset = WayDataset(cfg.select_root) if cfg.select_root else dataset
-    val_maps = maps if select_dataset is dataset else MapStore(select_dataset, model.input_hw)
+    val_maps = maps if select_dataset is dataset else \
+        MapStore(select_dataset, model.input_hw).use_model(model)
     val_data = build_eval_data(select_dataset, cfg.select_split, config, encoder, val_style,
                                multi=config.model.mode != 'single', limit=cfg.val_limit,
                                cache_path=cache_path if main else None, maps=val_maps,

@@ -1,0 +1,204 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The room reader: a small CNN that names a room's type from its crop of the map.
+
+A dialog's first turn usually names the room ("I'm in a kitchen"), and the type is read from
+the furniture drawn in the room: a stove, a bed, a toilet. At the ViT's 224 pixels those glyphs
+are a few pixels wide; here each room that :func:`dialoc_ros.data.rooms.parse_rooms` finds is
+cut out of the map at its own resolution, resized to ``CROP`` x ``CROP`` and classified into
+``ROOM_CLASSES``. ``model.room_types`` writes the predicted type into every cell of the room
+(beside ``model.room_facts``); the reader is trained apart (:func:`train_room_reader`, on a
+synthetic root's training buildings, whose generator knows each room's type) and frozen.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import time
+
+from dialoc_ros.data.rooms import parse_rooms, Rooms
+from dialoc_ros.model.map_labels import ROOM_CLASSES
+import numpy as np
+import torch
+from torch import nn
+import torch.nn.functional as F
+
+CROP = 96                   # pixels of a room's crop, each side
+MARGIN_M = 0.3              # the crop reaches this far past the room's walls
+
+
+class RoomReader(nn.Module):
+    """Room crops uint8 [B, 3, CROP, CROP] to room-type logits [B, len(ROOM_CLASSES)]."""
+
+    def __init__(self, width: int = 32):
+        super().__init__()
+        layers, c = [], 3
+        for out in (width, 2 * width, 3 * width, 4 * width):
+            layers += [nn.Conv2d(c, out, 3, stride=2, padding=1), nn.ReLU(),
+                       nn.Conv2d(out, out, 3, padding=1), nn.ReLU()]
+            c = out
+        self.net = nn.Sequential(*layers)
+        self.head = nn.Linear(c, len(ROOM_CLASSES))
+
+    def forward(self, crops: torch.Tensor) -> torch.Tensor:
+        """Classify each crop."""
+        x = self.net(crops.float().div(127.5).sub(1.0))
+        return self.head(x.mean((2, 3)))
+
+
+def room_crops(rgb: np.ndarray, rooms: Rooms, px_per_m: float) -> torch.Tensor:
+    """Cut every room of ``rooms`` out of ``rgb`` [rows, cols, 3]: uint8 [count, 3, CROP, CROP]."""
+    h, w = rgb.shape[:2]
+    image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float()
+    margin = MARGIN_M * px_per_m
+    crops = []
+    for r0, c0, r1, c1 in rooms.boxes[1:]:
+        r0, c0 = max(int(r0 - margin), 0), max(int(c0 - margin), 0)
+        r1, c1 = min(int(np.ceil(r1 + margin)), h), min(int(np.ceil(c1 + margin)), w)
+        piece = image[:, r0:max(r1, r0 + 1), c0:max(c1, c0 + 1)][None]
+        crops.append(F.interpolate(piece, size=(CROP, CROP), mode='area'
+                                   if min(piece.shape[-2:]) >= CROP else 'bilinear')[0])
+    if not crops:
+        return torch.zeros(0, 3, CROP, CROP, dtype=torch.uint8)
+    return torch.stack(crops).round().clamp(0, 255).to(torch.uint8)
+
+
+@torch.no_grad()
+def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
+                    px_per_m: float) -> np.ndarray:
+    """Name each room's type: int64 [count + 1] indices into ``ROOM_CLASSES`` (0: no room)."""
+    out = np.zeros(rooms.count + 1, np.int64)
+    if rooms.count:
+        was = reader.training
+        reader.eval()
+        logits = reader(room_crops(rgb, rooms, px_per_m).to(next(reader.parameters()).device))
+        reader.train(was)
+        logits[:, 0] = -torch.inf               # every parsed room is a room, not 'outside'
+        out[1:] = logits.argmax(1).cpu().numpy()
+    return out
+
+
+def load_reader_weights(reader: RoomReader, path: Path | str) -> None:
+    """Load :func:`train_room_reader`'s ``reader.pt`` into ``reader`` (one line if it fails)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f'model.room_reader: {path} not found')
+    try:
+        reader.load_state_dict(torch.load(path, map_location='cpu', weights_only=True))
+    except (RuntimeError, ValueError, OSError) as e:
+        raise ValueError(f"model.room_reader: {path} is not a room reader's weights "
+                         f'({str(e).strip().splitlines()[0][:160]})') from None
+
+
+def _labelled_crops(root: Path | str, split: str, buildings: int | None, styles: tuple[str, ...]
+                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Crops of every parsed room of a synthetic root's split, with the generator's type."""
+    from dialoc_ros.data.synth.observer import load_scenes
+    from dialoc_ros.data.way import map_to_rgb, WayDataset
+
+    dataset = WayDataset(root)
+    summary = json.loads((Path(root) / 'summary.json').read_text(encoding='utf-8'))
+    scans = summary['buildings'][split][:buildings]
+    scenes = load_scenes(root, scans)
+    crops, labels, style_of = [], [], []
+    for scan in scans:
+        building = scenes[scan].building
+        for floor in building.floors:
+            px_per_m = dataset.px_per_m(scan, floor.level)
+            for s, style in enumerate(styles):
+                rgb = map_to_rgb(dataset.load_map(scan, floor.level, style))
+                rooms = parse_rooms(rgb, px_per_m)
+                keep, types = [], []
+                for i, (r0, c0, r1, c1) in enumerate(rooms.boxes[1:]):
+                    x, y = (c0 + c1) / 2 / px_per_m, (r0 + r1) / 2 / px_per_m
+                    room = next((r for r in floor.rooms if r.rect.x0 <= x < r.rect.x1
+                                 and r.rect.y0 <= y < r.rect.y1), None)
+                    if room is not None:
+                        keep.append(i)
+                        types.append(ROOM_CLASSES.index(room.room_type))
+                if keep:
+                    crops.append(room_crops(rgb, rooms, px_per_m)[keep])
+                    labels += types
+                    style_of += [s] * len(keep)
+    return torch.cat(crops), torch.tensor(labels), torch.tensor(style_of)
+
+
+def train_room_reader(root: Path | str, out: Path | str, held_out: Path | str | None = None,
+                      buildings: int | None = None, epochs: int = 8, seed: int = 0,
+                      lr: float = 2e-3, batch_size: int = 64, threads: int = 0,
+                      progress: bool = True) -> dict:
+    """
+    Train a :class:`RoomReader` on the rooms of ``root``'s training buildings, both map styles.
+
+    Crops are flipped and turned by quarter turns at random (a room's type does not change).
+    ``held_out`` (another synthetic root) is scored after every epoch on its valUnseen rooms,
+    per style. Writes ``OUT/reader.pt`` (the weights) and ``OUT/summary.json``; returns it.
+    """
+    if threads:
+        torch.set_num_threads(threads)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    styles = ('floorplan', 'occupancy')
+    started = time.time()
+    x, y, _ = _labelled_crops(root, 'train', buildings, styles)
+    test = _labelled_crops(held_out, 'valUnseen', None, styles) if held_out else None
+    torch.manual_seed(seed)
+    reader = RoomReader()
+    optimiser = torch.optim.AdamW(reader.parameters(), lr=lr, weight_decay=1e-4)
+    steps = epochs * ((len(x) + batch_size - 1) // batch_size)
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, lr, total_steps=steps,
+                                                   pct_start=0.1)
+    rng = torch.Generator().manual_seed(seed)
+    history = []
+    for epoch in range(epochs):
+        reader.train()
+        order = torch.randperm(len(x), generator=rng)
+        total = 0.0
+        for i in range(0, len(x), batch_size):
+            idx = order[i:i + batch_size]
+            crops = torch.rot90(x[idx], int(torch.randint(4, (1,), generator=rng)), (2, 3))
+            if torch.rand(1, generator=rng) < 0.5:
+                crops = crops.flip(3)
+            loss = F.cross_entropy(reader(crops), y[idx])
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            schedule.step()
+            total += float(loss.detach()) * len(idx)
+        row = {'epoch': epoch + 1, 'loss': round(total / len(x), 4)}
+        if test is not None:
+            row.update(score_reader(reader, *test, styles))
+        history.append(row)
+        if progress:
+            print(json.dumps(row), flush=True)
+    torch.save(reader.state_dict(), out / 'reader.pt')
+    summary = {'root': str(root), 'held_out': str(held_out or ''), 'rooms': len(x),
+               'held_out_rooms': len(test[0]) if test else 0, 'epochs': epochs, 'seed': seed,
+               'seconds': round(time.time() - started, 1), 'history': history}
+    (out / 'summary.json').write_text(json.dumps(summary, indent=1), encoding='utf-8')
+    return summary
+
+
+@torch.no_grad()
+def score_reader(reader: RoomReader, x: torch.Tensor, y: torch.Tensor, style: torch.Tensor,
+                 styles: tuple[str, ...]) -> dict[str, float]:
+    """Room-type accuracy (%) of ``reader`` on labelled crops, per map style."""
+    reader.eval()
+    pred = torch.cat([reader(x[i:i + 256]).argmax(1) for i in range(0, len(x), 256)])
+    right = (pred == y).float()
+    return {f'{name}_acc_pct': round(100.0 * float(right[style == s].mean()), 1)
+            for s, name in enumerate(styles) if (style == s).any()}
