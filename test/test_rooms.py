@@ -229,8 +229,7 @@ def test_room_reader_trains_reads_and_refuses_bad_weights(tiny_synth, tmp_path):
         load_reader_weights(reader, tmp_path / 'none.pt')
 
 
-def test_room_types_model_trains_from_a_room_facts_one_and_localizes(tiny_synth, tmp_path,
-                                                                      text_encoder):
+def test_room_types_model_trains_and_localizes(tiny_synth, tmp_path, text_encoder):
     """model.room_types: starts as the room-facts model, needs the types, runs in a session."""
     from dialoc_ros.cli import main
     from dialoc_ros.localizer.maps import from_image
