@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import fields, replace
+import json
 import os
 from pathlib import Path
 import sys
@@ -225,6 +226,20 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     print(f'pre-trained on {summary["maps"]} maps in {summary["seconds"]} s; held out: '
           f'{summary["final"]["held_out"]}; weights {summary["weights"]} '
           f'(dialoc train --set model.vit_weights={summary["weights"]})')
+    return 0
+
+
+def cmd_room_reader(args: argparse.Namespace) -> int:
+    """Train the room reader (model.room_types) on a synthetic root's rooms, both map styles."""
+    from dialoc_ros.model.room_reader import train_room_reader
+
+    summary = train_room_reader(args.data, args.out, held_out=args.held_out,
+                                buildings=args.buildings or None, epochs=args.epochs,
+                                seed=args.seed, threads=args.threads, progress=not args.quiet)
+    last = summary['history'][-1]
+    print(f'trained on {summary["rooms"]} rooms in {summary["seconds"]} s; last epoch: '
+          f'{json.dumps(last)}; weights {Path(args.out) / "reader.pt"} (dialoc train --set '
+          f'model.room_types=true --set model.room_reader={Path(args.out) / "reader.pt"})')
     return 0
 
 
@@ -552,6 +567,20 @@ def add_pretrain(sub: Subparsers) -> None:
                        else f'(default {f.default})')
 
 
+def add_room_reader(sub: Subparsers) -> None:
+    """``dialoc room-reader``."""
+    p = _command(sub, 'room-reader', cmd_room_reader,
+                 "train the room reader that names each room's type from the map", DATA, QUIET)
+    p.add_argument('--out', required=True, help='folder for reader.pt and summary.json')
+    p.add_argument('--held-out', metavar='ROOT',
+                   help='a synthetic root whose valUnseen rooms are scored after each epoch')
+    p.add_argument('--buildings', type=int, default=0,
+                   help='the first N training buildings (default: all)')
+    p.add_argument('--epochs', type=int, default=8, help='(default 8)')
+    p.add_argument('--seed', type=int, default=0, help='(default 0)')
+    p.add_argument('--threads', type=int, default=0, help="torch threads (default: torch's)")
+
+
 def add_eval(sub: Subparsers) -> None:
     """``dialoc eval``."""
     p = _command(sub, 'eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)',
@@ -692,7 +721,8 @@ def add_demo(sub: Subparsers) -> None:
 # an ``add_<name>`` and a line here.
 COMMANDS: tuple[Callable[[Subparsers], None], ...] = (
     add_synth, add_score, add_baseline, add_show, add_train, add_average, add_pretrain,
-    add_eval, add_tables, add_localize, add_bag, add_coop, add_bench, add_soak, add_demo)
+    add_room_reader, add_eval, add_tables, add_localize, add_bag, add_coop, add_bench, add_soak,
+    add_demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

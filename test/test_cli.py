@@ -22,8 +22,8 @@ import sys
 from dialoc_ros.cli import build_parser, main
 import pytest
 
-SUBCOMMANDS = ('synth', 'score', 'baseline', 'show', 'train', 'pretrain', 'eval', 'tables',
-               'localize', 'bag', 'demo')
+SUBCOMMANDS = ('synth', 'score', 'baseline', 'show', 'train', 'pretrain', 'room-reader', 'eval',
+               'tables', 'localize', 'bag', 'demo')
 
 
 def _dialoc() -> list[str]:
