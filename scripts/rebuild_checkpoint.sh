@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Rebuild the bundled DiaLoc-e checkpoint (the tiny-cpu-bayes recipe: 3 epochs, then resumed to
 # 5 under a 5-epoch cosine, a warm restart; the selection kept epoch 4; then one epoch with the
-# map encoder trained; then one more such epoch on 600 other buildings; then one on 600 more).
+# map encoder trained; then one more such epoch on 600 other buildings; then one on 600 more;
+# then one with the rooms read from the map).
 # On a 2-core CPU in fp32 the text features take about 15 minutes and an epoch about 30
 # minutes. The bundled run trained its first two epochs under a 4-epoch schedule and was
 # resumed for the third with train.epochs=3, so this script's 3-epoch first stage is close to
@@ -22,7 +23,10 @@
 #      about 45 minutes on 2 threads);
 #   7. that checkpoint fine-tuned once more the same way on another fresh benchmark, seed 102
 #      (600 buildings, 15,000 dialogs; training seed 4, 977 steps, about 40 minutes on 2
-#      threads), the result into the package.
+#      threads);
+#   8. the room reader, trained on seed 104's rooms, and that checkpoint fine-tuned one epoch
+#      on seed 104 with the rooms read from the map (model.room_facts, model.room_types), the
+#      result into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -80,6 +84,22 @@ fine_tune data/train100 runs/ft_enc runs/bayes_post/best.pt 1 --set model.vit_we
 fine_tune data/train101 runs/ft_enc101 runs/ft_enc/best.pt 2 --set train.train_limit=15000 "$@"
 # Last, on seed 102's 600 buildings, which no earlier stage saw.
 fine_tune data/train102 runs/ft_enc102 runs/ft_enc101/best.pt 4 "$@"
+# Then the rooms read from the map (issue 18's thirty-second round): the room reader trained on
+# the rooms of seed 104's first 300 training buildings (both map styles, 8 epochs, about 25
+# minutes), and that stage-4 checkpoint fine-tuned one epoch with the parsed room facts and the
+# reader's room types written into its map tokens, its ViT frozen (lr 1e-3, the evidence loss
+# at 1.0, training seed 6; 980 steps, about 20 minutes on 2 threads).
+[ -f data/train104/summary.json ] || .venv/bin/dialoc synth --out data/train104 --seed 104 \
+  --train-buildings 600 --train-episodes 15000 --val-seen-episodes 100 \
+  --val-unseen-buildings 2 --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10
+.venv/bin/dialoc room-reader --data data/train104 --out runs/reader --held-out data/synth3 \
+  --buildings 300 --epochs 8 --seed 0 --threads 1
+.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train104 --out runs/PT \
+  --set train.init=runs/ft_enc102/best.pt --set train.encoder_lr_scale=0 --set train.epochs=1 \
+  --set train.seed=6 --set train.evidence_weight=1.0 --set train.lr=1e-3 \
+  --set model.room_facts=true --set model.room_types=true \
+  --set model.room_reader=runs/reader/reader.pt --set train.warmup_steps=200 \
+  --set train.paraphrase_p=0 --set train.select_root=data/synth3 --set train.threads=2 "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/ft_enc102/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/PT/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

@@ -16,11 +16,14 @@
 
 from dataclasses import replace
 
+from dialoc_ros.data.synth.buildings import make_building, scan_name
+from dialoc_ros.data.synth.render import render_floorplan
+from dialoc_ros.data.way import map_to_rgb
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.config import preset, PretrainConfig
-from dialoc_ros.model.data import normalise
-from dialoc_ros.model.map_labels import ROOM_CLASSES
-from dialoc_ros.model.pretrain import make_maps
+from dialoc_ros.model.data import normalise, resize_map
+from dialoc_ros.model.map_labels import floor_labels, ROOM_CLASSES, room_input
+from dialoc_ros.model.pretrain import _STREAM
 import numpy as np
 import pytest
 import torch
@@ -41,18 +44,32 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
     assert (config.model.arch, config.model.mode, config.model.accumulate) == \
         ('dialoc', 'e', 'bayes')
     recipe = preset('tiny-cpu-bayes')
-    assert replace(config.model, vit_weights='') == recipe.model
-    # scripts/rebuild_checkpoint.sh's overrides of the preset: 3 epochs, resumed to 5 (epoch 4
-    # kept), then that checkpoint fine-tuned one epoch with its map encoder trained (seed 1,
-    # lr 2e-4, the encoder at a tenth), then that one fine-tuned again the same way on the
-    # first 15,000 dialogs of the 600-building seed-101 benchmark (seed 2), then once more on
-    # the 600 buildings of seed 102 (seed 4); selection on the seed-3 benchmark, no paraphrases.
-    assert config.train.target == 'posterior' and config.train.encoder_lr_scale == 0.1
-    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 4, 0.0)
+    # It reads the rooms from the map: the parsed room facts and the room reader's types.
+    assert config.model.room_facts and config.model.room_types and not config.model.room_pool
+    assert model.room_reader is not None and not model.room_reader.training
+    assert replace(config.model, vit_weights='', room_facts=False, room_types=False,
+                   room_reader='') == recipe.model
+    # scripts/rebuild_checkpoint.sh's last stage: the stage-4 checkpoint (the preset, then
+    # fine-tunes with the map encoder trained on seeds 100, 101 and 102) fine-tuned one epoch
+    # on seed 104 with the rooms read from the map, its ViT frozen (lr 1e-3, the evidence loss
+    # at 1, training seed 6); selection on the seed-3 benchmark, no paraphrases.
+    assert config.train.target == 'posterior' and config.train.encoder_lr_scale == 0
+    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 6, 0.0)
     assert (config.train.train_skip, config.train.train_limit) == (0, 0)
-    assert config.train.lr == 2e-4 and config.train.init and meta['epoch'] == 1
+    assert config.train.lr == 1e-3 and config.train.evidence_weight == 1.0
+    assert config.train.init and meta['epoch'] == 1
     assert config.train.select_root == 'data/synth3' and config.train.select_decode == 'acc5'
     assert not model.training and {'epoch', 'metrics', 'versions'} <= set(meta)
+
+
+def _floors(count: int):
+    """Yield (building, floor) of the first ``count`` buildings of the pre-training stream."""
+    for index in range(count):
+        rng = np.random.default_rng([_BUILDINGS.seed, _STREAM, index])
+        name = scan_name(rng)
+        building = make_building(rng, name, 2 if rng.random() < _BUILDINGS.two_floor_share else 1)
+        for floor in building.floors:
+            yield building, floor
 
 
 def room_name_lift(model, text_encoder, buildings: int = 6) -> np.ndarray:
@@ -64,10 +81,13 @@ def room_name_lift(model, text_encoder, buildings: int = 6) -> np.ndarray:
     """
     lifts = []
     grid = tuple(4 * g for g in model.vit.patch_embed.grid_size)      # the heatmap's cells
-    maps, labels = make_maps(_BUILDINGS, model.input_hw, grid, 0, buildings)
-    for image, label in zip(maps[::2], labels[::2]):   # the floor plans; occupancy between
-        encoded = model.encode_map(normalise(image[None]))
-        rooms = label[0].numpy()
+    for building, floor in _floors(buildings):
+        rgb = map_to_rgb(render_floorplan(building, floor))
+        parsed = room_input(rgb, building.px_per_m, grid, reader=model.room_reader)[None] \
+            if model.config.room_facts else None
+        encoded = model.with_rooms(model.encode_map(normalise(resize_map(rgb, model.input_hw)
+                                                              [None])), parsed)
+        rooms = floor_labels(building, floor, grid)[0]
         inside = rooms > 0
         names = sorted({ROOM_CLASSES[i] for i in np.unique(rooms[inside])} - {'hallway'})
         for name in names:
