@@ -184,21 +184,27 @@ def test_room_pool_hands_every_token_its_rooms_mean():
     assert torch.allclose(out, torch.tensor([[[2.0, 1.0], [2.0, 1.0], [5.0, 5.0], [0.0, 0.0]]]))
 
 
+def _grown_starts_as_base(base, grown, channels: int):
+    """Check a model ``grown`` from ``base``, with its weights, computes what ``base`` does."""
+    torch.manual_seed(0)
+    small, big = build_model(base).eval(), build_model(grown).eval()
+    big.load_state_dict({**big.state_dict(), **small.state_dict()})
+    maps = torch.randn(1, 3, *big.input_hw)
+    texts, masks = torch.randn(1, 2, 5, base.text_dim), torch.ones(1, 2, 5, dtype=bool)
+    rooms = torch.randint(0, 3, (1, channels, *big.config.cell_hw))
+    with torch.no_grad():
+        assert torch.allclose(big(maps, texts, masks, rooms=rooms),
+                              small(maps, texts, masks, rooms=rooms))
+    return big, (maps, texts, masks, rooms)
+
+
 def test_room_pool_needs_room_facts_and_loads_from_a_room_facts_model():
     """Check model.room_pool's config rule, and that it starts as the model it grew from."""
     config = preset('test')
     with pytest.raises(ValueError, match='model.room_pool=true needs model.room_facts=true'):
         replace(config.model, room_pool=True)
-    torch.manual_seed(0)
-    facts = build_model(replace(config.model, room_facts=True)).eval()
-    pooled = build_model(replace(config.model, room_facts=True, room_pool=True)).eval()
-    pooled.load_state_dict({**pooled.state_dict(), **facts.state_dict()})
-    maps = torch.randn(1, 3, *pooled.input_hw)
-    texts, masks = torch.randn(1, 2, 5, config.model.text_dim), torch.ones(1, 2, 5, dtype=bool)
-    rooms = torch.randint(0, 3, (1, 4, *pooled.config.cell_hw))
-    with torch.no_grad():
-        assert torch.allclose(pooled(maps, texts, masks, rooms=rooms),
-                              facts(maps, texts, masks, rooms=rooms))
+    _grown_starts_as_base(replace(config.model, room_facts=True),
+                          replace(config.model, room_facts=True, room_pool=True), 4)
 
 
 def test_room_reader_trains_reads_and_refuses_bad_weights(tiny_synth, tmp_path):
@@ -243,19 +249,11 @@ def test_room_types_model_trains_and_localizes(tiny_synth, tmp_path, text_encode
         replace(config.model, room_types=True)
     with pytest.raises(ValueError, match='model.room_reader needs model.room_types=true'):
         replace(config.model, room_facts=True, room_reader=str(weights))
-    torch.manual_seed(0)
-    facts = build_model(replace(config.model, room_facts=True)).eval()
-    typed = build_model(replace(config.model, room_facts=True, room_types=True,
-                                room_reader=str(weights))).eval()
-    typed.load_state_dict({**typed.state_dict(), **facts.state_dict()})
-    maps = torch.randn(1, 3, *typed.input_hw)
-    texts, masks = torch.randn(1, 2, 5, config.model.text_dim), torch.ones(1, 2, 5, dtype=bool)
-    rooms = torch.randint(0, 3, (1, 5, *typed.config.cell_hw))
-    with torch.no_grad():
-        assert torch.allclose(typed(maps, texts, masks, rooms=rooms),
-                              facts(maps, texts, masks, rooms=rooms))
-        with pytest.raises(ValueError, match="lack the rooms' types"):
-            typed(maps, texts, masks, rooms=rooms[:, :4])
+    typed, (maps, texts, masks, rooms) = _grown_starts_as_base(
+        replace(config.model, room_facts=True),
+        replace(config.model, room_facts=True, room_types=True, room_reader=str(weights)), 5)
+    with torch.no_grad(), pytest.raises(ValueError, match="lack the rooms' types"):
+        typed(maps, texts, masks, rooms=rooms[:, :4])
     plain = tmp_path / 'facts'
     assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(plain),
                  '--set', 'train.max_turns=2', '--set', 'model.room_facts=true']) == 0
