@@ -22,8 +22,9 @@ from dialoc_ros.data.way import map_to_rgb
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.config import preset, PretrainConfig
 from dialoc_ros.model.data import normalise, resize_map
-from dialoc_ros.model.map_labels import floor_labels, ROOM_CLASSES, room_input
+from dialoc_ros.model.map_labels import floor_labels, ROOM_CLASSES
 from dialoc_ros.model.pretrain import _STREAM
+from dialoc_ros.model.room_reader import room_input
 import numpy as np
 import pytest
 import torch

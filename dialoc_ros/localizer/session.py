@@ -37,7 +37,7 @@ from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
-from dialoc_ros.model.map_labels import room_input
+from dialoc_ros.model.room_reader import room_input
 from dialoc_ros.model.text import TextEncoder
 from dialoc_ros.model.train import pick_device
 import numpy as np

@@ -84,10 +84,10 @@ class MapStore:
         """
         Return the room facts read from that map at its own resolution (``model.room_facts``).
 
-        int64 [4 or 5, *cell_hw], :func:`~dialoc_ros.model.map_labels.room_input` (with the
+        int64 [4 or 5, *cell_hw], :func:`~dialoc_ros.model.room_reader.room_input` (with the
         reader :meth:`use_model` gave); computed once.
         """
-        from dialoc_ros.model.map_labels import room_input
+        from dialoc_ros.model.room_reader import room_input
 
         key = (scan, floor, style)
         if key not in self._rooms:

@@ -328,21 +328,21 @@ class DiaLoc(TurnByTurn):
         """
         Add the room facts parsed from the map (``model.room_facts``) to its tokens V.
 
-        ``rooms`` int64 [B, 3, 4G, 4G'] (:func:`~dialoc_ros.model.map_labels.room_input`); a
+        ``rooms`` int64 [B, 4 or 5, 4G, 4G'] (``room_reader.room_input``); a
         model without room facts returns ``tokens`` as they are and ignores it.
         """
         if self.room_writer is None:
             return tokens
         if rooms is None or rooms.numel() == 0:
             raise ValueError('model.room_facts: this model needs the room facts of its map '
-                             '(map_labels.room_input), and none were given')
+                             '(room_reader.room_input), and none were given')
         out = tokens + self.room_writer(rooms).to(tokens.dtype)
         if self.room_pool is not None:
             out = out + self.room_pool(tokens, rooms).to(tokens.dtype)
         if self.room_type_writer is not None:
             if rooms.shape[1] < 5:
                 raise ValueError("model.room_types: the room facts lack the rooms' types "
-                                 "(map_labels.room_input with the model's room_reader)")
+                                 "(room_reader.room_input with the model's room_reader)")
             out = out + self.room_type_writer(rooms[:, 4:5]).to(tokens.dtype)
         return out
 

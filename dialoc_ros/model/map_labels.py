@@ -214,7 +214,7 @@ class MapFactTargets:
 
 class RoomWriter(CellWriter):
     """
-    ``model.room_facts``: the room facts parsed from the map (:func:`room_input`), per cell.
+    ``model.room_facts``: the room facts parsed from the map (``room_reader.room_input``).
 
     A :class:`CellWriter` on the three room-fact labels (``FACT_SIZES``); it starts at zero, so
     a model that gains it starts as it was.
@@ -224,7 +224,7 @@ class RoomWriter(CellWriter):
         super().__init__(dim, FACT_SIZES)
 
     def forward(self, rooms: torch.Tensor) -> torch.Tensor:
-        """:func:`room_input`'s output [B, 4, 4G, 4G'] to token additions [B, G * G', dim]."""
+        """``room_input``'s output [B, 4, 4G, 4G'] to token additions [B, G * G', dim]."""
         return super().forward(rooms[:, :len(FACT_SIZES)])
 
 
@@ -232,7 +232,7 @@ class RoomPool(nn.Module):
     """
     ``model.room_pool``: every token is also handed the mean of the tokens of its room.
 
-    A token's room is the commonest room number among its 4 x 4 cells (:func:`room_input`'s
+    A token's room is the commonest room number among its 4 x 4 cells (``room_input``'s
     last channel; a token whose cells lie mostly outside is in no room and gets nothing). What
     the ViT sees anywhere in a room (a bed, a stove, a window on its wall) then reaches every
     cell of that room. The mean goes through a linear layer that starts at zero.
@@ -245,7 +245,7 @@ class RoomPool(nn.Module):
         nn.init.zeros_(self.linear.bias)
 
     def forward(self, tokens: torch.Tensor, rooms: torch.Tensor) -> torch.Tensor:
-        """Tokens [B, G * G', C] and :func:`room_input`'s output [B, 4, 4G, 4G'] to additions."""
+        """Tokens [B, G * G', C] and ``room_input``'s output [B, 4, 4G, 4G'] to additions."""
         ids = rooms[:, len(FACT_SIZES)].clamp(min=0)
         n = int(ids.max()) + 1
         counts = F.pixel_unshuffle(F.one_hot(ids, n).permute(0, 3, 1, 2).float(), 4)
@@ -253,27 +253,3 @@ class RoomPool(nn.Module):
         member = F.one_hot(counts.argmax(1), n)[..., 1:].to(tokens.dtype)   # [B, M, rooms]
         mean = member.transpose(1, 2) @ tokens / member.sum(1)[..., None].clamp(min=1)
         return self.linear(member @ mean)
-
-
-def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
-               source: str = 'map', reader: nn.Module | None = None) -> torch.Tensor:
-    """
-    Read a map's room facts from its pixels alone, as a ``model.room_facts`` model takes them.
-
-    ``rgb`` uint8 [rows, cols, 3] at its own resolution (``px_per_m`` pixels per metre);
-    returns int64 [4, *cell_hw]: three labels in the classes of ``FACT_SIZES`` (``IGNORE`` where
-    the map cannot show a fact, the window on occupancy maps), then the cell's room number (0
-    outside), as :func:`dialoc_ros.data.rooms.room_cells` gives them. With a ``reader``
-    (``model.room_types``' :class:`~dialoc_ros.model.room_reader.RoomReader`), a fifth channel:
-    the room's type as the reader names it (``ROOM_CLASSES``; 0 outside).
-    """
-    from dialoc_ros.data.rooms import parse_rooms, room_cells
-
-    rooms = parse_rooms(rgb, px_per_m, source)
-    cells = room_cells(rooms, cell_hw, px_per_m)
-    if reader is not None:
-        from dialoc_ros.model.room_reader import read_room_types
-
-        types = read_room_types(reader, rgb, rooms, px_per_m)
-        cells = np.concatenate([cells, types[cells[3]][None]])
-    return torch.from_numpy(cells)

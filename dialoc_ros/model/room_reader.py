@@ -13,7 +13,10 @@
 # limitations under the License.
 
 """
-The room reader: a small CNN that names a room's type from its crop of the map.
+The rooms as a model reads them: the parsed room facts and the room reader's types.
+
+:func:`room_input` is what ``model.room_facts`` (and ``model.room_types``) models take with a
+map. The room reader is a small CNN that names a room's type from its crop of the map.
 
 A dialog's first turn usually names the room ("I'm in a kitchen"), and the type is read from
 the furniture drawn in the room: a stove, a bed, a toilet. At the ViT's 224 pixels those glyphs
@@ -30,7 +33,7 @@ import json
 from pathlib import Path
 import time
 
-from dialoc_ros.data.rooms import parse_rooms, Rooms
+from dialoc_ros.data.rooms import parse_rooms, room_cells, Rooms
 from dialoc_ros.model.map_labels import ROOM_CLASSES
 import numpy as np
 import torch
@@ -90,6 +93,26 @@ def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
         logits[:, 0] = -torch.inf               # every parsed room is a room, not 'outside'
         out[1:] = logits.argmax(1).cpu().numpy()
     return out
+
+
+def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
+               source: str = 'map', reader: nn.Module | None = None) -> torch.Tensor:
+    """
+    Read a map's room facts from its pixels alone, as a ``model.room_facts`` model takes them.
+
+    ``rgb`` uint8 [rows, cols, 3] at its own resolution (``px_per_m`` pixels per metre);
+    returns int64 [4, *cell_hw]: three labels in the classes of ``FACT_SIZES`` (``IGNORE`` where
+    the map cannot show a fact, the window on occupancy maps), then the cell's room number (0
+    outside), as :func:`dialoc_ros.data.rooms.room_cells` gives them. With a ``reader``
+    (``model.room_types``' :class:`RoomReader`), a fifth channel:
+    the room's type as the reader names it (``ROOM_CLASSES``; 0 outside).
+    """
+    rooms = parse_rooms(rgb, px_per_m, source)
+    cells = room_cells(rooms, cell_hw, px_per_m)
+    if reader is not None:
+        types = read_room_types(reader, rgb, rooms, px_per_m)
+        cells = np.concatenate([cells, types[cells[3]][None]])
+    return torch.from_numpy(cells)
 
 
 def load_reader_weights(reader: RoomReader, path: Path | str) -> None:
