@@ -32,7 +32,9 @@ its own resolution, as a robot's room segmentation does:
 :func:`parse_rooms` gives the segmentation; :func:`room_cells` the per-cell labels of a grid
 over the map, in the classes of :mod:`dialoc_ros.model.map_labels`' room facts (window, doors,
 corner/between/middle), which ``model.room_facts`` writes into the map tokens. Nothing here
-knows the generator: it uses the map's pixels and its scale only.
+knows a building's plan: it reads the map's pixels, drawn in the convention of
+:mod:`dialoc_ros.data.synth.render`, and its scale only; "corner" and "middle" mean what the
+dialogs mean by them (:mod:`dialoc_ros.data.synth.dialogs`).
 """
 
 from __future__ import annotations
@@ -40,12 +42,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dialoc_ros.data.geometry import OCC_UNKNOWN
+from dialoc_ros.data.synth.dialogs import CORNER_M, MIDDLE_M
+from dialoc_ros.data.synth.render import WALL_RGB, WINDOW_RGB
 import numpy as np
 from scipy import ndimage
 
-# The floor plan's drawing convention (dialoc_ros.data.synth.render draws in it).
-WALL_RGB = (58, 58, 62)
-WINDOW_RGB = (150, 204, 240)
 OCCUPIED_GREY = 100         # an occupancy grey at or under this is occupied (about 60 %)
 DOOR_CLOSING_M = 1.25       # longer than a doorway (0.95 m), shorter than any room or hallway
 WALL_HALF_M = 0.075         # half an inner wall: where no wall is seen behind a room's edge
@@ -53,7 +54,6 @@ WINDOW_REACH_M = 0.2        # a window pixel this near a room's free space is on
 MIN_ROOM_M2 = 1.0           # free regions smaller than this are clutter, not rooms
 MIN_DOOR_M2 = 0.04          # closed gaps smaller than this are not doorways
 FURNITURE_M = 0.35          # thicker than any wall: an occupied square this wide is furniture
-CORNER_M, MIDDLE_M = 1.3, 1.8   # the dialogs' corner and middle rule (dialogs.py)
 
 
 class RoomParseError(ValueError):
@@ -201,6 +201,17 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
     return Rooms(member, doors, windowed, boxes, hallway, occupancy)
 
 
+def place_of(walls: np.ndarray) -> np.ndarray:
+    """
+    Name each spot's place in its room from its distances to the four walls, sorted, in metres.
+
+    ``walls`` [4, ...], nearest first; returns 2 (corner: two walls nearer than ``CORNER_M``),
+    4 (middle: every wall farther than ``MIDDLE_M``) or 3 (between), as ``POSITION_CLASSES``
+    of :mod:`dialoc_ros.model.map_labels` number them.
+    """
+    return np.where(walls[1] < CORNER_M, 2, np.where(walls[0] > MIDDLE_M, 4, 3))
+
+
 # Classes as in dialoc_ros.model.map_labels (WINDOW_CLASSES, DOOR_CLASSES, POSITION_CLASSES).
 def room_cells(rooms: Rooms, grid_hw: tuple[int, int], px_per_m: float) -> np.ndarray:
     """
@@ -224,7 +235,7 @@ def room_cells(rooms: Rooms, grid_hw: tuple[int, int], px_per_m: float) -> np.nd
     box = rooms.boxes[room]
     walls = np.sort(np.stack([rr - box[..., 0], box[..., 2] - rr, cc - box[..., 1],
                               box[..., 3] - cc]), axis=0) / px_per_m
-    place = np.where(walls[1] < CORNER_M, 2, np.where(walls[0] > MIDDLE_M, 4, 3))
+    place = place_of(walls)
     place[room == rooms.hallway] = 1
     out[2][inside] = place[inside]
     out[3] = room

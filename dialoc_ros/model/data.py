@@ -119,7 +119,7 @@ class Sample:
     map_id: int = -1                 # the map's number in the MapStore
     consistent_uv: list[torch.Tensor] | None = None   # per turn [K_t, 2], with facts
     alone_uv: list[torch.Tensor] | None = None        # per turn: where its own facts hold
-    rooms: torch.Tensor | None = None                 # [3, h, w] model.room_facts' input
+    rooms: torch.Tensor | None = None                 # [4 or 5, h, w] room_facts' input
 
 
 def turn_texts(episode: Episode, paraphrased: bool, max_turns: int) -> list[str]:
@@ -345,7 +345,7 @@ class Batch:
     consistent_mask: torch.Tensor    # [B, T, K]
     alone_uv: torch.Tensor           # [B, T, K', 2] where each turn alone holds (K' = 0: none)
     alone_mask: torch.Tensor         # [B, T, K']
-    rooms: torch.Tensor              # [B, 3, h, w] model.room_facts' input ([B, 0]: none)
+    rooms: torch.Tensor              # [B, 4 or 5, h, w] room_facts' input ([B, 0]: none)
 
     def to(self, device: torch.device) -> 'Batch':
         """Move every tensor to ``device``."""

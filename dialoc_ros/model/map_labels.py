@@ -28,6 +28,7 @@ which :class:`CellReadout` predicts linearly from the tokens.
 
 from __future__ import annotations
 
+from dialoc_ros.data.rooms import place_of
 from dialoc_ros.data.synth.buildings import Building, Floor, KINDS, ROOM_FURNITURE
 from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
 import numpy as np
@@ -94,8 +95,6 @@ def room_fact_labels(building: Building, floor: Floor, grid_hw: tuple[int, int])
     middle by the distances to the room's walls, as the dialogs' ``corner`` and ``middle``
     facts use them; every hallway cell is ``hallway``.
     """
-    from dialoc_ros.data.synth.dialogs import CORNER_M, MIDDLE_M
-
     xx, yy = _cell_centres(building, grid_hw)
     labels = np.zeros((3, *grid_hw), np.int64)
     windowed = {w.room for w in floor.windows}
@@ -105,8 +104,7 @@ def room_fact_labels(building: Building, floor: Floor, grid_hw: tuple[int, int])
         labels[0][cells] = 2 if room.index in windowed else 1
         labels[1][cells] = min(len(floor.doors_of(room.index)), len(DOOR_CLASSES) - 1)
         walls = np.sort(np.stack([xx - r.x0, r.x1 - xx, yy - r.y0, r.y1 - yy]), axis=0)
-        place = np.where(walls[1] < CORNER_M, 2, np.where(walls[0] > MIDDLE_M, 4, 3))
-        labels[2][cells] = 1 if room.index == 0 else place[cells]
+        labels[2][cells] = 1 if room.index == 0 else place_of(walls)[cells]
     return labels
 
 
@@ -233,7 +231,7 @@ class RoomPool(nn.Module):
     ``model.room_pool``: every token is also handed the mean of the tokens of its room.
 
     A token's room is the commonest room number among its 4 x 4 cells (``room_input``'s
-    last channel; a token whose cells lie mostly outside is in no room and gets nothing). What
+    fourth channel; a token whose cells lie mostly outside is in no room and gets nothing). What
     the ViT sees anywhere in a room (a bed, a stove, a window on its wall) then reaches every
     cell of that room. The mean goes through a linear layer that starts at zero.
     """
