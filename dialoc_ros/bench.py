@@ -65,8 +65,8 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
     # A model.room_facts model adds its map's room facts (here none: all cells outside).
     rooms = torch.zeros(1, 5, *model.config.cell_hw, dtype=torch.long)
     with torch.no_grad():
-        encode = _timed(lambda: model.with_rooms(model.encode_map(image), rooms), repeats)
-        encoded = model.with_rooms(model.encode_map(image), rooms)
+        encode = _timed(lambda: model.encode(image, rooms), repeats)
+        encoded = model.encode(image, rooms)
         rows = []
         for length in range(1, max_turns + 1):
             state = model.initial_state(encoded)
@@ -79,7 +79,7 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
                 model.heatmap(model.step(encoded, state, f, m))
 
             def recompute(length=length):
-                v = model.with_rooms(model.encode_map(image), rooms)
+                v = model.encode(image, rooms)
                 f, m = text_encoder(['\n'.join([TURN] * length)], limits[1])
                 model.heatmap(model.step(v, model.initial_state(v), f, m))
             inc, rec = _timed(incremental, repeats), _timed(recompute, repeats)

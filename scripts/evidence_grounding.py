@@ -80,9 +80,8 @@ def grounding(model, config, dataset: WayDataset, facts: BenchmarkFacts, split: 
     loader = torch.utils.data.DataLoader(data, batch_size=16, collate_fn=collate)
     with torch.no_grad():
         for batch in loader:
-            tokens = model.with_rooms(model.encode_map(normalise(batch.maps)), batch.rooms)
-            tokens, texts = handed(tokens, batch, map_extra,
-                                   text_extra)
+            tokens, texts = handed(model.encode(normalise(batch.maps), batch.rooms), batch,
+                                   map_extra, text_extra)
             beliefs, evidence = model.run(tokens, texts, batch.text_masks, with_evidence=True)
             beliefs = torch.softmax(beliefs.flatten(-2), -1).view_as(beliefs).numpy()
             evidence = torch.softmax(evidence.flatten(-2), -1).view_as(evidence).numpy()

@@ -86,8 +86,7 @@ def room_name_lift(model, text_encoder, buildings: int = 6) -> np.ndarray:
         rgb = map_to_rgb(render_floorplan(building, floor))
         parsed = room_input(rgb, building.px_per_m, grid, reader=model.room_reader)[None] \
             if model.config.room_facts else None
-        encoded = model.with_rooms(model.encode_map(normalise(resize_map(rgb, model.input_hw)
-                                                              [None])), parsed)
+        encoded = model.encode(normalise(resize_map(rgb, model.input_hw)[None]), parsed)
         rooms = floor_labels(building, floor, grid)[0]
         inside = rooms > 0
         names = sorted({ROOM_CLASSES[i] for i in np.unique(rooms[inside])} - {'hallway'})

@@ -153,7 +153,7 @@ class LocalizerSession:
             rooms = room_input(grid.rgb, 1.0 / grid.resolution_m, self.config.model.cell_hw,
                                source=grid.source, reader=self.model.room_reader
                                )[None].to(self.device)
-        self._encoded = self.model.with_rooms(self.model.encode_map(normalise(image)), rooms)
+        self._encoded = self.model.encode(normalise(image), rooms)
         self.map = grid
         self._cells_hw = (0, 0)
         self.map_encode_s = time.perf_counter() - started

@@ -89,6 +89,10 @@ class TurnByTurn(nn.Module):
         """Add the map's parsed room facts to its encoding (``model.room_facts``; else none)."""
         return tokens
 
+    def encode(self, maps: torch.Tensor, rooms: torch.Tensor | None = None) -> torch.Tensor:
+        """:meth:`encode_map`, then :meth:`with_rooms`: what a turn reads of the map."""
+        return self.with_rooms(self.encode_map(maps), rooms)
+
     def map_encoder(self) -> nn.Module:
         """Return the module that ``encode_map`` runs (DiaLoc's ViT, LingUNet's ResNet)."""
         raise NotImplementedError
@@ -135,8 +139,7 @@ class TurnByTurn(nn.Module):
         logits [B, T, rows, cols] (the Bayes filter's E_t; None for other models). ``rooms``:
         the map's parsed room facts, for a ``model.room_facts`` model (:meth:`with_rooms`).
         """
-        return self.run(self.with_rooms(self.encode_map(maps), rooms), texts, text_masks,
-                        with_evidence)
+        return self.run(self.encode(maps, rooms), texts, text_masks, with_evidence)
 
     def run(self, encoded: torch.Tensor, texts: torch.Tensor, text_masks: torch.Tensor,
             with_evidence: bool = False):

@@ -138,8 +138,8 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                                           batch.text_masks[:, t:t + 1], rooms=batch.rooms)
                                     for t in range(batch.texts.shape[1])], dim=1)
             elif map_extra is not None or text_extra is not None:
-                tokens = model.with_rooms(model.encode_map(maps), batch.rooms)
-                tokens, texts = handed(tokens, batch, map_extra, text_extra)
+                tokens, texts = handed(model.encode(maps, batch.rooms), batch, map_extra,
+                                       text_extra)
                 logits = model.run(tokens, texts, batch.text_masks)
             else:
                 logits = model(maps, batch.texts, batch.text_masks, rooms=batch.rooms)

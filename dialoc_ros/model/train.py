@@ -101,8 +101,9 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
 
     A shallower DiaLoc grows into this one with its extra blocks starting as the identity
     (``DiaLoc.load_shallower``); a DiaLoc-e without ``model.plain_map`` gets the plain map path
-    at zero (``DiaLoc.start_plain``), and one without ``model.room_facts`` or ``model.room_pool``
-    gets those at zero, so the run starts as the loaded model. The text features
+    at zero (``DiaLoc.start_plain``), and one without ``model.room_facts``, ``model.room_pool``
+    or ``model.room_types`` gets their writers at zero (and the room reader of
+    ``model.room_reader``), so the run starts as the loaded model. The text features
     may come from another number of encoder layers (``model.text_layers``): the weights fit,
     and fine-tuning adapts them. Any other
     difference is refused. The file is read once. With ``model.vit_weights`` too, the ViT is
@@ -137,15 +138,13 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
         state.update({f'vit.{k}': v for k, v in model.map_encoder().state_dict().items()})
     if add_plain:     # the file has no A: it starts at zero
         model.start_plain()
-        state.update({f'plain.{k}': v for k, v in model.plain.state_dict().items()})
-    if add_rooms:     # nor the room facts' writer, which starts at zero too
-        state.update({f'room_writer.{k}': v for k, v in model.room_writer.state_dict().items()})
-    if add_pool:      # nor the room pool, zero as well
-        state.update({f'room_pool.{k}': v for k, v in model.room_pool.state_dict().items()})
-    if add_types:     # the room reader as model.room_reader loaded it, its writer at zero
-        for name in ('room_reader', 'room_type_writer'):
-            state.update({f'{name}.{k}': v
-                          for k, v in getattr(model, name).state_dict().items()})
+    # What the file lacks comes from the model as built: the new paths at zero, the room reader
+    # as model.room_reader loaded it.
+    for name, added in (('plain', add_plain), ('room_writer', add_rooms),
+                        ('room_pool', add_pool), ('room_reader', add_types),
+                        ('room_type_writer', add_types)):
+        if added:
+            state.update({f'{name}.{k}': v for k, v in getattr(model, name).state_dict().items()})
     if grow:
         model.load_shallower(state, depth)
     else:
