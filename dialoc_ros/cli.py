@@ -32,7 +32,7 @@ import warnings
 
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import MAP_STYLES, SPLITS
-from dialoc_ros.localizer import DEFAULT_CRITERION, DEFAULT_DECODE
+from dialoc_ros.localizer import DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -312,7 +312,8 @@ def cmd_coop(args: argparse.Namespace) -> int:
                    checkpoint=args.checkpoint, limit=args.limit, decode=args.decode,
                    seed=args.seed, criterion=args.criterion, prior=args.prior,
                    temperature=temperature, device=args.device,
-                   ceiling=ceiling, questions=args.questions or (), progress=not args.quiet)
+                   ceiling=ceiling, questions=args.questions or (), progress=not args.quiet,
+                   answers=args.answers, update=args.update)
     print(format_coop(metrics))
     print(f'wrote {args.out}/metrics.json, predictions_*.json, dialogs.json, coop_acc5.png')
     return 0
@@ -675,6 +676,13 @@ def add_coop(sub: Subparsers) -> None:
     p.add_argument('--temperature', default='0.5',
                    help='power of the evidence maps in the answer model (default 0.5), or a '
                    'JSON file of them per question kind (scripts/coop_answer_fit.py)')
+    p.add_argument('--answers', choices=('evidence', 'map'), default=DEFAULT_ANSWERS,
+                   help="the chooser's answer model: the model's evidence for every kind, or "
+                   "the map's parse and room reader for doors, window, position and type "
+                   f'(default {DEFAULT_ANSWERS})')
+    p.add_argument('--update', choices=('answers', 'model'), default='answers',
+                   help="score an answer by the answer model's posterior, or by where the "
+                   "model's own update would answer (acc5 criterion; default answers)")
     p.add_argument('--seed', type=int, default=0, help="the observer's and random's seed")
     p.add_argument('--ceiling', help='metrics.json whose per-turn Acc@5 is drawn as the ceiling')
     p.add_argument('--questions', nargs='+', metavar='QID',

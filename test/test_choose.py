@@ -41,7 +41,7 @@ def chooser(tiny_synth, tiny_checkpoint):
     nodes = dataset.scan_nodes(e.scan)
     on = nodes.on_floor(floor)
     session.set_waypoints(grid.pixels_to_metres(nodes.pixels_xy[on, 0], nodes.pixels_xy[on, 1]))
-    c = QuestionChooser(session, [question(q) for q in QIDS])
+    c = QuestionChooser(session, [question(q) for q in QIDS], answers='evidence')
     c.prepare()
     return c
 
@@ -189,7 +189,8 @@ def test_a_bayes_filter_model_gives_the_same_evidence(tiny_synth, tmp_path):
 
 def test_the_default_chooser_proposes_no_through_questions(chooser):
     """Check the default bank leaves out NOT_PROPOSED kinds, which the bank still asks."""
-    from dialoc_ros.localizer.choose import DEFAULT_CRITERION, NOT_PROPOSED, proposable
+    from dialoc_ros.localizer.choose import (
+        DEFAULT_ANSWERS, DEFAULT_CRITERION, NOT_PROPOSED, proposable)
     from dialoc_ros.localizer.questions import choosable
 
     kinds = {q.kind for q in proposable()}
@@ -197,3 +198,73 @@ def test_the_default_chooser_proposes_no_through_questions(chooser):
     assert {q.kind for q in choosable()} - kinds == set(NOT_PROPOSED)
     default = QuestionChooser(chooser.session)
     assert default.questions == proposable() and default.criterion == DEFAULT_CRITERION
+    assert default.answers == DEFAULT_ANSWERS == 'map'
+
+
+@pytest.mark.parametrize('style', ['floorplan', 'occupancy'])
+def test_the_maps_answers_are_the_observers(tiny_synth, tiny_checkpoint, style):
+    """Check p(a | x) read from the map puts most mass on what the observer says at x."""
+    from dialoc_ros.data.synth.observer import load_scenes, node_of, true_answers
+    from dialoc_ros.localizer.choose import MAP_FLOOR
+
+    dataset = WayDataset(tiny_synth)
+    scenes = load_scenes(tiny_synth)
+    session = LocalizerSession(str(tiny_checkpoint))
+    right, count = {}, {}
+    for scan in sorted({e.scan for e in dataset.episodes('valUnseen')}):
+        floor = 0
+        grid = from_image(dataset.load_map(scan, floor, style), 1.0 / dataset.px_per_m(scan, 0))
+        session.set_map(grid)
+        nodes = dataset.scan_nodes(scan)
+        on = nodes.on_floor(floor)
+        session.set_waypoints(grid.pixels_to_metres(nodes.pixels_xy[on, 0],
+                                                    nodes.pixels_xy[on, 1]))
+        c = QuestionChooser(session, [question(q) for q in QIDS], answers='map')
+        c.prepare()
+        evidence = QuestionChooser(session, [question(q) for q in QIDS], answers='evidence')
+        evidence.prepare()
+        ends = list(c.starts[1:]) + [len(c.answer_model)]
+        for s, t, q in zip(c.starts, ends, c.questions):
+            rows = c.answer_model[s:t]
+            assert np.allclose(rows.sum(0), 1.0)
+            if q.kind == 'type' or (q.kind == 'window' and style == 'occupancy') or \
+                    q.kind == 'has':                 # no reader, no window drawn, not a map kind
+                assert not c.map_rows[s:t].any()
+                assert np.allclose(rows, evidence.answer_model[s:t])
+                continue
+            assert c.map_rows[s:t].all() and rows.max() == pytest.approx(1 - MAP_FLOOR * (
+                1 - 1 / (t - s)))
+            answers = q.answers()
+            for j, viewpoint in enumerate(np.array(nodes.viewpoints)[on]):
+                node = node_of(scenes[scan], viewpoint)
+                if scenes[scan].room_of(node) == 0 and q.kind == 'position':
+                    continue                          # the hallway: corner or not is loose
+                said = answers[int(rows[:, j].argmax())]
+                right[q.kind] = right.get(q.kind, 0) + (
+                    said in true_answers(scenes[scan], node, q.kind, q.subject))
+                count[q.kind] = count.get(q.kind, 0) + 1
+    share = {k: right[k] / count[k] for k in count}
+    assert set(share) == ({'doors', 'position', 'window'} if style == 'floorplan'
+                          else {'doors', 'position'})
+    assert all(v > 0.85 for v in share.values()), share
+
+
+def test_the_models_update_scores_as_the_ideal_one_when_they_agree(chooser):
+    """Check update='model' gives the answer model's gains when the model updates as it says."""
+    rng = np.random.default_rng(1)
+    belief = rng.dirichlet(np.full(len(chooser.session.waypoints_xy), 0.3))
+    ideal = chooser.scores(belief)
+    keep = chooser.likelihood, chooser.update
+    try:
+        chooser.update = 'model'
+        chooser.likelihood = chooser.answer_model * 7.0      # any scale: only argmaxes matter
+        assert np.allclose(chooser.scores(belief), ideal)
+        chooser.likelihood = np.ones_like(chooser.answer_model)   # an update that moves nothing
+        stay = chooser.scores(belief)
+        assert np.all(stay <= ideal + 1e-12) and stay == pytest.approx(0.0, abs=1e-12)
+    finally:
+        chooser.likelihood, chooser.update = keep
+    with pytest.raises(ValueError, match='acc5 criterion only'):
+        QuestionChooser(chooser.session, criterion='entropy', update='model')
+    with pytest.raises(ValueError, match="answers 'oracle'"):
+        QuestionChooser(chooser.session, answers='oracle')

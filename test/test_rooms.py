@@ -25,7 +25,7 @@ from dialoc_ros.model import checkpoint
 from dialoc_ros.model.config import preset
 from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.map_labels import (
-    DOOR_CLASSES, POSITION_CLASSES, room_fact_labels, WINDOW_CLASSES)
+    DOOR_CLASSES, POSITION_CLASSES, room_fact_labels, ROOM_CLASSES, WINDOW_CLASSES)
 from dialoc_ros.model.room_reader import room_input
 import numpy as np
 import pytest
@@ -211,7 +211,8 @@ def test_room_pool_needs_room_facts_and_loads_from_a_room_facts_model():
 def test_room_reader_trains_reads_and_refuses_bad_weights(tiny_synth, tmp_path):
     """Train the room reader a little; it names a type per room; bad weights are refused."""
     from dialoc_ros.model.room_reader import (
-        load_reader_weights, read_room_types, room_crops, RoomReader, train_room_reader, CROP)
+        load_reader_weights, read_room_types, room_crops, room_type_probabilities, RoomReader,
+        train_room_reader, CROP)
 
     summary = train_room_reader(tiny_synth, tmp_path / 'reader', held_out=tiny_synth, epochs=2,
                                 progress=False)
@@ -225,6 +226,9 @@ def test_room_reader_trains_reads_and_refuses_bad_weights(tiny_synth, tmp_path):
     assert room_crops(rgb, rooms, PX_PER_M).shape == (3, 3, CROP, CROP)
     types = read_room_types(reader, rgb, rooms, PX_PER_M)
     assert types.shape == (4,) and types[0] == 0 and (types[1:] > 0).all()
+    belief = room_type_probabilities(reader, rgb, rooms, PX_PER_M)
+    assert belief.shape == (4, len(ROOM_CLASSES)) and np.allclose(belief.sum(1), 1.0)
+    assert (belief.argmax(1) == types).all() and (belief[1:, 0] == 0).all()
     cells = room_input(rgb, PX_PER_M, (28, 56), reader=reader)
     assert cells.shape == (5, 28, 56)
     assert torch.equal(cells[4], torch.from_numpy(types)[cells[3]])

@@ -241,6 +241,27 @@ def test_belief_decoders_on_hand_computed_beliefs() -> None:
         BeliefDecoder('mode')
 
 
+def test_capped_decoder_lies_between_the_mode_and_the_least_expected_error() -> None:
+    """
+    Decide by the least expected error capped at a distance.
+
+    The beliefs of the test above. Capped at 1 m: A 0.64, B 0.90, C 0.66, D 0.80, so A (the
+    mode). At 3 m: A 1.92, B 1.82, C 1.38, D 1.62, so C. Past the longest distance (7 m) the
+    cap changes nothing and the rule is le's.
+    """
+    nodes = _line_of_nodes()
+    heatmap = np.zeros((70, 120))
+    for (x, _), p in zip(nodes.pixels_xy, (0.36, 0.10, 0.34, 0.20)):
+        heatmap[35, int(x) // 10] = p
+    assert BeliefDecoder('capped', cap_m=1.0)(nodes, 0, heatmap) == 'A'
+    assert BeliefDecoder('capped', cap_m=3.0)(nodes, 0, heatmap) == 'C'
+    assert BeliefDecoder('capped', cap_m=7.0)(nodes, 0, heatmap) == 'C'
+    assert BeliefDecoder('capped', cap_m=7.0).node_belief(nodes, 0, heatmap)[1] == \
+        pytest.approx([0.36, 0.10, 0.34, 0.20])
+    with pytest.raises(ValueError, match='cap 0'):
+        BeliefDecoder('capped', cap_m=0)
+
+
 def test_probability_at_pixel() -> None:
     """Read the heatmap cell that holds a native pixel, clamped to the map."""
     probabilities = np.arange(56 * 56, dtype=float).reshape(56, 56) / (56 * 56)

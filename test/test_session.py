@@ -154,7 +154,7 @@ def test_confidence_is_the_belief_mass_near_the_pose(tiny_checkpoint):
     assert 0.0 <= small < s.add_turn('Observer: a sofa').confidence == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize('rule', ['argmax', 'acc5', 'le'])
+@pytest.mark.parametrize('rule', ['argmax', 'acc5', 'le', 'capped'])
 def test_decode_rules_give_a_waypoint(tiny_checkpoint, rule):
     """Check each of the scoring layer's decoders turns the belief into one of the waypoints."""
     s = LocalizerSession(str(tiny_checkpoint), decode=rule)
@@ -173,7 +173,7 @@ def test_decode_rules_give_a_waypoint(tiny_checkpoint, rule):
 
 def test_unknown_decode_rule_is_refused(tiny_checkpoint):
     """Check a decode rule outside DECODERS is refused with the allowed ones named."""
-    with pytest.raises(ValueError, match='argmax, acc5, le'):
+    with pytest.raises(ValueError, match='argmax, acc5, le, capped'):
         LocalizerSession(str(tiny_checkpoint), decode='median')
 
 

@@ -212,6 +212,26 @@ def place_of(walls: np.ndarray) -> np.ndarray:
     return np.where(walls[1] < CORNER_M, 2, np.where(walls[0] > MIDDLE_M, 4, 3))
 
 
+def spots(rooms: Rooms, rows: np.ndarray, cols: np.ndarray, px_per_m: float
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the room of each spot at pixel ``rows``, ``cols`` (0 outside) and its place in it.
+
+    The place is :func:`place_of`'s, except that the hallway has no corners (the dialogs say
+    "corner" of rooms only).
+    """
+    h, w = rooms.member.shape
+    r = np.clip(np.asarray(rows, dtype=np.float64), 0, h - 1)
+    c = np.clip(np.asarray(cols, dtype=np.float64), 0, w - 1)
+    room = rooms.member[r.astype(int), c.astype(int)]
+    box = rooms.boxes[room]
+    walls = np.sort(np.stack([r - box[..., 0], box[..., 2] - r, c - box[..., 1],
+                              box[..., 3] - c]), axis=0) / px_per_m
+    place = place_of(walls)
+    place[(room == rooms.hallway) & (place == 2)] = 3
+    return room, place
+
+
 # Classes as in dialoc_ros.model.map_labels (WINDOW_CLASSES, DOOR_CLASSES, POSITION_CLASSES).
 def room_cells(rooms: Rooms, grid_hw: tuple[int, int], px_per_m: float) -> np.ndarray:
     """
@@ -227,15 +247,11 @@ def room_cells(rooms: Rooms, grid_hw: tuple[int, int], px_per_m: float) -> np.nd
     h, w = rooms.member.shape
     rr, cc = np.meshgrid((np.arange(rows) + 0.5) * h / rows, (np.arange(cols) + 0.5) * w / cols,
                          indexing='ij')
-    room = rooms.member[rr.astype(int), cc.astype(int)]
+    room, place = spots(rooms, rr, cc, px_per_m)
     out = np.zeros((4, rows, cols), np.int64)
     inside = room > 0
     out[0][inside] = -1 if rooms.occupancy else 1 + rooms.window[room[inside]]
     out[1][inside] = np.clip(rooms.doors[room[inside]], 1, 4)
-    box = rooms.boxes[room]
-    walls = np.sort(np.stack([rr - box[..., 0], box[..., 2] - rr, cc - box[..., 1],
-                              box[..., 3] - cc]), axis=0) / px_per_m
-    place = place_of(walls)
     place[room == rooms.hallway] = 1
     out[2][inside] = place[inside]
     out[3] = room

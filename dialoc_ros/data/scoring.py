@@ -95,7 +95,10 @@ def snap_heatmap(nodes: ScanNodes, floor: int, heatmap: np.ndarray,
     return snap_to_node(nodes, floor, (col, row))
 
 
-DECODERS = ('argmax', 'acc5', 'le')
+DECODERS = ('argmax', 'acc5', 'le', 'capped')
+# The cap of the ``capped`` rule, metres: picked on the seed-3 benchmark (the thirty-third round
+# of docs/selection-2026-12-16.md), between acc5 (which only counts 5 m) and le (every metre).
+CAP_M = 7.5
 
 
 class BeliefDecoder:
@@ -107,16 +110,21 @@ class BeliefDecoder:
       the expected Acc@5.
     - ``le``: the node with the least expected geodesic distance to the belief, which minimises
       the expected LE.
+    - ``capped``: the node with the least expected geodesic distance capped at ``cap_m``
+      (:data:`CAP_M`), E[min(d, cap)]: far belief costs no more than the cap, so a wide belief
+      does not pull the answer into the middle of the floor as under ``le``.
 
     For the last two the belief of a node is the heatmap's mass over the map cells nearest to it
     (cells of ``cell_px`` pixels of the native map). Those assignments are kept per floor.
     """
 
     def __init__(self, rule: str = 'argmax', cell_px: int = 4,
-                 shape: tuple[int, int] = (MAP_HEIGHT_PX, MAP_WIDTH_PX)):
+                 shape: tuple[int, int] = (MAP_HEIGHT_PX, MAP_WIDTH_PX), cap_m: float = CAP_M):
         if rule not in DECODERS:
             raise ValueError(f'decoder {rule!r}: expected one of {", ".join(DECODERS)}')
-        self.rule, self.shape = rule, shape
+        if not cap_m > 0:
+            raise ValueError(f'decoder cap {cap_m!r} m: expected a positive distance')
+        self.rule, self.shape, self.cap_m = rule, shape, float(cap_m)
         self.grid = (max(1, shape[0] // cell_px), max(1, shape[1] // cell_px))
         self._floors: dict[tuple[str, int], tuple[ScanNodes, np.ndarray, np.ndarray]] = {}
 
@@ -153,6 +161,9 @@ class BeliefDecoder:
         geo = nodes.geodesic_m[np.ix_(candidates, candidates)]
         if self.rule == 'acc5':
             best = int(np.argmax((geo <= 5.0) @ mass))
+        elif self.rule == 'capped':
+            best = int(np.argmin(np.where(np.isfinite(geo), np.minimum(geo, self.cap_m),
+                                          self.cap_m) @ mass))
         else:
             finite = np.isfinite(geo)
             penalty = 2 * geo[finite].max() if finite.any() else 1.0   # unreachable: far

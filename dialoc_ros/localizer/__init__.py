@@ -21,3 +21,7 @@ DEFAULT_DECODE = 'acc5'
 # What the question chooser scores by (dialoc_ros.localizer.choose.CRITERIA), picked on the
 # seed-5 benchmark (docs/coop.md); here for the same reason.
 DEFAULT_CRITERION = 'acc5'
+# Where the chooser's answer model comes from (choose.ANSWER_SOURCES): 'map' reads the doors,
+# window, corner or middle and room type from the map's parse and room reader, picked on the
+# seed-5 benchmark (the thirty-fourth round of docs/selection-2026-12-16.md).
+DEFAULT_ANSWERS = 'map'

@@ -36,6 +36,19 @@ is the expected gain of the belief mass within ``radius_m`` of the best waypoint
 metres, the localizer knows no geodesics), i.e. the expected Acc@5 of the ``acc5`` decode.
 All answers of all questions are stored as one matrix, so a turn costs a few matrix products;
 the per-map work is one model step per answer (batched).
+
+The map's answers (``answers='map'``, the default). For four kinds the map itself says what
+the observer will answer: the number of doorways of the waypoint's room, whether it has a
+window (floor plans only), corner, between or middle (:mod:`dialoc_ros.data.rooms`' parse), and the room's
+type (the model's room reader, where it has one). For those, p(a | x) is that answer with
+probability 1 - ``MAP_FLOOR`` (the reader's own probabilities for the type), the rest spread
+over the answers, so that a misread room costs a little, not everything.
+
+The model's update (``update='model'``, with ``acc5``). The posterior b(x) p(a | x) is what an
+ideal filter would believe after answer a; the model believes b(x) E_a(x) / E_0(x) instead
+(E_0 its belief before any turn), and the node answers the waypoint that belief decodes to.
+This gain is the mass of the true posterior within ``radius_m`` of that waypoint: what the
+question is worth to this model rather than to an ideal one.
 """
 
 from __future__ import annotations
@@ -45,8 +58,10 @@ import functools
 import time
 from typing import Mapping, Sequence
 
-from dialoc_ros.data.synth.observer import answer_frequencies, reference_scenes, word_answer
-from dialoc_ros.localizer import DEFAULT_CRITERION
+from dialoc_ros.data.rooms import parse_rooms, Rooms, spots
+from dialoc_ros.data.synth.observer import (
+    answer_frequencies, answer_space, reference_scenes, ROOM_TYPES, word_answer)
+from dialoc_ros.localizer import DEFAULT_ANSWERS, DEFAULT_CRITERION
 from dialoc_ros.localizer.questions import choosable, Question
 from dialoc_ros.localizer.session import LocalizerSession
 import numpy as np
@@ -58,6 +73,10 @@ CRITERIA = ('entropy', 'acc5')
 NOT_PROPOSED = ('through',)
 GAIN_UNITS = {'entropy': 'nats', 'acc5': 'of belief mass within 5 m'}
 PRIORS = ('frequency', 'em', 'flat')
+ANSWER_SOURCES = ('evidence', 'map')
+UPDATES = ('answers', 'model')
+MAP_KINDS = ('doors', 'window', 'position', 'type')    # what the map's answer model answers
+MAP_FLOOR = 0.05          # the share of p(a | x) left to the answers the map does not give
 _FLOOR = 1e-6
 # Text features of the bank's answers, per (text encoder, token limit, text), for the whole
 # process: the encoder is frozen, so every chooser (one per node or coop run) shares them.
@@ -87,6 +106,53 @@ def answer_text(question: Question, answer, variant: int = 0) -> str:
         f'{word_answer(rng, answer, written=variant % 2 == 1)}'
 
 
+@dataclass
+class WaypointRooms:
+    """What the map tells of each waypoint's room [N]; None where the map cannot tell."""
+
+    doors: np.ndarray                 # int: the room's doorways
+    window: np.ndarray | None         # bool: a window on its walls (None: an occupancy map)
+    place: np.ndarray                 # int: 2 corner, 3 between, 4 middle (rooms.place_of)
+    types: np.ndarray | None          # float [N, ROOM_TYPES]: the reader's belief in its type
+
+
+def waypoint_rooms(rooms: Rooms, pixels_xy: np.ndarray, px_per_m: float,
+                   type_probabilities: np.ndarray | None = None) -> WaypointRooms:
+    """Read the rooms of waypoints at map pixels [N, 2] (x=col, y=row) from the map's parse."""
+    room, place = spots(rooms, pixels_xy[:, 1], pixels_xy[:, 0], px_per_m)
+    types = None
+    if type_probabilities is not None:
+        types = type_probabilities[room][:, 1:]          # ROOM_CLASSES without 'outside'
+        types = types / np.clip(types.sum(1, keepdims=True), 1e-12, None)
+    return WaypointRooms(rooms.doors[room], None if rooms.occupancy else rooms.window[room],
+                         place, types)
+
+
+def map_answers(question: Question, where: WaypointRooms) -> np.ndarray | None:
+    """
+    Return p(answer | waypoint) [answers, N] for ``question`` as the map says it, or None.
+
+    None for the kinds the map does not tell (not in ``MAP_KINDS``) and for what this map
+    cannot show (a window on an occupancy map, the type without a room reader).
+    """
+    answers = answer_space(question.kind, question.subject)
+    n = len(where.doors)
+    said = None
+    if question.kind == 'doors':
+        said = np.zeros((len(answers), n))
+        said[np.clip(where.doors, 1, len(answers)) - 1, np.arange(n)] = 1.0
+    elif question.kind == 'window' and where.window is not None:
+        said = np.stack([where.window, ~where.window]).astype(np.float64)   # True, False
+    elif question.kind == 'position':                     # corner, middle, between
+        said = np.stack([where.place == 2, where.place == 4, where.place == 3]).astype(float)
+    elif question.kind == 'type' and where.types is not None:
+        assert [a.values[0] for a in answers] == list(ROOM_TYPES)
+        said = where.types.T.astype(np.float64)
+    if said is None:
+        return None
+    return (1 - MAP_FLOOR) * said + MAP_FLOOR / len(answers)
+
+
 class QuestionChooser:
     """Score the bank's questions against a session's belief; call :meth:`prepare` per map."""
 
@@ -94,18 +160,27 @@ class QuestionChooser:
                  criterion: str = DEFAULT_CRITERION, prior: str = 'frequency',
                  temperature: float | Mapping[str, float] = 0.5,
                  radius_m: float = 5.0, variants: int = 1, cell_radius_m: float = 2.0,
-                 batch_size: int = 64):
+                 batch_size: int = 64, answers: str = DEFAULT_ANSWERS, update: str = 'answers'):
         if criterion not in CRITERIA:
             raise ValueError(f'criterion {criterion!r}: expected one of {", ".join(CRITERIA)}')
         if prior not in PRIORS:
             raise ValueError(f'prior {prior!r}: expected one of {", ".join(PRIORS)}')
+        if answers not in ANSWER_SOURCES:
+            raise ValueError(f'answers {answers!r}: expected one of {", ".join(ANSWER_SOURCES)}')
+        if update not in UPDATES:
+            raise ValueError(f'update {update!r}: expected one of {", ".join(UPDATES)}')
+        if update == 'model' and criterion != 'acc5':
+            raise ValueError("update 'model' scores by the acc5 criterion only")
         self.session = session
+        self.answers, self.update = answers, update
         self.questions = tuple(questions if questions is not None else proposable())
         self.criterion, self.prior, self.temperature = criterion, prior, temperature
         self.radius_m, self.variants = radius_m, variants
         self.cell_radius_m, self.batch_size = cell_radius_m, batch_size
         self.evidence_maps: np.ndarray | None = None      # [answers, waypoints] E_a(x)
         self.answer_model: np.ndarray | None = None       # [answers, waypoints] p(a | x)
+        self.likelihood: np.ndarray | None = None         # [answers, waypoints] E_a / E_0
+        self.map_rows = np.zeros(0, dtype=bool)           # answers the map's model gives
         self.starts = np.zeros(0, dtype=np.int64)         # first row of each question
         self.prepare_s = 0.0
 
@@ -197,6 +272,19 @@ class QuestionChooser:
         if self.prior == 'frequency':
             frequencies(tuple((q.kind, q.subject) for q in self.questions))
 
+    def _where(self) -> WaypointRooms:
+        """Read the waypoints' rooms from the map: the session's parse, or one made here."""
+        session, grid = self.session, self.session.map
+        assert grid is not None
+        rooms = session.room_parse or parse_rooms(grid.rgb, 1.0 / grid.resolution_m, grid.source)
+        reader = getattr(session.model, 'room_reader', None)
+        types = None
+        if reader is not None:
+            from dialoc_ros.model.room_reader import room_type_probabilities
+            types = room_type_probabilities(reader, grid.rgb, rooms, 1.0 / grid.resolution_m)
+        return waypoint_rooms(rooms, grid.metres_to_pixels(session.waypoints_xy),
+                              1.0 / grid.resolution_m, types)
+
     def prepare(self) -> None:
         """Compute the answer model for the session's current map and waypoints."""
         started = time.perf_counter()
@@ -209,8 +297,20 @@ class QuestionChooser:
         model = np.empty_like(e)
         priors = frequencies(tuple((q.kind, q.subject) for q in self.questions)) \
             if self.prior == 'frequency' else [self.prior] * len(self.questions)
+        where = self._where() if self.answers == 'map' else None
+        self.map_rows = np.zeros(len(e), dtype=bool)
         for s, t, prior, q in zip(self.starts, ends, priors, self.questions):
-            model[s:t] = answer_model(e[s:t], prior, self.temperature_of(q.kind))
+            said = None if where is None else map_answers(q, where)
+            if said is None:
+                model[s:t] = answer_model(e[s:t], prior, self.temperature_of(q.kind))
+            else:
+                model[s:t], self.map_rows[s:t] = said, True
+        with torch.no_grad():
+            first = self.session.model.heatmap(
+                self.session.model.initial_state(self.session.encoded)).float()
+        e0 = self.node_belief(torch.softmax(first.flatten(1), 1).view_as(first)[0])
+        self.likelihood = np.clip(e, _FLOOR / e.shape[1], None) / \
+            np.clip(e0, _FLOOR / e.shape[1], None)[None]
         self.evidence_maps, self.answer_model = e, model
         self.prepare_s = time.perf_counter() - started
 
@@ -227,8 +327,14 @@ class QuestionChooser:
         if self.criterion == 'entropy':
             info = joint * (np.log(r) - np.log(np.clip(p_answer, 1e-300, None))[:, None])
             return np.add.reduceat(info.sum(1), self.starts)
+        now = float((b @ self._within).max())
+        if self.update == 'model':                           # where the model would answer
+            assert self.likelihood is not None
+            pick = ((self.likelihood * b[None]) @ self._within).argmax(1)
+            best = (joint @ self._within)[np.arange(len(pick)), pick]
+            return np.add.reduceat(best, self.starts) - now
         best = (joint @ self._within).max(1)                 # p(a) * mass near its best
-        return np.add.reduceat(best, self.starts) - float((b @ self._within).max())
+        return np.add.reduceat(best, self.starts) - now
 
     def suggest(self, probabilities: np.ndarray | None, asked: Sequence[str] = (),
                 rng: np.random.Generator | None = None) -> Suggestion:

@@ -45,7 +45,7 @@ from dialoc_ros.data.scoring import (
     write_predictions)
 from dialoc_ros.data.synth.observer import load_scenes, node_of, Observer, true_answers
 from dialoc_ros.data.way import Episode, WayDataset
-from dialoc_ros.localizer.choose import DEFAULT_CRITERION, QuestionChooser
+from dialoc_ros.localizer.choose import DEFAULT_ANSWERS, DEFAULT_CRITERION, QuestionChooser
 from dialoc_ros.localizer.maps import from_image
 from dialoc_ros.localizer.questions import choosable, match_question, Question, question
 from dialoc_ros.localizer.session import LocalizerSession
@@ -81,7 +81,8 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
          prior: str = 'frequency', temperature: float | dict[str, float] = 0.5,
          device: str = 'cpu',
          ceiling: Sequence[float] | None = None, questions: Sequence[str] = (),
-         progress: bool = True) -> dict[str, Any]:
+         progress: bool = True, answers: str = DEFAULT_ANSWERS, update: str = 'answers'
+         ) -> dict[str, Any]:
     """
     Play the split's episodes under each policy; write and return the metrics.
 
@@ -108,7 +109,8 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     session = LocalizerSession(checkpoint, device)
     chooser = QuestionChooser(session, [question(q) for q in questions] or None,
                               criterion=criterion, prior=prior,
-                              temperature=temperature, radius_m=RADIUS_M)
+                              temperature=temperature, radius_m=RADIUS_M,
+                              answers=answers, update=update)
     index = {e.episode_id: k for k, e in enumerate(episodes)}
     starts = {e.episode_id: e.nav_path[0] for e in episodes}
     floors = {e.episode_id: dataset.node_pixels(e.scan)[starts[e.episode_id]].floor
@@ -181,7 +183,8 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     metrics = coop_metrics(errors, entropy, turns)
     metrics.update(
         split=split, num_episodes=len(episodes), turns=turns, decode=decode, seed=seed,
-        criterion=criterion, prior=prior, temperature=temperature, checkpoint=session.checkpoint,
+        criterion=criterion, prior=prior, temperature=temperature, answers=answers,
+        update=update, checkpoint=session.checkpoint,
         answer_model=_fit_summary(fit),
         cost={'suggest_ms_median': _ms(suggest_s, 50), 'suggest_ms_p95': _ms(suggest_s, 95),
               'suggest_ms_max': _ms(suggest_s, 100), 'prepare_s_median':

@@ -31,6 +31,7 @@ import re
 import time
 
 import cv2
+from dialoc_ros.data.rooms import parse_rooms, Rooms
 from dialoc_ros.data.scoring import BeliefDecoder, DECODERS
 from dialoc_ros.data.way import ScanNodes
 from dialoc_ros.localizer import DEFAULT_DECODE
@@ -118,6 +119,7 @@ class LocalizerSession:
         self.free_space_only = free_space_only
         self.confidence_radius_m = confidence_radius_m
         self.map: GridMap | None = None
+        self.room_parse: Rooms | None = None      # the map's rooms, for a room-facts model
         self.waypoints_xy = np.zeros((0, 2))
         self._waypoint_px = np.zeros((0, 2))
         self._decoder: tuple[BeliefDecoder, ScanNodes] | None = None
@@ -148,11 +150,12 @@ class LocalizerSession:
         started = time.perf_counter()
         size = self.model.input_hw
         image = resize_map(grid.rgb, size)[None].to(self.device)
-        rooms = None
+        rooms, self.room_parse = None, None
         if self.config.model.room_facts:     # read from the map at its own resolution
+            self.room_parse = parse_rooms(grid.rgb, 1.0 / grid.resolution_m, grid.source)
             rooms = room_input(grid.rgb, 1.0 / grid.resolution_m, self.config.model.cell_hw,
-                               source=grid.source, reader=self.model.room_reader
-                               )[None].to(self.device)
+                               source=grid.source, reader=self.model.room_reader,
+                               rooms=self.room_parse)[None].to(self.device)
         self._encoded = self.model.encode(normalise(image), rooms)
         self.map = grid
         self._cells_hw = (0, 0)

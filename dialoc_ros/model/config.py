@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import MAP_STYLES
 
 ARCHITECTURES = ('dialoc', 'lingunet')
@@ -261,8 +262,9 @@ class TrainConfig:
                              'occupancy or mixed')
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f'train.alpha must be in [0, 1], got {self.alpha}')
-        if self.select_decode not in ('argmax', 'acc5', 'le'):
-            raise ValueError(f'train.select_decode {self.select_decode!r}: argmax, acc5 or le')
+        if self.select_decode not in DECODERS:
+            raise ValueError(f'train.select_decode {self.select_decode!r}: '
+                             f'{", ".join(DECODERS)}')
         if self.target not in TARGETS:
             raise ValueError(f'train.target {self.target!r}: expected one of {TARGETS}')
         if self.evidence_weight < 0:

@@ -81,22 +81,32 @@ def room_crops(rgb: np.ndarray, rooms: Rooms, px_per_m: float) -> torch.Tensor:
 
 
 @torch.no_grad()
-def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
-                    px_per_m: float) -> np.ndarray:
-    """Name each room's type: int64 [count + 1] indices into ``ROOM_CLASSES`` (0: no room)."""
-    out = np.zeros(rooms.count + 1, np.int64)
+def room_type_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
+                            px_per_m: float) -> np.ndarray:
+    """Return the reader's belief in each room's type: float [count + 1, ROOM_CLASSES]."""
+    out = np.zeros((rooms.count + 1, len(ROOM_CLASSES)))
+    out[0, 0] = 1.0                              # no room: outside
     if rooms.count:
         was = reader.training
         reader.eval()
-        logits = reader(room_crops(rgb, rooms, px_per_m).to(next(reader.parameters()).device))
+        with torch.no_grad():
+            logits = reader(room_crops(rgb, rooms, px_per_m).to(
+                next(reader.parameters()).device)).float()
         reader.train(was)
         logits[:, 0] = -torch.inf               # every parsed room is a room, not 'outside'
-        out[1:] = logits.argmax(1).cpu().numpy()
+        out[1:] = torch.softmax(logits, 1).cpu().numpy()
     return out
 
 
+def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
+                    px_per_m: float) -> np.ndarray:
+    """Name each room's type: int64 [count + 1] indices into ``ROOM_CLASSES`` (0: no room)."""
+    return room_type_probabilities(reader, rgb, rooms, px_per_m).argmax(1).astype(np.int64)
+
+
 def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
-               source: str = 'map', reader: nn.Module | None = None) -> torch.Tensor:
+               source: str = 'map', reader: nn.Module | None = None,
+               rooms: Rooms | None = None) -> torch.Tensor:
     """
     Read a map's room facts from its pixels alone, as a ``model.room_facts`` model takes them.
 
@@ -105,9 +115,10 @@ def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
     the map cannot show a fact, the window on occupancy maps), then the cell's room number (0
     outside), as :func:`dialoc_ros.data.rooms.room_cells` gives them. With a ``reader``
     (``model.room_types``' :class:`RoomReader`), a fifth channel:
-    the room's type as the reader names it (``ROOM_CLASSES``; 0 outside).
+    the room's type as the reader names it (``ROOM_CLASSES``; 0 outside). ``rooms`` is the
+    map's parse where the caller has it already.
     """
-    rooms = parse_rooms(rgb, px_per_m, source)
+    rooms = parse_rooms(rgb, px_per_m, source) if rooms is None else rooms
     cells = room_cells(rooms, cell_hw, px_per_m)
     if reader is not None:
         types = read_room_types(reader, rgb, rooms, px_per_m)
