@@ -63,7 +63,7 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
     image = normalise(torch.randint(0, 255, (1, 3, h, w), dtype=torch.uint8))
     limits = (model.config.max_turn_tokens, model.config.max_dialog_tokens)
     # A model.room_facts model adds its map's room facts (here none: all cells outside).
-    rooms = torch.zeros(1, 5, *model.config.cell_hw, dtype=torch.long)
+    rooms = torch.zeros(1, model.config.room_channels, *model.config.cell_hw, dtype=torch.long)
     with torch.no_grad():
         encode = _timed(lambda: model.encode(image, rooms), repeats)
         encoded = model.encode(image, rooms)
@@ -132,7 +132,8 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
         masks = torch.ones(batch, turns, tokens, dtype=torch.bool)
         num_turns = torch.full((batch,), turns)
         centres = torch.rand(batch * turns, 2)
-        rooms = torch.zeros(batch, 5, *model_config.cell_hw, dtype=torch.long)
+        rooms = torch.zeros(batch, model_config.room_channels, *model_config.cell_hw,
+                            dtype=torch.long)
         with torch.no_grad():
             encoded = model.encode_map(maps) if encoder == 'cached' else None
         for precision in precisions:

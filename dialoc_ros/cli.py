@@ -230,16 +230,19 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
 
 
 def cmd_room_reader(args: argparse.Namespace) -> int:
-    """Train the room reader (model.room_types) on a synthetic root's rooms, both map styles."""
+    """Train the room reader (or the object reader) on a synthetic root's rooms, both styles."""
     from dialoc_ros.model.room_reader import train_room_reader
 
     summary = train_room_reader(args.data, args.out, held_out=args.held_out,
                                 buildings=args.buildings or None, epochs=args.epochs,
-                                seed=args.seed, threads=args.threads, progress=not args.quiet)
+                                seed=args.seed, threads=args.threads, progress=not args.quiet,
+                                target=args.target)
     last = summary['history'][-1]
+    weights = Path(args.out) / 'reader.pt'
+    use = f'model.room_types=true --set model.room_reader={weights}' if args.target == 'type' \
+        else f'model.room_objects=true --set model.room_object_reader={weights}'
     print(f'trained on {summary["rooms"]} rooms in {summary["seconds"]} s; last epoch: '
-          f'{json.dumps(last)}; weights {Path(args.out) / "reader.pt"} (dialoc train --set '
-          f'model.room_types=true --set model.room_reader={Path(args.out) / "reader.pt"})')
+          f'{json.dumps(last)}; weights {weights} (dialoc train --set {use})')
     return 0
 
 
@@ -572,6 +575,9 @@ def add_room_reader(sub: Subparsers) -> None:
     """``dialoc room-reader``."""
     p = _command(sub, 'room-reader', cmd_room_reader,
                  "train the room reader that names each room's type from the map", DATA, QUIET)
+    p.add_argument('--target', choices=('type', 'objects'), default='type',
+                   help='type: the room reader (model.room_types); objects: the object reader '
+                   '(model.room_objects), which tells the furniture kinds in each room')
     p.add_argument('--out', required=True, help='folder for reader.pt and summary.json')
     p.add_argument('--held-out', metavar='ROOT',
                    help='a synthetic root whose valUnseen rooms are scored after each epoch')

@@ -24,7 +24,7 @@ from dialoc_ros.model.config import preset, PretrainConfig
 from dialoc_ros.model.data import normalise, resize_map
 from dialoc_ros.model.map_labels import floor_labels, ROOM_CLASSES
 from dialoc_ros.model.pretrain import _STREAM
-from dialoc_ros.model.room_reader import room_input
+from dialoc_ros.model.room_reader import model_room_input
 import numpy as np
 import pytest
 import torch
@@ -84,7 +84,7 @@ def room_name_lift(model, text_encoder, buildings: int = 6) -> np.ndarray:
     grid = tuple(4 * g for g in model.vit.patch_embed.grid_size)      # the heatmap's cells
     for building, floor in _floors(buildings):
         rgb = map_to_rgb(render_floorplan(building, floor))
-        parsed = room_input(rgb, building.px_per_m, grid, reader=model.room_reader)[None] \
+        parsed = model_room_input(model, rgb, building.px_per_m)[None] \
             if model.config.room_facts else None
         encoded = model.encode(normalise(resize_map(rgb, model.input_hw)[None]), parsed)
         rooms = floor_labels(building, floor, grid)[0]

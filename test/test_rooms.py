@@ -277,3 +277,79 @@ def test_room_types_model_trains_and_localizes(tiny_synth, tmp_path, text_encode
     session = LocalizerSession(str(out / 'best.pt'), text_encoder=text_encoder)
     session.set_map(from_image(rgb, 1.0 / dataset.px_per_m(episode.scan, episode.final.floor)))
     assert np.isfinite(session.add_turn('I am in a kitchen.').heatmap).all()
+
+
+def test_room_objects_reader_and_model(tiny_synth, tmp_path, text_encoder):
+    """model.room_objects: the object reader trains; the model starts as the room-types one."""
+    from dialoc_ros.cli import main
+    from dialoc_ros.localizer.maps import from_image
+    from dialoc_ros.localizer.session import LocalizerSession
+    from dialoc_ros.model.room_reader import (
+        model_room_input, OBJECT_KINDS, read_room_objects, RoomReader, train_room_reader)
+
+    summary = train_room_reader(tiny_synth, tmp_path / 'objects', held_out=tiny_synth,
+                                epochs=2, progress=False, target='objects')
+    assert summary['target'] == 'objects' and len(summary['history']) == 2
+    assert {'floorplan_recall_pct', 'floorplan_precision_pct', 'occupancy_recall_pct'} <= \
+        set(summary['history'][-1])
+    with pytest.raises(ValueError, match="target 'colour'"):
+        train_room_reader(tiny_synth, tmp_path / 'x', target='colour')
+    objects = tmp_path / 'objects' / 'reader.pt'
+    train_room_reader(tiny_synth, tmp_path / 'types', epochs=1, progress=False)
+    types = tmp_path / 'types' / 'reader.pt'
+    config = preset('test')
+    with pytest.raises(ValueError, match='model.room_objects=true needs model.room_types=true'):
+        replace(config.model, room_facts=True, room_objects=True)
+    with pytest.raises(ValueError, match='model.room_object_reader needs model.room_objects'):
+        replace(config.model, room_facts=True, room_types=True, room_object_reader=str(objects))
+    base = replace(config.model, room_facts=True, room_types=True, room_reader=str(types))
+    grown = replace(base, room_objects=True, room_object_reader=str(objects))
+    assert (base.room_channels, grown.room_channels) == (5, 5 + len(OBJECT_KINDS))
+    torch.manual_seed(0)
+    small, big = build_model(base).eval(), build_model(grown).eval()
+    big.load_state_dict({**big.state_dict(), **small.state_dict()})
+    maps = torch.randn(1, 3, *big.input_hw)
+    texts, masks = torch.randn(1, 2, 5, base.text_dim), torch.ones(1, 2, 5, dtype=bool)
+    rooms = torch.cat([torch.randint(0, 3, (1, 5, *big.config.cell_hw)),
+                       torch.randint(0, 2, (1, len(OBJECT_KINDS), *big.config.cell_hw))], 1)
+    with torch.no_grad():
+        assert torch.allclose(big(maps, texts, masks, rooms=rooms),
+                              small(maps, texts, masks, rooms=rooms))
+        with pytest.raises(ValueError, match="lack the rooms' furniture"):
+            big(maps, texts, masks, rooms=rooms[:, :5])
+    # The input: one yes or no per kind, the same in every cell of a room.
+    building, floor = _floor()
+    rgb = map_to_rgb(render_floorplan(building, floor))
+    parsed = parse_rooms(rgb, PX_PER_M)
+    reader = RoomReader(classes=len(OBJECT_KINDS))
+    reader.load_state_dict(torch.load(objects, weights_only=True))
+    seen = read_room_objects(reader, rgb, parsed, PX_PER_M)
+    assert seen.shape == (parsed.count + 1, len(OBJECT_KINDS)) and not seen[0].any()
+    cells = model_room_input(big, rgb, PX_PER_M)
+    assert cells.shape == (5 + len(OBJECT_KINDS), *big.config.cell_hw)
+    assert torch.equal(cells[5:], torch.from_numpy(seen)[cells[3]].permute(2, 0, 1))
+    with pytest.raises(ValueError, match='give both'):
+        room_input(rgb, PX_PER_M, (28, 56), object_reader=reader)
+    # Trained from a room-types model, it keeps its object reader; the session uses it.
+    typed = tmp_path / 'typed'
+    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(typed),
+                 '--set', 'train.max_turns=2', '--set', 'model.room_facts=true',
+                 '--set', 'model.room_types=true', '--set', f'model.room_reader={types}']) == 0
+    out = tmp_path / 'furnished'
+    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
+                 '--set', 'train.max_turns=2', '--set', 'model.room_facts=true',
+                 '--set', 'model.room_types=true', '--set', 'model.room_objects=true',
+                 '--set', f'model.room_object_reader={objects}',
+                 '--set', f'train.init={typed / "best.pt"}']) == 0
+    model, saved, _ = checkpoint.load(out / 'best.pt')
+    assert saved.model.room_objects
+    weights = torch.load(objects, weights_only=True)
+    assert all(torch.equal(v, model.room_object_reader.state_dict()[k])
+               for k, v in weights.items())
+    assert model.room_object_writer.linear.weight.abs().sum() > 0
+    dataset = WayDataset(tiny_synth)
+    episode = dataset.episodes('valUnseen')[0]
+    rgb = map_to_rgb(dataset.load_map(episode.scan, episode.final.floor))
+    session = LocalizerSession(str(out / 'best.pt'), text_encoder=text_encoder)
+    session.set_map(from_image(rgb, 1.0 / dataset.px_per_m(episode.scan, episode.final.floor)))
+    assert np.isfinite(session.add_turn('There is a piano next to me.').heatmap).all()

@@ -38,7 +38,7 @@ from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
-from dialoc_ros.model.room_reader import room_input
+from dialoc_ros.model.room_reader import model_room_input
 from dialoc_ros.model.text import TextEncoder
 from dialoc_ros.model.train import pick_device
 import numpy as np
@@ -153,9 +153,8 @@ class LocalizerSession:
         rooms, self.room_parse = None, None
         if self.config.model.room_facts:     # read from the map at its own resolution
             self.room_parse = parse_rooms(grid.rgb, 1.0 / grid.resolution_m, grid.source)
-            rooms = room_input(grid.rgb, 1.0 / grid.resolution_m, self.config.model.cell_hw,
-                               source=grid.source, reader=self.model.room_reader,
-                               rooms=self.room_parse)[None].to(self.device)
+            rooms = model_room_input(self.model, grid.rgb, 1.0 / grid.resolution_m, grid.source,
+                                     self.room_parse)[None].to(self.device)
         self._encoded = self.model.encode(normalise(image), rooms)
         self.map = grid
         self._cells_hw = (0, 0)

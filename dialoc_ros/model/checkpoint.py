@@ -43,14 +43,14 @@ BUNDLED = Path(__file__).resolve().parents[1] / 'checkpoints' / 'dialoc_e_tiny_c
 ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width',
                'map_detail', 'text_dim', 'text_layers', 'fusion_depth', 'fusion_heads',
                'fusion_mlp_ratio', 'heatmap_size', 'head_channels', 'accumulate', 'motion_kernel',
-               'plain_map', 'room_facts', 'room_pool', 'room_types', 'lingunet_map_hw',
-               'lingunet_channels', 'lingunet_lstm')
+               'plain_map', 'room_facts', 'room_pool', 'room_types', 'room_objects',
+               'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
 DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'map_detail',
                'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels',
                'accumulate', 'motion_kernel', 'plain_map', 'room_facts', 'room_pool',
-               'room_types')
+               'room_types', 'room_objects')
 LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
@@ -164,10 +164,12 @@ def load(path: str | Path, expected: ModelConfig | None = None,
     if expected is not None:
         check_architecture(path, config.model, expected)
     model_config = config.model
-    if model_config.vit_weights or model_config.room_reader:   # in the checkpoint already
+    if model_config.vit_weights or model_config.room_reader or \
+            model_config.room_object_reader:                # in the checkpoint already
         from dataclasses import replace
 
-        model_config = replace(model_config, vit_weights='', room_reader='')
+        model_config = replace(model_config, vit_weights='', room_reader='',
+                               room_object_reader='')
     model = build_model(model_config)
     try:
         result = model.load_state_dict(payload['model'], strict=False)

@@ -87,6 +87,12 @@ class ModelConfig:
     # (dialoc room-reader's reader.pt), read when the model is built; a checkpoint holds them.
     room_types: bool = False
     room_reader: str = ''
+    # With room_types: the object reader (the same CNN trained to tell the furniture kinds in a
+    # room, frozen) writes one yes or no per kind into every cell of the room, through a linear
+    # layer that starts at zero. room_object_reader: its weights file (dialoc room-reader
+    # --target objects), read when the model is built; a checkpoint holds them.
+    room_objects: bool = False
+    room_object_reader: str = ''
     # How turns add up. 'state': the heatmap is read from S_t alone (the paper). 'bayes': the
     # head reads each S_t as that turn's evidence, and the belief is a Bayes filter over turns
     # in log space, B_t = motion_t(B_{t-1}) + E_t, whose motion step (a learnt, text-gated
@@ -118,6 +124,13 @@ class ModelConfig:
         return rows // 4, cols // 4
 
     @property
+    def room_channels(self) -> int:
+        """Channels of the room input (``room_reader.room_input``) this model takes."""
+        from dialoc_ros.data.synth.buildings import KINDS
+
+        return 4 + int(self.room_types) + (len(KINDS) if self.room_objects else 0)
+
+    @property
     def token_hw(self) -> tuple[int, int]:
         """(rows, cols) of the map a DiaLoc ViT's 16 x 16 patches tile: its token grid x 16."""
         return self.map_size, self.map_width or self.map_size
@@ -147,6 +160,10 @@ class ModelConfig:
                              'needs model.room_facts=true')
         if self.room_reader and not self.room_types:
             raise ValueError('model.room_reader needs model.room_types=true')
+        if self.room_objects and not self.room_types:
+            raise ValueError('model.room_objects=true needs model.room_types=true')
+        if self.room_object_reader and not self.room_objects:
+            raise ValueError('model.room_object_reader needs model.room_objects=true')
         if self.room_facts and self.arch != 'dialoc':
             raise ValueError(f'model.room_facts=true needs model.arch=dialoc, got {self.arch}')
         if self.motion_kernel < 1 or self.motion_kernel % 2 == 0:

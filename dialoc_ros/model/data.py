@@ -62,7 +62,7 @@ class MapStore:
         self.ids: dict[tuple[str, int, str], int] = {}
         self._keys: list[tuple[str, int, str]] = []      # by number
         self._rooms: dict[tuple[str, int, str], torch.Tensor] = {}
-        self.room_reader = None       # model.room_types' reader (use_model), else None
+        self.reading = None           # the model whose readers read the rooms (use_model)
 
     def get(self, scan: str, floor: int, style: str) -> torch.Tensor:
         """Return the map of ``scan`` at ``floor`` in ``style`` as uint8 [3, rows, cols]."""
@@ -75,8 +75,8 @@ class MapStore:
         return self.maps[key]
 
     def use_model(self, model) -> 'MapStore':
-        """Read the rooms as ``model`` takes them (its room reader, if it has one)."""
-        self.room_reader = getattr(model, 'room_reader', None)
+        """Read the rooms as ``model`` takes them (its room and object readers, if any)."""
+        self.reading = model
         return self
 
     def rooms(self, scan: str, floor: int, style: str, cell_hw: tuple[int, int]
@@ -84,17 +84,20 @@ class MapStore:
         """
         Return the room facts read from that map at its own resolution (``model.room_facts``).
 
-        int64 [4 or 5, *cell_hw], :func:`~dialoc_ros.model.room_reader.room_input` (with the
-        reader :meth:`use_model` gave); computed once.
+        int64 [4, 5 or 5 + kinds, *cell_hw], :func:`~dialoc_ros.model.room_reader.room_input`
+        (with the readers of the model :meth:`use_model` gave); computed once.
         """
         from dialoc_ros.model.room_reader import room_input
 
         key = (scan, floor, style)
         if key not in self._rooms:
             rgb = map_to_rgb(self.dataset.load_map(scan, floor, style))
-            self._rooms[key] = room_input(rgb, self.dataset.px_per_m(scan, floor), cell_hw,
-                                          source=str(self.dataset.map_path(scan, floor, style)),
-                                          reader=self.room_reader)
+            model = self.reading
+            self._rooms[key] = room_input(
+                rgb, self.dataset.px_per_m(scan, floor), cell_hw,
+                source=str(self.dataset.map_path(scan, floor, style)),
+                reader=getattr(model, 'room_reader', None),
+                object_reader=getattr(model, 'room_object_reader', None))
         return self._rooms[key]
 
     def id_of(self, scan: str, floor: int, style: str) -> int:

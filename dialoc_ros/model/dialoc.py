@@ -296,6 +296,14 @@ class DiaLoc(TurnByTurn):
             if config.room_reader:
                 load_reader_weights(self.room_reader, config.room_reader)
             self.room_type_writer = CellWriter(dim, (len(ROOM_CLASSES),))
+        self.room_object_reader = self.room_object_writer = None
+        if config.room_objects:
+            from dialoc_ros.model.room_reader import load_reader_weights, OBJECT_KINDS, RoomReader
+
+            self.room_object_reader = RoomReader(classes=len(OBJECT_KINDS)).requires_grad_(False)
+            if config.room_object_reader:
+                load_reader_weights(self.room_object_reader, config.room_object_reader)
+            self.room_object_writer = CellWriter(dim, (2,) * len(OBJECT_KINDS))
 
     def load_shallower(self, state: dict[str, torch.Tensor], depth: int) -> None:
         """
@@ -328,7 +336,7 @@ class DiaLoc(TurnByTurn):
         """
         Add the room facts parsed from the map (``model.room_facts``) to its tokens V.
 
-        ``rooms`` int64 [B, 4 or 5, 4G, 4G'] (``room_reader.room_input``); a
+        ``rooms`` int64 [B, 4, 5 or 5 + kinds, 4G, 4G'] (``room_reader.room_input``); a
         model without room facts returns ``tokens`` as they are and ignores it.
         """
         if self.room_writer is None:
@@ -344,6 +352,12 @@ class DiaLoc(TurnByTurn):
                 raise ValueError("model.room_types: the room facts lack the rooms' types "
                                  "(room_reader.room_input with the model's room_reader)")
             out = out + self.room_type_writer(rooms[:, 4:5]).to(tokens.dtype)
+        if self.room_object_writer is not None:
+            kinds = len(self.room_object_writer.sizes)
+            if rooms.shape[1] < 5 + kinds:
+                raise ValueError("model.room_objects: the room facts lack the rooms' furniture "
+                                 "(room_reader.model_room_input with the model's readers)")
+            out = out + self.room_object_writer(rooms[:, 5:5 + kinds]).to(tokens.dtype)
         return out
 
     def map_encoder(self) -> nn.Module:

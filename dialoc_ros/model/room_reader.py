@@ -25,6 +25,12 @@ cut out of the map at its own resolution, resized to ``CROP`` x ``CROP`` and cla
 ``ROOM_CLASSES``. ``model.room_types`` writes the predicted type into every cell of the room
 (beside ``model.room_facts``); the reader is trained apart (:func:`train_room_reader`, on a
 synthetic root's training buildings, whose generator knows each room's type) and frozen.
+
+The object reader (``model.room_objects``) is the same CNN trained to tell which kinds of
+furniture (``OBJECT_KINDS``) stand in a room, one sigmoid per kind. A later turn names what
+the observer sees ("there's a piano by the wall"); the kinds read per room are written into the
+room's cells, one yes or no per kind, so that the fusion can match the words to the rooms that
+hold that furniture.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from pathlib import Path
 import time
 
 from dialoc_ros.data.rooms import parse_rooms, room_cells, Rooms
-from dialoc_ros.model.map_labels import ROOM_CLASSES
+from dialoc_ros.model.map_labels import ITEM_CLASSES, ROOM_CLASSES
 import numpy as np
 import torch
 from torch import nn
@@ -42,12 +48,19 @@ import torch.nn.functional as F
 
 CROP = 96                   # pixels of a room's crop, each side
 MARGIN_M = 0.3              # the crop reaches this far past the room's walls
+OBJECT_KINDS = ITEM_CLASSES[1:]     # what the object reader tells, one yes or no each
+TARGETS = ('type', 'objects')
 
 
 class RoomReader(nn.Module):
-    """Room crops uint8 [B, 3, CROP, CROP] to room-type logits [B, len(ROOM_CLASSES)]."""
+    """
+    Room crops uint8 [B, 3, CROP, CROP] to logits [B, classes].
 
-    def __init__(self, width: int = 32):
+    ``classes``: ``len(ROOM_CLASSES)`` room types (the room reader), or ``len(OBJECT_KINDS)``
+    independent yes-or-no logits (the object reader).
+    """
+
+    def __init__(self, width: int = 32, classes: int = len(ROOM_CLASSES)):
         super().__init__()
         layers, c = [], 3
         for out in (width, 2 * width, 3 * width, 4 * width):
@@ -55,7 +68,7 @@ class RoomReader(nn.Module):
                        nn.Conv2d(out, out, 3, padding=1), nn.ReLU()]
             c = out
         self.net = nn.Sequential(*layers)
-        self.head = nn.Linear(c, len(ROOM_CLASSES))
+        self.head = nn.Linear(c, classes)
 
     def forward(self, crops: torch.Tensor) -> torch.Tensor:
         """Classify each crop."""
@@ -89,9 +102,8 @@ def room_type_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
     if rooms.count:
         was = reader.training
         reader.eval()
-        with torch.no_grad():
-            logits = reader(room_crops(rgb, rooms, px_per_m).to(
-                next(reader.parameters()).device)).float()
+        logits = reader(room_crops(rgb, rooms, px_per_m).to(
+            next(reader.parameters()).device)).float()
         reader.train(was)
         logits[:, 0] = -torch.inf               # every parsed room is a room, not 'outside'
         out[1:] = torch.softmax(logits, 1).cpu().numpy()
@@ -104,9 +116,24 @@ def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
     return room_type_probabilities(reader, rgb, rooms, px_per_m).argmax(1).astype(np.int64)
 
 
+@torch.no_grad()
+def read_room_objects(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float
+                      ) -> np.ndarray:
+    """Tell the furniture kinds of each room: int64 [count + 1, OBJECT_KINDS], 1 where seen."""
+    out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)), np.int64)
+    if rooms.count:
+        was = reader.training
+        reader.eval()
+        logits = reader(room_crops(rgb, rooms, px_per_m).to(next(reader.parameters()).device))
+        reader.train(was)
+        out[1:] = (logits > 0).cpu().numpy()
+    return out
+
+
 def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
                source: str = 'map', reader: nn.Module | None = None,
-               rooms: Rooms | None = None) -> torch.Tensor:
+               rooms: Rooms | None = None, object_reader: nn.Module | None = None
+               ) -> torch.Tensor:
     """
     Read a map's room facts from its pixels alone, as a ``model.room_facts`` model takes them.
 
@@ -115,15 +142,30 @@ def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
     the map cannot show a fact, the window on occupancy maps), then the cell's room number (0
     outside), as :func:`dialoc_ros.data.rooms.room_cells` gives them. With a ``reader``
     (``model.room_types``' :class:`RoomReader`), a fifth channel:
-    the room's type as the reader names it (``ROOM_CLASSES``; 0 outside). ``rooms`` is the
-    map's parse where the caller has it already.
+    the room's type as the reader names it (``ROOM_CLASSES``; 0 outside). With an
+    ``object_reader`` (``model.room_objects``, which needs the room reader too), one channel
+    more per kind of ``OBJECT_KINDS``: 1 where the cell's room holds that furniture. ``rooms``
+    is the map's parse where the caller has it already.
     """
+    if object_reader is not None and reader is None:
+        raise ValueError('room_input: the object reader comes after the room reader; give both')
     rooms = parse_rooms(rgb, px_per_m, source) if rooms is None else rooms
     cells = room_cells(rooms, cell_hw, px_per_m)
     if reader is not None:
         types = read_room_types(reader, rgb, rooms, px_per_m)
         cells = np.concatenate([cells, types[cells[3]][None]])
+    if object_reader is not None:
+        objects = read_room_objects(object_reader, rgb, rooms, px_per_m)
+        cells = np.concatenate([cells, objects[cells[3]].transpose(2, 0, 1)])
     return torch.from_numpy(cells)
+
+
+def model_room_input(model: nn.Module, rgb: np.ndarray, px_per_m: float,
+                     source: str = 'map', rooms: Rooms | None = None) -> torch.Tensor:
+    """Return :func:`room_input` for ``model``: its cell grid and its readers, where it has them."""
+    return room_input(rgb, px_per_m, model.config.cell_hw, source,
+                      reader=getattr(model, 'room_reader', None), rooms=rooms,
+                      object_reader=getattr(model, 'room_object_reader', None))
 
 
 def load_reader_weights(reader: RoomReader, path: Path | str) -> None:
@@ -138,9 +180,14 @@ def load_reader_weights(reader: RoomReader, path: Path | str) -> None:
                          f'({str(e).strip().splitlines()[0][:160]})') from None
 
 
-def _labelled_crops(root: Path | str, split: str, buildings: int | None, styles: tuple[str, ...]
-                    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Crops of every parsed room of a synthetic root's split, with the generator's type."""
+def _labelled_crops(root: Path | str, split: str, buildings: int | None, styles: tuple[str, ...],
+                    target: str = 'type') -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """
+    Crops of every parsed room of a synthetic root's split, with the generator's labels.
+
+    ``target`` 'type': the room's type (int64 [N]); 'objects': its furniture kinds (float
+    [N, OBJECT_KINDS], 1 where the room holds one).
+    """
     from dialoc_ros.data.synth.observer import load_scenes
     from dialoc_ros.data.way import map_to_rgb, WayDataset
 
@@ -156,17 +203,19 @@ def _labelled_crops(root: Path | str, split: str, buildings: int | None, styles:
             for s, style in enumerate(styles):
                 rgb = map_to_rgb(dataset.load_map(scan, floor.level, style))
                 rooms = parse_rooms(rgb, px_per_m)
-                keep, types = [], []
+                keep, found = [], []
                 for i, (r0, c0, r1, c1) in enumerate(rooms.boxes[1:]):
                     x, y = (c0 + c1) / 2 / px_per_m, (r0 + r1) / 2 / px_per_m
                     room = next((r for r in floor.rooms if r.rect.x0 <= x < r.rect.x1
                                  and r.rect.y0 <= y < r.rect.y1), None)
                     if room is not None:
                         keep.append(i)
-                        types.append(ROOM_CLASSES.index(room.room_type))
+                        kinds = {item.kind for item in room.items}
+                        found.append(ROOM_CLASSES.index(room.room_type) if target == 'type'
+                                     else [float(k in kinds) for k in OBJECT_KINDS])
                 if keep:
                     crops.append(room_crops(rgb, rooms, px_per_m)[keep])
-                    labels += types
+                    labels += found
                     style_of += [s] * len(keep)
     return torch.cat(crops), torch.tensor(labels), torch.tensor(style_of)
 
@@ -174,24 +223,29 @@ def _labelled_crops(root: Path | str, split: str, buildings: int | None, styles:
 def train_room_reader(root: Path | str, out: Path | str, held_out: Path | str | None = None,
                       buildings: int | None = None, epochs: int = 8, seed: int = 0,
                       lr: float = 2e-3, batch_size: int = 64, threads: int = 0,
-                      progress: bool = True) -> dict:
+                      progress: bool = True, target: str = 'type') -> dict:
     """
     Train a :class:`RoomReader` on the rooms of ``root``'s training buildings, both map styles.
 
-    Crops are flipped and turned by quarter turns at random (a room's type does not change).
-    ``held_out`` (another synthetic root) is scored after every epoch on its valUnseen rooms,
-    per style. Writes ``OUT/reader.pt`` (the weights) and ``OUT/summary.json``; returns it.
+    ``target`` 'type' trains the room reader (cross-entropy over ``ROOM_CLASSES``), 'objects'
+    the object reader (a yes-or-no cross-entropy per kind of ``OBJECT_KINDS``). Crops are
+    flipped and turned by quarter turns at random (neither changes). ``held_out`` (another
+    synthetic root) is scored after every epoch on its valUnseen rooms, per style. Writes
+    ``OUT/reader.pt`` (the weights) and ``OUT/summary.json``; returns it.
     """
+    if target not in TARGETS:
+        raise ValueError(f'room reader target {target!r}: expected one of {", ".join(TARGETS)}')
     if threads:
         torch.set_num_threads(threads)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     styles = ('floorplan', 'occupancy')
     started = time.time()
-    x, y, _ = _labelled_crops(root, 'train', buildings, styles)
-    test = _labelled_crops(held_out, 'valUnseen', None, styles) if held_out else None
+    x, y, _ = _labelled_crops(root, 'train', buildings, styles, target)
+    test = _labelled_crops(held_out, 'valUnseen', None, styles, target) if held_out else None
     torch.manual_seed(seed)
-    reader = RoomReader()
+    reader = RoomReader(classes=len(ROOM_CLASSES) if target == 'type' else len(OBJECT_KINDS))
+    loss_of = F.cross_entropy if target == 'type' else F.binary_cross_entropy_with_logits
     optimiser = torch.optim.AdamW(reader.parameters(), lr=lr, weight_decay=1e-4)
     steps = epochs * ((len(x) + batch_size - 1) // batch_size)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, lr, total_steps=steps,
@@ -207,7 +261,7 @@ def train_room_reader(root: Path | str, out: Path | str, held_out: Path | str | 
             crops = torch.rot90(x[idx], int(torch.randint(4, (1,), generator=rng)), (2, 3))
             if torch.rand(1, generator=rng) < 0.5:
                 crops = crops.flip(3)
-            loss = F.cross_entropy(reader(crops), y[idx])
+            loss = loss_of(reader(crops), y[idx])
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             optimiser.step()
@@ -220,8 +274,9 @@ def train_room_reader(root: Path | str, out: Path | str, held_out: Path | str | 
         if progress:
             print(json.dumps(row), flush=True)
     torch.save(reader.state_dict(), out / 'reader.pt')
-    summary = {'root': str(root), 'held_out': str(held_out or ''), 'rooms': len(x),
-               'held_out_rooms': len(test[0]) if test else 0, 'epochs': epochs, 'seed': seed,
+    summary = {'root': str(root), 'held_out': str(held_out or ''), 'target': target,
+               'rooms': len(x), 'held_out_rooms': len(test[0]) if test else 0,
+               'epochs': epochs, 'seed': seed,
                'seconds': round(time.time() - started, 1), 'history': history}
     (out / 'summary.json').write_text(json.dumps(summary, indent=1), encoding='utf-8')
     return summary
@@ -230,9 +285,27 @@ def train_room_reader(root: Path | str, out: Path | str, held_out: Path | str | 
 @torch.no_grad()
 def score_reader(reader: RoomReader, x: torch.Tensor, y: torch.Tensor, style: torch.Tensor,
                  styles: tuple[str, ...]) -> dict[str, float]:
-    """Room-type accuracy (%) of ``reader`` on labelled crops, per map style."""
+    """
+    Score ``reader`` on labelled crops, per map style.
+
+    The room reader: the share of rooms whose type it names right (%). The object reader
+    (``y`` [N, kinds]): the share of the kinds a room holds that it sees (recall, %) and of the
+    kinds it sees that the room holds (precision, %).
+    """
     reader.eval()
-    pred = torch.cat([reader(x[i:i + 256]).argmax(1) for i in range(0, len(x), 256)])
-    right = (pred == y).float()
-    return {f'{name}_acc_pct': round(100.0 * float(right[style == s].mean()), 1)
-            for s, name in enumerate(styles) if (style == s).any()}
+    logits = torch.cat([reader(x[i:i + 256]) for i in range(0, len(x), 256)])
+    out = {}
+    for s, name in enumerate(styles):
+        mine = style == s
+        if not mine.any():
+            continue
+        if y.ndim == 1:
+            right = (logits[mine].argmax(1) == y[mine]).float()
+            out[f'{name}_acc_pct'] = round(100.0 * float(right.mean()), 1)
+            continue
+        seen, held = logits[mine] > 0, y[mine] > 0.5
+        out[f'{name}_recall_pct'] = round(100.0 * float((seen & held).sum() / held.sum().clamp(
+            min=1)), 1)
+        out[f'{name}_precision_pct'] = round(100.0 * float((seen & held).sum() / seen.sum().clamp(
+            min=1)), 1)
+    return out

@@ -103,7 +103,8 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     (``DiaLoc.load_shallower``); a DiaLoc-e without ``model.plain_map`` gets the plain map path
     at zero (``DiaLoc.start_plain``), and one without ``model.room_facts``, ``model.room_pool``
     or ``model.room_types`` gets their writers at zero (and the room reader of
-    ``model.room_reader``), so the run starts as the loaded model. The text features
+    ``model.room_reader``), so the run starts as the loaded model; so does one without
+    ``model.room_objects`` (with the object reader of ``model.room_object_reader``). The text features
     may come from another number of encoder layers (``model.text_layers``): the weights fit,
     and fine-tuning adapts them. Any other
     difference is refused. The file is read once. With ``model.vit_weights`` too, the ViT is
@@ -123,11 +124,13 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     add_rooms = config.model.room_facts and not saved.model.room_facts
     add_pool = config.model.room_pool and not saved.model.room_pool
     add_types = config.model.room_types and not saved.model.room_types
-    if add_rooms or add_pool or add_types:
+    add_objects = config.model.room_objects and not saved.model.room_objects
+    if add_rooms or add_pool or add_types or add_objects:
         expected = replace(expected, room_facts=not add_rooms and config.model.room_facts,
                            room_pool=not add_pool and config.model.room_pool,
                            room_types=not add_types and config.model.room_types,
-                           room_reader='')
+                           room_objects=not add_objects and config.model.room_objects,
+                           room_reader='', room_object_reader='')
     swap = config.model.arch == 'dialoc' and bool(config.model.vit_weights)
     if swap:     # the ViT comes from vit_weights, so the checkpoint's map input size is free
         expected = replace(expected, **{k: getattr(saved.model, k) for k in INPUT_FIELDS})
@@ -138,11 +141,12 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
         state.update({f'vit.{k}': v for k, v in model.map_encoder().state_dict().items()})
     if add_plain:     # the file has no A: it starts at zero
         model.start_plain()
-    # What the file lacks comes from the model as built: the new paths at zero, the room reader
-    # as model.room_reader loaded it.
+    # What the file lacks comes from the model as built: the new paths at zero, the readers as
+    # model.room_reader and model.room_object_reader loaded them.
     for name, added in (('plain', add_plain), ('room_writer', add_rooms),
                         ('room_pool', add_pool), ('room_reader', add_types),
-                        ('room_type_writer', add_types)):
+                        ('room_type_writer', add_types), ('room_object_reader', add_objects),
+                        ('room_object_writer', add_objects)):
         if added:
             state.update({f'{name}.{k}': v for k, v in getattr(model, name).state_dict().items()})
     if grow:
