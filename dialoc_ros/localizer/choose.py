@@ -40,9 +40,9 @@ the per-map work is one model step per answer (batched).
 The map's answers (``answers='map'``, the default). For four kinds the map itself says what
 the observer will answer: the number of doorways of the waypoint's room, whether it has a
 window (floor plans only), corner, between or middle (:mod:`dialoc_ros.data.rooms`' parse),
-and the room's type (the model's room reader, where it has one). For those, p(a | x) is that answer with
-probability 1 - ``MAP_FLOOR`` (the reader's own probabilities for the type), the rest spread
-over the answers, so that a misread room costs a little, not everything.
+and the room's type (the model's room reader, where it has one). For those, p(a | x) is that
+answer with probability 1 - ``MAP_FLOOR`` (the reader's own probabilities for the type), the
+rest spread over the answers, so that a misread room costs a little, not everything.
 
 The model's update (``update='model'``, with ``acc5``). The posterior b(x) p(a | x) is what an
 ideal filter would believe after answer a; the model believes b(x) E_a(x) / E_0(x) instead
