@@ -162,7 +162,7 @@ def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
 
 def model_room_input(model: nn.Module, rgb: np.ndarray, px_per_m: float,
                      source: str = 'map', rooms: Rooms | None = None) -> torch.Tensor:
-    """Return :func:`room_input` for ``model``: its cell grid and its readers, where it has them."""
+    """Return :func:`room_input` for ``model``: its cell grid and its readers, if it has any."""
     return room_input(rgb, px_per_m, model.config.cell_hw, source,
                       reader=getattr(model, 'room_reader', None), rooms=rooms,
                       object_reader=getattr(model, 'room_object_reader', None))
