@@ -107,9 +107,10 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     ``model.room_objects`` (with the object reader of ``model.room_object_reader``). The text
     features may come from another number of encoder layers (``model.text_layers``): the
     weights fit, and fine-tuning adapts them. Any other difference is refused. The file is read
-    once. With ``model.vit_weights`` too, the ViT is those weights (``dialoc pretrain``'s ``vit.pt``): the checkpoint's fusion and head start on
-    a map encoder pre-trained apart, which may take another map input size (``INPUT_FIELDS``;
-    the fusion and the convolutional head work on any token grid). Returns whether the ViT came
+    once. With ``model.vit_weights`` too, the ViT is those weights (``dialoc pretrain``'s
+    ``vit.pt``): the checkpoint's fusion and head start on a map encoder pre-trained apart,
+    which may take another map input size (``INPUT_FIELDS``; the fusion and the convolutional
+    head work on any token grid). Returns whether the ViT came
     from ``model.vit_weights``.
     """
     start, saved, _ = checkpoint.load(path)
