@@ -25,7 +25,7 @@ from dialoc_ros.model import checkpoint
 from dialoc_ros.model.config import preset
 from dialoc_ros.model.factory import build_model
 from dialoc_ros.model.map_labels import (
-    DOOR_CLASSES, POSITION_CLASSES, room_fact_labels, ROOM_CLASSES, WINDOW_CLASSES)
+    DOOR_CLASSES, POSITION_CLASSES, ROOM_CLASSES, room_fact_labels, WINDOW_CLASSES)
 from dialoc_ros.model.room_reader import room_input
 import numpy as np
 import pytest
