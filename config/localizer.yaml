@@ -19,7 +19,7 @@
     map_image.origin: [0.0, 0.0, 0.0]   # [x, y, yaw] of map_image's bottom-left pixel
     max_pending_turns: 1000       # turns kept waiting; past it the oldest is dropped, counted
     waypoints_wait_s: 1.0         # s turns wait for a new map's waypoints (0..60)
-    decode: acc5                  # belief to pose: argmax, acc5 or le (DEFAULT_DECODE)
+    decode: acc5                  # belief to pose: argmax, acc5, le or capped (DEFAULT_DECODE)
     free_space_only: true         # restrict the belief to free space before the pose
     confidence_radius: 5.0        # m around the pose whose belief mass is ~/confidence
     overlay_max_side: 1024        # px: a larger map's ~/heatmap_overlay is scaled down (0: as is)

@@ -452,7 +452,8 @@ DEVICE = _option('--device', default='auto',
 QUIET = _option('--quiet', action='store_true', help='no progress bars')
 DECODE = _option('--decode', choices=DECODERS, default='argmax',
                  help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
-                      'within 5 m) or le (least expected error)')
+                      'within 5 m), le (least expected error) or capped (least expected error '
+                      'capped at 7.5 m)')
 # What the localizer's pose is taken by (the node's `decode`; dialoc localize, bag replay, demo).
 LOCALIZER_DECODE = _option('--decode', choices=DECODERS, default=DEFAULT_DECODE,
                            help=f'belief to pose: {", ".join(DECODERS)} (default '
@@ -594,8 +595,9 @@ def add_eval(sub: Subparsers) -> None:
                  CHECKPOINT, DATA, SPLIT, OUT, DEVICE, CACHE, QUIET)
     p.add_argument('--decode', nargs='+', choices=DECODERS, default=['argmax'],
                    help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
-                        'within 5 m) or le (least expected error); several rules score the same '
-                        'beliefs, each in OUT/<rule>/')
+                        'within 5 m), le (least expected error) or capped (least expected error '
+                        'capped at 7.5 m); several rules score the same beliefs, each in '
+                        'OUT/<rule>/')
     p.add_argument('--mode', choices=('multi', 'single'), default='multi',
                    help='multi: a prediction after every turn; single: one from the dialog')
     p.add_argument('--map-style', choices=MAP_STYLES, default='floorplan',
