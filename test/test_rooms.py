@@ -331,16 +331,14 @@ def test_room_objects_reader_and_model(tiny_synth, tmp_path, text_encoder):
     with pytest.raises(ValueError, match='give both'):
         room_input(rgb, PX_PER_M, (28, 56), object_reader=reader)
     # Trained from a room-types model, it keeps its object reader; the session uses it.
-    typed = tmp_path / 'typed'
-    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(typed),
-                 '--set', 'train.max_turns=2', '--set', 'model.room_facts=true',
-                 '--set', 'model.room_types=true', '--set', f'model.room_reader={types}']) == 0
+    typed = tmp_path / 'typed.pt'
+    checkpoint.save(typed, small, replace(config, model=base))
     out = tmp_path / 'furnished'
     assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
                  '--set', 'train.max_turns=2', '--set', 'model.room_facts=true',
                  '--set', 'model.room_types=true', '--set', 'model.room_objects=true',
                  '--set', f'model.room_object_reader={objects}',
-                 '--set', f'train.init={typed / "best.pt"}']) == 0
+                 '--set', f'train.init={typed}']) == 0
     model, saved, _ = checkpoint.load(out / 'best.pt')
     assert saved.model.room_objects
     weights = torch.load(objects, weights_only=True)
