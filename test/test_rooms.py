@@ -243,8 +243,6 @@ def test_room_reader_trains_reads_and_refuses_bad_weights(tiny_synth, tmp_path):
 def test_room_types_model_trains_and_localizes(tiny_synth, tmp_path, text_encoder):
     """model.room_types: starts as the room-facts model, needs the types, runs in a session."""
     from dialoc_ros.cli import main
-    from dialoc_ros.localizer.maps import from_image
-    from dialoc_ros.localizer.session import LocalizerSession
     from dialoc_ros.model.room_reader import train_room_reader
 
     train_room_reader(tiny_synth, tmp_path / 'reader', epochs=1, progress=False)
@@ -271,19 +269,26 @@ def test_room_types_model_trains_and_localizes(tiny_synth, tmp_path, text_encode
     reader = torch.load(weights, weights_only=True)
     assert all(torch.equal(v, model.room_reader.state_dict()[k]) for k, v in reader.items())
     assert model.room_type_writer.linear.weight.abs().sum() > 0
-    dataset = WayDataset(tiny_synth)
+    assert np.isfinite(_localize(out / 'best.pt', tiny_synth, text_encoder,
+                                 'I am in a kitchen.')).all()
+
+
+def _localize(path, root, text_encoder, turn: str) -> np.ndarray:
+    """Run one turn through a session of checkpoint ``path`` on a valUnseen floor plan."""
+    from dialoc_ros.localizer.maps import from_image
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    dataset = WayDataset(root)
     episode = dataset.episodes('valUnseen')[0]
     rgb = map_to_rgb(dataset.load_map(episode.scan, episode.final.floor))
-    session = LocalizerSession(str(out / 'best.pt'), text_encoder=text_encoder)
+    session = LocalizerSession(str(path), text_encoder=text_encoder)
     session.set_map(from_image(rgb, 1.0 / dataset.px_per_m(episode.scan, episode.final.floor)))
-    assert np.isfinite(session.add_turn('I am in a kitchen.').heatmap).all()
+    return session.add_turn(turn).heatmap
 
 
 def test_room_objects_reader_and_model(tiny_synth, tmp_path, text_encoder):
     """model.room_objects: the object reader trains; the model starts as the room-types one."""
     from dialoc_ros.cli import main
-    from dialoc_ros.localizer.maps import from_image
-    from dialoc_ros.localizer.session import LocalizerSession
     from dialoc_ros.model.room_reader import (
         model_room_input, OBJECT_KINDS, read_room_objects, RoomReader, train_room_reader)
 
@@ -345,9 +350,5 @@ def test_room_objects_reader_and_model(tiny_synth, tmp_path, text_encoder):
     assert all(torch.equal(v, model.room_object_reader.state_dict()[k])
                for k, v in weights.items())
     assert model.room_object_writer.linear.weight.abs().sum() > 0
-    dataset = WayDataset(tiny_synth)
-    episode = dataset.episodes('valUnseen')[0]
-    rgb = map_to_rgb(dataset.load_map(episode.scan, episode.final.floor))
-    session = LocalizerSession(str(out / 'best.pt'), text_encoder=text_encoder)
-    session.set_map(from_image(rgb, 1.0 / dataset.px_per_m(episode.scan, episode.final.floor)))
-    assert np.isfinite(session.add_turn('There is a piano next to me.').heatmap).all()
+    assert np.isfinite(_localize(out / 'best.pt', tiny_synth, text_encoder,
+                                 'There is a piano next to me.')).all()
