@@ -109,14 +109,14 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
     the turn steps a batch of ``batch`` dialogs costs per dialog under the synthetic
     benchmark's turn-count distribution: padded to the longest of a random batch, or bucketed
     by length (``train.bucket_turns``), where a batch costs its dialogs' mean.
-    The model starts from random weights: a checkpoint's ``model.vit_weights`` names the file
-    its ViT started from, which a timing does not need (and a bare clone does not have).
+    The model starts from random weights: a checkpoint's ``model.vit_weights`` and room
+    readers name the files its weights started from, which a timing does not need (and a bare
+    clone does not have).
     """
-    from dataclasses import replace
-
     import torch
 
     from dialoc_ros.model.base import bf16_autocast, cpu_has_bf16
+    from dialoc_ros.model.checkpoint import without_weight_files
     from dialoc_ros.model.factory import build_model
     from dialoc_ros.model.losses import dialoc_loss, gaussian_target
     from dialoc_ros.model.train import param_groups
@@ -125,7 +125,7 @@ def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 
     rows = []
     for encoder, scale in (('fine-tuned', 1.0), ('frozen', 0.0), ('cached', 0.0)):
         torch.manual_seed(0)
-        model = build_model(replace(model_config, vit_weights='')).train()
+        model = build_model(without_weight_files(model_config)).train()
         optimizer = torch.optim.AdamW(param_groups(model, 1e-4, scale), lr=1e-4)
         maps = torch.randn(batch, 3, *model.input_hw)
         texts = torch.randn(batch, turns, tokens, model_config.text_dim)

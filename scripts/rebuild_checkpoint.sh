@@ -100,6 +100,18 @@ fine_tune data/train102 runs/ft_enc102 runs/ft_enc101/best.pt 4 "$@"
   --set model.room_facts=true --set model.room_types=true \
   --set model.room_reader=runs/reader/reader.pt --set train.warmup_steps=200 \
   --set train.paraphrase_p=0 --set train.select_root=data/synth3 --set train.threads=2 "$@"
+# Last (issue 18's thirty-sixth round), the object reader trained the same way on the furniture
+# kinds in each room (about 25 minutes), and stage 5 fine-tuned one more epoch on the same
+# buildings with the kinds it reads written into the rooms' cells (lr 5e-4, training seed 7;
+# 978 steps, about 20 minutes on 2 threads).
+.venv/bin/dialoc room-reader --data data/train104 --out runs/objects --held-out data/synth3 \
+  --buildings 300 --epochs 8 --seed 0 --threads 1 --target objects
+.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train104 --out runs/PO \
+  --set train.init=runs/PT/best.pt --set train.encoder_lr_scale=0 --set train.epochs=1 \
+  --set train.seed=7 --set train.evidence_weight=1.0 --set train.lr=5e-4 \
+  --set model.room_facts=true --set model.room_types=true --set model.room_objects=true \
+  --set model.room_object_reader=runs/objects/reader.pt --set train.warmup_steps=200 \
+  --set train.paraphrase_p=0 --set train.select_root=data/synth3 --set train.threads=2 "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/PT/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/PO/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

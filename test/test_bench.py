@@ -60,13 +60,16 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
 
 
 def test_bench_training_needs_no_weights_file(tmp_path):
-    """Check the training-step timing ignores the ViT weights file a checkpoint names."""
+    """Check the training-step timing ignores the weight files a checkpoint names (ViT, readers)."""
     from dataclasses import replace
 
     from dialoc_ros.bench import bench_training
     from dialoc_ros.model.config import preset
 
-    config = replace(preset('test').model, vit_weights=str(tmp_path / 'gone' / 'vit.pt'))
+    gone = tmp_path / 'gone'
+    config = replace(preset('test').model, vit_weights=str(gone / 'vit.pt'), room_facts=True,
+                     room_types=True, room_reader=str(gone / 'reader.pt'), room_objects=True,
+                     room_object_reader=str(gone / 'objects.pt'))
     figures = bench_training(config, batch=2, turns=2, tokens=4, repeats=1)
     assert {r['encoder'] for r in figures['steps']} == {'fine-tuned', 'frozen', 'cached'}
 

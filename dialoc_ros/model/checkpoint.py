@@ -73,6 +73,17 @@ def versions() -> dict[str, str]:
             'python': platform.python_version()}
 
 
+def without_weight_files(model: ModelConfig) -> ModelConfig:
+    """
+    Return ``model`` without the weight files it was built from (the ViT's, the readers').
+
+    A checkpoint holds those weights already, and the files need not exist where it is loaded.
+    """
+    from dataclasses import replace
+
+    return replace(model, vit_weights='', room_reader='', room_object_reader='')
+
+
 def save(path: Path, model: TurnByTurn, config: Config, **extra: Any) -> None:
     """Write ``model``'s weights with ``config``, the versions, and ``extra`` (metrics, epoch)."""
     save_state(path, {k: v.detach().cpu() for k, v in model.state_dict().items()}, config,
@@ -163,14 +174,7 @@ def load(path: str | Path, expected: ModelConfig | None = None,
                               'scripts/oracle_map_facts.py')
     if expected is not None:
         check_architecture(path, config.model, expected)
-    model_config = config.model
-    if model_config.vit_weights or model_config.room_reader or \
-            model_config.room_object_reader:                # in the checkpoint already
-        from dataclasses import replace
-
-        model_config = replace(model_config, vit_weights='', room_reader='',
-                               room_object_reader='')
-    model = build_model(model_config)
+    model = build_model(without_weight_files(config.model))
     try:
         result = model.load_state_dict(payload['model'], strict=False)
     except RuntimeError as e:          # shapes that do not fit
