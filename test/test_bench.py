@@ -60,7 +60,7 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
 
 
 def test_bench_training_needs_no_weights_file(tmp_path):
-    """Check the training-step timing ignores the weight files a checkpoint names (ViT, readers)."""
+    """Check the training-step timing ignores the weight files a checkpoint names."""
     from dataclasses import replace
 
     from dialoc_ros.bench import bench_training
