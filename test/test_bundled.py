@@ -45,19 +45,23 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
     assert (config.model.arch, config.model.mode, config.model.accumulate) == \
         ('dialoc', 'e', 'bayes')
     recipe = preset('tiny-cpu-bayes')
-    # It reads the rooms from the map: the parsed room facts and the room reader's types.
-    assert config.model.room_facts and config.model.room_types and not config.model.room_pool
-    assert model.room_reader is not None and not model.room_reader.training
+    # It reads the rooms from the map: the parsed room facts, the room reader's types and the
+    # object reader's furniture kinds.
+    assert config.model.room_facts and config.model.room_types and config.model.room_objects
+    assert not config.model.room_pool
+    for reader in (model.room_reader, model.room_object_reader):
+        assert reader is not None and not reader.training
     assert replace(config.model, vit_weights='', room_facts=False, room_types=False,
-                   room_reader='') == recipe.model
-    # scripts/rebuild_checkpoint.sh's last stage: the stage-4 checkpoint (the preset, then
-    # fine-tunes with the map encoder trained on seeds 100, 101 and 102) fine-tuned one epoch
-    # on seed 104 with the rooms read from the map, its ViT frozen (lr 1e-3, the evidence loss
-    # at 1, training seed 6); selection on the seed-3 benchmark, no paraphrases.
+                   room_reader='', room_objects=False, room_object_reader='') == recipe.model
+    # scripts/rebuild_checkpoint.sh's last stage: stage 5 (the preset, fine-tunes with the map
+    # encoder trained on seeds 100, 101 and 102, then one epoch on seed 104 with the rooms read
+    # from the map) fine-tuned one more epoch on seed 104 with the rooms' furniture kinds too,
+    # its ViT frozen (lr 5e-4, the evidence loss at 1, training seed 7); selection on the seed-3
+    # benchmark, no paraphrases.
     assert config.train.target == 'posterior' and config.train.encoder_lr_scale == 0
-    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 6, 0.0)
+    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 7, 0.0)
     assert (config.train.train_skip, config.train.train_limit) == (0, 0)
-    assert config.train.lr == 1e-3 and config.train.evidence_weight == 1.0
+    assert config.train.lr == 5e-4 and config.train.evidence_weight == 1.0
     assert config.train.init and meta['epoch'] == 1
     assert config.train.select_root == 'data/synth3' and config.train.select_decode == 'acc5'
     assert not model.training and {'epoch', 'metrics', 'versions'} <= set(meta)
