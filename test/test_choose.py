@@ -264,6 +264,12 @@ def test_the_models_update_scores_as_the_ideal_one_when_they_agree(chooser):
         assert np.all(stay <= ideal + 1e-12) and stay == pytest.approx(0.0, abs=1e-12)
     finally:
         chooser.likelihood, chooser.update = keep
+    assert chooser.update == 'answers' and chooser.likelihood is None   # made only when used
+    real = QuestionChooser(chooser.session, [question(q) for q in QIDS], answers='evidence',
+                           update='model')
+    real.prepare()
+    assert real.likelihood.shape == real.evidence_maps.shape and (real.likelihood > 0).all()
+    assert np.allclose(real.answer_model, chooser.answer_model)
     with pytest.raises(ValueError, match='acc5 criterion only'):
         QuestionChooser(chooser.session, criterion='entropy', update='model')
     with pytest.raises(ValueError, match="answers 'oracle'"):

@@ -179,7 +179,8 @@ class QuestionChooser:
         self.cell_radius_m, self.batch_size = cell_radius_m, batch_size
         self.evidence_maps: np.ndarray | None = None      # [answers, waypoints] E_a(x)
         self.answer_model: np.ndarray | None = None       # [answers, waypoints] p(a | x)
-        self.likelihood: np.ndarray | None = None         # [answers, waypoints] E_a / E_0
+        self.likelihood: np.ndarray | None = None         # [answers, waypoints] E_a / E_0,
+        #                                                   for update='model' only
         self.map_rows = np.zeros(0, dtype=bool)           # answers the map's model gives
         self.starts = np.zeros(0, dtype=np.int64)         # first row of each question
         self.prepare_s = 0.0
@@ -285,6 +286,15 @@ class QuestionChooser:
         return waypoint_rooms(rooms, grid.metres_to_pixels(session.waypoints_xy),
                               1.0 / grid.resolution_m, types)
 
+    def _likelihood(self, evidence: np.ndarray) -> np.ndarray:
+        """Divide the evidence maps [answers, N] by the model's belief before any turn, E_0."""
+        with torch.no_grad():
+            first = self.session.model.heatmap(
+                self.session.model.initial_state(self.session.encoded)).float()
+        e0 = self.node_belief(torch.softmax(first.flatten(1), 1).view_as(first)[0])
+        floor = _FLOOR / evidence.shape[1]
+        return np.clip(evidence, floor, None) / np.clip(e0, floor, None)[None]
+
     def prepare(self) -> None:
         """Compute the answer model for the session's current map and waypoints."""
         started = time.perf_counter()
@@ -305,12 +315,7 @@ class QuestionChooser:
                 model[s:t] = answer_model(e[s:t], prior, self.temperature_of(q.kind))
             else:
                 model[s:t], self.map_rows[s:t] = said, True
-        with torch.no_grad():
-            first = self.session.model.heatmap(
-                self.session.model.initial_state(self.session.encoded)).float()
-        e0 = self.node_belief(torch.softmax(first.flatten(1), 1).view_as(first)[0])
-        self.likelihood = np.clip(e, _FLOOR / e.shape[1], None) / \
-            np.clip(e0, _FLOOR / e.shape[1], None)[None]
+        self.likelihood = self._likelihood(e) if self.update == 'model' else None
         self.evidence_maps, self.answer_model = e, model
         self.prepare_s = time.perf_counter() - started
 

@@ -87,17 +87,14 @@ class MapStore:
         int64 [4, 5 or 5 + kinds, *cell_hw], :func:`~dialoc_ros.model.room_reader.room_input`
         (with the readers of the model :meth:`use_model` gave); computed once.
         """
-        from dialoc_ros.model.room_reader import room_input
+        from dialoc_ros.model.room_reader import readers_of, room_input
 
         key = (scan, floor, style)
         if key not in self._rooms:
             rgb = map_to_rgb(self.dataset.load_map(scan, floor, style))
-            model = self.reading
-            self._rooms[key] = room_input(
-                rgb, self.dataset.px_per_m(scan, floor), cell_hw,
-                source=str(self.dataset.map_path(scan, floor, style)),
-                reader=getattr(model, 'room_reader', None),
-                object_reader=getattr(model, 'room_object_reader', None))
+            self._rooms[key] = room_input(rgb, self.dataset.px_per_m(scan, floor), cell_hw,
+                                          source=str(self.dataset.map_path(scan, floor, style)),
+                                          **readers_of(self.reading))
         return self._rooms[key]
 
     def id_of(self, scan: str, floor: int, style: str) -> int:

@@ -94,19 +94,25 @@ def room_crops(rgb: np.ndarray, rooms: Rooms, px_per_m: float) -> torch.Tensor:
 
 
 @torch.no_grad()
+def _reader_logits(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float
+                   ) -> torch.Tensor:
+    """Run ``reader`` in eval mode on every room's crop: float logits [count, classes] (CPU)."""
+    was = reader.training
+    reader.eval()
+    logits = reader(room_crops(rgb, rooms, px_per_m).to(next(reader.parameters()).device))
+    reader.train(was)
+    return logits.float().cpu()
+
+
 def room_type_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
                             px_per_m: float) -> np.ndarray:
     """Return the reader's belief in each room's type: float [count + 1, ROOM_CLASSES]."""
     out = np.zeros((rooms.count + 1, len(ROOM_CLASSES)))
     out[0, 0] = 1.0                              # no room: outside
     if rooms.count:
-        was = reader.training
-        reader.eval()
-        logits = reader(room_crops(rgb, rooms, px_per_m).to(
-            next(reader.parameters()).device)).float()
-        reader.train(was)
+        logits = _reader_logits(reader, rgb, rooms, px_per_m)
         logits[:, 0] = -torch.inf               # every parsed room is a room, not 'outside'
-        out[1:] = torch.softmax(logits, 1).cpu().numpy()
+        out[1:] = torch.softmax(logits, 1).numpy()
     return out
 
 
@@ -116,17 +122,12 @@ def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
     return room_type_probabilities(reader, rgb, rooms, px_per_m).argmax(1).astype(np.int64)
 
 
-@torch.no_grad()
 def read_room_objects(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float
                       ) -> np.ndarray:
     """Tell the furniture kinds of each room: int64 [count + 1, OBJECT_KINDS], 1 where seen."""
     out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)), np.int64)
     if rooms.count:
-        was = reader.training
-        reader.eval()
-        logits = reader(room_crops(rgb, rooms, px_per_m).to(next(reader.parameters()).device))
-        reader.train(was)
-        out[1:] = (logits > 0).cpu().numpy()
+        out[1:] = (_reader_logits(reader, rgb, rooms, px_per_m) > 0).numpy()
     return out
 
 
@@ -160,12 +161,17 @@ def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
     return torch.from_numpy(cells)
 
 
+def readers_of(model: nn.Module | None) -> dict[str, nn.Module | None]:
+    """Return :func:`room_input`'s ``reader`` and ``object_reader`` of ``model`` (None: none)."""
+    return {'reader': getattr(model, 'room_reader', None),
+            'object_reader': getattr(model, 'room_object_reader', None)}
+
+
 def model_room_input(model: nn.Module, rgb: np.ndarray, px_per_m: float,
                      source: str = 'map', rooms: Rooms | None = None) -> torch.Tensor:
     """Return :func:`room_input` for ``model``: its cell grid and its readers, if it has any."""
-    return room_input(rgb, px_per_m, model.config.cell_hw, source,
-                      reader=getattr(model, 'room_reader', None), rooms=rooms,
-                      object_reader=getattr(model, 'room_object_reader', None))
+    return room_input(rgb, px_per_m, model.config.cell_hw, source, rooms=rooms,
+                      **readers_of(model))
 
 
 def load_reader_weights(reader: RoomReader, path: Path | str) -> None:
