@@ -32,7 +32,9 @@ import warnings
 
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import MAP_STYLES, SPLITS
-from dialoc_ros.localizer import DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE
+from dialoc_ros.localizer import (
+    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_START, DEFAULT_UPDATE, STARTS,
+    UPDATES)
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -316,7 +318,7 @@ def cmd_coop(args: argparse.Namespace) -> int:
                    seed=args.seed, criterion=args.criterion, prior=args.prior,
                    temperature=temperature, device=args.device,
                    ceiling=ceiling, questions=args.questions or (), progress=not args.quiet,
-                   answers=args.answers, update=args.update)
+                   answers=args.answers, update=args.update, start_belief=args.start)
     print(format_coop(metrics))
     print(f'wrote {args.out}/metrics.json, predictions_*.json, dialogs.json, coop_acc5.png')
     return 0
@@ -688,9 +690,13 @@ def add_coop(sub: Subparsers) -> None:
                    help="the chooser's answer model: the model's evidence for every kind, or "
                    "the map's parse and room reader for doors, window, position and type "
                    f'(default {DEFAULT_ANSWERS})')
-    p.add_argument('--update', choices=('answers', 'model'), default='answers',
-                   help="score an answer by the answer model's posterior, or by where the "
-                   "model's own update would answer (acc5 criterion; default answers)")
+    p.add_argument('--update', choices=UPDATES, default=DEFAULT_UPDATE,
+                   help="score an answer by the answer model's posterior (answers), by where "
+                   "the model's update would answer, approximated (model) or stepped (step); "
+                   f'the last two with the acc5 criterion (default {DEFAULT_UPDATE})')
+    p.add_argument('--start', choices=STARTS, default=DEFAULT_START,
+                   help='the belief the first question is scored against: flat over the '
+                   f"waypoints, or the model's before any turn (default {DEFAULT_START})")
     p.add_argument('--seed', type=int, default=0, help="the observer's and random's seed")
     p.add_argument('--ceiling', help='metrics.json whose per-turn Acc@5 is drawn as the ceiling')
     p.add_argument('--questions', nargs='+', metavar='QID',

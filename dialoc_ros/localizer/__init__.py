@@ -25,3 +25,12 @@ DEFAULT_CRITERION = 'acc5'
 # window, corner or middle and room type from the map's parse and room reader, picked on the
 # seed-5 benchmark (the thirty-fourth round of docs/selection-2026-12-16.md).
 DEFAULT_ANSWERS = 'map'
+# How the chooser scores an answer (choose.UPDATES): by the answer model's posterior alone
+# ('answers'), or by where the model's own update puts the pose ('model' approximates that
+# update, 'step' runs it); listed here for the CLI.
+UPDATES = ('answers', 'model', 'step')
+DEFAULT_UPDATE = 'answers'
+# The belief the chooser scores its first question against (choose.STARTS): flat over the
+# waypoints, or the model's own before any turn (where its training dialogs started).
+STARTS = ('flat', 'model')
+DEFAULT_START = 'flat'

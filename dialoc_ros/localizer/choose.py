@@ -49,6 +49,19 @@ ideal filter would believe after answer a; the model believes b(x) E_a(x) / E_0(
 (E_0 its belief before any turn), and the node answers the waypoint that belief decodes to.
 This gain is the mass of the true posterior within ``radius_m`` of that waypoint: what the
 question is worth to this model rather than to an ideal one.
+
+The model's own step (``update='step'``, with ``acc5``). The same gain without the
+approximation: for a question, the model takes one real step from its current state for each
+answer (batched), the belief it then holds is decoded as the ``acc5`` decode does (the
+waypoint with the most belief within ``radius_m``), and the question's gain is the true
+posterior's mass within ``radius_m`` of those waypoints, summed over the answers with their
+p(a). Before the first turn that step is the evidence map E_a itself, so it costs nothing.
+Since no decode can hold more of the posterior than its best waypoint, this gain is at most
+the ideal one; questions are stepped in the order of their ideal gain and the search stops
+once the best stepped gain reaches the next ideal one (or after ``lookahead`` questions), so
+the question picked is the best for the model among those. The most likely answers are
+stepped first, ``STEP_ROWS`` per turn at most (that bounds the cost); answers with p(a) under
+``STEP_MIN_P``, or beyond that budget, are counted as leaving the decode where it is.
 """
 
 from __future__ import annotations
@@ -61,7 +74,8 @@ from typing import Mapping, Sequence
 from dialoc_ros.data.rooms import parse_rooms, Rooms, spots
 from dialoc_ros.data.synth.observer import (
     answer_frequencies, answer_space, reference_scenes, ROOM_TYPES, word_answer)
-from dialoc_ros.localizer import DEFAULT_ANSWERS, DEFAULT_CRITERION
+from dialoc_ros.localizer import (
+    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_START, DEFAULT_UPDATE, STARTS, UPDATES)
 from dialoc_ros.localizer.questions import choosable, Question
 from dialoc_ros.localizer.session import LocalizerSession
 import numpy as np
@@ -74,9 +88,11 @@ NOT_PROPOSED = ('through',)
 GAIN_UNITS = {'entropy': 'nats', 'acc5': 'of belief mass within 5 m'}
 PRIORS = ('frequency', 'em', 'flat')
 ANSWER_SOURCES = ('evidence', 'map')
-UPDATES = ('answers', 'model')
 MAP_KINDS = ('doors', 'window', 'position', 'type')    # what the map's answer model answers
 MAP_FLOOR = 0.05          # the share of p(a | x) left to the answers the map does not give
+LOOKAHEAD = 6             # update='step': at most this many questions stepped per turn
+STEP_MIN_P = 0.002        # update='step': answers less likely than this are not stepped
+STEP_ROWS = 40            # update='step': at most this many answers stepped per turn (cost)
 _FLOOR = 1e-6
 # Text features of the bank's answers, per (text encoder, token limit, text), for the whole
 # process: the encoder is frozen, so every chooser (one per node or coop run) shares them.
@@ -160,7 +176,8 @@ class QuestionChooser:
                  criterion: str = DEFAULT_CRITERION, prior: str = 'frequency',
                  temperature: float | Mapping[str, float] = 0.5,
                  radius_m: float = 5.0, variants: int = 1, cell_radius_m: float = 2.0,
-                 batch_size: int = 64, answers: str = DEFAULT_ANSWERS, update: str = 'answers'):
+                 batch_size: int = 64, answers: str = DEFAULT_ANSWERS, update: str = DEFAULT_UPDATE,
+                 lookahead: int = LOOKAHEAD, start: str = DEFAULT_START):
         if criterion not in CRITERIA:
             raise ValueError(f'criterion {criterion!r}: expected one of {", ".join(CRITERIA)}')
         if prior not in PRIORS:
@@ -169,20 +186,28 @@ class QuestionChooser:
             raise ValueError(f'answers {answers!r}: expected one of {", ".join(ANSWER_SOURCES)}')
         if update not in UPDATES:
             raise ValueError(f'update {update!r}: expected one of {", ".join(UPDATES)}')
-        if update == 'model' and criterion != 'acc5':
-            raise ValueError("update 'model' scores by the acc5 criterion only")
+        if update != 'answers' and criterion != 'acc5':
+            raise ValueError(f'update {update!r} scores by the acc5 criterion only')
+        if start not in STARTS:
+            raise ValueError(f'start {start!r}: expected one of {", ".join(STARTS)}')
+        if lookahead < 1:
+            raise ValueError(f'lookahead must be at least 1 question, got {lookahead}')
         self.session = session
         self.answers, self.update = answers, update
         self.questions = tuple(questions if questions is not None else proposable())
         self.criterion, self.prior, self.temperature = criterion, prior, temperature
         self.radius_m, self.variants = radius_m, variants
         self.cell_radius_m, self.batch_size = cell_radius_m, batch_size
+        self.lookahead, self.start = lookahead, start
+        self.stepped: list[str] = []                       # update='step': the last turn's
         self.evidence_maps: np.ndarray | None = None      # [answers, waypoints] E_a(x)
         self.answer_model: np.ndarray | None = None       # [answers, waypoints] p(a | x)
         self.likelihood: np.ndarray | None = None         # [answers, waypoints] E_a / E_0,
         #                                                   for update='model' only
         self.map_rows = np.zeros(0, dtype=bool)           # answers the map's model gives
+        self.initial: np.ndarray | None = None            # [waypoints] E_0, before any turn
         self.starts = np.zeros(0, dtype=np.int64)         # first row of each question
+        self._row_texts: list[str] = []                    # the text each answer row reads
         self.prepare_s = 0.0
 
     def temperature_of(self, kind: str) -> float:
@@ -237,10 +262,14 @@ class QuestionChooser:
         return [_FEATURES[(*key, t)] for t in texts]
 
     @torch.no_grad()
-    def evidence(self, texts: list[str]) -> np.ndarray:
-        """Each text read alone from the initial state, as belief per waypoint [texts, N]."""
+    def evidence(self, texts: list[str], state=None) -> np.ndarray:
+        """
+        Each text read alone as one step, as belief per waypoint [texts, N].
+
+        From ``state`` (the model's, batch 1), or from the initial state for None.
+        """
         model, encoded = self.session.model, self.session.encoded
-        state0 = model.initial_state(encoded)
+        state0 = model.initial_state(encoded) if state is None else state
         rows = []
         items = self._features(texts)
         for i in range(0, len(items), self.batch_size):
@@ -286,14 +315,18 @@ class QuestionChooser:
         return waypoint_rooms(rooms, grid.metres_to_pixels(session.waypoints_xy),
                               1.0 / grid.resolution_m, types)
 
-    def _likelihood(self, evidence: np.ndarray) -> np.ndarray:
-        """Divide the evidence maps [answers, N] by the model's belief before any turn, E_0."""
+    def _initial_belief(self) -> np.ndarray:
+        """Return the model's belief per waypoint before any turn, E_0 (where people start)."""
         with torch.no_grad():
             first = self.session.model.heatmap(
                 self.session.model.initial_state(self.session.encoded)).float()
-        e0 = self.node_belief(torch.softmax(first.flatten(1), 1).view_as(first)[0])
+        return self.node_belief(torch.softmax(first.flatten(1), 1).view_as(first)[0])
+
+    def _likelihood(self, evidence: np.ndarray) -> np.ndarray:
+        """Divide the evidence maps [answers, N] by the model's belief before any turn, E_0."""
         floor = _FLOOR / evidence.shape[1]
-        return np.clip(evidence, floor, None) / np.clip(e0, floor, None)[None]
+        assert self.initial is not None
+        return np.clip(evidence, floor, None) / np.clip(self.initial, floor, None)[None]
 
     def prepare(self) -> None:
         """Compute the answer model for the session's current map and waypoints."""
@@ -303,6 +336,7 @@ class QuestionChooser:
         e = self.evidence(texts)
         e = e.reshape(-1, self.variants, e.shape[1]).mean(1)
         self.starts = np.array(starts, dtype=np.int64)
+        self._row_texts = texts[::self.variants]
         ends = list(self.starts[1:]) + [len(e)]
         model = np.empty_like(e)
         priors = frequencies(tuple((q.kind, q.subject) for q in self.questions)) \
@@ -315,6 +349,7 @@ class QuestionChooser:
                 model[s:t] = answer_model(e[s:t], prior, self.temperature_of(q.kind))
             else:
                 model[s:t], self.map_rows[s:t] = said, True
+        self.initial = self._initial_belief()
         self.likelihood = self._likelihood(e) if self.update == 'model' else None
         self.evidence_maps, self.answer_model = e, model
         self.prepare_s = time.perf_counter() - started
@@ -341,22 +376,68 @@ class QuestionChooser:
         best = (joint @ self._within).max(1)                 # p(a) * mass near its best
         return np.add.reduceat(best, self.starts) - now
 
+    def stepped_gains(self, belief: np.ndarray, gains: np.ndarray,
+                      open_: Sequence[int]) -> np.ndarray:
+        """
+        Replace the ideal ``gains`` by the model's own (``update='step'``), best first.
+
+        ``belief`` [N] is the session's belief now and ``open_`` the questions that may be
+        asked. Questions not stepped keep their ideal gain, an upper bound of their own.
+        """
+        assert self.answer_model is not None and self.evidence_maps is not None
+        b = np.asarray(belief, dtype=np.float64)
+        b = b / b.sum()
+        out = np.array(gains, dtype=np.float64)
+        ends = list(self.starts[1:]) + [len(self.answer_model)]
+        now_mass = b @ self._within
+        stay, now = int(now_mass.argmax()), float(now_mass.max())
+        state = None if self.session.turns == 0 else self.session.state
+        best, self.stepped = -np.inf, []
+        budget = STEP_ROWS if state is not None else len(self.answer_model)   # E_a: free
+        for i in sorted(open_, key=lambda i: -gains[i]):
+            if len(self.stepped) >= self.lookahead or gains[i] <= best or budget <= 0:
+                break
+            s, t = int(self.starts[i]), int(ends[i])
+            joint = self.answer_model[s:t] * b[None]             # p(a, x)
+            p_answer = joint.sum(1)
+            rows = np.argsort(-p_answer, kind='stable')[:budget]
+            rows = rows[p_answer[rows] >= STEP_MIN_P]
+            budget -= len(rows)
+            picks = np.full(t - s, stay)
+            if len(rows):
+                after = self.evidence_maps[s + rows] if state is None else \
+                    self.evidence([self._row_texts[s + r] for r in rows], state)
+                picks[rows] = (after @ self._within).argmax(1)
+            out[i] = float((joint @ self._within)[np.arange(t - s), picks].sum()) - now
+            best = max(best, out[i])
+            self.stepped.append(self.questions[i].qid)
+        return out
+
     def suggest(self, probabilities: np.ndarray | None, asked: Sequence[str] = (),
                 rng: np.random.Generator | None = None) -> Suggestion:
         """
         Propose the best question not asked yet for the belief ``probabilities`` [h, w].
 
-        None stands for the flat belief before the first turn. ``rng`` picks the wording
+        None stands for the belief before the first turn: flat over the waypoints, or with
+        ``start='model'`` the model's own before any turn (E_0). ``rng`` picks the wording
         (default: the first).
         """
         started = time.perf_counter()
         n = len(self.session.waypoints_xy)
-        belief = np.full(n, 1.0 / n) if probabilities is None else \
-            self.node_belief(probabilities)
+        if probabilities is not None:
+            belief = self.node_belief(probabilities)
+        elif self.start == 'model':
+            assert self.initial is not None, 'prepare() the chooser for the map first'
+            belief = self.initial
+        else:
+            belief = np.full(n, 1.0 / n)
         gains = self.scores(belief)
         open_ = [i for i, q in enumerate(self.questions) if q.qid not in set(asked)]
         if not open_:
             open_ = list(range(len(self.questions)))
+        self.stepped = []
+        if self.update == 'step':
+            gains = self.stepped_gains(belief, gains, open_)
         best = max(open_, key=lambda i: gains[i])
         q = self.questions[best]
         wording = q.wordings[0] if rng is None else q.wordings[int(rng.integers(len(q.wordings)))]

@@ -45,7 +45,8 @@ from dialoc_ros.data.scoring import (
     write_predictions)
 from dialoc_ros.data.synth.observer import load_scenes, node_of, Observer, true_answers
 from dialoc_ros.data.way import Episode, WayDataset
-from dialoc_ros.localizer.choose import DEFAULT_ANSWERS, DEFAULT_CRITERION, QuestionChooser
+from dialoc_ros.localizer.choose import (
+    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_START, DEFAULT_UPDATE, QuestionChooser)
 from dialoc_ros.localizer.maps import from_image
 from dialoc_ros.localizer.questions import choosable, match_question, Question, question
 from dialoc_ros.localizer.session import LocalizerSession
@@ -81,8 +82,8 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
          prior: str = 'frequency', temperature: float | dict[str, float] = 0.5,
          device: str = 'cpu',
          ceiling: Sequence[float] | None = None, questions: Sequence[str] = (),
-         progress: bool = True, answers: str = DEFAULT_ANSWERS, update: str = 'answers'
-         ) -> dict[str, Any]:
+         progress: bool = True, answers: str = DEFAULT_ANSWERS, update: str = DEFAULT_UPDATE,
+         start_belief: str = DEFAULT_START) -> dict[str, Any]:
     """
     Play the split's episodes under each policy; write and return the metrics.
 
@@ -110,7 +111,7 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     chooser = QuestionChooser(session, [question(q) for q in questions] or None,
                               criterion=criterion, prior=prior,
                               temperature=temperature, radius_m=RADIUS_M,
-                              answers=answers, update=update)
+                              answers=answers, update=update, start=start_belief)
     index = {e.episode_id: k for k, e in enumerate(episodes)}
     starts = {e.episode_id: e.nav_path[0] for e in episodes}
     floors = {e.episode_id: dataset.node_pixels(e.scan)[starts[e.episode_id]].floor
@@ -121,6 +122,7 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     played: dict[str, dict[str, Any]] = {p: {} for p in policies}
     predictions: dict[str, dict[str, Prediction]] = {p: {} for p in policies}
     suggest_s: list[float] = []
+    stepped: list[int] = []                 # update='step': questions stepped per turn
     prepare_s: list[float] = []
     fit: dict[str, list[tuple[float, float]]] = {}
     current = None
@@ -155,6 +157,7 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
                     s = chooser.suggest(probabilities, asked, rng)
                     q, locator, gain = s.question, s.wording, s.gain
                     suggest_s.append(s.seconds)
+                    stepped.append(len(chooser.stepped))
                 elif policy == 'dataset' and t < len(script):
                     q, locator = script[t]
                 else:
@@ -184,12 +187,13 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     metrics.update(
         split=split, num_episodes=len(episodes), turns=turns, decode=decode, seed=seed,
         criterion=criterion, prior=prior, temperature=temperature, answers=answers,
-        update=update, checkpoint=session.checkpoint,
+        update=update, start_belief=start_belief, checkpoint=session.checkpoint,
         answer_model=_fit_summary(fit),
         cost={'suggest_ms_median': _ms(suggest_s, 50), 'suggest_ms_p95': _ms(suggest_s, 95),
               'suggest_ms_max': _ms(suggest_s, 100), 'prepare_s_median':
               round(statistics.median(prepare_s), 3) if prepare_s else None,
               'questions': len(chooser.questions),
+              'stepped_per_turn_mean': round(float(np.mean(stepped)), 3) if stepped else None,
               'answers': int(0 if chooser.answer_model is None else len(chooser.answer_model)),
               'torch_threads': torch.get_num_threads(),
               'load_average_1min': round(os.getloadavg()[0], 2)})

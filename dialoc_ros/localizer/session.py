@@ -138,6 +138,13 @@ class LocalizerSession:
         return len(self._turns)
 
     @property
+    def state(self):
+        """Return the model's state after the turns so far (opaque: pass it back to the model)."""
+        if self._state is None:
+            raise MapError('no map has been set')
+        return self._state
+
+    @property
     def encoded(self) -> torch.Tensor:
         """Return the map's encoding V (what ``model.step`` takes); needs a map."""
         if self._encoded is None:
