@@ -686,10 +686,11 @@ def add_coop(sub: Subparsers) -> None:
     p.add_argument('--temperature', default='0.5',
                    help='power of the evidence maps in the answer model (default 0.5), or a '
                    'JSON file of them per question kind (scripts/coop_answer_fit.py)')
-    p.add_argument('--answers', choices=('evidence', 'map'), default=DEFAULT_ANSWERS,
-                   help="the chooser's answer model: the model's evidence for every kind, or "
-                   "the map's parse and room reader for doors, window, position and type "
-                   f'(default {DEFAULT_ANSWERS})')
+    p.add_argument('--answers', choices=('evidence', 'map', 'objects'), default=DEFAULT_ANSWERS,
+                   help="the chooser's answer model: the model's evidence for every kind; map: "
+                   "the map's parse and room reader for doors, window, position and type; "
+                   "objects: map, and the object reader for the open, object and has questions"
+                   f' (default {DEFAULT_ANSWERS})')
     p.add_argument('--update', choices=UPDATES, default=DEFAULT_UPDATE,
                    help="score an answer by the answer model's posterior (answers), by where "
                    "the model's update would answer, approximated (model) or stepped (step); "

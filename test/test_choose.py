@@ -274,3 +274,108 @@ def test_the_models_update_scores_as_the_ideal_one_when_they_agree(chooser):
         QuestionChooser(chooser.session, criterion='entropy', update='model')
     with pytest.raises(ValueError, match="answers 'oracle'"):
         QuestionChooser(chooser.session, answers='oracle')
+
+
+def test_stepped_gains_are_the_models_own_steps(chooser):
+    """Check update='step': real steps, at most the ideal gain, and the bound loses nothing."""
+    from dialoc_ros.localizer.choose import STEP_MIN_P
+
+    session = chooser.session
+    n = len(session.waypoints_xy)
+    stepper = QuestionChooser(session, chooser.questions, answers='evidence', update='step',
+                              lookahead=len(chooser.questions))
+    stepper.prepare()
+    belief = np.random.default_rng(2).dirichlet(np.full(n, 0.5))
+    ideal = stepper.scores(belief)
+    ends = list(stepper.starts[1:]) + [len(stepper.answer_model)]
+    session.reset()
+    every = stepper.stepped_gains(belief, np.full(len(ideal), np.inf), range(len(ideal)))
+    assert len(stepper.stepped) == len(ideal) and np.all(every <= ideal + 1e-12)
+    now = (belief @ stepper._within).max()
+    for i, (s, t) in enumerate(zip(stepper.starts, ends)):   # before a turn: E_a is the step
+        joint = stepper.answer_model[s:t] * belief[None]
+        near = joint @ stepper._within
+        picks = [int((stepper.evidence_maps[s + a] @ stepper._within).argmax())
+                 if joint[a].sum() >= STEP_MIN_P else int((belief @ stepper._within).argmax())
+                 for a in range(t - s)]
+        assert every[i] == pytest.approx(near[np.arange(t - s), picks].sum() - now)
+    bounded = stepper.suggest(None)              # flat start; the bound may stop early
+    flat = np.full(n, 1.0 / n)
+    full = stepper.stepped_gains(flat, np.full(len(ideal), np.inf), range(len(ideal)))
+    assert bounded.question == stepper.questions[int(np.argmax(full))]
+    assert bounded.gain == pytest.approx(full.max())
+    # After a turn the step starts from the session's state: the belief it would then hold.
+    text = answer_text(question('type'), question('type').answers()[1])
+    session.add_turn(answer_text(question('doors'), question('doors').answers()[0]))
+    ahead = stepper.evidence([text], session.state)[0]
+    after = stepper.node_belief(session.add_turn(text).probabilities)
+    assert np.allclose(ahead, after, atol=1e-5)
+    session.reset()
+    with pytest.raises(ValueError, match='acc5 criterion only'):
+        QuestionChooser(session, criterion='entropy', update='step')
+    with pytest.raises(ValueError, match='lookahead must be at least 1'):
+        QuestionChooser(session, update='step', lookahead=0)
+
+
+def test_the_first_question_can_start_from_the_models_belief(chooser):
+    """Check start='model' scores the first question against E_0, the default a flat belief."""
+    session = chooser.session
+    session.reset()
+    first = session.model.heatmap(session.model.initial_state(session.encoded)).float()
+    e0 = chooser.node_belief(first.softmax(-1).detach() if first.dim() == 2 else
+                             first.flatten(1).softmax(1).view_as(first)[0].detach())
+    assert np.allclose(chooser.initial, e0) and chooser.initial.sum() == pytest.approx(1.0)
+    model = QuestionChooser(session, chooser.questions, answers='evidence', start='model')
+    model.prepare()
+    assert model.suggest(None).scores == pytest.approx(
+        dict(zip([q.qid for q in model.questions], model.scores(model.initial))))
+    n = len(session.waypoints_xy)
+    assert chooser.suggest(None).scores == pytest.approx(
+        dict(zip([q.qid for q in chooser.questions], chooser.scores(np.full(n, 1.0 / n)))))
+    with pytest.raises(ValueError, match="start 'end'"):
+        QuestionChooser(session, start='end')
+
+
+def test_the_object_readers_answers_follow_the_observer(tiny_synth):
+    """Check the open, object and has answers from per-room kinds against the observer's."""
+    from dialoc_ros.data.synth.observer import (
+        load_scenes, Observer, OBJECT_KINDS, OPEN_TYPE_P, ROOM_TYPES)
+    from dialoc_ros.localizer.choose import map_answers, WaypointRooms
+
+    scene = next(iter(load_scenes(tiny_synth).values()))
+    nodes = [n for ns in scene.room_nodes.values() for n in ns]
+    infos = [scene.rooms[scene.room_of(n)] for n in nodes]
+    held = np.array([[any(k == kind for k, _ in info.objects) for kind in OBJECT_KINDS]
+                     for info in infos], dtype=float)
+    q = 0.02 + 0.96 * held                          # a reader that is nearly always right
+    types = np.array([[float(info.room_type == t) for t in ROOM_TYPES] for info in infos])
+    where = WaypointRooms(np.ones(len(nodes), int), None, np.full(len(nodes), 4), types, q)
+    kinds = ['open', 'object'] + [f'has:{k}' for k in ('sofa', 'bed', 'sink', 'stairs')]
+    for qid in kinds:
+        bank_q = question(qid)
+        rows = map_answers(bank_q, where)
+        space = [repr(a) for a in bank_q.answers()]
+        assert rows.shape == (len(space), len(nodes)) and np.allclose(rows.sum(0), 1.0)
+        said = np.zeros(len(space))
+        likely = []
+        for j, node in enumerate(nodes):
+            for k in range(20):                      # the observer's answers, drawn
+                fact, _ = Observer(scene, node, np.random.default_rng([k, j])).answer(
+                    bank_q.kind, bank_q.subject)
+                said[space.index(repr(fact))] += 1
+                likely.append(rows[space.index(repr(fact)), j])
+        # What the observer says is far likelier under the model than under uniform answers.
+        assert np.mean(likely) > min(2.0 / len(space), 0.8), qid
+        # The map cannot tell colours: compare how often each kind (or no, or bare) is said.
+        group = [f'{a.kind}:{a.values[0] if a.values else ""}' for a in bank_q.answers()]
+        keys = sorted(set(group))
+        predicted = np.array([rows.mean(1)[[g == k for g in group]].sum() for k in keys])
+        heard = np.array([said[[g == k for g in group]].sum() for k in keys]) / said.sum()
+        assert np.abs(predicted - heard).sum() < 0.35, (qid, np.abs(predicted - heard).sum())
+    open_rows = map_answers(question('open'), where)
+    bare = np.prod(1 - q, axis=1)
+    assert open_rows[:len(ROOM_TYPES)].sum(0) == pytest.approx(
+        (1 - 0.05) * (OPEN_TYPE_P + (1 - OPEN_TYPE_P) * bare) + 0.05 * len(ROOM_TYPES) /
+        len(question('open').answers()))
+    assert map_answers(question('open'), WaypointRooms(
+        where.doors, None, where.place, None, q)) is None          # no type reader: no model

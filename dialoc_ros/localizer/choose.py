@@ -43,6 +43,8 @@ window (floor plans only), corner, between or middle (:mod:`dialoc_ros.data.room
 and the room's type (the model's room reader, where it has one). For those, p(a | x) is that
 answer with probability 1 - ``MAP_FLOOR`` (the reader's own probabilities for the type), the
 rest spread over the answers, so that a misread room costs a little, not everything.
+With ``answers='objects'`` the object reader's belief in each furniture kind per room also
+gives the open, object and has questions' answers (:func:`_object_answers`).
 
 The model's update (``update='model'``, with ``acc5``). The posterior b(x) p(a | x) is what an
 ideal filter would believe after answer a; the model believes b(x) E_a(x) / E_0(x) instead
@@ -73,7 +75,8 @@ from typing import Mapping, Sequence
 
 from dialoc_ros.data.rooms import parse_rooms, Rooms, spots
 from dialoc_ros.data.synth.observer import (
-    answer_frequencies, answer_space, reference_scenes, ROOM_TYPES, word_answer)
+    answer_frequencies, answer_space, OBJECT_KINDS, OPEN_TYPE_P, reference_scenes, ROOM_TYPES,
+    word_answer)
 from dialoc_ros.localizer import (
     DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_START, DEFAULT_UPDATE, STARTS, UPDATES)
 from dialoc_ros.localizer.questions import choosable, Question
@@ -87,8 +90,9 @@ CRITERIA = ('entropy', 'acc5')
 NOT_PROPOSED = ('through',)
 GAIN_UNITS = {'entropy': 'nats', 'acc5': 'of belief mass within 5 m'}
 PRIORS = ('frequency', 'em', 'flat')
-ANSWER_SOURCES = ('evidence', 'map')
+ANSWER_SOURCES = ('evidence', 'map', 'objects')
 MAP_KINDS = ('doors', 'window', 'position', 'type')    # what the map's answer model answers
+OBJECT_ANSWER_KINDS = ('open', 'object', 'has')        # and with answers='objects', these
 MAP_FLOOR = 0.05          # the share of p(a | x) left to the answers the map does not give
 LOOKAHEAD = 6             # update='step': at most this many questions stepped per turn
 STEP_MIN_P = 0.002        # update='step': answers less likely than this are not stepped
@@ -130,18 +134,26 @@ class WaypointRooms:
     window: np.ndarray | None         # bool: a window on its walls (None: an occupancy map)
     place: np.ndarray                 # int: 2 corner, 3 between, 4 middle (rooms.place_of)
     types: np.ndarray | None          # float [N, ROOM_TYPES]: the reader's belief in its type
+    objects: np.ndarray | None = None  # float [N, OBJECT_KINDS]: p(the room holds the kind)
 
 
 def waypoint_rooms(rooms: Rooms, pixels_xy: np.ndarray, px_per_m: float,
-                   type_probabilities: np.ndarray | None = None) -> WaypointRooms:
-    """Read the rooms of waypoints at map pixels [N, 2] (x=col, y=row) from the map's parse."""
+                   type_probabilities: np.ndarray | None = None,
+                   object_probabilities: np.ndarray | None = None) -> WaypointRooms:
+    """
+    Read the rooms of waypoints at map pixels [N, 2] (x=col, y=row) from the map's parse.
+
+    ``type_probabilities`` and ``object_probabilities`` are the readers' per room ([rooms + 1,
+    ...], row 0 for no room), or None where there is no reader.
+    """
     room, place = spots(rooms, pixels_xy[:, 1], pixels_xy[:, 0], px_per_m)
     types = None
     if type_probabilities is not None:
         types = type_probabilities[room][:, 1:]          # ROOM_CLASSES without 'outside'
         types = types / np.clip(types.sum(1, keepdims=True), 1e-12, None)
     return WaypointRooms(rooms.doors[room], None if rooms.occupancy else rooms.window[room],
-                         place, types)
+                         place, types,
+                         None if object_probabilities is None else object_probabilities[room])
 
 
 def map_answers(question: Question, where: WaypointRooms) -> np.ndarray | None:
@@ -164,9 +176,48 @@ def map_answers(question: Question, where: WaypointRooms) -> np.ndarray | None:
     elif question.kind == 'type' and where.types is not None:
         assert [a.values[0] for a in answers] == list(ROOM_TYPES)
         said = where.types.T.astype(np.float64)
+    elif question.kind in OBJECT_ANSWER_KINDS and where.objects is not None and \
+            (question.kind != 'open' or where.types is not None):
+        said = _object_answers(question, answers, where)
     if said is None:
         return None
     return (1 - MAP_FLOOR) * said + MAP_FLOOR / len(answers)
+
+
+def _object_answers(question: Question, answers: list, where: WaypointRooms) -> np.ndarray:
+    """
+    p(answer | waypoint) [answers, N] for the open, object and has questions, from the readers.
+
+    The observer names one of its room's things at random and colours are drawn uniformly, so
+    with q_k the reader's belief that the room holds kind k: has:k says yes (each colour
+    alike) with q_k; an object question names k with q_k / sum(q) unless the room is bare,
+    prod(1 - q); an open question gives the room type with ``OPEN_TYPE_P`` (always in a bare
+    room), else a kind as the object question does.
+    """
+    q = np.asarray(where.objects, dtype=np.float64)            # [N, KINDS]
+    bare = np.prod(1.0 - q, axis=1)
+    share = q / np.clip(q.sum(1, keepdims=True), 1e-12, None)
+    kinds = {k: j for j, k in enumerate(OBJECT_KINDS)}
+    said = np.zeros((len(answers), q.shape[0]))
+    if question.kind == 'has':
+        colours = len(answers) - 1
+        said[:-1] = q[:, kinds[question.subject]][None] / colours
+        said[-1] = 1.0 - q[:, kinds[question.subject]]
+        return said
+    if question.kind == 'object':
+        colours: dict[str, int] = {}
+        for a in answers[:-1]:
+            colours[a.values[0]] = colours.get(a.values[0], 0) + 1
+        for i, a in enumerate(answers[:-1]):
+            said[i] = (1.0 - bare) * share[:, kinds[a.values[0]]] / colours[a.values[0]]
+        said[-1] = bare
+        return said
+    typed = OPEN_TYPE_P + (1.0 - OPEN_TYPE_P) * bare               # open
+    assert where.types is not None
+    for i, a in enumerate(answers):
+        said[i] = typed * where.types[:, ROOM_TYPES.index(a.values[0])] if a.kind == 'type' \
+            else (1.0 - typed) * share[:, kinds[a.values[0]]]
+    return said
 
 
 class QuestionChooser:
@@ -307,13 +358,19 @@ class QuestionChooser:
         session, grid = self.session, self.session.map
         assert grid is not None
         rooms = session.room_parse or parse_rooms(grid.rgb, 1.0 / grid.resolution_m, grid.source)
-        reader = getattr(session.model, 'room_reader', None)
-        types = None
-        if reader is not None:
-            from dialoc_ros.model.room_reader import room_type_probabilities
-            types = room_type_probabilities(reader, grid.rgb, rooms, 1.0 / grid.resolution_m)
-        return waypoint_rooms(rooms, grid.metres_to_pixels(session.waypoints_xy),
-                              1.0 / grid.resolution_m, types)
+        from dialoc_ros.model import room_reader
+
+        readers = room_reader.readers_of(session.model)
+        px_per_m = 1.0 / grid.resolution_m
+        types = objects = None
+        if readers['reader'] is not None:
+            types = room_reader.room_type_probabilities(readers['reader'], grid.rgb, rooms,
+                                                        px_per_m)
+        if readers['object_reader'] is not None and self.answers == 'objects':
+            objects = room_reader.room_object_probabilities(readers['object_reader'], grid.rgb,
+                                                            rooms, px_per_m)
+        return waypoint_rooms(rooms, grid.metres_to_pixels(session.waypoints_xy), px_per_m,
+                              types, objects)
 
     def _initial_belief(self) -> np.ndarray:
         """Return the model's belief per waypoint before any turn, E_0 (where people start)."""
@@ -341,7 +398,7 @@ class QuestionChooser:
         model = np.empty_like(e)
         priors = frequencies(tuple((q.kind, q.subject) for q in self.questions)) \
             if self.prior == 'frequency' else [self.prior] * len(self.questions)
-        where = self._where() if self.answers == 'map' else None
+        where = self._where() if self.answers != 'evidence' else None
         self.map_rows = np.zeros(len(e), dtype=bool)
         for s, t, prior, q in zip(self.starts, ends, priors, self.questions):
             said = None if where is None else map_answers(q, where)

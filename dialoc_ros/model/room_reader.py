@@ -122,6 +122,15 @@ def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
     return room_type_probabilities(reader, rgb, rooms, px_per_m).argmax(1).astype(np.int64)
 
 
+def room_object_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
+                              px_per_m: float) -> np.ndarray:
+    """Return the object reader's belief that each room holds each kind: [count + 1, KINDS]."""
+    out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)))
+    if rooms.count:
+        out[1:] = torch.sigmoid(_reader_logits(reader, rgb, rooms, px_per_m)).numpy()
+    return out
+
+
 def read_room_objects(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float
                       ) -> np.ndarray:
     """Tell the furniture kinds of each room: int64 [count + 1, OBJECT_KINDS], 1 where seen."""
