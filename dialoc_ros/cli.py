@@ -689,7 +689,7 @@ def add_coop(sub: Subparsers) -> None:
     p.add_argument('--answers', choices=('evidence', 'map', 'objects'), default=DEFAULT_ANSWERS,
                    help="the chooser's answer model: the model's evidence for every kind; map: "
                    "the map's parse and room reader for doors, window, position and type; "
-                   "objects: map, and the object reader for the open, object and has questions"
+                   'objects: map, and the object reader for the open, object and has questions'
                    f' (default {DEFAULT_ANSWERS})')
     p.add_argument('--update', choices=UPDATES, default=DEFAULT_UPDATE,
                    help="score an answer by the answer model's posterior (answers), by where "

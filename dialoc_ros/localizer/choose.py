@@ -227,8 +227,9 @@ class QuestionChooser:
                  criterion: str = DEFAULT_CRITERION, prior: str = 'frequency',
                  temperature: float | Mapping[str, float] = 0.5,
                  radius_m: float = 5.0, variants: int = 1, cell_radius_m: float = 2.0,
-                 batch_size: int = 64, answers: str = DEFAULT_ANSWERS, update: str = DEFAULT_UPDATE,
-                 lookahead: int = LOOKAHEAD, start: str = DEFAULT_START):
+                 batch_size: int = 64, answers: str = DEFAULT_ANSWERS,
+                 update: str = DEFAULT_UPDATE, lookahead: int = LOOKAHEAD,
+                 start: str = DEFAULT_START):
         if criterion not in CRITERIA:
             raise ValueError(f'criterion {criterion!r}: expected one of {", ".join(CRITERIA)}')
         if prior not in PRIORS:
