@@ -318,7 +318,8 @@ def cmd_coop(args: argparse.Namespace) -> int:
                    seed=args.seed, criterion=args.criterion, prior=args.prior,
                    temperature=temperature, device=args.device,
                    ceiling=ceiling, questions=args.questions or (), progress=not args.quiet,
-                   answers=args.answers, update=args.update, start_belief=args.start)
+                   answers=args.answers, update=args.update, start_belief=args.start,
+                   horizon=args.horizon)
     print(format_coop(metrics))
     print(f'wrote {args.out}/metrics.json, predictions_*.json, dialogs.json, coop_acc5.png')
     return 0
@@ -698,6 +699,9 @@ def add_coop(sub: Subparsers) -> None:
     p.add_argument('--start', choices=STARTS, default=DEFAULT_START,
                    help='the belief the first question is scored against: flat over the '
                    f"waypoints, or the model's before any turn (default {DEFAULT_START})")
+    p.add_argument('--horizon', type=int, choices=(1, 2), default=1,
+                   help='turns the chooser plans ahead: 1 (the best next question) or 2 (the '
+                   'best next question given the best one after it; acc5, answers update)')
     p.add_argument('--seed', type=int, default=0, help="the observer's and random's seed")
     p.add_argument('--ceiling', help='metrics.json whose per-turn Acc@5 is drawn as the ceiling')
     p.add_argument('--questions', nargs='+', metavar='QID',

@@ -97,6 +97,9 @@ MAP_FLOOR = 0.05          # the share of p(a | x) left to the answers the map do
 LOOKAHEAD = 6             # update='step': at most this many questions stepped per turn
 STEP_MIN_P = 0.002        # update='step': answers less likely than this are not stepped
 STEP_ROWS = 40            # update='step': at most this many answers stepped per turn (cost)
+PLAN_CANDIDATES = 6       # horizon=2: the questions (best one-turn gains) planned two ahead
+PLAN_MIN_P = 0.005        # horizon=2: less likely answers are not followed by a second one
+PLAN_CENTRES = 24         # horizon=2: the waypoints (most mass near them) a pose may end at
 _FLOOR = 1e-6
 # Text features of the bank's answers, per (text encoder, token limit, text), for the whole
 # process: the encoder is frozen, so every chooser (one per node or coop run) shares them.
@@ -229,7 +232,7 @@ class QuestionChooser:
                  radius_m: float = 5.0, variants: int = 1, cell_radius_m: float = 2.0,
                  batch_size: int = 64, answers: str = DEFAULT_ANSWERS,
                  update: str = DEFAULT_UPDATE, lookahead: int = LOOKAHEAD,
-                 start: str = DEFAULT_START):
+                 start: str = DEFAULT_START, horizon: int = 1):
         if criterion not in CRITERIA:
             raise ValueError(f'criterion {criterion!r}: expected one of {", ".join(CRITERIA)}')
         if prior not in PRIORS:
@@ -244,13 +247,17 @@ class QuestionChooser:
             raise ValueError(f'start {start!r}: expected one of {", ".join(STARTS)}')
         if lookahead < 1:
             raise ValueError(f'lookahead must be at least 1 question, got {lookahead}')
+        if horizon not in (1, 2):
+            raise ValueError(f'horizon must be 1 or 2 turns, got {horizon}')
+        if horizon == 2 and (criterion != 'acc5' or update != 'answers'):
+            raise ValueError("horizon 2 plans with the acc5 criterion and update 'answers' only")
         self.session = session
         self.answers, self.update = answers, update
         self.questions = tuple(questions if questions is not None else proposable())
         self.criterion, self.prior, self.temperature = criterion, prior, temperature
         self.radius_m, self.variants = radius_m, variants
         self.cell_radius_m, self.batch_size = cell_radius_m, batch_size
-        self.lookahead, self.start = lookahead, start
+        self.lookahead, self.start, self.horizon = lookahead, start, horizon
         self.stepped: list[str] = []                       # update='step': the last turn's
         self.evidence_maps: np.ndarray | None = None      # [answers, waypoints] E_a(x)
         self.answer_model: np.ndarray | None = None       # [answers, waypoints] p(a | x)
@@ -434,6 +441,47 @@ class QuestionChooser:
         best = (joint @ self._within).max(1)                 # p(a) * mass near its best
         return np.add.reduceat(best, self.starts) - now
 
+    def planned_gains(self, belief: np.ndarray, gains: np.ndarray,
+                      open_: Sequence[int]) -> np.ndarray:
+        """
+        Replace the best one-turn ``gains`` by two-turn ones (``horizon=2``).
+
+        For each of the ``PLAN_CANDIDATES`` questions with the best one-turn gain, and each
+        of its answers, the best second question (not asked, not the first) is found for the
+        posterior that answer leaves; the first question's gain is then the expected belief
+        mass within ``radius_m`` after both, less the mass now. Answers under ``PLAN_MIN_P``
+        count with no second question, and the pose after both is sought among the
+        ``PLAN_CENTRES`` waypoints with the most mass near them after the first answer (an
+        approximation that bounds the cost: a second answer only removes mass, so the best
+        pose after it is most often one of those). The other questions keep their one-turn
+        gain.
+        """
+        assert self.answer_model is not None
+        b = np.asarray(belief, dtype=np.float64)
+        b = b / b.sum()
+        r, within = self.answer_model, self._within
+        ends = list(self.starts[1:]) + [len(r)]
+        now = float((b @ within).max())
+        out = np.array(gains, dtype=np.float64)
+        allowed = np.zeros(len(self.questions), dtype=bool)
+        allowed[list(open_)] = True
+        for i in sorted(open_, key=lambda i: -gains[i])[:PLAN_CANDIDATES]:
+            s, t = int(self.starts[i]), int(ends[i])
+            first = r[s:t] * b[None]                              # p(a1, x)
+            second = allowed.copy()
+            second[i] = False
+            total = 0.0
+            for a in range(t - s):
+                if first[a].sum() < PLAN_MIN_P or not second.any():
+                    total += float((first[a] @ within).max())
+                    continue
+                near = first[a] @ within                            # mass near each waypoint
+                centres = np.argsort(-near)[:PLAN_CENTRES]
+                both = ((r * first[a][None]) @ within[:, centres]).max(1)   # p(a1, a2) * best
+                total += float(np.add.reduceat(both, self.starts)[second].max())
+            out[i] = total - now
+        return out
+
     def stepped_gains(self, belief: np.ndarray, gains: np.ndarray,
                       open_: Sequence[int]) -> np.ndarray:
         """
@@ -496,6 +544,8 @@ class QuestionChooser:
         self.stepped = []
         if self.update == 'step':
             gains = self.stepped_gains(belief, gains, open_)
+        if self.horizon == 2:
+            gains = self.planned_gains(belief, gains, open_)
         best = max(open_, key=lambda i: gains[i])
         q = self.questions[best]
         wording = q.wordings[0] if rng is None else q.wordings[int(rng.integers(len(q.wordings)))]

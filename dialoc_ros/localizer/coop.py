@@ -83,7 +83,7 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
          device: str = 'cpu',
          ceiling: Sequence[float] | None = None, questions: Sequence[str] = (),
          progress: bool = True, answers: str = DEFAULT_ANSWERS, update: str = DEFAULT_UPDATE,
-         start_belief: str = DEFAULT_START) -> dict[str, Any]:
+         start_belief: str = DEFAULT_START, horizon: int = 1) -> dict[str, Any]:
     """
     Play the split's episodes under each policy; write and return the metrics.
 
@@ -111,7 +111,8 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     chooser = QuestionChooser(session, [question(q) for q in questions] or None,
                               criterion=criterion, prior=prior,
                               temperature=temperature, radius_m=RADIUS_M,
-                              answers=answers, update=update, start=start_belief)
+                              answers=answers, update=update, start=start_belief,
+                              horizon=horizon)
     index = {e.episode_id: k for k, e in enumerate(episodes)}
     starts = {e.episode_id: e.nav_path[0] for e in episodes}
     floors = {e.episode_id: dataset.node_pixels(e.scan)[starts[e.episode_id]].floor
@@ -187,7 +188,8 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     metrics.update(
         split=split, num_episodes=len(episodes), turns=turns, decode=decode, seed=seed,
         criterion=criterion, prior=prior, temperature=temperature, answers=answers,
-        update=update, start_belief=start_belief, checkpoint=session.checkpoint,
+        update=update, start_belief=start_belief, horizon=horizon,
+        checkpoint=session.checkpoint,
         answer_model=_fit_summary(fit),
         cost={'suggest_ms_median': _ms(suggest_s, 50), 'suggest_ms_p95': _ms(suggest_s, 95),
               'suggest_ms_max': _ms(suggest_s, 100), 'prepare_s_median':
