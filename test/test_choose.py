@@ -379,3 +379,39 @@ def test_the_object_readers_answers_follow_the_observer(tiny_synth):
         len(question('open').answers()))
     assert map_answers(question('open'), WaypointRooms(
         where.doors, None, where.place, None, q)) is None          # no type reader: no model
+
+
+def test_the_two_turn_plan_is_the_best_pair(chooser, monkeypatch):
+    """Check horizon=2 scores a question by its answers' best follow-up, at least one turn's."""
+    from dialoc_ros.localizer import choose
+
+    session = chooser.session
+    n = len(session.waypoints_xy)
+    plan = QuestionChooser(session, chooser.questions, answers='evidence', horizon=2)
+    plan.prepare()
+    belief = np.random.default_rng(3).dirichlet(np.full(n, 0.5))
+    one = plan.scores(belief)
+    monkeypatch.setattr(choose, 'PLAN_CENTRES', n)          # every waypoint: the exact plan
+    monkeypatch.setattr(choose, 'PLAN_MIN_P', 0.0)
+    two = plan.planned_gains(belief, one, range(len(one)))
+    r, w = plan.answer_model, plan._within
+    ends = list(plan.starts[1:]) + [len(r)]
+    now = (belief @ w).max()
+    for i, (s, t) in enumerate(zip(plan.starts, ends)):
+        if i not in np.argsort(-one, kind='stable')[:choose.PLAN_CANDIDATES]:
+            assert two[i] == one[i]
+            continue
+        value = 0.0
+        for a in range(s, t):
+            follow = [sum(float(((r[a] * r[b] * belief) @ w).max()) for b in range(s2, t2))
+                      for j, (s2, t2) in enumerate(zip(plan.starts, ends)) if j != i]
+            value += max(follow)
+        assert two[i] == pytest.approx(value - now)
+        assert two[i] >= one[i] - 1e-12                  # a second answer never loses mass
+    monkeypatch.undo()
+    fast = plan.planned_gains(belief, one, range(len(one)))
+    assert np.all(fast >= one - 1e-12)                   # the best pose is among the centres
+    with pytest.raises(ValueError, match='horizon must be 1 or 2'):
+        QuestionChooser(session, horizon=3)
+    with pytest.raises(ValueError, match='horizon 2 plans with the acc5'):
+        QuestionChooser(session, criterion='entropy', horizon=2)
