@@ -106,20 +106,21 @@ fine_tune data/train102 runs/ft_enc102 runs/ft_enc101/best.pt 4 "$@"
 # 978 steps, about 20 minutes on 2 threads).
 .venv/bin/dialoc room-reader --data data/train104 --out runs/objects --held-out data/synth3 \
   --buildings 300 --epochs 8 --seed 0 --threads 1 --target objects
-.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train104 --out runs/PO \
-  --set train.init=runs/PT/best.pt --set train.encoder_lr_scale=0 --set train.epochs=1 \
-  --set train.seed=7 --set train.evidence_weight=1.0 --set train.lr=5e-4 \
-  --set model.room_facts=true --set model.room_types=true --set model.room_objects=true \
-  --set model.room_object_reader=runs/objects/reader.pt --set train.warmup_steps=200 \
-  --set train.paraphrase_p=0 --set train.select_root=data/synth3 --set train.threads=2 "$@"
+# furniture_stage OUT INIT SEED LR [--set ...]: one epoch on seed 104 with the furniture kinds.
+furniture_stage() {
+  local out=$1 init=$2 seed=$3 lr=$4
+  shift 4
+  .venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train104 --out "$out" \
+    --set train.init="$init" --set train.encoder_lr_scale=0 --set train.epochs=1 \
+    --set train.seed="$seed" --set train.evidence_weight=1.0 --set train.lr="$lr" \
+    --set model.room_facts=true --set model.room_types=true --set model.room_objects=true \
+    --set model.room_object_reader=runs/objects/reader.pt --set train.warmup_steps=200 \
+    --set train.paraphrase_p=0 --set train.select_root=data/synth3 --set train.threads=2 "$@"
+}
+furniture_stage runs/PO runs/PT/best.pt 7 5e-4 "$@"
 # And (the thirty-ninth round) that checkpoint one more epoch on the same buildings, another
 # shuffle (training seed 8) at half the rate (983 steps, about 21 minutes on 2 threads).
-.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train104 --out runs/PO2 \
-  --set train.init=runs/PO/best.pt --set train.encoder_lr_scale=0 --set train.epochs=1 \
-  --set train.seed=8 --set train.evidence_weight=1.0 --set train.lr=2.5e-4 \
-  --set model.room_facts=true --set model.room_types=true --set model.room_objects=true \
-  --set model.room_object_reader=runs/objects/reader.pt --set train.warmup_steps=200 \
-  --set train.paraphrase_p=0 --set train.select_root=data/synth3 --set train.threads=2 "$@"
+furniture_stage runs/PO2 runs/PO/best.pt 8 2.5e-4 "$@"
 mkdir -p dialoc_ros/checkpoints
 cp runs/PO2/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
