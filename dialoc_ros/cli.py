@@ -33,8 +33,8 @@ import warnings
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import MAP_STYLES, SPLITS
 from dialoc_ros.localizer import (
-    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_START, DEFAULT_UPDATE, STARTS,
-    UPDATES)
+    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_START, DEFAULT_UPDATE, HORIZONS,
+    STARTS, UPDATES)
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -699,7 +699,7 @@ def add_coop(sub: Subparsers) -> None:
     p.add_argument('--start', choices=STARTS, default=DEFAULT_START,
                    help='the belief the first question is scored against: flat over the '
                    f"waypoints, or the model's before any turn (default {DEFAULT_START})")
-    p.add_argument('--horizon', type=int, choices=(1, 2), default=1,
+    p.add_argument('--horizon', type=int, choices=HORIZONS, default=HORIZONS[0],
                    help='turns the chooser plans ahead: 1 (the best next question) or 2 (the '
                    'best next question given the best one after it; acc5, answers update)')
     p.add_argument('--seed', type=int, default=0, help="the observer's and random's seed")

@@ -34,3 +34,5 @@ DEFAULT_UPDATE = 'answers'
 # waypoints, or the model's own before any turn (where its training dialogs started).
 STARTS = ('flat', 'model')
 DEFAULT_START = 'flat'
+# How many turns the chooser plans ahead (choose.QuestionChooser's horizon).
+HORIZONS = (1, 2)

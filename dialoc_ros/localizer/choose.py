@@ -78,7 +78,7 @@ from dialoc_ros.data.synth.observer import (
     answer_frequencies, answer_space, OBJECT_KINDS, OPEN_TYPE_P, reference_scenes, ROOM_TYPES,
     word_answer)
 from dialoc_ros.localizer import (
-    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_START, DEFAULT_UPDATE, STARTS, UPDATES)
+    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_START, DEFAULT_UPDATE, HORIZONS, STARTS, UPDATES)
 from dialoc_ros.localizer.questions import choosable, Question
 from dialoc_ros.localizer.session import LocalizerSession
 import numpy as np
@@ -247,7 +247,7 @@ class QuestionChooser:
             raise ValueError(f'start {start!r}: expected one of {", ".join(STARTS)}')
         if lookahead < 1:
             raise ValueError(f'lookahead must be at least 1 question, got {lookahead}')
-        if horizon not in (1, 2):
+        if horizon not in HORIZONS:
             raise ValueError(f'horizon must be 1 or 2 turns, got {horizon}')
         if horizon == 2 and (criterion != 'acc5' or update != 'answers'):
             raise ValueError("horizon 2 plans with the acc5 criterion and update 'answers' only")
@@ -269,6 +269,11 @@ class QuestionChooser:
         self._row_texts: list[str] = []                    # the text each answer row reads
         self.prepare_s = 0.0
 
+    def spans(self) -> list[tuple[int, int]]:
+        """Return each question's answer rows (first, end) in the answer model's matrices."""
+        ends = [int(t) for t in self.starts[1:]] + [len(self._row_texts)]
+        return list(zip((int(s) for s in self.starts), ends))
+
     def temperature_of(self, kind: str) -> float:
         """Return the evidence's power for a question kind (one, or per kind with 'default')."""
         t = self.temperature
@@ -276,11 +281,11 @@ class QuestionChooser:
 
     # -- per map ------------------------------------------------------------------------
 
-    def _cells(self) -> None:
-        """Assign each heatmap cell to its nearest waypoint (cells far from all are dropped)."""
+    def _cells(self, hw: tuple[int, int]) -> None:
+        """Assign each cell of the [h, w] heatmap to its nearest waypoint (far ones dropped)."""
         grid = self.session.map
         assert grid is not None
-        h, w = self._heatmap_hw()
+        h, w = hw
         rows, cols = np.mgrid[0:h, 0:w]
         xy = grid.pixels_to_metres((cols.ravel() + 0.5) * grid.cols / w,
                                    (rows.ravel() + 0.5) * grid.rows / h)
@@ -292,11 +297,12 @@ class QuestionChooser:
         dist = np.sqrt(((wp[:, None, :] - wp[None]) ** 2).sum(-1))
         self._within = (dist <= self.radius_m).astype(np.float64)
 
-    def _heatmap_hw(self) -> tuple[int, int]:
-        encoded = self.session.encoded
+    def _initial_probabilities(self) -> torch.Tensor:
+        """Return the model's heatmap before any turn as probabilities [h, w] (where E_0 is)."""
         with torch.no_grad():
-            return tuple(self.session.model.heatmap(
-                self.session.model.initial_state(encoded)).shape[-2:])
+            first = self.session.model.heatmap(
+                self.session.model.initial_state(self.session.encoded)).float()
+        return torch.softmax(first.flatten(1), 1).view_as(first)[0]
 
     def node_belief(self, probabilities: np.ndarray | torch.Tensor) -> np.ndarray:
         """Turn a heatmap's probabilities [h, w] (or [B, h, w]) into belief per waypoint."""
@@ -380,13 +386,6 @@ class QuestionChooser:
         return waypoint_rooms(rooms, grid.metres_to_pixels(session.waypoints_xy), px_per_m,
                               types, objects)
 
-    def _initial_belief(self) -> np.ndarray:
-        """Return the model's belief per waypoint before any turn, E_0 (where people start)."""
-        with torch.no_grad():
-            first = self.session.model.heatmap(
-                self.session.model.initial_state(self.session.encoded)).float()
-        return self.node_belief(torch.softmax(first.flatten(1), 1).view_as(first)[0])
-
     def _likelihood(self, evidence: np.ndarray) -> np.ndarray:
         """Divide the evidence maps [answers, N] by the model's belief before any turn, E_0."""
         floor = _FLOOR / evidence.shape[1]
@@ -396,25 +395,25 @@ class QuestionChooser:
     def prepare(self) -> None:
         """Compute the answer model for the session's current map and waypoints."""
         started = time.perf_counter()
-        self._cells()
+        first = self._initial_probabilities()
+        self._cells(tuple(first.shape[-2:]))
         texts, starts = self._texts()
         e = self.evidence(texts)
         e = e.reshape(-1, self.variants, e.shape[1]).mean(1)
         self.starts = np.array(starts, dtype=np.int64)
         self._row_texts = texts[::self.variants]
-        ends = list(self.starts[1:]) + [len(e)]
         model = np.empty_like(e)
         priors = frequencies(tuple((q.kind, q.subject) for q in self.questions)) \
             if self.prior == 'frequency' else [self.prior] * len(self.questions)
         where = self._where() if self.answers != 'evidence' else None
         self.map_rows = np.zeros(len(e), dtype=bool)
-        for s, t, prior, q in zip(self.starts, ends, priors, self.questions):
+        for (s, t), prior, q in zip(self.spans(), priors, self.questions):
             said = None if where is None else map_answers(q, where)
             if said is None:
                 model[s:t] = answer_model(e[s:t], prior, self.temperature_of(q.kind))
             else:
                 model[s:t], self.map_rows[s:t] = said, True
-        self.initial = self._initial_belief()
+        self.initial = self.node_belief(first)               # E_0, where people start
         self.likelihood = self._likelihood(e) if self.update == 'model' else None
         self.evidence_maps, self.answer_model = e, model
         self.prepare_s = time.perf_counter() - started
@@ -460,22 +459,22 @@ class QuestionChooser:
         b = np.asarray(belief, dtype=np.float64)
         b = b / b.sum()
         r, within = self.answer_model, self._within
-        ends = list(self.starts[1:]) + [len(r)]
+        spans = self.spans()
         now = float((b @ within).max())
         out = np.array(gains, dtype=np.float64)
         allowed = np.zeros(len(self.questions), dtype=bool)
         allowed[list(open_)] = True
         for i in sorted(open_, key=lambda i: -gains[i])[:PLAN_CANDIDATES]:
-            s, t = int(self.starts[i]), int(ends[i])
+            s, t = spans[i]
             first = r[s:t] * b[None]                              # p(a1, x)
             second = allowed.copy()
             second[i] = False
             total = 0.0
             for a in range(t - s):
-                if first[a].sum() < PLAN_MIN_P or not second.any():
-                    total += float((first[a] @ within).max())
-                    continue
                 near = first[a] @ within                            # mass near each waypoint
+                if first[a].sum() < PLAN_MIN_P or not second.any():
+                    total += float(near.max())
+                    continue
                 centres = np.argsort(-near)[:PLAN_CENTRES]
                 both = ((r * first[a][None]) @ within[:, centres]).max(1)   # p(a1, a2) * best
                 total += float(np.add.reduceat(both, self.starts)[second].max())
@@ -494,7 +493,7 @@ class QuestionChooser:
         b = np.asarray(belief, dtype=np.float64)
         b = b / b.sum()
         out = np.array(gains, dtype=np.float64)
-        ends = list(self.starts[1:]) + [len(self.answer_model)]
+        spans = self.spans()
         now_mass = b @ self._within
         stay, now = int(now_mass.argmax()), float(now_mass.max())
         state = None if self.session.turns == 0 else self.session.state
@@ -503,7 +502,7 @@ class QuestionChooser:
         for i in sorted(open_, key=lambda i: -gains[i]):
             if len(self.stepped) >= self.lookahead or gains[i] <= best or budget <= 0:
                 break
-            s, t = int(self.starts[i]), int(ends[i])
+            s, t = spans[i]
             joint = self.answer_model[s:t] * b[None]             # p(a, x)
             p_answer = joint.sum(1)
             rows = np.argsort(-p_answer, kind='stable')[:budget]

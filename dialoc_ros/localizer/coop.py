@@ -390,8 +390,7 @@ def fit_answer_model(data: Path | str, split: str, checkpoint: str = 'default',
         graph = {n.viewpoint: i for i, n in enumerate(scene.graph.nodes)}
         columns = [(j, graph[nodes.viewpoints[i]]) for j, i in enumerate(on)
                    if scene.graph.nodes[graph[nodes.viewpoints[i]]].door < 0]
-        ends = list(chooser.starts[1:]) + [len(chooser.evidence_maps)]
-        for q, s, t, prior in zip(chooser.questions, chooser.starts, ends, priors):
+        for q, (s, t), prior in zip(chooser.questions, chooser.spans(), priors):
             space = {repr(f): i for i, f in enumerate(q.answers())}
             truth = np.zeros((t - s, len(on)))
             for j, node in columns:
