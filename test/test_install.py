@@ -129,6 +129,8 @@ def test_layout_is_what_ros2_run_resolves(installed):
     assert (Path(found) / 'lib/dialoc_ros/localizer').is_file()
     assert (Path(share) / 'config/localizer.yaml').is_file()
     assert (Path(share) / 'config/fastdds_profile.xml').is_file()
+    assert (Path(share) / 'config/localizer.rviz').is_file()            # docs/ros.md, Views
+    assert (Path(share) / 'config/localizer_foxglove.json').is_file()
     assert (Path(share) / 'launch/localizer.launch.py').is_file()
     where = subprocess.run([_python(prefix), '-c',
                             'import dialoc_ros; print(dialoc_ros.__file__)'],
