@@ -30,6 +30,7 @@ import sys
 from typing import Any, Callable, Sequence
 import warnings
 
+from dialoc_ros.data.floors import FLOOR_SELECTIONS
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import MAP_STYLES, SPLITS
 from dialoc_ros.localizer import (
@@ -271,7 +272,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
              style=args.map_style, device=device, limit=args.limit,
              cache_dir=text_cache_dir(args.cache), progress=not args.quiet,
              decode=decodes[0] if len(decodes) == 1 else decodes, episodes=episodes,
-             episode_ids=args.episodes or ())
+             episode_ids=args.episodes or (), floors=args.floors)
     where = args.out if len(decodes) == 1 else f'{args.out}/{{{",".join(decodes)}}}'
     print(f'wrote {where}/predictions.json, metrics.json and figures')
     return 0
@@ -613,6 +614,9 @@ def add_eval(sub: Subparsers) -> None:
     p.add_argument('--swap-dialogs', action='store_true',
                    help='control for --dialogs: each episode gets the dialog of another spot '
                    'of the same building, ground truth kept')
+    p.add_argument('--floors', choices=FLOOR_SELECTIONS, default='given',
+                   help="given: decode on the observer's floor (default); all: one belief over "
+                   'every floor of the building, the floor picked from it (docs/ros.md, Floors)')
 
 
 def add_tables(sub: Subparsers) -> None:

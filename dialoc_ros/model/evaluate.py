@@ -240,7 +240,7 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
              episode_ids: Sequence[str] = (), maps: MapStore | None = None,
              map_extra: Callable[[Batch], torch.Tensor] | None = None,
              text_extra_for: Callable[[list[Episode]], Callable[[Batch], torch.Tensor]]
-             | None = None) -> dict[str, Any]:
+             | None = None, floors: str = 'given') -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
@@ -250,7 +250,9 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     (hand-written dialogs of its buildings, :mod:`dialoc_ros.data.handwritten`);
     ``episode_ids`` keeps only those episodes (before ``limit``). ``maps`` is the root's map
     store when the caller holds one; ``map_extra`` is :func:`predict`'s, and
-    ``text_extra_for`` makes its ``text_extra`` from the episodes being scored.
+    ``text_extra_for`` makes its ``text_extra`` from the episodes being scored. ``floors``
+    'given' decodes on the observer's floor; 'all' reads every floor of the building and picks
+    one (:mod:`dialoc_ros.model.floors`), and the metrics get a ``floors`` report.
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
@@ -262,23 +264,34 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
                            episode_ids=episode_ids, model=model)
     decodes = [decode] if isinstance(decode, str) else list(decode)
     started = time.perf_counter()
-    beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0],
-                      map_extra=map_extra,
-                      text_extra=text_extra_for(data.episodes) if text_extra_for else None)
+    floor_extra: dict[str, Any] = {}
+    if floors == 'all':
+        from dialoc_ros.model.floors import floor_report, predict_all_floors
+
+        beliefs, outcomes = predict_all_floors(model.to(dev), data, dev, decode=decodes[0],
+                                               progress=progress)
+        floor_extra['floors'] = floor_report(outcomes)
+    elif floors == 'given':
+        beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0],
+                          map_extra=map_extra,
+                          text_extra=text_extra_for(data.episodes) if text_extra_for else None)
+    else:
+        raise ValueError(f'floors {floors!r}: expected given or all')
     seconds = time.perf_counter() - started
     results = {}
     for rule in decodes:
         decoded = beliefs if rule == decodes[0] else redecode(beliefs, dataset, rule)
         where = Path(out) if len(decodes) == 1 else Path(out) / rule
         results[rule] = _write_evaluation(decoded, dataset, config, split, where, mode, style,
-                                          rule, seconds, figures, progress, data_root)
+                                          rule, seconds, figures, progress, data_root,
+                                          floor_extra)
     return results[decodes[0]] if len(decodes) == 1 else results
 
 
 def _write_evaluation(beliefs: list[EpisodeBelief], dataset: WayDataset, config: Config,
                       split: str, out: Path, mode: str, style: str, decode: str,
-                      seconds: float, figures: bool, progress: bool, data_root: Path | str
-                      ) -> dict[str, Any]:
+                      seconds: float, figures: bool, progress: bool, data_root: Path | str,
+                      extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """Score decoded beliefs and write predictions, metrics and figures to ``out``."""
     per_turn = mode == 'multi'
     metrics = score_beliefs(dataset, beliefs, per_turn)
@@ -290,6 +303,7 @@ def _write_evaluation(beliefs: list[EpisodeBelief], dataset: WayDataset, config:
                    arch=config.model.arch,
                    model_mode=config.model.mode,
                    seconds_per_episode=round(seconds / max(len(beliefs), 1), 4))
+    metrics.update(extra or {})
     out.mkdir(parents=True, exist_ok=True)
     write_predictions(out / 'predictions.json', to_predictions(beliefs, per_turn))
     write_metrics(out, metrics)
@@ -303,4 +317,8 @@ def _write_evaluation(beliefs: list[EpisodeBelief], dataset: WayDataset, config:
                              f'({mode}-shot, {style} maps, {decode} decode)'))
         if 'ceiling' in metrics:
             print(format_ceiling(metrics['ceiling']))
+        if 'floors' in metrics:
+            from dialoc_ros.model.floors import format_floor_report
+
+            print(format_floor_report(metrics['floors']))
     return metrics
