@@ -32,7 +32,7 @@ import warnings
 
 from dialoc_ros.data.floors import FLOOR_SELECTIONS
 from dialoc_ros.data.scoring import DECODERS
-from dialoc_ros.data.way import MAP_STYLES, SPLITS
+from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_STYLES, parse_map_styles, SPLITS
 from dialoc_ros.localizer import (
     DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_START, DEFAULT_UPDATE, HORIZONS,
     STARTS, UPDATES)
@@ -50,6 +50,20 @@ def cmd_synth(args: argparse.Namespace) -> int:
     """Generate the synthetic WAY benchmark."""
     from dialoc_ros.data.synth.generate import PRESETS, format_summary, generate
 
+    try:
+        styles = parse_map_styles(args.map_styles)
+    except ValueError as e:
+        raise CliError(f'--map-styles: {e}') from None
+    out = Path(args.out)
+    if args.only_maps:                  # add styles to an existing root, episodes untouched
+        from dialoc_ros.data.synth.restyle import restyle, RestyleError
+
+        try:
+            floors = restyle(out, styles, progress=not args.quiet)
+        except RestyleError as e:
+            raise CliError(str(e)) from None
+        print(f'{out}: {", ".join(styles)} written for {floors} floors')
+        return 0
     config = PRESETS[args.preset]
     overrides = {f.name: getattr(args, f.name) for f in fields(config)
                  if getattr(args, f.name, None) is not None}
@@ -57,10 +71,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
         config = replace(config, **overrides)
     except ValueError as e:
         raise CliError(str(e)) from None
-    out = Path(args.out)
     if out.exists() and any(out.iterdir()) and not args.force:
         raise CliError(f'{out}: output folder is not empty (use --force to write over it)')
-    summary = generate(out, seed=args.seed, config=config, progress=not args.quiet)
+    summary = generate(out, seed=args.seed, config=config, progress=not args.quiet,
+                       map_styles=styles)
     print(format_summary(summary))
     return 0
 
@@ -495,6 +509,12 @@ def add_synth(sub: Subparsers) -> None:
         p.add_argument(f'--{f.name.replace("_", "-")}', dest=f.name, type=_kind(f.type),
                        help=f'override the preset (default preset: {f.default})')
     p.add_argument('--force', action='store_true', help='write into a non-empty folder')
+    p.add_argument('--map-styles', default=','.join(DEFAULT_MAP_STYLES), metavar='A,B,...',
+                   help=f'map styles to render, of {", ".join(MAP_STYLES)} (default '
+                        f'{",".join(DEFAULT_MAP_STYLES)}; docs/benchmark.md)')
+    p.add_argument('--only-maps', action='store_true',
+                   help="add --map-styles to the existing root --out (its summary.json's seed "
+                        'and config), writing nothing else')
 
 
 def add_score(sub: Subparsers) -> None:
@@ -653,7 +673,8 @@ def add_bag(sub: Subparsers) -> None:
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
     p.add_argument('--episodes', nargs='+', metavar='ID', help='only these episodeIds')
     p.add_argument('--map-style', choices=BAG_MAP_STYLES, default='both',
-                   help='record /map_image, /map or both (default both)')
+                   help='record one map style (an occupancy kind on /map, a floor-plan kind on '
+                        '/map_image) or both: occupancy and floorplan (default both)')
     p = _command(bag_sub, 'replay', cmd_bag_replay, 'play bags into the localizer node, score it',
                  CHECKPOINT, LOCALIZER_DECODE, QUIET)
     p.add_argument('bags', nargs='+', help='episode bag folders')

@@ -55,8 +55,77 @@ import numpy as np
 SPLITS = ('train', 'valSeen', 'valUnseen', 'test')
 MAP_WIDTH_PX = 1200
 MAP_HEIGHT_PX = 700
-MAP_STYLES = ('floorplan', 'occupancy')
-_STYLE_FOLDERS = {'floorplan': 'floorplans', 'occupancy': 'occupancy'}
+
+
+@dataclass(frozen=True)
+class MapStyle:
+    """
+    One way of drawing a floor: its name, kind and folder under the dataset root.
+
+    ``kind`` is 'floorplan' (an RGBA image, loaded as RGBA; a bag's ``/map_image``) or
+    'occupancy' (an L image with the map_server codes of :mod:`dialoc_ros.data.geometry`, loaded
+    as L; a bag's ``/map``). ``colour`` says whether the furniture's colours can be read from it.
+    """
+
+    name: str
+    kind: str
+    folder: str
+    summary: str
+    colour: bool = True
+
+
+# The one registry of map styles; the synthetic renders of each are in data/synth/styles.py.
+MAP_STYLE_TABLE = {s.name: s for s in (
+    MapStyle('floorplan', 'floorplan', 'floorplans', 'the WAY-like colour floor plan'),
+    MapStyle('occupancy', 'occupancy', 'occupancy', 'clean occupancy: walls, furniture footprints',
+             colour=False),
+    MapStyle('grey', 'floorplan', 'floorplans_grey', 'the floor plan in grey levels',
+             colour=False),
+    MapStyle('mono', 'floorplan', 'floorplans_mono', 'the floor plan in black and white',
+             colour=False),
+    MapStyle('outline', 'floorplan', 'floorplans_outline',
+             'outline-only rooms and furniture, no fills, thinner lines'),
+    MapStyle('boxes', 'floorplan', 'floorplans_boxes', 'furniture as plain coloured boxes'),
+    MapStyle('labelled', 'floorplan', 'floorplans_labelled', 'the floor plan with room names'),
+    MapStyle('slam', 'occupancy', 'occupancy_slam',
+             'a lidar SLAM map: ray cast from an exploration walk at scan height', colour=False),
+)}
+MAP_STYLES = tuple(MAP_STYLE_TABLE)
+DEFAULT_MAP_STYLES = ('floorplan', 'occupancy')     # what `dialoc synth` writes unless told
+MIXED = 'mixed'                   # train.map_style: 'mixed' or 'mixed:STYLE,STYLE,...'
+_STYLE_FOLDERS = {s.name: s.folder for s in MAP_STYLE_TABLE.values()}
+
+
+def map_style_kind(style: str) -> str:
+    """Return the kind of ``style`` ('floorplan' or 'occupancy'); ValueError if unknown."""
+    if style not in MAP_STYLE_TABLE:
+        raise ValueError(f'map style {style!r}: expected one of {", ".join(MAP_STYLES)}')
+    return MAP_STYLE_TABLE[style].kind
+
+
+def parse_map_styles(text: str) -> tuple[str, ...]:
+    """Parse a comma-separated list of map styles ('floorplan,slam'); ValueError on a bad one."""
+    styles = tuple(s.strip() for s in text.split(',') if s.strip())
+    if not styles:
+        raise ValueError(f'map styles {text!r}: expected a comma-separated list of '
+                         f'{", ".join(MAP_STYLES)}')
+    for s in styles:
+        map_style_kind(s)
+    return tuple(dict.fromkeys(styles))
+
+
+def style_mix(style: str) -> tuple[str, ...]:
+    """
+    Return the styles a training ``map_style`` draws from, one per sample.
+
+    A plain style is itself; 'mixed' is floorplan and occupancy; 'mixed:a,b,c' those styles.
+    """
+    if style == MIXED:
+        return DEFAULT_MAP_STYLES
+    if style.startswith(MIXED + ':'):
+        return parse_map_styles(style[len(MIXED) + 1:])
+    map_style_kind(style)
+    return (style,)
 
 
 def map_to_rgb(array: np.ndarray) -> np.ndarray:
@@ -484,7 +553,7 @@ class WayDataset:
     # -- maps -----------------------------------------------------------------------------
 
     def map_path(self, scan: str, floor: int, style: str = 'floorplan') -> Path:
-        """Path of the map image of ``scan`` at ``floor`` in ``style`` (floorplan, occupancy)."""
+        """Path of the map image of ``scan`` at ``floor`` in ``style`` (see MAP_STYLE_TABLE)."""
         if style not in _STYLE_FOLDERS:
             raise ValueError(f'map style {style!r}: expected one of {", ".join(MAP_STYLES)}')
         return self.root / _STYLE_FOLDERS[style] / f'floor_{floor}' / f'{scan}_{floor}.png'
@@ -502,7 +571,7 @@ class WayDataset:
             raise WayFormatError(f'{path}: map not found for scan {scan} floor {floor}')
         try:
             with Image.open(path) as image:
-                image = image.convert('RGBA' if style == 'floorplan' else 'L')
+                image = image.convert('RGBA' if map_style_kind(style) == 'floorplan' else 'L')
                 return np.array(image)  # a writable copy, for augmentation in place
         except (UnidentifiedImageError, OSError) as e:
             raise WayFormatError(f'{path}: not a readable image ({e})') from None

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from dialoc_ros.data.scoring import DECODERS
-from dialoc_ros.data.way import MAP_STYLES
+from dialoc_ros.data.way import MAP_STYLES, style_mix
 
 ARCHITECTURES = ('dialoc', 'lingunet')
 MODES = ('e', 'i', 'single')
@@ -239,7 +239,7 @@ class TrainConfig:
     # only on the turns that say it, so at the model's rate it hardly opens in an epoch.
     turn_facts_lr_scale: float = 1.0
     beta: float = 1.0                    # auxiliary loss weight
-    map_style: str = 'floorplan'         # 'floorplan', 'occupancy' or 'mixed'
+    map_style: str = 'floorplan'         # a map style, 'mixed' or 'mixed:floorplan,slam,...'
     paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog
     max_turns: int = 6                   # longer dialogs keep their last turns
     augment: bool = True                 # colour jitter, resized crop, 180-degree rotation
@@ -274,9 +274,11 @@ class TrainConfig:
         return tuple(k for k in ('oracle_map_facts', 'oracle_turn_facts') if getattr(self, k))
 
     def __post_init__(self) -> None:
-        if self.map_style not in MAP_STYLES + ('mixed',):   # mixed: either, drawn per sample
-            raise ValueError(f'train.map_style {self.map_style!r}: expected floorplan, '
-                             'occupancy or mixed')
+        try:                              # mixed[:a,b]: a style drawn per sample
+            style_mix(self.map_style)
+        except ValueError:
+            raise ValueError(f'train.map_style {self.map_style!r}: expected one of '
+                             f'{", ".join(MAP_STYLES)}, mixed or mixed:STYLE,STYLE') from None
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f'train.alpha must be in [0, 1], got {self.alpha}')
         if self.select_decode not in DECODERS:

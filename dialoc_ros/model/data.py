@@ -31,8 +31,8 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from dialoc_ros.data.facts import BenchmarkFacts
-from dialoc_ros.data.way import (
-    Episode, MAP_HEIGHT_PX, MAP_STYLES, map_to_rgb, MAP_WIDTH_PX, WayDataset)
+from dialoc_ros.data.way import (  # noqa: F401 (MAP_STYLES: the styles EpisodeDataset takes)
+    Episode, MAP_HEIGHT_PX, MAP_STYLES, map_to_rgb, MAP_WIDTH_PX, style_mix, WayDataset)
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.text import pad_features, TextCache
 import numpy as np
@@ -152,7 +152,8 @@ class EpisodeDataset(torch.utils.data.Dataset):
     """
     A split as samples for training or evaluation.
 
-    ``style`` picks the map: 'floorplan', 'occupancy' or 'mixed' (drawn per sample).
+    ``style`` picks the map: a style of ``MAP_STYLES``, 'mixed' (floorplan or occupancy, drawn
+    per sample) or 'mixed:a,b,...' (one of those styles per sample; see ``style_mix``).
     ``text_form`` is 'turns', 'dialog' or 'prefixes' (see :func:`text_form_for`). With
     ``augment`` each sample is transformed with its own seeded generator (seed, epoch, index).
     """
@@ -209,7 +210,8 @@ class EpisodeDataset(torch.utils.data.Dataset):
         e = self.episodes[index]
         cfg = self.config.train
         rng = np.random.default_rng([cfg.seed, self.epoch, index])
-        style = self.style if self.style != 'mixed' else MAP_STYLES[int(rng.integers(2))]
+        mix = style_mix(self.style)
+        style = mix[0] if len(mix) == 1 else mix[int(rng.integers(len(mix)))]
         para = e.episode_id in self.paraphrases and rng.random() < cfg.paraphrase_p
         source = self.paraphrases[e.episode_id] if para else e
         turns = turn_texts(source, para, cfg.max_turns)

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dialoc_ros.data.rooms import place_of
 from dialoc_ros.data.synth.buildings import Building, Floor, KINDS, ROOM_FURNITURE
-from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
+from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_STYLE_TABLE, MAP_WIDTH_PX
 import numpy as np
 import torch
 from torch import nn
@@ -203,7 +203,7 @@ class MapFactTargets:
                 building = self.scenes[scan].building
                 floor = next(f for f in building.floors if f.level == level)
                 labels = cell_labels(building, floor, self.grid_hw, facts=True)
-                if style == 'occupancy':
+                if not MAP_STYLE_TABLE[style].colour:      # occupancy, grey, mono, slam
                     labels[2] = IGNORE
                 self._labels[i] = torch.from_numpy(labels)
             out.append(self._labels[i])

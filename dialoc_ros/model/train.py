@@ -33,7 +33,7 @@ import time
 from typing import Any
 
 from dialoc_ros.data.facts import BenchmarkFacts, FactsMissing
-from dialoc_ros.data.way import WayDataset, WayFormatError
+from dialoc_ros.data.way import style_mix, WayDataset, WayFormatError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config, INPUT_FIELDS
@@ -350,7 +350,7 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
         if not main:
             texts = TextCache(encoder, cache_path)
             train_data.texts = texts
-    val_style = 'floorplan' if cfg.map_style == 'mixed' else cfg.map_style
+    val_style = style_mix(cfg.map_style)[0]      # a mixture is selected on its first style
     select_dataset = WayDataset(cfg.select_root) if cfg.select_root else dataset
     val_maps = maps if select_dataset is dataset else \
         MapStore(select_dataset, model.input_hw).use_model(model)

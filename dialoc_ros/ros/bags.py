@@ -35,7 +35,8 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 from dialoc_ros.data.geometry import occupancy_values, pixels_to_map_m
-from dialoc_ros.data.way import Episode, MAP_STYLES as WAY_MAP_STYLES, map_to_rgb, WayDataset
+from dialoc_ros.data.way import (
+    Episode, map_style_kind, MAP_STYLES as WAY_MAP_STYLES, map_to_rgb, WayDataset)
 import numpy as np
 
 START_NS = 1_700_000_000 * 10 ** 9          # bag time of the first message
@@ -178,12 +179,15 @@ def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
     height = None
     messages: list[tuple[str, int, Any]] = []
     t0 = START_NS
-    if map_style in ('occupancy', 'both'):
-        grey = dataset.load_map(episode.scan, floor, 'occupancy')
+    # 'both': the clean occupancy map and the floor plan; an occupancy style goes on /map as
+    # an OccupancyGrid, a floor-plan style on /map_image.
+    styles = ('occupancy', 'floorplan') if map_style == 'both' else (map_style,)
+    for style in (s for s in styles if map_style_kind(s) == 'occupancy'):
+        grey = dataset.load_map(episode.scan, floor, style)
         height = grey.shape[0]
         messages.append(('/map', t0, m.grid(t0, occupancy_values(grey), 1.0 / px_per_m)))
-    if map_style in ('floorplan', 'both'):
-        rgb = map_to_rgb(dataset.load_map(episode.scan, floor, 'floorplan'))
+    for style in (s for s in styles if map_style_kind(s) == 'floorplan'):
+        rgb = map_to_rgb(dataset.load_map(episode.scan, floor, style))
         height = rgb.shape[0]
         messages.append(('/map_image', t0, m.image(t0, rgb)))
 

@@ -27,14 +27,14 @@ from dataclasses import asdict, dataclass, field, fields
 import json
 from pathlib import Path
 import time
-from typing import Any
+from typing import Any, Iterator, Sequence
 
 from dialoc_ros.data.facts import FACTS_DIR, FACTS_FORMAT
 from dialoc_ros.data.synth.buildings import Building, make_building, scan_name
 from dialoc_ros.data.synth.dialogs import EpisodePlan, plan_episode, Scene, word_plan
 from dialoc_ros.data.synth.graph import build_graph, FLOOR_HEIGHT_M
-from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
-from dialoc_ros.data.way import MAP_HEIGHT_PX
+from dialoc_ros.data.synth.styles import render_style
+from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_HEIGHT_PX, MAP_STYLE_TABLE
 import numpy as np
 from PIL import Image
 from tqdm import tqdm
@@ -161,20 +161,30 @@ def _save_png(path: Path, array: np.ndarray) -> None:
     Image.fromarray(array).save(path, optimize=False, compress_level=6)
 
 
-def write_building_files(root: Path, sb: SynthBuilding, tables: dict[str, dict]) -> None:
-    """Render both map styles and add the scan's entries to the shared tables."""
+def write_maps(root: Path, sb: SynthBuilding, styles: Sequence[str] = DEFAULT_MAP_STYLES
+               ) -> None:
+    """Render every floor of ``sb`` in each map style (with a map_server YAML if occupancy)."""
+    b = sb.building
+    scan = b.scan
+    for style in styles:
+        folder = root / MAP_STYLE_TABLE[style].folder
+        for floor in b.floors:
+            f = floor.level
+            _save_png(folder / f'floor_{f}' / f'{scan}_{f}.png',
+                      render_style(style, b, floor, sb.scene.graph))
+            if MAP_STYLE_TABLE[style].kind == 'occupancy':
+                (folder / f'floor_{f}' / f'{scan}_{f}.yaml').write_text(
+                    f'image: {scan}_{f}.png\nmode: trinary\nresolution: {1.0 / b.px_per_m:.6f}\n'
+                    'origin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\n'
+                    'free_thresh: 0.25\n', encoding='utf-8')
+
+
+def write_building_files(root: Path, sb: SynthBuilding, tables: dict[str, dict],
+                         styles: Sequence[str] = DEFAULT_MAP_STYLES) -> None:
+    """Render the map styles and add the scan's entries to the shared tables."""
+    write_maps(root, sb, styles)
     b, graph = sb.building, sb.scene.graph
     scan = b.scan
-    for floor in b.floors:
-        f = floor.level
-        _save_png(root / 'floorplans' / f'floor_{f}' / f'{scan}_{f}.png',
-                  render_floorplan(b, floor))
-        _save_png(root / 'occupancy' / f'floor_{f}' / f'{scan}_{f}.png',
-                  render_occupancy(b, floor))
-        (root / 'occupancy' / f'floor_{f}' / f'{scan}_{f}.yaml').write_text(
-            f'image: {scan}_{f}.png\nmode: trinary\nresolution: {1.0 / b.px_per_m:.6f}\n'
-            'origin: [0.0, 0.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\n'
-            'free_thresh: 0.25\n', encoding='utf-8')
     tables['pix2mesh'][scan] = {str(f.level): {'threeMeterRadius': round(3 * b.px_per_m, 3)}
                                 for f in b.floors}
     tables['node2pix'][scan] = {
@@ -234,20 +244,31 @@ class SplitStats:
                 'turns_with_a_move': self.moves}
 
 
+def synth_buildings(seed: int, config: SynthConfig, progress: bool = False
+                    ) -> Iterator[SynthBuilding]:
+    """Make the benchmark's buildings in order: train, then valUnseen, then test."""
+    n_buildings = config.train_buildings + config.val_unseen_buildings + config.test_buildings
+    names: set[str] = set()
+    for index in tqdm(range(n_buildings), desc='buildings', unit='bldg', disable=not progress):
+        yield make_synth_building(seed, index, config.two_floor_share, names)
+
+
 def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
-             progress: bool = True) -> dict[str, Any]:
-    """Write the benchmark under ``out`` and return its summary (also ``out/summary.json``)."""
+             progress: bool = True,
+             map_styles: Sequence[str] = DEFAULT_MAP_STYLES) -> dict[str, Any]:
+    """
+    Write the benchmark under ``out`` and return its summary (also ``out/summary.json``).
+
+    ``map_styles`` are the renders written (``dialoc_ros.data.way.MAP_STYLE_TABLE``).
+    """
     config = config or SynthConfig()
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    n_buildings = config.train_buildings + config.val_unseen_buildings + config.test_buildings
     tables: dict[str, dict] = {'pix2mesh': {}, 'node2pix': {}, 'geodistance': {}}
-    names: set[str] = set()
     buildings = []
-    for index in tqdm(range(n_buildings), desc='buildings', unit='bldg', disable=not progress):
-        sb = make_synth_building(seed, index, config.two_floor_share, names)
-        write_building_files(root, sb, tables)
+    for sb in synth_buildings(seed, config, progress):
+        write_building_files(root, sb, tables, map_styles)
         buildings.append(sb)
     train_b = buildings[:config.train_buildings]
     unseen_b = buildings[config.train_buildings:config.train_buildings +

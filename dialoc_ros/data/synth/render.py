@@ -29,11 +29,12 @@ from dialoc_ros.data.synth.buildings import (
     Building, COLOURS, DOOR_M, Floor, Item, Rect, WALL_M)
 from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 WALL_RGB = (58, 58, 62)
 WINDOW_RGB = (150, 204, 240)
 OUTLINE_RGB = (70, 70, 70)
+LABEL_RGB = (20, 20, 20)
 
 
 def _shade(rgb: tuple[int, int, int], f: float) -> tuple[int, int, int]:
@@ -43,22 +44,32 @@ def _shade(rgb: tuple[int, int, int], f: float) -> tuple[int, int, int]:
 class _Pen:
     """Draws metre-space shapes on a pixel canvas."""
 
-    def __init__(self, draw: ImageDraw.ImageDraw, px_per_m: float):
+    def __init__(self, draw: ImageDraw.ImageDraw, px_per_m: float, outline_only: bool = False,
+                 width_scale: float = 1.0):
         self.d = draw
         self.s = px_per_m
+        self.outline_only = outline_only      # shapes drawn as their outline in the fill colour
+        self.k = width_scale                  # line widths times this
+
+    def _style(self, fill, outline, width: int):
+        if self.outline_only and fill is not None:
+            fill, outline = None, outline if outline is not None else fill
+        return fill, outline, max(1, round(width * self.k))
 
     def box(self, r: Rect) -> list[float]:
         return [r.x0 * self.s, r.y0 * self.s, r.x1 * self.s, r.y1 * self.s]
 
     def rect(self, r: Rect, fill, outline=None, width: int = 1) -> None:
+        fill, outline, width = self._style(fill, outline, width)
         self.d.rectangle(self.box(r), fill=fill, outline=outline, width=width)
 
     def ellipse(self, r: Rect, fill, outline=None, width: int = 1) -> None:
+        fill, outline, width = self._style(fill, outline, width)
         self.d.ellipse(self.box(r), fill=fill, outline=outline, width=width)
 
     def line(self, p0, p1, fill, width_m: float) -> None:
         self.d.line([p0[0] * self.s, p0[1] * self.s, p1[0] * self.s, p1[1] * self.s],
-                    fill=fill, width=max(1, round(width_m * self.s)))
+                    fill=fill, width=max(1, round(width_m * self.s * self.k)))
 
 
 def _local(item: Item, u0: float, v0: float, u1: float, v1: float) -> Rect:
@@ -243,23 +254,39 @@ def _draw_walls(pen: _Pen, floor: Floor, fill) -> None:
     """Draw the walls with their door gaps, and a post at every room corner to join them."""
     for p0, p1, t in _wall_segments(floor):
         pen.line(p0, p1, fill, t)
-    h = WALL_M * 0.85
+    h = WALL_M * 0.85 * pen.k
     for room in floor.rooms:
         r = room.rect
         for x, y in ((r.x0, r.y0), (r.x1, r.y0), (r.x0, r.y1), (r.x1, r.y1)):
             pen.rect(Rect(x - h, y - h, x + h, y + h), fill)
 
 
-def render_floorplan(building: Building, floor: Floor) -> np.ndarray:
-    """Render the RGBA floor plan of ``floor``: [row, col, 4] uint8, 700 x 1200."""
+def render_floorplan(building: Building, floor: Floor, fills: bool = True,
+                     line_scale: float = 1.0, glyphs: str = 'full',
+                     labels: bool = False) -> np.ndarray:
+    """
+    Render the RGBA floor plan of ``floor``: [row, col, 4] uint8, 700 x 1200.
+
+    The defaults draw the benchmark's floor plan. ``fills=False`` leaves rooms unfilled and
+    draws furniture as outlines; ``line_scale`` scales line widths and walls; ``glyphs='boxes'``
+    draws each piece of furniture as a plain box in its colour; ``labels`` writes room names.
+    """
     image = Image.new('RGBA', (MAP_WIDTH_PX, MAP_HEIGHT_PX), (0, 0, 0, 0))
-    pen = _Pen(ImageDraw.Draw(image), building.px_per_m)
+    draw = ImageDraw.Draw(image)
+    pen = _Pen(draw, building.px_per_m, width_scale=line_scale)
+    furniture = _Pen(draw, building.px_per_m, outline_only=not fills, width_scale=line_scale)
     for room in floor.rooms:
-        pen.rect(room.rect, floor.floor_tones[room.room_type] + (255,))
+        if fills:
+            pen.rect(room.rect, floor.floor_tones[room.room_type] + (255,))
     for room in floor.rooms:          # flat things first, so furniture stands on rugs
         for item in sorted(room.items, key=lambda i: i.obstacle):
-            _glyph(pen, item)
+            if glyphs == 'boxes':
+                furniture.rect(item.rect, COLOURS[item.colour], OUTLINE_RGB)
+            else:
+                _glyph(furniture, item)
     _draw_walls(pen, floor, WALL_RGB)
+    if labels:
+        _draw_labels(draw, building, floor)
     for w in floor.windows:
         pen.line(w.p0, w.p1, WINDOW_RGB, WALL_M * 0.9)
     for d in floor.doors:             # the door leaf and its swing
@@ -278,6 +305,15 @@ def render_floorplan(building: Building, floor: Floor) -> np.ndarray:
             pen.d.arc(box, 0, 90, fill=(120, 120, 120), width=1)
         pen.line(hinge, tip, (110, 110, 110), 0.04)
     return np.asarray(image)
+
+
+def _draw_labels(draw: ImageDraw.ImageDraw, building: Building, floor: Floor) -> None:
+    """Write each room's type at its centre in PIL's default font, sized to the map's scale."""
+    font = ImageFont.load_default(size=max(8, round(0.35 * building.px_per_m)))
+    for room in floor.rooms:
+        x, y = room.rect.center
+        draw.text((x * building.px_per_m, y * building.px_per_m), room.room_type,
+                  fill=LABEL_RGB + (255,), font=font, anchor='mm')
 
 
 def render_occupancy(building: Building, floor: Floor) -> np.ndarray:
