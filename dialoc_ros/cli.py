@@ -447,6 +447,8 @@ def _kind(field_type) -> Callable[[str], Any]:
         return _flag
     if field_type in (str, 'str'):
         return str
+    if str(field_type).startswith('tuple[str'):     # a comma-separated list
+        return lambda text: tuple(t.strip() for t in text.split(',') if t.strip())
     return float if field_type in (float, 'float') else int
 
 

@@ -26,7 +26,8 @@ where a turn is ``{"facts": [[kind, *values], ...], "moved": ""|"room"|"within",
 "consistent": [node index, ...], "alone": [node index, ...]}`` with node indices into that
 scan's ``viewpoints``. ``alone`` (optional: benchmarks written before it lack it) holds the
 waypoints where that turn's own facts hold, whatever was said before: the turn's evidence.
-``rooms[i]`` is the room of viewpoint ``i`` (room 0 of a floor is its hallway).
+``rooms[i]`` is the room of viewpoint ``i`` (a corridor's type is ``hallway``). A scan of a
+building family other than ``hallway`` also has ``"family": name``.
 
 The facts serve scoring (the ceiling, :mod:`dialoc_ros.data.ceiling`) and training targets
 only: a model's predictions use nothing but the map and the dialog. A real WAY root simply has
@@ -40,11 +41,11 @@ import json
 from pathlib import Path
 from typing import Any
 
+from dialoc_ros.data.synth.buildings import is_corridor
 from dialoc_ros.data.way import WayFormatError
 
 FACTS_FORMAT = 'dialoc-synth-facts/1'
 FACTS_DIR = 'facts'
-HALLWAY_ROOM = 0
 # What kind of statement a fact is, for reporting the change a turn makes by kind.
 FACT_GROUPS = {
     'type': 'room type', 'object': 'object', 'window': 'window', 'doors': 'doors',
@@ -82,8 +83,8 @@ class Room:
 
     @property
     def is_hallway(self) -> bool:
-        """Whether this is a floor's hallway."""
-        return self.index == HALLWAY_ROOM
+        """Whether this is a corridor (a floor may have several, or none)."""
+        return is_corridor(self.room_type)
 
 
 class BenchmarkFacts:
@@ -103,9 +104,11 @@ class BenchmarkFacts:
                                  'another version of `dialoc synth`?')
         scans = _read(scans_path)
         self.rooms: dict[str, dict[str, Room]] = {}
+        self.family: dict[str, str] = {}          # each scan's building family
         viewpoints: dict[str, list[str]] = {}
         for scan, entry in scans.items():
             viewpoints[scan] = entry['viewpoints']
+            self.family[scan] = str(entry.get('family', 'hallway'))
             self.rooms[scan] = {vp: Room(int(r[0]), int(r[1]), str(r[2]))
                                 for vp, r in zip(entry['viewpoints'], entry['rooms'])}
         self.scan_of: dict[str, str] = {}

@@ -27,7 +27,9 @@ its own resolution, as a robot's room segmentation does:
    door (:data:`DOOR_CLOSING_M`); the free space left falls into connected rooms, and the pixels
    the closing added are the doorways.
 3. Per room: its doorways, whether a window pixel lies on its walls (floor plans only), and,
-   per spot, the distances to the room's bounding walls; the widest room is the hallway.
+   per spot, the distances to the room's bounding walls; corridors are told by their shape
+   (long and narrow, with doorways: :func:`corridors`), not by size, so a building may have
+   several or none.
 
 :func:`parse_rooms` gives the segmentation; :func:`room_cells` the per-cell labels of a grid
 over the map, in the classes of :mod:`dialoc_ros.model.map_labels`' room facts (window, doors,
@@ -54,6 +56,9 @@ WINDOW_REACH_M = 0.2        # a window pixel this near a room's free space is on
 MIN_ROOM_M2 = 1.0           # free regions smaller than this are clutter, not rooms
 MIN_DOOR_M2 = 0.04          # closed gaps smaller than this are not doorways
 FURNITURE_M = 0.35          # thicker than any wall: an occupied square this wide is furniture
+CORRIDOR_MAX_M = 3.2        # a corridor is at most this wide (the generator's are 1.8 to 2.6 m)
+CORRIDOR_ASPECT = 3.5       # and at least this many times as long as it is wide
+CORRIDOR_DOORS = 2          # with at least this many doorways
 
 
 class RoomParseError(ValueError):
@@ -68,13 +73,37 @@ class Rooms:
     doors: np.ndarray          # int [n + 1]: doorways touching each room (index 0 unused)
     window: np.ndarray         # bool [n + 1]: a window on the room's walls
     boxes: np.ndarray          # float [n + 1, 4]: row0, col0, row1, col1, at its walls' centres
-    hallway: int               # the widest room, or 0 where there is none
+    hallways: np.ndarray       # bool [n + 1]: the corridors (:func:`corridors`)
     occupancy: bool            # read as an occupancy map (no windows drawn)
 
     @property
     def count(self) -> int:
         """Count the rooms."""
         return len(self.doors) - 1
+
+    @property
+    def hallway(self) -> int:
+        """Return the longest corridor, or 0 where there is none."""
+        if not self.hallways.any():
+            return 0
+        extent = np.max(self.boxes[:, 2:] - self.boxes[:, :2], axis=1)
+        return int(np.argmax(np.where(self.hallways, extent, -1.0)))
+
+
+def corridors(boxes: np.ndarray, doors: np.ndarray, px_per_m: float) -> np.ndarray:
+    """
+    Tell the corridors among rooms by their shape: bool [n + 1] from ``boxes`` and ``doors``.
+
+    A corridor is narrow (at most :data:`CORRIDOR_MAX_M`), long (:data:`CORRIDOR_ASPECT` times
+    its width) and has :data:`CORRIDOR_DOORS` doorways or more; the widest room of an open-plan
+    office or a warehouse is none.
+    """
+    sides = np.sort(np.stack([boxes[:, 2] - boxes[:, 0], boxes[:, 3] - boxes[:, 1]]), axis=0)
+    short, long = sides[0] / px_per_m, sides[1] / px_per_m
+    out = (short > 0) & (short <= CORRIDOR_MAX_M) & (long >= CORRIDOR_ASPECT * short) & \
+        (doors >= CORRIDOR_DOORS)
+    out[0] = False
+    return out
 
 
 def is_occupancy(rgb: np.ndarray) -> bool:
@@ -196,9 +225,7 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
         near = ndimage.grey_dilation(label, size=(2 * reach + 1, 2 * reach + 1))
         windowed[np.unique(near[window])] = True
         windowed[0] = False
-    widths = boxes[:, 3] - boxes[:, 1]
-    hallway = int(np.argmax(widths)) if n else 0
-    return Rooms(member, doors, windowed, boxes, hallway, occupancy)
+    return Rooms(member, doors, windowed, boxes, corridors(boxes, doors, px_per_m), occupancy)
 
 
 def place_of(walls: np.ndarray) -> np.ndarray:
@@ -217,7 +244,7 @@ def spots(rooms: Rooms, rows: np.ndarray, cols: np.ndarray, px_per_m: float
     """
     Return the room of each spot at pixel ``rows``, ``cols`` (0 outside) and its place in it.
 
-    The place is :func:`place_of`'s, except that the hallway has no corners (the dialogs say
+    The place is :func:`place_of`'s, except that corridors have no corners (the dialogs say
     "corner" of rooms only).
     """
     h, w = rooms.member.shape
@@ -228,7 +255,7 @@ def spots(rooms: Rooms, rows: np.ndarray, cols: np.ndarray, px_per_m: float
     walls = np.sort(np.stack([r - box[..., 0], box[..., 2] - r, c - box[..., 1],
                               box[..., 3] - c]), axis=0) / px_per_m
     place = place_of(walls)
-    place[(room == rooms.hallway) & (place == 2)] = 3
+    place[rooms.hallways[room] & (place == 2)] = 3
     return room, place
 
 
@@ -252,7 +279,7 @@ def room_cells(rooms: Rooms, grid_hw: tuple[int, int], px_per_m: float) -> np.nd
     inside = room > 0
     out[0][inside] = -1 if rooms.occupancy else 1 + rooms.window[room[inside]]
     out[1][inside] = np.clip(rooms.doors[room[inside]], 1, 4)
-    place[room == rooms.hallway] = 1
+    place[rooms.hallways[room]] = 1
     out[2][inside] = place[inside]
     out[3] = room
     return out

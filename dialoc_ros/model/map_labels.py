@@ -29,7 +29,7 @@ which :class:`CellReadout` predicts linearly from the tokens.
 from __future__ import annotations
 
 from dialoc_ros.data.rooms import place_of
-from dialoc_ros.data.synth.buildings import Building, Floor, KINDS, ROOM_FURNITURE
+from dialoc_ros.data.synth.buildings import Building, Floor, is_corridor, KINDS, ROOM_FURNITURE
 from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_STYLE_TABLE, MAP_WIDTH_PX
 import numpy as np
 import torch
@@ -76,8 +76,9 @@ def floor_labels(building: Building, floor: Floor, grid_hw: tuple[int, int]) -> 
     """
     xx, yy = _cell_centres(building, grid_hw)
     labels = np.zeros((3, *grid_hw), np.int64)
-    for room in floor.rooms:
-        labels[0][_inside(room.rect, xx, yy)] = ROOM_CLASSES.index(room.room_type)
+    for room in floor.rooms:            # another family's room types are not classes
+        labels[0][_inside(room.rect, xx, yy)] = ROOM_CLASSES.index(room.room_type) \
+            if room.room_type in ROOM_CLASSES else IGNORE
     for room in floor.rooms:
         for item in sorted(room.items, key=lambda i: i.obstacle):
             cells = _inside(item.rect, xx, yy)
@@ -104,7 +105,7 @@ def room_fact_labels(building: Building, floor: Floor, grid_hw: tuple[int, int])
         labels[0][cells] = 2 if room.index in windowed else 1
         labels[1][cells] = min(len(floor.doors_of(room.index)), len(DOOR_CLASSES) - 1)
         walls = np.sort(np.stack([xx - r.x0, r.x1 - xx, yy - r.y0, r.y1 - yy]), axis=0)
-        labels[2][cells] = 1 if room.index == 0 else place_of(walls)[cells]
+        labels[2][cells] = 1 if is_corridor(room.room_type) else place_of(walls)[cells]
     return labels
 
 

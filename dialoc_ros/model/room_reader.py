@@ -223,8 +223,8 @@ def _labelled_crops(root: Path | str, split: str, buildings: int | None, styles:
                     x, y = (c0 + c1) / 2 / px_per_m, (r0 + r1) / 2 / px_per_m
                     room = next((r for r in floor.rooms if r.rect.x0 <= x < r.rect.x1
                                  and r.rect.y0 <= y < r.rect.y1), None)
-                    if room is not None:
-                        keep.append(i)
+                    if room is not None and (target != 'type' or room.room_type in ROOM_CLASSES):
+                        keep.append(i)          # (other families' types are not classes)
                         kinds = {item.kind for item in room.items}
                         found.append(ROOM_CLASSES.index(room.room_type) if target == 'type'
                                      else [float(k in kinds) for k in OBJECT_KINDS])

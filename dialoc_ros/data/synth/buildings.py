@@ -17,9 +17,12 @@ Synthetic buildings: floor plates partitioned into typed rooms with doors, windo
 
 Geometry is in metres on the map canvas, x to the right and y down (the image convention), with
 the origin at the canvas' top-left corner, so that a pixel is simply ``metres * px_per_m``.
-A floor is a hallway running across the plate with rooms on both sides; deep rooms are split
-into a front room on the hallway and a back room behind it. Two-floor buildings have stairs at
-the same end of both hallways.
+This module's own layout (the family ``hallway`` of :mod:`dialoc_ros.data.synth.families`) is a
+hallway running across the plate with rooms on both sides; deep rooms are split into a front
+room on the hallway and a back room behind it. Two-floor buildings have stairs at the same end of
+both hallways. Nothing downstream relies on that layout: a corridor is a room of type
+:data:`CORRIDOR_TYPE` (a floor may have several, or none), and each floor names the room its
+stairs stand in (``Floor.stairs_room``).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
 import numpy as np
 
 WALL_M = 0.15
+CORRIDOR_TYPE = 'hallway'       # the room type of corridors, whatever the family
 DOOR_M = 0.95
 STAIRS_M = 2.6
 
@@ -223,6 +227,7 @@ class Floor:
     doors: list[Door]
     windows: list[Window]
     floor_tones: dict[str, tuple[int, int, int]]
+    stairs_room: int = -1           # the room the stairs stand in (two floors), or -1
 
     def doors_of(self, room: int) -> list[Door]:
         return [d for d in self.doors if room in (d.a, d.b)]
@@ -235,7 +240,13 @@ class Building:
     scan: str
     px_per_m: float
     floors: list[Floor]
-    stairs_end: str = ''            # 'left' or 'right' when there are two floors
+    stairs_end: str = ''            # family hallway: 'left' or 'right' when there are two floors
+    family: str = 'hallway'         # the layout family (dialoc_ros.data.synth.families)
+
+
+def is_corridor(room_type: str) -> bool:
+    """Whether a room of ``room_type`` is a corridor (no corners; its doors are told apart)."""
+    return room_type == CORRIDOR_TYPE
 
 
 def scan_name(rng: np.random.Generator) -> str:
@@ -392,19 +403,23 @@ def _place(rng: np.random.Generator, kind: ItemKind, inner: Rect, blocked: list[
     return None
 
 
-def _furnish(rng: np.random.Generator, floor: Floor, stairs: Rect | None) -> None:
+def _furnish(rng: np.random.Generator, floor: Floor, stairs: Rect | None,
+             furniture: dict[str, list[tuple[str, float]]] | None = None) -> None:
+    """Put the stairs in ``floor.stairs_room`` and furniture (``furniture``'s lists) in rooms."""
     for room in floor.rooms:
         inner = room.rect.grow(-WALL_M / 2 - 0.05)
-        # Keep doorways and their swing clear, and a walking lane down the hallway.
+        # Keep doorways and their swing clear, and a walking lane down a corridor.
         blocked = [Rect(d.xy[0] - 0.9, d.xy[1] - 0.9, d.xy[0] + 0.9, d.xy[1] + 0.9)
                    for d in floor.doors_of(room.index)]
-        if room.room_type == 'hallway':
-            cy = room.rect.center[1]
-            blocked.append(Rect(room.rect.x0, cy - 0.55, room.rect.x1, cy + 0.55))
-            if stairs is not None:
-                room.items.append(Item('stairs', 'grey', stairs, 'n'))
-                blocked.append(stairs.grow(0.6))
-        for name, p in ROOM_FURNITURE[room.room_type]:
+        if is_corridor(room.room_type):
+            cx, cy = room.rect.center
+            blocked.append(Rect(room.rect.x0, cy - 0.55, room.rect.x1, cy + 0.55)
+                           if room.rect.w >= room.rect.h else
+                           Rect(cx - 0.55, room.rect.y0, cx + 0.55, room.rect.y1))
+        if stairs is not None and room.index == floor.stairs_room:
+            room.items.append(Item('stairs', 'grey', stairs, 'n'))
+            blocked.append(stairs.grow(0.6))
+        for name, p in (furniture or ROOM_FURNITURE)[room.room_type]:
             if rng.random() >= p:
                 continue
             kind = KINDS[name]
@@ -438,7 +453,7 @@ def make_building(rng: np.random.Generator, scan: str, num_floors: int) -> Build
         order = rng.permutation(len(tones))
         floor_tones = {t: tones[int(order[i % len(tones)])]
                        for i, t in enumerate(sorted(ROOM_FURNITURE))}
-        floor = Floor(level, plate, rooms, doors, windows, floor_tones)
+        floor = Floor(level, plate, rooms, doors, windows, floor_tones, 0 if stairs_end else -1)
         stairs = None
         if stairs_end:
             inset = WALL_M / 2 + 0.05

@@ -30,7 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
-from dialoc_ros.data.synth.buildings import Building, Item
+from dialoc_ros.data.synth.buildings import Building, is_corridor, Item
 from dialoc_ros.data.synth.graph import NavGraph
 import numpy as np
 
@@ -54,6 +54,17 @@ ROOM_WORDS = {
     'gym': ('gym', 'home gym', 'workout room'),
     'hallway': ('hallway', 'corridor', 'hall'),
 }
+# The room types only the other building families have (data.synth.families), kept apart so
+# that ROOM_WORDS stays the vocabulary the bundled model and the answer spaces were built on.
+FAMILY_ROOM_WORDS = {
+    'open office': ('open office', 'open-plan office', 'office floor'),
+    'meeting room': ('meeting room', 'conference room', 'boardroom'),
+    'classroom': ('classroom', 'class room', 'lecture room'),
+    'canteen': ('canteen', 'cafeteria', 'lunch room'),
+    'ward room': ('ward room', 'patient room', 'ward'),
+    'storage hall': ('storage hall', 'warehouse floor', 'stockroom'),
+    'loading dock': ('loading dock', 'loading bay', 'dock'),
+}
 ITEM_WORDS = {
     'bed': ('bed',), 'nightstand': ('nightstand', 'bedside table', 'night stand'),
     'wardrobe': ('wardrobe', 'armoire'), 'desk': ('desk', 'work desk'),
@@ -76,6 +87,11 @@ ITEM_WORDS = {
     'stairs': ('stairs', 'staircase', 'steps'),
 }
 SIDES = ('ahead of me', 'on my right', 'behind me', 'on my left')
+
+
+def room_words(room_type: str) -> tuple[str, ...]:
+    """Return the words for a room type, of any building family."""
+    return ROOM_WORDS.get(room_type) or FAMILY_ROOM_WORDS[room_type]
 
 
 @dataclass(frozen=True)
@@ -152,9 +168,10 @@ class Scene:
                     key, room.room_type, frozenset((i.kind, i.colour) for i in room.items),
                     len(doors), any(w.room == room.index for w in floor.windows),
                     frozenset(floor.rooms[o].room_type for o in others), n_floors)
-        if building.stairs_end:            # the hallways meet at the stairs
-            self.adjacent[(0, 0)].add((1, 0))
-            self.adjacent[(1, 0)].add((0, 0))
+        stairs = [(f.level, f.stairs_room) for f in building.floors if f.stairs_room >= 0]
+        if len(stairs) == 2:               # the floors meet at the stairs
+            self.adjacent[stairs[0]].add(stairs[1])
+            self.adjacent[stairs[1]].add(stairs[0])
         self._position_cache: dict[int, frozenset[Fact]] = {}
         self.room_nodes: dict[tuple[int, int], list[int]] = {}
         for i, node in enumerate(graph.nodes):
@@ -233,17 +250,19 @@ class Scene:
                     side = self.side_of(node, a_xy, o_xy)
                     if side != 0:
                         facts.append(Fact('facing', (anchor, other, side)))
-        r = self.building.floors[key[0]].rooms[key[1]].rect
+        floor = self.building.floors[key[0]]
+        r = floor.rooms[key[1]].rect
+        corridor = is_corridor(floor.rooms[key[1]].room_type)
         walls = sorted((x - r.x0, r.x1 - x, y - r.y0, r.y1 - y))
-        if walls[1] < CORNER_M and key[1] != 0:
+        if walls[1] < CORNER_M and not corridor:
             facts.append(Fact('corner', ()))
         elif walls[0] > MIDDLE_M:
             facts.append(Fact('middle', ()))
-        if key[1] == 0:
-            floor = self.building.floors[key[0]]
-            best = min(floor.doors_of(0), key=lambda d: math.hypot(d.xy[0] - x, d.xy[1] - y))
+        if corridor and floor.doors_of(key[1]):
+            best = min(floor.doors_of(key[1]),
+                       key=lambda d: math.hypot(d.xy[0] - x, d.xy[1] - y))
             if math.hypot(best.xy[0] - x, best.xy[1] - y) < 1.8:
-                other = best.b if best.a == 0 else best.a
+                other = best.b if best.a == key[1] else best.a
                 facts.append(Fact('hall_door', (floor.rooms[other].room_type,)))
         return facts
 
@@ -432,7 +451,7 @@ def word_fact(rng: np.random.Generator, fact: Fact, written: bool) -> str:
     """One fact as a clause; ``written`` picks full sentences over spoken fragments."""
     k, v = fact.kind, fact.values
     if k == 'type':
-        room = _c(rng, ROOM_WORDS[v[0]])
+        room = _c(rng, room_words(v[0]))
         a = _a(room)
         return _c(rng, (f'I am in {a} {room}.', f'This looks like {a} {room}.',
                         f'I believe I am standing in {a} {room}.') if written else
@@ -461,7 +480,7 @@ def word_fact(rng: np.random.Generator, fact: Fact, written: bool) -> str:
                   if written else (f'{word} {plural}', f'there are {word} {plural}',
                                    f'i see {word} {plural}'))
     if k == 'through':
-        room = _c(rng, ROOM_WORDS[v[0]])
+        room = _c(rng, room_words(v[0]))
         a = _a(room)
         return _c(rng, (f'Through the doorway I can see {a} {room}.',
                         f'One door leads to {a} {room}.') if written else
@@ -497,7 +516,7 @@ def word_fact(rng: np.random.Generator, fact: Fact, written: bool) -> str:
         return _c(rng, ('I am in the middle of the room.', 'I am standing in the centre.')
                   if written else ("i'm in the middle of the room", 'middle of the room'))
     if k == 'hall_door':
-        room = _c(rng, ROOM_WORDS[v[0]])
+        room = _c(rng, room_words(v[0]))
         a = _a(room)
         return _c(rng, (f'I am next to the door of {a} {room}.',
                         f'The closest door leads to {a} {room}.') if written else

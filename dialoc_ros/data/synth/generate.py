@@ -30,8 +30,10 @@ import time
 from typing import Any, Iterator, Sequence
 
 from dialoc_ros.data.facts import FACTS_DIR, FACTS_FORMAT
-from dialoc_ros.data.synth.buildings import Building, make_building, scan_name
+from dialoc_ros.data.synth.buildings import Building, scan_name
 from dialoc_ros.data.synth.dialogs import EpisodePlan, plan_episode, Scene, word_plan
+from dialoc_ros.data.synth.families import (
+    check_families, DEFAULT_FAMILY, family_of, make_family_building)
 from dialoc_ros.data.synth.graph import build_graph, FLOOR_HEIGHT_M
 from dialoc_ros.data.synth.styles import render_style
 from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_HEIGHT_PX, MAP_STYLE_TABLE
@@ -55,11 +57,16 @@ class SynthConfig:
     val_unseen_episodes: int = 500
     test_episodes: int = 500
     two_floor_share: float = 0.4
+    # The building families (data.synth.families), in turn within each split; the default
+    # writes the benchmark as before families existed.
+    families: tuple[str, ...] = (DEFAULT_FAMILY,)
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == 'two_floor_share':
+            if f.name == 'families':
+                self.families = check_families(value)
+            elif f.name == 'two_floor_share':
                 if not 0.0 <= value <= 1.0:
                     raise ValueError(f'two_floor_share must be in [0, 1], got {value}')
             elif value < 1:
@@ -99,15 +106,15 @@ def _location(sb: SynthBuilding, node: int) -> list:
 
 
 def make_synth_building(seed: int, index: int, two_floor_share: float,
-                        used_names: set[str]) -> SynthBuilding:
-    """Make building number ``index`` of the benchmark with ``seed``."""
+                        used_names: set[str], family: str = DEFAULT_FAMILY) -> SynthBuilding:
+    """Make building number ``index`` of the benchmark with ``seed``, of ``family``."""
     rng = _rng(seed, 0, index)
     name = scan_name(rng)
     while name in used_names:
         name = scan_name(rng)
     used_names.add(name)
     floors = 2 if rng.random() < two_floor_share else 1
-    building = make_building(rng, name, floors)
+    building = make_family_building(rng, name, floors, family)
     return SynthBuilding(building, Scene(building, build_graph(rng, building)))
 
 
@@ -136,9 +143,12 @@ def episode_record(sb: SynthBuilding, plan: EpisodePlan, dialog: list[str], epis
 def scan_facts(sb: SynthBuilding) -> dict[str, Any]:
     """Return the scan's entry of ``facts/scans.json``: viewpoints in node order, their rooms."""
     floors = {f.level: f for f in sb.building.floors}
-    return {'viewpoints': [n.viewpoint for n in sb.scene.graph.nodes],
-            'rooms': [[n.floor, n.room, floors[n.floor].rooms[n.room].room_type]
-                      for n in sb.scene.graph.nodes]}
+    out = {'viewpoints': [n.viewpoint for n in sb.scene.graph.nodes],
+           'rooms': [[n.floor, n.room, floors[n.floor].rooms[n.room].room_type]
+                     for n in sb.scene.graph.nodes]}
+    if sb.building.family != DEFAULT_FAMILY:        # (the default: as before families)
+        out['family'] = sb.building.family
+    return out
 
 
 def episode_facts(sb: SynthBuilding, plan: EpisodePlan) -> dict[str, Any]:
@@ -250,7 +260,9 @@ def synth_buildings(seed: int, config: SynthConfig, progress: bool = False
     n_buildings = config.train_buildings + config.val_unseen_buildings + config.test_buildings
     names: set[str] = set()
     for index in tqdm(range(n_buildings), desc='buildings', unit='bldg', disable=not progress):
-        yield make_synth_building(seed, index, config.two_floor_share, names)
+        yield make_synth_building(seed, index, config.two_floor_share, names, family_of(
+            config.families, index, (config.train_buildings, config.val_unseen_buildings,
+                                     config.test_buildings)))
 
 
 def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
@@ -308,7 +320,8 @@ def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
     waypoints = [int(np.sum([n.floor == f.level for n in sb.scene.graph.nodes]))
                  for sb in buildings for f in sb.building.floors]
     summary = {
-        'seed': seed, 'config': asdict(config),
+        'seed': seed, 'config': {k: v for k, v in asdict(config).items()   # as before
+                                 if k != 'families' or v != (DEFAULT_FAMILY,)},
         'buildings': {'train': [sb.building.scan for sb in train_b],
                       'valUnseen': [sb.building.scan for sb in unseen_b],
                       'test': [sb.building.scan for sb in test_b]},

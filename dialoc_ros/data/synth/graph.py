@@ -17,7 +17,8 @@ The navigation graph of a synthetic building: waypoints, edges, geodesic distanc
 
 Waypoints sit on a jittered grid (about 2 m apart) in each room's free space and one in every
 doorway; edges join mutually visible neighbours in a room and each doorway to the nearest
-waypoints on both sides; the two floors meet at the stairs. An edge is as long as the distance
+waypoints on both sides; a corridor gets one row of waypoints along its long axis instead; the
+two floors meet at the stairs (the waypoint of each floor's stairs room nearest them). An edge is as long as the distance
 between its two waypoints in 3-D (floors ``FLOOR_HEIGHT_M`` apart), the geometry the
 connectivity files record, so the stairs edge is the climb from one stair foot to the other.
 Geodesic distances are shortest paths along the edges, in metres (``scipy.sparse.csgraph``).
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dialoc_ros.data.synth.buildings import Building, Rect
+from dialoc_ros.data.synth.buildings import Building, is_corridor, Rect
 import numpy as np
 
 FLOOR_HEIGHT_M = 3.0            # floor to floor; the connectivity files' z is floor * this
@@ -130,12 +131,19 @@ def build_graph(rng: np.random.Generator, building: Building) -> NavGraph:
         by_room: dict[int, list[int]] = {}
         for room in floor.rooms:
             obstacles = [i.rect for i in room.items if i.obstacle]
-            if room.room_type == 'hallway':
-                # One row along the hallway's centre line, with its own spacing.
+            if is_corridor(room.room_type) and room.rect.w >= room.rect.h:
+                # One row along the corridor's centre line, with its own spacing.
                 cy = room.rect.center[1]
                 xs = np.arange(room.rect.x0 + 0.7, room.rect.x1 - 0.5, spacing_m)
                 points = [(float(x + rng.uniform(-0.15, 0.15)), float(cy + rng.uniform(-.1, .1)))
                           for x in xs]
+                points = [p for p in points if not any(o.grow(0.3).contains(*p)
+                                                       for o in obstacles)]
+            elif is_corridor(room.room_type):       # a corridor running down the plate
+                cx = room.rect.center[0]
+                ys = np.arange(room.rect.y0 + 0.7, room.rect.y1 - 0.5, spacing_m)
+                points = [(float(cx + rng.uniform(-.1, .1)), float(y + rng.uniform(-0.15, 0.15)))
+                          for y in ys]
                 points = [p for p in points if not any(o.grow(0.3).contains(*p)
                                                        for o in obstacles)]
             else:
@@ -161,11 +169,12 @@ def build_graph(rng: np.random.Generator, building: Building) -> NavGraph:
                     nodes[i].xy[0] - door.xy[0], nodes[i].xy[1] - door.xy[1]))
                 for i in near[:2]:
                     edges.add((min(i, me), max(i, me)))
-        if building.stairs_end:
-            hall = by_room[0]
-            end_x = floor.plate.x0 if building.stairs_end == 'left' else floor.plate.x1
-            foot = min(hall, key=lambda i: abs(nodes[i].xy[0] - end_x))
-            stairs_nodes.append(foot)
+        stairs = [i.rect for i in floor.rooms[floor.stairs_room].items if i.kind == 'stairs'] \
+            if floor.stairs_room >= 0 else []
+        if stairs:                          # the foot: the stairs room's waypoint nearest them
+            sx, sy = stairs[0].center
+            stairs_nodes.append(min(by_room[floor.stairs_room], key=lambda i: np.hypot(
+                nodes[i].xy[0] - sx, nodes[i].xy[1] - sy)))
     if len(stairs_nodes) == 2:
         edges.add(tuple(sorted(stairs_nodes)))  # type: ignore[arg-type]
     edge_list = sorted(edges)

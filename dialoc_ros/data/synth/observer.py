@@ -268,6 +268,7 @@ def load_scenes(root: Path | str, scans: list[str] | None = None) -> dict[str, S
     checked against the root's ``allScans_Node2pix.json``, so a root that another generator
     version wrote is refused rather than answered wrongly.
     """
+    from dialoc_ros.data.synth.families import DEFAULT_FAMILY, family_of
     from dialoc_ros.data.synth.generate import make_synth_building
 
     root = Path(root)
@@ -284,12 +285,15 @@ def load_scenes(root: Path | str, scans: list[str] | None = None) -> dict[str, S
         raise WayFormatError(f'{path}: scans {", ".join(sorted(unknown))} are not buildings '
                              'of this benchmark')
     node2pix = json.loads((root / 'floorplans' / 'allScans_Node2pix.json').read_text())
+    families = tuple(summary['config'].get('families', (DEFAULT_FAMILY,)))
+    sizes = tuple(len(summary['buildings'][split]) for split in ('train', 'valUnseen', 'test'))
     scenes = {}
     for index, scan in enumerate(order):
         if scan not in wanted:
             continue
         sb = make_synth_building(int(summary['seed']), index,
-                                 float(summary['config']['two_floor_share']), set(order[:index]))
+                                 float(summary['config']['two_floor_share']), set(order[:index]),
+                                 family_of(families, index, sizes))
         ids = [n.viewpoint for n in sb.scene.graph.nodes]
         if sb.building.scan != scan or set(ids) != set(node2pix.get(scan, {})):
             raise WayFormatError(f'{root}: building {index} made again from the summary is '
