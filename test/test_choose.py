@@ -302,8 +302,9 @@ def test_stepped_gains_are_the_models_own_steps(chooser):
     bounded = stepper.suggest(None)              # flat start; the bound may stop early
     flat = np.full(n, 1.0 / n)
     full = stepper.stepped_gains(flat, np.full(len(ideal), np.inf), range(len(ideal)))
-    assert bounded.question == stepper.questions[int(np.argmax(full))]
-    assert bounded.gain == pytest.approx(full.max())
+    picked = stepper.questions.index(bounded.question)    # the best (of equals: any one)
+    assert full[picked] == pytest.approx(full.max(), abs=1e-12)
+    assert bounded.gain == pytest.approx(full.max(), abs=1e-12)
     # After a turn the step starts from the session's state: the belief it would then hold.
     text = answer_text(question('type'), question('type').answers()[1])
     session.add_turn(answer_text(question('doors'), question('doors').answers()[0]))
