@@ -99,6 +99,8 @@ DECODERS = ('argmax', 'acc5', 'le', 'capped')
 # The cap of the ``capped`` rule, metres: picked on the seed-3 benchmark (the thirty-third round
 # of docs/selection-2026-12-16.md), between acc5 (which only counts 5 m) and le (every metre).
 CAP_M = 7.5
+# Decode scores this close (relative) to the best tie; ties go to the node nearest the peak.
+TIE_TOLERANCE = 1e-6
 
 
 class BeliefDecoder:
@@ -153,22 +155,57 @@ class BeliefDecoder:
         total = mass.sum()
         return candidates, mass / total if total > 0 else np.full(mass.shape, 1 / mass.size)
 
+    def scores(self, nodes: ScanNodes, floor: int, heatmap: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the floor's node indices and each one's score under the rule, higher better.
+
+        ``acc5``: the belief mass within 5 m; ``le`` and ``capped``: minus the expected
+        (capped) distance in metres; ``argmax``: the heatmap at the node, peak 1.
+        """
+        if self.rule == 'argmax':
+            candidates = scored_nodes_on(nodes, floor)
+            up = upsample_heatmap(heatmap, self.shape)
+            px = np.clip(nodes.pixels_xy[candidates].round().astype(int), 0,
+                         [self.shape[1] - 1, self.shape[0] - 1])
+            top = float(up.max())
+            return candidates, up[px[:, 1], px[:, 0]] / (top if top > 0 else 1.0)
+        candidates, mass = self.node_belief(nodes, floor, heatmap)
+        geo = nodes.geodesic_m[np.ix_(candidates, candidates)]
+        if self.rule == 'acc5':
+            return candidates, (geo <= 5.0) @ mass
+        if self.rule == 'capped':
+            return candidates, -(np.where(np.isfinite(geo), np.minimum(geo, self.cap_m),
+                                          self.cap_m) @ mass)
+        finite = np.isfinite(geo)
+        penalty = 2 * geo[finite].max() if finite.any() else 1.0   # unreachable: far
+        return candidates, -(np.where(finite, geo, penalty) @ mass)
+
+    def best(self, nodes: ScanNodes, candidates: np.ndarray, scores: np.ndarray,
+             heatmap: np.ndarray) -> int:
+        """
+        Return the position in ``candidates`` of the best score; ties go toward the peak.
+
+        Scores within ``TIE_TOLERANCE`` (relative) of the best tie, as every node does under
+        ``acc5`` on a floor smaller than 5 m across: of those, the node nearest (pixels) to
+        the heatmap's maximum wins, not the first one listed.
+        """
+        top = float(scores.max())
+        tied = np.flatnonzero(scores >= top - TIE_TOLERANCE * max(1.0, abs(top)))
+        if len(tied) == 1:
+            return int(tied[0])
+        h, w = np.asarray(heatmap).shape
+        row, col = heatmap_argmax(heatmap)
+        peak = np.array([(col + 0.5) * self.shape[1] / w, (row + 0.5) * self.shape[0] / h])
+        d2 = ((nodes.pixels_xy[candidates[tied]] - peak) ** 2).sum(1)
+        return int(tied[int(np.argmin(d2))])
+
     def __call__(self, nodes: ScanNodes, floor: int, heatmap: np.ndarray) -> str:
         """Return the viewpoint of ``floor`` that ``heatmap`` decodes to."""
         if self.rule == 'argmax':
             return snap_heatmap(nodes, floor, heatmap, self.shape)
-        candidates, mass = self.node_belief(nodes, floor, heatmap)
-        geo = nodes.geodesic_m[np.ix_(candidates, candidates)]
-        if self.rule == 'acc5':
-            best = int(np.argmax((geo <= 5.0) @ mass))
-        elif self.rule == 'capped':
-            best = int(np.argmin(np.where(np.isfinite(geo), np.minimum(geo, self.cap_m),
-                                          self.cap_m) @ mass))
-        else:
-            finite = np.isfinite(geo)
-            penalty = 2 * geo[finite].max() if finite.any() else 1.0   # unreachable: far
-            best = int(np.argmin(np.where(finite, geo, penalty) @ mass))
-        return nodes.viewpoints[int(candidates[best])]
+        candidates, scores = self.scores(nodes, floor, heatmap)
+        return nodes.viewpoints[int(candidates[self.best(nodes, candidates, scores, heatmap)])]
 
 
 def probability_at_pixel(probabilities: np.ndarray, pixel_xy: tuple[float, float],

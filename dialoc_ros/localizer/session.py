@@ -48,6 +48,11 @@ MAX_TURN_CHARS = 4000                     # far beyond any token limit; cut befo
 DEFAULT_CONFIDENCE_RADIUS_M = 5.0
 _CONTROL = re.compile(r'[\x00-\x08\x0b-\x1f\x7f-\x9f\u200b-\u200f\u2028\u2029\ufeff]')
 _SPEAKER = re.compile(r'^\s*(locator|observer)\s*:', re.IGNORECASE)
+# What a hypothesis's value is under each decode: the score that ranks the hypotheses (the
+# pose first, the rest best first, at least the separation apart).
+HYPOTHESIS_VALUES = {'argmax': 'belief at the waypoint, peak 1 (the pose: nearest the peak)',
+                     'acc5': 'belief mass within 5 m', 'le': 'expected distance to the belief, m',
+                     'capped': 'expected distance to the belief capped at 7.5 m, m'}
 
 
 class TurnError(ValueError):
@@ -87,7 +92,7 @@ class Belief:
     probabilities: np.ndarray                 # float32 [h, w] the model's softmax, unrestricted
     pose_xy: tuple[float, float]              # the waypoint the belief decodes to
     covariance_xy: np.ndarray                 # [2, 2] metres^2, never NaN
-    hypotheses: list[tuple[float, float, float]]   # (x, y, belief) distinct, best first
+    hypotheses: list[tuple[float, float, float]]   # (x, y, value) distinct, best first
     latency_s: float
     confidence: float = 0.0                   # belief mass within confidence_radius_m of pose
     free_mass: float = 1.0                    # share of the model's belief on free space
@@ -285,12 +290,18 @@ class LocalizerSession:
         top = float(up.flat[peak])
         heat = np.multiply(up, np.float32(1.0 / top), out=up) if top > 0 else up
         row, col = divmod(peak, grid.cols)
+        px = np.clip(self._waypoint_px.round().astype(int), 0,
+                     [grid.cols - 1, grid.rows - 1])
         if self.decode == 'argmax':
             peak_xy = grid.pixels_to_metres(np.array([col + 0.5]), np.array([row + 0.5]))[0]
             nearest = int(np.argmin(((self.waypoints_xy - peak_xy) ** 2).sum(1)))
-        else:
+            scores = heat[px[:, 1], px[:, 0]].astype(np.float64)
+        else:                  # the decode's own score ranks the hypotheses (ties: the peak)
             decoder, nodes = self._waypoint_decoder()
-            nearest = int(decoder(nodes, 0, restricted))
+            candidates, rule_scores = decoder.scores(nodes, 0, restricted)
+            nearest = int(candidates[decoder.best(nodes, candidates, rule_scores, restricted)])
+            scores = np.full(len(self.waypoints_xy), -np.inf)
+            scores[candidates] = rule_scores
         pose = tuple(float(v) for v in self.waypoints_xy[nearest])
         xy = self._cell_xy
         mean = weights @ xy
@@ -302,15 +313,13 @@ class LocalizerSession:
         cov = (cov + cov.T) / 2.0                 # exactly symmetric, as AMCL expects
         near = ((xy - np.asarray(pose)) ** 2).sum(1) <= self.confidence_radius_m ** 2
         confidence = float(np.clip(weights[near].sum(), 0.0, 1.0))
-        px = np.clip(self._waypoint_px.round().astype(int), 0,
-                     [grid.cols - 1, grid.rows - 1])
-        scores = heat[px[:, 1], px[:, 0]]
         hypotheses: list[tuple[float, float, float]] = []
         order = [nearest] + [int(i) for i in np.argsort(-scores, kind='stable') if i != nearest]
-        for i in order:                        # the pose first, then by belief, kept apart
+        sign = -1.0 if self.decode in ('le', 'capped') else 1.0     # distances: metres
+        for i in order:                # the pose first, then by the decode's score, kept apart
             x, y = self.waypoints_xy[i]
             if all(math.hypot(x - hx, y - hy) >= self.separation_m for hx, hy, _ in hypotheses):
-                hypotheses.append((float(x), float(y), float(scores[i])))
+                hypotheses.append((float(x), float(y), sign * float(scores[i])))
                 if len(hypotheses) == self.top_k:
                     break
         return Belief(self.turns, heat, probs.astype(np.float32), pose, cov, hypotheses, 0.0,
