@@ -31,6 +31,7 @@ import sys
 from typing import TextIO
 
 from dialoc_ros.data.geometry import pixels_to_map_m
+from dialoc_ros.data.way import MAP_STYLE_TABLE
 from dialoc_ros.localizer.maps import GridMap, load_map_file, MapError, overlay_rgb
 import numpy as np
 
@@ -41,7 +42,8 @@ def load_any_map(path: Path, resolution_m: float | None) -> tuple[GridMap, np.nd
     """Load a map and, for a WAY floor plan, its waypoints ([N, 2] metres) from the dataset."""
     match = _WAY_FLOORPLAN.match(path.name)
     is_way = match and path.parent.name == f'floor_{match["floor"]}' and \
-        path.parent.parent.name in ('floorplans', 'occupancy') and resolution_m is None
+        path.parent.parent.name in {s.folder for s in MAP_STYLE_TABLE.values()} and \
+        resolution_m is None
     if not is_way:
         return load_map_file(path, resolution_m), None
     from dialoc_ros.data.way import WayDataset
@@ -79,8 +81,9 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
     from PIL import Image
 
     from dialoc_ros.localizer import DEFAULT_DECODE
+    from dialoc_ros.localizer.asked import DialogQuestions, next_question
     from dialoc_ros.localizer.choose import GAIN_UNITS, QuestionChooser
-    from dialoc_ros.localizer.session import LocalizerSession, TurnError
+    from dialoc_ros.localizer.session import HYPOTHESIS_VALUES, LocalizerSession, TurnError
 
     grid, way_waypoints = load_any_map(map_path, resolution_m)
     session = LocalizerSession(checkpoint, device, top_k=top_k,
@@ -97,6 +100,7 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
           + f'; encoded in {session.map_encode_s * 1000:.0f} ms. One turn per line:',
           file=echo, flush=True)
     applied = 0
+    questions, suggested = DialogQuestions(), None    # asked or answered; the last suggested
     for line in turns:
         try:
             belief = session.add_turn(line.replace('\\n', '\n'))
@@ -110,12 +114,19 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
         sd = np.sqrt(np.diag(belief.covariance_xy))
         print(f'turn {belief.turn}: pose x={x:.2f} y={y:.2f} m (sd {sd[0]:.1f}, {sd[1]:.1f} m)'
               f', {belief.latency_s * 1000:.0f} ms', file=echo)
+        print(f'  hypotheses, ranked by {HYPOTHESIS_VALUES[session.decode]} '
+              f'({session.decode} decode):', file=echo)
         for rank, (hx, hy, score) in enumerate(belief.hypotheses, 1):
-            print(f'  {rank}. x={hx:.2f} y={hy:.2f}  belief {score:.2f}', file=echo)
+            print(f'  {rank}. x={hx:.2f} y={hy:.2f}  {score:.2f}', file=echo)
         path = out / f'turn_{belief.turn:02d}.png'
         Image.fromarray(overlay_rgb(grid.rgb, belief.heatmap)).save(path)
         print(f'  overlay: {path}', file=echo, flush=True)
-        s = chooser.suggest(belief.probabilities)
+        questions.observe(line.replace('\\n', '\n'), suggested)
+        s, why = next_question(chooser, belief.probabilities, questions.done)
+        suggested = None if s is None else s.question.qid
+        if s is None:
+            print(f'  next question: none ({why})', file=echo, flush=True)
+            continue
         print(f'  next question: {s.wording} (expected gain {s.gain:.2f} '
               f'{GAIN_UNITS[chooser.criterion]}, '
               f'{s.seconds * 1000:.0f} ms)', file=echo, flush=True)

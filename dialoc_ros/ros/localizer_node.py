@@ -49,9 +49,9 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.localizer import DEFAULT_DECODE
+from dialoc_ros.localizer.asked import DialogQuestions, next_question
 from dialoc_ros.localizer.choose import QuestionChooser
 from dialoc_ros.localizer.maps import GridMap, MapError
-from dialoc_ros.localizer.questions import match_question
 from dialoc_ros.localizer.session import (
     DEFAULT_CONFIDENCE_RADIUS_M, LocalizerSession, TurnError)
 from dialoc_ros.model.checkpoint import CheckpointError
@@ -290,8 +290,9 @@ class LocalizerNode(LifecycleNode):
         s = self.session
         self.chooser = QuestionChooser(s)
         self._chooser_for: tuple = ()
-        self._asked: list[str] = []
+        self._questions = DialogQuestions()           # asked and answered in this dialog
         self._suggestion = None
+        self._no_question = ''                        # why none is suggested
         self._overlay_base: tuple = ((), None)
         self.get_logger().info(f'loaded {s.checkpoint} ({s.config.model.arch}-'
                                f'{s.config.model.mode}) on {s.device}; decode {s.decode}')
@@ -528,7 +529,9 @@ class LocalizerNode(LifecycleNode):
         if self._map_digest and s.turns:
             self.get_logger().info('new map mid-dialog: the dialog state is reset')
         s.set_map(grid)
-        self.map_frame, self._map_digest, self._asked = frame, digest, []
+        self.map_frame, self._map_digest, self._suggestion = frame, digest, None
+        self._questions.reset()
+        self._no_question = ''
         self._handoff_xy = None
         self.get_logger().info(f'map {grid.cols} x {grid.rows} cells at '
                                f'{grid.resolution_m:.3f} m in frame {frame!r} from {source}; '
@@ -571,7 +574,9 @@ class LocalizerNode(LifecycleNode):
         if stale:
             self.get_logger().warning(f'reset: {len(stale)} turns still waiting were dropped')
         self.session.reset()
-        self._handoff_xy, self._asked = None, []
+        self._handoff_xy, self._suggestion = None, None
+        self._questions.reset()
+        self._no_question = ''
         done.set()
 
     def _handle_turn(self, text: str) -> None:
@@ -592,8 +597,8 @@ class LocalizerNode(LifecycleNode):
         self._turns_applied += 1
         self._last_latency_s = belief.latency_s
         self._last_confidence, self._last_free_mass = belief.confidence, belief.free_mass
-        asked = match_question(text.split('\n')[0]) if text.startswith('Locator:') else None
-        self._asked += [asked.qid] if asked is not None else []
+        self._questions.observe(text, None if self._suggestion is None
+                                else self._suggestion.question.qid)
         self._publish_outputs(belief)
 
     # -- outputs ------------------------------------------------------------------------------
@@ -626,8 +631,11 @@ class LocalizerNode(LifecycleNode):
             if key != self._chooser_for:        # a new map or new waypoints: read the bank
                 self.chooser.prepare()
                 self._chooser_for = key
-            self._suggestion = self.chooser.suggest(belief.probabilities, self._asked)
-            self.pub_question.publish(String(data=self._suggestion.wording))
+            # None asked or answered again; nothing (an empty string) when none would help.
+            self._suggestion, self._no_question = next_question(
+                self.chooser, belief.probabilities, self._questions.done)
+            self.pub_question.publish(String(data='' if self._suggestion is None
+                                             else self._suggestion.wording))
 
     def _overlay_map(self, grid: GridMap) -> np.ndarray:
         """Return the map image the overlay is drawn on, scaled once per map and size."""
@@ -682,6 +690,8 @@ class LocalizerNode(LifecycleNode):
                           suggested_question_gain=f'{self._suggestion.gain:.4f}',
                           suggested_question_criterion=self.chooser.criterion,
                           suggest_ms=f'{self._suggestion.seconds * 1000:.1f}')
+        elif self._no_question:
+            values.update(suggested_question='', suggested_question_none=self._no_question)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
