@@ -33,7 +33,7 @@ from dialoc_ros.data.way import WayDataset, WayFormatError
 
 
 def _predictions_path(path: Path | str) -> Path:
-    """A run folder (with predictions.json) or the file itself."""
+    """Return the predictions file of a run folder (or the file itself)."""
     path = Path(path)
     return path / 'predictions.json' if path.is_dir() else path
 

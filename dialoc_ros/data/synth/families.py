@@ -40,8 +40,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 from dialoc_ros.data.synth.buildings import (
-    Building, CORRIDOR_TYPE, Door, Floor, FLOOR_TONES, make_building, Rect, Room,
-    ROOM_FURNITURE, ROOM_SIZE_RANK, STAIRS_M, WALL_M, Window, _furnish, _split_band)
+    _furnish, _split_band, Building, CORRIDOR_TYPE, Door, Floor, FLOOR_TONES, make_building,
+    Rect, Room, ROOM_FURNITURE, ROOM_SIZE_RANK, STAIRS_M, WALL_M, Window)
 from dialoc_ros.data.way import MAP_HEIGHT_PX, MAP_WIDTH_PX
 import numpy as np
 
@@ -195,8 +195,10 @@ def _band(rng: np.random.Generator, plan: _Plan, x: tuple[float, float],
           y_far: float, y_near: float, corridor: Room | None, avoid: tuple[Rect, ...],
           width_m: float | None = None, split_p: float = 0.45) -> list[Room]:
     """
-    Rooms side by side between ``y_far`` and ``y_near`` over ``x``, each with a door to
-    ``corridor`` in the wall at ``y_near``; deep ones split into a front and a back room.
+    Return rooms side by side between ``y_far`` and ``y_near`` over ``x``.
+
+    Each has a door to ``corridor`` in the wall at ``y_near``; deep ones split into a front
+    and a back room.
     """
     cuts = _cuts(rng, x[0], x[1], width_m)
     lo, hi = sorted((y_far, y_near))
@@ -273,7 +275,7 @@ def _levels(num_floors: int, floor: Callable[[int], tuple[_Plan, int]]
 # -- the families' layouts ------------------------------------------------------------------
 
 def _apartment(rng: np.random.Generator, plate: Rect, num_floors: int):
-    """A living room down the middle of the plate, columns of rooms on both sides."""
+    """Lay out a living room down the middle of the plate, columns of rooms on both sides."""
     lx0 = plate.x0 + plate.w * float(rng.uniform(0.3, 0.38))
     lx1 = plate.x1 - plate.w * float(rng.uniform(0.3, 0.38))
     living = Rect(lx0, plate.y0, lx1, plate.y1)
@@ -319,7 +321,7 @@ def _double(rng: np.random.Generator, plate: Rect, num_floors: int):
 
 
 def _lplate(rng: np.random.Generator, plate: Rect, num_floors: int):
-    """An arm across the top with a corridor, a leg below it with a corridor down its middle."""
+    """Lay out an arm across the top with a corridor, a leg below with one down its middle."""
     ya = plate.y0 + plate.h * float(rng.uniform(0.5, 0.6))
     hh = float(rng.uniform(1.8, 2.4))
     hy0 = plate.y0 + (ya - plate.y0) * float(rng.uniform(0.45, 0.55))
@@ -408,7 +410,7 @@ def _ward(rng: np.random.Generator, plate: Rect, num_floors: int):
 
 
 def _warehouse(rng: np.random.Generator, plate: Rect, num_floors: int):
-    """A storage hall, a loading dock along the bottom, small rooms along the top."""
+    """Lay out a storage hall, a loading dock along the bottom, small rooms along the top."""
     yd = plate.y1 - float(rng.uniform(3.4, 4.6))
     yt = plate.y0 + float(rng.uniform(3.2, 4.2))
     hall = Rect(plate.x0, yt, plate.x1, yd)
@@ -513,8 +515,10 @@ def make_family_building(rng: np.random.Generator, scan: str, num_floors: int,
 
 def family_of(families: tuple[str, ...], index: int, split_sizes: tuple[int, ...]) -> str:
     """
-    Return the family of building ``index`` of a benchmark: ``families`` in turn within each
-    split (train, valUnseen, test buildings: ``split_sizes``), so each split has them all.
+    Return the family of building ``index`` of a benchmark.
+
+    ``families`` come in turn within each split (train, valUnseen, test buildings:
+    ``split_sizes``), so each split has them all.
     """
     start = 0
     for size in split_sizes:

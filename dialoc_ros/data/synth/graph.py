@@ -18,9 +18,10 @@ The navigation graph of a synthetic building: waypoints, edges, geodesic distanc
 Waypoints sit on a jittered grid (about 2 m apart) in each room's free space and one in every
 doorway; edges join mutually visible neighbours in a room and each doorway to the nearest
 waypoints on both sides; a corridor gets one row of waypoints along its long axis instead; the
-two floors meet at the stairs (the waypoint of each floor's stairs room nearest them). An edge is as long as the distance
-between its two waypoints in 3-D (floors ``FLOOR_HEIGHT_M`` apart), the geometry the
-connectivity files record, so the stairs edge is the climb from one stair foot to the other.
+two floors meet at the stairs (the waypoint of each floor's stairs room nearest them). An edge
+is as long as the distance between its two waypoints in 3-D (floors ``FLOOR_HEIGHT_M`` apart),
+the geometry the connectivity files record, so the stairs edge is the climb from one stair
+foot to the other.
 Geodesic distances are shortest paths along the edges, in metres (``scipy.sparse.csgraph``).
 """
 

@@ -31,7 +31,6 @@ import zlib
 from dialoc_ros.data.synth.buildings import Building, Floor
 from dialoc_ros.data.synth.graph import NavGraph
 from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
-from dialoc_ros.data.synth.slam import render_slam
 from dialoc_ros.data.way import MAP_STYLE_TABLE, MAP_STYLES
 import numpy as np
 
@@ -53,6 +52,8 @@ def _mono(building: Building, floor: Floor, graph: NavGraph) -> np.ndarray:
 
 
 def _slam(building: Building, floor: Floor, graph: NavGraph) -> np.ndarray:
+    from dialoc_ros.data.synth.slam import render_slam     # scipy: only when drawn
+
     return render_slam(building, floor, graph, seed=zlib.crc32(building.scan.encode()))
 
 
