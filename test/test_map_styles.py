@@ -171,6 +171,11 @@ def test_cli_round_trip_of_styles(tiny_synth, tiny_checkpoint, tmp_path, capsys)
     assert dataset.load_map(scan, floor, 'mono').shape == (700, 1200, 4)
     assert (root / 'occupancy_slam' / f'floor_{floor}' / f'{scan}_{floor}.yaml').is_file()
     assert not (root / 'floorplans_grey').exists()
+    from dialoc_ros.localizer.terminal import load_any_map
+
+    grid, waypoints = load_any_map(dataset.map_path(scan, floor, 'slam'), None)
+    assert waypoints is not None
+    assert len(waypoints) == len(dataset.scan_nodes(scan).on_floor(floor))
     assert main(['eval', '--checkpoint', str(tiny_checkpoint), '--data', str(root),
                  '--split', 'valUnseen', '--map-style', 'slam', '--limit', '2',
                  '--out', str(tmp_path / 'eval'), '--quiet']) == 0
