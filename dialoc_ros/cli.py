@@ -292,6 +292,20 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    """Report Acc@5 and share of the ceiling per building family and map style."""
+    from dialoc_ros.data.report import format_report, generalization_report
+
+    report = generalization_report(args.data, args.runs)
+    print(format_report(report))
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
+        print(f'wrote {out}')
+    return 0
+
+
 def cmd_tables(args: argparse.Namespace) -> int:
     """Make the paper's comparison and ablation tables from trained runs."""
     from dialoc_ros.model.tables import make_tables
@@ -615,6 +629,14 @@ def add_room_reader(sub: Subparsers) -> None:
     p.add_argument('--threads', type=int, default=0, help="torch threads (default: torch's)")
 
 
+def add_report(sub: Subparsers) -> None:
+    """``dialoc report``."""
+    p = _command(sub, 'report', cmd_report,
+                 'Acc@5 and share of the ceiling per building family and map style', DATA)
+    p.add_argument('runs', nargs='+', help='`dialoc eval` output folders (one per map style)')
+    p.add_argument('--out', help='also write the report to this JSON file')
+
+
 def add_eval(sub: Subparsers) -> None:
     """``dialoc eval``."""
     p = _command(sub, 'eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)',
@@ -775,8 +797,8 @@ def add_demo(sub: Subparsers) -> None:
 # an ``add_<name>`` and a line here.
 COMMANDS: tuple[Callable[[Subparsers], None], ...] = (
     add_synth, add_score, add_baseline, add_show, add_train, add_average, add_pretrain,
-    add_room_reader, add_eval, add_tables, add_localize, add_bag, add_coop, add_bench, add_soak,
-    add_demo)
+    add_room_reader, add_eval, add_report, add_tables, add_localize, add_bag, add_coop,
+    add_bench, add_soak, add_demo)
 
 
 def build_parser() -> argparse.ArgumentParser:
