@@ -281,6 +281,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise CliError('--swap-dialogs swaps the dialogs of a --dialogs FILE; give one')
     device = _device(args.device)        # a bad root, split or episode id fails first
     model, config, _ = checkpoint.load(args.checkpoint, device=device)
+    if args.evidence_floor is not None:
+        from dialoc_ros.model.dialoc import use_evidence_floor
+
+        try:
+            config = use_evidence_floor(model, config, args.evidence_floor)
+        except ValueError as e:
+            raise CliError(f'--evidence-floor {args.evidence_floor}: {e}') from None
     decodes = list(dict.fromkeys(args.decode))
     evaluate(model, config, args.data, args.split, args.out, mode=args.mode,
              style=args.map_style, device=device, limit=args.limit,
@@ -661,6 +668,9 @@ def add_eval(sub: Subparsers) -> None:
     p.add_argument('--floors', choices=FLOOR_SELECTIONS, default='given',
                    help="given: decode on the observer's floor (default); all: one belief over "
                    'every floor of the building, the floor picked from it (docs/ros.md, Floors)')
+    p.add_argument('--evidence-floor', type=float, metavar='EPS',
+                   help="a Bayes model's robust update: each turn's evidence keeps at least EPS "
+                   "of its best cell's (model.evidence_floor; default: the checkpoint's, 0)")
 
 
 def add_tables(sub: Subparsers) -> None:

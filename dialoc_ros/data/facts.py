@@ -28,6 +28,9 @@ scan's ``viewpoints``. ``alone`` (optional: benchmarks written before it lack it
 waypoints where that turn's own facts hold, whatever was said before: the turn's evidence.
 ``rooms[i]`` is the room of viewpoint ``i`` (a corridor's type is ``hallway``). A scan of a
 building family other than ``hallway`` also has ``"family": name``.
+A benchmark written with ``wrong_answer_share`` keeps the true facts and sets in every turn; the
+turn whose answer stated a wrong fact adds ``"wrong": {"fact": index into facts, "said": [kind,
+*values]}``, so the ceiling, built on the true sets, is what the truth allows.
 
 The facts serve scoring (the ceiling, :mod:`dialoc_ros.data.ceiling`) and training targets
 only: a model's predictions use nothing but the map and the dialog. A real WAY root simply has
@@ -66,6 +69,7 @@ class TurnFacts:
     moved: str
     consistent: tuple[str, ...]
     alone: tuple[str, ...] | None = None     # where this turn's facts hold (None: not written)
+    wrong: tuple[int, tuple] | None = None    # (fact index, the fact said instead), if wrong
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -123,7 +127,9 @@ class BenchmarkFacts:
             self.turns[episode_id] = [
                 TurnFacts(tuple(tuple(f) for f in t['facts']), t['moved'],
                           tuple(vps[i] for i in t['consistent']),
-                          tuple(vps[i] for i in t['alone']) if 'alone' in t else None)
+                          tuple(vps[i] for i in t['alone']) if 'alone' in t else None,
+                          (int(t['wrong']['fact']), tuple(t['wrong']['said']))
+                          if 'wrong' in t else None)
                 for t in record['turns']]
 
     def __contains__(self, episode_id: str) -> bool:

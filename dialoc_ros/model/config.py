@@ -100,6 +100,11 @@ class ModelConfig:
     # update S_t = Phi(V * S_{t-1}, L_t) is DiaLoc-e's either way.
     accumulate: str = 'state'
     motion_kernel: int = 9               # 'bayes': dilation window, heatmap cells (odd)
+    # 'bayes': the robust update. Each turn's evidence, normalised to peak 1, is mixed with a
+    # floor, E_t -> log(eps + (1 - eps) exp(E_t - max E_t)), so one wrong answer cannot rule a
+    # cell out for good. No weights: set it at inference (dialoc eval --evidence-floor); 0 is
+    # the plain sum.
+    evidence_floor: float = 0.0
     # Head: the G x G' token grid (14 x 14 at 224) to a 4G x 4G' map of logits; heatmap_size
     # is its rows (56 at 224).
     heatmap_size: int = 56
@@ -166,6 +171,10 @@ class ModelConfig:
             raise ValueError('model.room_object_reader needs model.room_objects=true')
         if self.room_facts and self.arch != 'dialoc':
             raise ValueError(f'model.room_facts=true needs model.arch=dialoc, got {self.arch}')
+        if not 0.0 <= self.evidence_floor < 1.0:
+            raise ValueError(f'model.evidence_floor must be in [0, 1), got {self.evidence_floor}')
+        if self.evidence_floor and self.accumulate != 'bayes':
+            raise ValueError("model.evidence_floor needs model.accumulate='bayes'")
         if self.motion_kernel < 1 or self.motion_kernel % 2 == 0:
             raise ValueError(f'model.motion_kernel must be odd and positive, '
                              f'got {self.motion_kernel}')

@@ -36,7 +36,9 @@ heatmap is a Bayes filter over turns in log space: B_0 = 0, B_t = motion_t(B_{t-
 motion step is gated by the turn's text: a decay keep_t in (0, 1) of the old belief (facts of a
 room left behind stop holding) and a share spread_t of it replaced by its max-pool dilation (the
 observer walked somewhere near). Intersecting what each turn allows is then the default, not
-something the state has to learn. The state is the pair (S_t, B_t).
+something the state has to learn. The state is the pair (S_t, B_t). With ``evidence_floor``
+eps > 0 the update is robust: E_t, normalised to peak 1, is mixed with the floor eps in
+likelihood space (:func:`floor_evidence`), so one wrong answer cannot rule the truth out.
 
 The head reads S as a 14 x 14 x C map and upsamples it to a 56 x 56 heatmap of logits (at the
 paper's square 224 input; ``map_width`` keeps more of a wide map's columns).
@@ -44,10 +46,12 @@ paper's square 224 input; ``map_width`` keeps more of a wide map's columns).
 
 from __future__ import annotations
 
+from dataclasses import replace
+import math
 from pathlib import Path
 
 from dialoc_ros.model.base import resnet_stages, TurnByTurn
-from dialoc_ros.model.config import ModelConfig
+from dialoc_ros.model.config import Config, ModelConfig
 from dialoc_ros.model.map_labels import CellWriter, ROOM_CLASSES, RoomPool, RoomWriter
 import torch
 from torch import nn
@@ -388,7 +392,8 @@ class DiaLoc(TurnByTurn):
         s = self.fusion_norm(x)
         if belief is None:
             return s, None
-        evidence = self.head(s, self.vit.patch_embed.grid_size)
+        evidence = floor_evidence(self.head(s, self.vit.patch_embed.grid_size),
+                                  self.config.evidence_floor)
         return (s, self.motion(belief, t, text_mask) + evidence), evidence
 
     def heatmap(self, state) -> torch.Tensor:
@@ -396,6 +401,28 @@ class DiaLoc(TurnByTurn):
         if self.config.accumulate == 'bayes':
             return state[1]
         return self.head(state, self.vit.patch_embed.grid_size)
+
+
+def use_evidence_floor(model: TurnByTurn, config: Config, eps: float) -> Config:
+    """Give a loaded Bayes model the robust update's floor ``eps`` (no weights change)."""
+    model_config = replace(config.model, evidence_floor=eps)     # checks eps and the model
+    model.config = model_config
+    return replace(config, model=model_config)
+
+
+def floor_evidence(evidence: torch.Tensor, eps: float) -> torch.Tensor:
+    """
+    Apply the robust update: evidence logits [B, H, W] to log(eps + (1 - eps) exp(E - max E)).
+
+    Every cell keeps at least ``eps`` of the best cell's likelihood, so a turn that contradicts
+    the truth lowers it by at most log(1 / eps) and a later turn can bring it back. ``eps`` 0
+    returns ``evidence`` itself.
+    """
+    if not eps:
+        return evidence
+    peak = evidence.detach().flatten(1).amax(-1)[:, None, None]
+    return torch.logaddexp(torch.full_like(evidence, math.log(eps)),
+                           math.log1p(-eps) + (evidence - peak))
 
 
 class MotionGate(nn.Module):

@@ -27,6 +27,7 @@ paraphrase of a dialog words the same facts again in the other register.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 import math
 
@@ -567,18 +568,25 @@ def word_turn(rng: np.random.Generator, turn: Turn, first: bool,
     return question, answer
 
 
-def word_plan(rng: np.random.Generator, plan: EpisodePlan, paraphrase_of: list[bool] | None = None
-              ) -> tuple[list[str], list[bool]]:
+def word_plan(rng: np.random.Generator, plan: EpisodePlan, paraphrase_of: list[bool] | None = None,
+              said: EpisodePlan | None = None) -> tuple[list[str], list[bool]]:
     """
     Word a plan as a dialogArray; also return the register (written or not) per turn.
 
     Given ``paraphrase_of`` (the registers of the original), each turn is worded in the other
-    register, so the paraphrase says the same facts in different words.
+    register, so the paraphrase says the same facts in different words. Given ``said`` (the
+    plan with a wrong fact, ``wrong.said_plan``), a turn that differs is answered with its
+    facts, worded from a copy of the random state, and the rest of the dialog stays the same.
     """
     registers = [not r for r in paraphrase_of] if paraphrase_of is not None else \
         [bool(rng.random() < 0.25) for _ in plan.turns]
     messages: list[str] = []
     for t, (turn, written) in enumerate(zip(plan.turns, registers)):
+        if said is not None and said.turns[t] is not turn:
+            twin = copy.deepcopy(rng)
+            question, _ = word_turn(rng, turn, t == 0, written)
+            messages.extend((question, word_turn(twin, said.turns[t], t == 0, written)[1]))
+            continue
         messages.extend(word_turn(rng, turn, t == 0, written))
     if plan.closing:
         messages.append(_c(rng, CLOSING))

@@ -36,6 +36,7 @@ from dialoc_ros.data.synth.families import (
     check_families, DEFAULT_FAMILY, family_of, make_family_building)
 from dialoc_ros.data.synth.graph import build_graph, FLOOR_HEIGHT_M
 from dialoc_ros.data.synth.styles import render_style
+from dialoc_ros.data.synth.wrong import choose_wrong, said_plan, WrongFact
 from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_HEIGHT_PX, MAP_STYLE_TABLE
 import numpy as np
 from PIL import Image
@@ -43,6 +44,7 @@ from tqdm import tqdm
 
 CAMERA_HEIGHT_M = 1.5
 _SPLIT_CODES = {'train': 1, 'valSeen': 2, 'valUnseen': 3, 'test': 4}
+_WRONG_STREAM = 40             # (seed, 40 + split code, k): the wrong answers' own draws
 
 
 @dataclass
@@ -57,6 +59,9 @@ class SynthConfig:
     val_unseen_episodes: int = 500
     test_episodes: int = 500
     two_floor_share: float = 0.4
+    # The share of episodes in which one observer answer states one wrong fact (data.synth.wrong);
+    # 0 writes the clean benchmark, and a share > 0 the same episodes with those answers changed.
+    wrong_answer_share: float = 0.0
     # The building families (data.synth.families), in turn within each split; the default
     # writes the benchmark as before families existed.
     families: tuple[str, ...] = (DEFAULT_FAMILY,)
@@ -66,9 +71,9 @@ class SynthConfig:
             value = getattr(self, f.name)
             if f.name == 'families':
                 self.families = check_families(value)
-            elif f.name == 'two_floor_share':
+            elif f.name in ('two_floor_share', 'wrong_answer_share'):
                 if not 0.0 <= value <= 1.0:
-                    raise ValueError(f'two_floor_share must be in [0, 1], got {value}')
+                    raise ValueError(f'{f.name} must be in [0, 1], got {value}')
             elif value < 1:
                 raise ValueError(f'{f.name} must be at least 1, got {value}')
 
@@ -151,12 +156,18 @@ def scan_facts(sb: SynthBuilding) -> dict[str, Any]:
     return out
 
 
-def episode_facts(sb: SynthBuilding, plan: EpisodePlan) -> dict[str, Any]:
-    """Return an episode's entry of ``facts/{split}_facts.json``: facts, consistent sets."""
-    return {'scan': sb.building.scan,
-            'turns': [{'facts': [[f.kind, *f.values] for f in turn.facts], 'moved': turn.moved,
-                       'consistent': turn.consistent, 'alone': turn.alone}
-                      for turn in plan.turns]}
+def episode_facts(sb: SynthBuilding, plan: EpisodePlan,
+                  wrong: WrongFact | None = None) -> dict[str, Any]:
+    """
+    Return an episode's entry of ``facts/{split}_facts.json``: facts, consistent sets.
+
+    The facts and sets are the truth; the turn with a ``wrong`` fact also names it.
+    """
+    turns = [{'facts': [[f.kind, *f.values] for f in turn.facts], 'moved': turn.moved,
+              'consistent': turn.consistent, 'alone': turn.alone} for turn in plan.turns]
+    if wrong is not None:
+        turns[wrong.turn]['wrong'] = wrong.as_json()
+    return {'scan': sb.building.scan, 'turns': turns}
 
 
 def _write_json(path: Path, obj: Any, indent: int | None = None) -> None:
@@ -233,6 +244,7 @@ class SplitStats:
     rooms_after_turn: dict[int, list[int]] = field(default_factory=dict)
     nodes_after_turn: dict[int, list[int]] = field(default_factory=dict)
     moves: int = 0
+    wrong_answers: int = 0
 
     def add(self, plan: EpisodePlan) -> None:
         self.episodes += 1
@@ -251,7 +263,9 @@ class SplitStats:
                 'mean_waypoints_consistent_after_turn': {
                     str(t): round(float(np.mean(v)), 3)
                     for t, v in sorted(self.nodes_after_turn.items())},
-                'turns_with_a_move': self.moves}
+                'turns_with_a_move': self.moves,
+                **({'episodes_with_a_wrong_answer': self.wrong_answers}
+                   if self.wrong_answers else {})}
 
 
 def synth_buildings(seed: int, config: SynthConfig, progress: bool = False
@@ -299,13 +313,21 @@ def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
             rng = _rng(seed, _SPLIT_CODES[split], k)
             sb = pool[k % len(pool)]
             plan = plan_episode(rng, sb.scene)
-            dialog, registers = word_plan(rng, plan)
-            para, _ = word_plan(_rng(seed, 10 + _SPLIT_CODES[split], k), plan, registers)
+            wrong = said = None
+            if config.wrong_answer_share:
+                draw = _rng(seed, _WRONG_STREAM + _SPLIT_CODES[split], k)
+                if draw.random() < config.wrong_answer_share:
+                    wrong = choose_wrong(draw, sb.scene, plan)
+                    said = said_plan(plan, wrong) if wrong is not None else None
+                    stats[split].wrong_answers += wrong is not None
+            dialog, registers = word_plan(rng, plan, said=said)
+            para, _ = word_plan(_rng(seed, 10 + _SPLIT_CODES[split], k), plan, registers,
+                                said=said)
             socket_id = rng.bytes(8).hex()
             record = episode_record(sb, plan, dialog, str(next_id), socket_id, split != 'test')
             next_id += 1
             records.append(record)
-            facts[record['episodeId']] = episode_facts(sb, plan)
+            facts[record['episodeId']] = episode_facts(sb, plan, wrong)
             paraphrased.append({**record, 'paraphrasedDialogArray': para})
             stats[split].add(plan)
         _write_json(root / 'way_splits' / f'{split}_data.json', records, indent=1)
@@ -320,8 +342,9 @@ def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
     waypoints = [int(np.sum([n.floor == f.level for n in sb.scene.graph.nodes]))
                  for sb in buildings for f in sb.building.floors]
     summary = {
-        'seed': seed, 'config': {k: v for k, v in asdict(config).items()   # as before
-                                 if k != 'families' or v != (DEFAULT_FAMILY,)},
+        'seed': seed, 'config': {k: v for k, v in asdict(config).items()
+                                 if (k != 'wrong_answer_share' or v) and   # clean: as before
+                                 (k != 'families' or v != (DEFAULT_FAMILY,))},
         'buildings': {'train': [sb.building.scan for sb in train_b],
                       'valUnseen': [sb.building.scan for sb in unseen_b],
                       'test': [sb.building.scan for sb in test_b]},
