@@ -142,3 +142,87 @@ def test_eval_with_the_floor_unknown(bayes_checkpoint, tiny_synth, tmp_path):
         assert all(nodes[e.scan][vp].floor in dataset.floors(e.scan) for vp in unknown['turns'])
         if len(dataset.floors(e.scan)) == 1:            # nothing to choose: the same answers
             assert unknown == given
+
+
+def _floor_map(wall_col: int):
+    from dialoc_ros.localizer.maps import from_occupancy
+
+    values = np.zeros((60, 100), np.int8)
+    values[0, :] = values[-1, :] = values[:, 0] = values[:, -1] = 100
+    values[10:50, wall_col] = 100                  # floors differ by an inner wall
+    return from_occupancy(values.ravel(), 100, 60, 0.1, (0.0, 0.0, 0.0))
+
+
+@pytest.fixture
+def building(bayes_checkpoint):
+    """Open a two-floor session on the untrained Bayes checkpoint, floors ground and first."""
+    from dialoc_ros.localizer.floors import MultiFloorSession
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    session = LocalizerSession(str(bayes_checkpoint), waypoint_spacing_m=1.0)
+    floors = MultiFloorSession(session, ['ground', 'first'])
+    floors.set_map('ground', _floor_map(30))
+    floors.set_map('first', _floor_map(70))
+    return floors
+
+
+def test_building_belief_matches_the_evaluations_floor_mass(building):
+    """Check the session's floor shares equal those of the model run over each floor's map."""
+    from dialoc_ros.model.data import normalise, resize_map
+    from dialoc_ros.model.floors import turn_log_evidence
+
+    turns = ['Locator: hi\nObserver: a bed by the window', 'Observer: a red sofa']
+    for text in turns:
+        belief = building.add_turn(text)
+    assert belief.turn == 2 and set(belief.shares) == {'ground', 'first'}
+    assert sum(belief.shares.values()) == pytest.approx(1.0)
+    ground = building['ground']
+    features = [ground.text([t], 100) for t in turns]
+    n = max(f.shape[1] for f, _ in features)
+    texts = torch.zeros(2, 2, n, features[0][0].shape[2])
+    masks = torch.zeros(2, 2, n, dtype=torch.bool)
+    for i, (f, m) in enumerate(features):
+        texts[:, i, :f.shape[1]], masks[:, i, :m.shape[1]] = f[0], m[0]
+    size = ground.model.input_hw
+    images = torch.cat([normalise(resize_map(building[name].map.rgb, size)[None])
+                        for name in ('ground', 'first')])
+    with torch.no_grad():
+        logits, evidence = ground.model(images, texts, masks, with_evidence=True)
+    total = turn_log_evidence(logits, evidence).sum(1).numpy()
+    expected = np.exp(total - total.max()) / np.exp(total - total.max()).sum()
+    assert [belief.shares['ground'], belief.shares['first']] == pytest.approx(expected, abs=1e-4)
+    assert belief.floor == ('ground' if expected[0] >= expected[1] else 'first')
+    assert belief.picked is belief.beliefs[belief.floor]
+    assert np.allclose(belief.beliefs['first'].probabilities,
+                       torch.softmax(logits[1, -1].flatten(), 0).view_as(logits[1, -1]).numpy(),
+                       atol=1e-5)
+
+
+def test_a_turn_naming_the_floor_moves_the_belief(building):
+    """Check that 'upstairs' and then 'ground floor' move the picked floor each time."""
+    building.add_turn('Observer: a bed')
+    before = building.last.shares['first']
+    up = building.add_turn("Locator: which floor?\nObserver: i'm upstairs")
+    assert up.floor == 'first' and up.shares['first'] > before and up.named
+    assert up.picked.pose_xy[0] > 0 and building.turns == 2
+    for _ in range(2):
+        down = building.add_turn('Observer: sorry, I am on the ground floor.')
+    assert down.floor == 'ground' and down.shares['ground'] > 0.9
+    building.reset()
+    assert building.turns == 0 and building.last is None and not building.mass.named
+
+
+def test_building_needs_every_floors_map(bayes_checkpoint):
+    """Check a turn before a floor's map names that floor, and an unknown floor is refused."""
+    from dialoc_ros.localizer.floors import MultiFloorSession
+    from dialoc_ros.localizer.maps import MapError
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    floors = MultiFloorSession(LocalizerSession(str(bayes_checkpoint)), ['ground', 'first'])
+    floors.set_map('ground', _floor_map(30))
+    with pytest.raises(MapError, match='missing: first'):
+        floors.add_turn('Observer: a bed')
+    with pytest.raises(KeyError, match='the floors are ground, first'):
+        floors.set_map('roof', _floor_map(30))
+    with pytest.raises(ValueError, match='distinct'):
+        MultiFloorSession(LocalizerSession(str(bayes_checkpoint)), ['a', 'a'])
