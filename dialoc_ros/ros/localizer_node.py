@@ -23,6 +23,13 @@ frame, ``~/pose``, ``~/pose_with_covariance``, ``~/hypotheses``, ``~/heatmap``,
 the AMCL hand-off on ``/initialpose``; ``/diagnostics`` once a second; ``~/reset`` clears the
 dialog.
 
+With ``floors`` (a building, one map per floor: ``floors.<floor>.map_topic``, ``map_image_topic``
+or ``map_file``) it keeps one belief over every floor
+(:class:`dialoc_ros.localizer.floors.MultiFloorSession`): the outputs above are the picked floor's,
+in that floor's frame, ``~/floor`` names it, each floor has its own ``~/<floor>/heatmap``,
+``~/<floor>/belief_grid`` and ``~/<floor>/hypotheses``, and ``/initialpose`` goes out only while
+the picked floor is ``amcl_floor``.
+
 The node is a managed (lifecycle) node: configure loads the checkpoint and opens the topics,
 activate starts answering, deactivate stops, cleanup frees the model. With ``lifecycle`` false
 (the default) it configures and activates itself at start-up; with ``lifecycle:=true`` it waits
@@ -39,11 +46,14 @@ from __future__ import annotations
 from collections import deque
 from concurrent.futures import Future
 import contextlib
+from dataclasses import dataclass, replace
+import functools
 import hashlib
 import math
 import re
 import threading
 import time
+import types
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -51,7 +61,8 @@ from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.localizer.asked import DialogQuestions, next_question
 from dialoc_ros.localizer.choose import QuestionChooser
-from dialoc_ros.localizer.maps import GridMap, MapError
+from dialoc_ros.localizer.floors import BuildingBelief, MultiFloorSession
+from dialoc_ros.localizer.maps import GridMap, load_map_file, MapError
 from dialoc_ros.localizer.session import (
     DEFAULT_CONFIDENCE_RADIUS_M, LocalizerSession, TurnError)
 from dialoc_ros.model.checkpoint import CheckpointError
@@ -65,6 +76,7 @@ import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float32, Header, String
@@ -183,6 +195,45 @@ def _allowed(name: str) -> str:
     return _TYPE_NAMES[type(default)]
 
 
+# -- floors: one map per floor of a building (empty ``floors``: the one-map node) -------------
+
+# A floor's name is a topic name token: it names ~/<floor>/heatmap and the floor's parameters.
+FLOOR_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*\Z')
+# floors.<name>.<key>: (default, description); '{floor}' in a default is the floor's name.
+FLOOR_PARAMETERS: dict[str, tuple[Any, str]] = {
+    'map_topic': ('floors/{floor}/map', "the floor's nav_msgs/OccupancyGrid topic"),
+    'map_image_topic': ('', 'a sensor_msgs/Image floor plan topic instead of map_topic '
+                        '(with resolution and origin)'),
+    'map_file': ('', 'a map_server YAML or an image file (with resolution and origin) read at '
+                 'start-up instead of a topic'),
+    'resolution': (0.05, 'metres per pixel of map_image_topic or an image map_file'),
+    'origin': ([0.0, 0.0, 0.0], '[x, y, yaw] of the bottom-left pixel of map_image_topic or '
+               'an image map_file'),
+    'frame': ('', "the floor's frame ('': the map's header frame, else frame_id)"),
+    'waypoints_topic': ('floors/{floor}/waypoints', "the floor's geometry_msgs/PoseArray "
+                        'waypoints topic'),
+    'level': (-1000, "the floor's level for floor words (0 the ground floor, -1 a basement; "
+              '-1000: its place in floors)'),
+}
+AMCL_FLOOR = 'amcl_floor'
+FLOOR_NOTE = 'floors: expected a list of floor names, lowest first, e.g. [ground, first]'
+
+
+@dataclass(frozen=True)
+class FloorSpec:
+    """One floor's inputs and frame, from its ``floors.<name>.*`` parameters."""
+
+    name: str
+    map_topic: str
+    map_image_topic: str
+    map_file: str
+    resolution: float
+    origin: tuple[float, float, float]
+    frame: str
+    waypoints_topic: str
+    level: int
+
+
 class LocalizerNode(LifecycleNode):
     """Dialog-based localization on a map; takes ``**kwargs`` of rclpy.node.Node."""
 
@@ -197,6 +248,8 @@ class LocalizerNode(LifecycleNode):
             problem = parameter_problem(name, value)
             if problem:
                 raise StartupError(problem)
+        self.floor_specs = self._declare_floors()
+        self.floors: MultiFloorSession | None = None
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.session: LocalizerSession | None = None
@@ -231,6 +284,81 @@ class LocalizerNode(LifecycleNode):
         self._turns_ignored = 0
         self._turns_dropped = 0
         self._initialposes = 0
+
+    def _declare_floors(self) -> dict[str, FloorSpec]:
+        """Declare ``floors`` and, when it names floors, theirs and ``amcl_floor``."""
+        try:
+            names = self.declare_parameter('floors', Parameter.Type.STRING_ARRAY, _described(
+                'floor names, lowest first, one map each (unset or []: the one map of map or '
+                'map_image)', read_only=True)).value
+        except (InvalidParameterValueException, InvalidParameterTypeException):
+            raise StartupError(FLOOR_NOTE) from None
+        names = [str(n) for n in names or []]
+        given = sorted(k for k in getattr(self, '_parameter_overrides', {})
+                       if k.startswith('floors.') or k == AMCL_FLOOR)
+        if not names:
+            if given:
+                raise StartupError(f'{given[0]}: given without floors; list the floors first, '
+                                   'e.g. floors: [ground, first]')
+            return {}
+        for name in names:
+            if not FLOOR_NAME.match(name):
+                raise StartupError(f'floors: {name!r} is not a floor name (a letter, then '
+                                   'letters, digits or _: it names the topics ~/<floor>/...)')
+        if len(set(names)) != len(names):
+            raise StartupError(f'floors: {names} names a floor twice')
+        for key in given:
+            parts = key.split('.')
+            if key == AMCL_FLOOR:
+                continue
+            if len(parts) < 3 or parts[1] not in names:
+                raise StartupError(f'{key}: {parts[1]!r} is not one of the floors '
+                                   f'({", ".join(names)})')
+            if len(parts) != 3 or parts[2] not in FLOOR_PARAMETERS:
+                raise StartupError(f'{key}: unknown; a floor takes floors.{parts[1]}.'
+                                   f'{{{",".join(FLOOR_PARAMETERS)}}}')
+        specs = {}
+        for index, name in enumerate(names):
+            values: dict[str, Any] = {}
+            for key, (default, description) in FLOOR_PARAMETERS.items():
+                full = f'floors.{name}.{key}'
+                default = index if key == 'level' else \
+                    default.format(floor=name) if isinstance(default, str) else default
+                ranges = {'float_range': (1e-4, 100.0)} if key == 'resolution' else {}
+                try:
+                    values[key] = self.declare_parameter(
+                        full, default, _described(description, True, **ranges)).value
+                except (InvalidParameterValueException, InvalidParameterTypeException):
+                    allowed = 'a number from 0.0001 to 100.0' if ranges else \
+                        _TYPE_NAMES[type(default)]
+                    raise StartupError(f'{full}: expected {allowed}') from None
+            origin = list(values['origin'])
+            if len(origin) != 3 or not all(math.isfinite(float(v)) for v in origin):
+                raise StartupError(f'floors.{name}.origin: {origin} is not [x, y, yaw] '
+                                   '(3 finite numbers)')
+            if values['map_file'] and values['map_image_topic']:
+                raise StartupError(f'floors.{name}: give one of map_file and map_image_topic')
+            for key in ('map_topic', 'waypoints_topic'):
+                if not str(values[key]).strip():
+                    raise StartupError(f'floors.{name}.{key}: empty; give a topic name')
+            specs[name] = FloorSpec(name, values['map_topic'], values['map_image_topic'],
+                                    values['map_file'], float(values['resolution']),
+                                    tuple(float(v) for v in origin), values['frame'],
+                                    values['waypoints_topic'], int(values['level']))
+        levels = [s.level for s in specs.values()]
+        if len(set(levels)) != len(levels):
+            raise StartupError(f'floors.<floor>.level: the levels {levels} repeat a level')
+        try:
+            amcl = self.declare_parameter(AMCL_FLOOR, names[0], _described(
+                'the floor whose map AMCL runs on: /initialpose goes out only while the belief '
+                "picks it (set it when nav2's map is switched)")).value
+        except (InvalidParameterValueException, InvalidParameterTypeException):
+            raise StartupError(f'{AMCL_FLOOR}: expected a floor name, one of '
+                               f'{", ".join(names)}') from None
+        if amcl not in specs:
+            raise StartupError(f'{AMCL_FLOOR}: {amcl!r} is not one of the floors '
+                               f'({", ".join(names)})')
+        return specs
 
     # -- lifecycle ----------------------------------------------------------------------------
 
@@ -300,13 +428,14 @@ class LocalizerNode(LifecycleNode):
         source = g('map_source').value
         map_qos = latched_qos(g('map_transient_local').value)
         add = self._entities.append
-        if source in ('auto', 'grid'):
-            add(self.create_subscription(OccupancyGrid, 'map', self._on_grid, map_qos))
-        if source in ('auto', 'image'):
-            add(self.create_subscription(Image, 'map_image', self._on_image, map_qos))
-        self._sub_waypoints = self.create_subscription(PoseArray, 'waypoints',
-                                                       self._on_waypoints, latched_qos())
-        add(self._sub_waypoints)
+        if not self.floor_specs:                    # floors: each floor's own topics, below
+            if source in ('auto', 'grid'):
+                add(self.create_subscription(OccupancyGrid, 'map', self._on_grid, map_qos))
+            if source in ('auto', 'image'):
+                add(self.create_subscription(Image, 'map_image', self._on_image, map_qos))
+            self._sub_waypoints = self.create_subscription(PoseArray, 'waypoints',
+                                                           self._on_waypoints, latched_qos())
+            add(self._sub_waypoints)
         # As deep as the node's own queue: a burst that arrives while the executor is busy
         # waits in the subscription's history, not overwritten.
         dialog_depth = max(50, g('max_pending_turns').value)
@@ -331,6 +460,8 @@ class LocalizerNode(LifecycleNode):
                            self.pub_initialpose, self.pub_diagnostics]
         add(self.create_service(Trigger, '~/reset', self._on_reset))
         add(self.create_timer(1.0, self._publish_diagnostics))
+        if self.floor_specs:
+            self._open_floors(map_qos)
 
     def _teardown(self) -> None:
         with self._cv:
@@ -353,6 +484,7 @@ class LocalizerNode(LifecycleNode):
                     self.destroy_subscription(entity)
         self._entities = []
         self.session = None                         # the model goes with the last reference
+        self.floors = None
 
     def destroy_node(self) -> None:
         """Stop the worker, then destroy the node."""
@@ -365,6 +497,9 @@ class LocalizerNode(LifecycleNode):
     def _validate_parameters(self, params) -> SetParametersResult:
         for param in params:
             problem = parameter_problem(param.name, param.value)
+            if param.name == AMCL_FLOOR and param.value not in self.floor_specs:
+                problem = (f'{AMCL_FLOOR}: {param.value!r} is not one of the floors '
+                           f'({", ".join(self.floor_specs)})')
             if problem:
                 return SetParametersResult(successful=False, reason=problem)
         return SetParametersResult(successful=True)
@@ -373,13 +508,18 @@ class LocalizerNode(LifecycleNode):
         s = self.session
         if s is None:
             return
+        sessions = [s] if self.floors is None else list(self.floors.sessions.values())
         for param in params:
+            if param.name == AMCL_FLOOR:
+                self._put(('amcl_floor', param.value))
+                continue
             attribute = {'top_k': 'top_k', 'hypothesis_separation': 'separation_m',
                          'waypoint_spacing': 'waypoint_spacing_m', 'decode': 'decode',
                          'free_space_only': 'free_space_only',
                          'confidence_radius': 'confidence_radius_m'}.get(param.name)
             if attribute:
-                setattr(s, attribute, param.value)
+                for session in sessions:
+                    setattr(session, attribute, param.value)
 
     def _warn(self, key: str, message: str, once: bool = False) -> None:
         if once and key in self._warned:
@@ -465,6 +605,8 @@ class LocalizerNode(LifecycleNode):
         """Tell whether turns wait: no map yet, or the new map's waypoints have not come."""
         if self.session is None or self.session.map is None:
             return True
+        if self.floors is not None:
+            return bool(self.floors.missing)
         if self._hold_until is None:
             return False
         if time.monotonic() < self._hold_until:
@@ -573,13 +715,16 @@ class LocalizerNode(LifecycleNode):
             self._turns_dropped += len(stale)
         if stale:
             self.get_logger().warning(f'reset: {len(stale)} turns still waiting were dropped')
-        self.session.reset()
+        (self.session if self.floors is None else self.floors).reset()
         self._handoff_xy, self._suggestion = None, None
         self._questions.reset()
         self._no_question = ''
         done.set()
 
     def _handle_turn(self, text: str) -> None:
+        if self.floors is not None:
+            self._handle_floor_turn(text)
+            return
         try:
             belief = self.session.add_turn(text)
         except TurnError as e:
@@ -692,11 +837,230 @@ class LocalizerNode(LifecycleNode):
                           suggest_ms=f'{self._suggestion.seconds * 1000:.1f}')
         elif self._no_question:
             values.update(suggested_question='', suggested_question_none=self._no_question)
+        if self.floors is not None:
+            self._floor_diagnostics(status, values)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         with unless_shut_down(self.context):
             self.pub_diagnostics.publish(msg)
+
+    # -- floors: one map per floor, one belief over the building ------------------------------
+
+    def _open_floors(self, map_qos: QoSProfile) -> None:
+        """Serve every floor: a session each, its map and waypoints inputs, its outputs."""
+        specs = self.floor_specs
+        self.floors = MultiFloorSession(self.session, list(specs),
+                                        [f.level for f in specs.values()])
+        self._floor_digest = dict.fromkeys(specs, '')
+        self._floor_frames: dict[str, tuple[str, str]] = {}    # (outputs', map header's)
+        self._floor_waypoints: dict[str, PoseArray] = {}
+        self._floor_overlay: dict[str, tuple] = {}
+        self._floor_choosers: dict[str, tuple] = {}
+        add, pub = self._entities.append, self.create_publisher
+        self.pub_floor = pub(String, '~/floor', output_qos())
+        add(self.pub_floor)
+        self.floor_pubs: dict[str, dict[str, Any]] = {}
+        for name, spec in specs.items():
+            if spec.map_file:
+                try:
+                    grid = load_map_file(spec.map_file, spec.resolution)
+                except MapError as e:
+                    raise StartupError(f'floors.{name}.map_file: {e}') from None
+                if not spec.map_file.lower().endswith(('.yaml', '.yml')):
+                    grid = replace(grid, origin=spec.origin)
+                content = grid.rgb.tobytes() + repr((grid.resolution_m, grid.origin)).encode()
+                self._put(('floor_map', name, grid, Header(), content,
+                           f'map_file {spec.map_file}'))
+            elif spec.map_image_topic:
+                add(self.create_subscription(Image, spec.map_image_topic, functools.partial(
+                    self._on_floor_image, name), map_qos))
+            else:
+                add(self.create_subscription(OccupancyGrid, spec.map_topic, functools.partial(
+                    self._on_floor_grid, name), map_qos))
+            add(self.create_subscription(PoseArray, spec.waypoints_topic, functools.partial(
+                self._on_floor_waypoints, name), latched_qos()))
+            self.floor_pubs[name] = {
+                'heatmap': pub(Image, f'~/{name}/heatmap', output_qos(False)),
+                'belief_grid': pub(OccupancyGrid, f'~/{name}/belief_grid', output_qos()),
+                'hypotheses': pub(PoseArray, f'~/{name}/hypotheses', output_qos())}
+            self._entities += list(self.floor_pubs[name].values())
+        self.get_logger().info(f'floors {", ".join(specs)} (lowest first); /initialpose only '
+                               f'for {self.get_parameter(AMCL_FLOOR).value!r} ({AMCL_FLOOR})')
+
+    def _on_floor_grid(self, name: str, msg: OccupancyGrid) -> None:
+        self.maps_received += 1
+        topic = self.floor_specs[name].map_topic
+        try:
+            grid = conversions.grid_from_occupancy(msg, source=topic)
+        except MapError as e:
+            self._warn(f'map {name}', f'ignoring the map of floor {name!r}: {e}')
+            return
+        self._put(('floor_map', name, grid, msg.header,
+                   bytes(msg.data) + repr(msg.info).encode(),
+                   f'{topic} (nav_msgs/OccupancyGrid)'))
+
+    def _on_floor_image(self, name: str, msg: Image) -> None:
+        self.maps_received += 1
+        spec = self.floor_specs[name]
+        try:
+            grid = conversions.grid_from_image(msg, spec.resolution, list(spec.origin),
+                                               source=spec.map_image_topic)
+        except MapError as e:
+            self._warn(f'map {name}', f'ignoring the map of floor {name!r}: {e}')
+            return
+        self._put(('floor_map', name, grid, msg.header, bytes(msg.data) +
+                   f'{msg.width}x{msg.height}{msg.encoding}'.encode(),
+                   f'{spec.map_image_topic} (sensor_msgs/Image)'))
+
+    def _on_floor_waypoints(self, name: str, msg: PoseArray) -> None:
+        self.waypoints_received += 1
+        self._put(('floor_waypoints', name, msg))
+
+    def _handle_floor_map(self, name: str, grid: GridMap, header: Header, content: bytes,
+                          source: str) -> None:
+        frame = self.floor_specs[name].frame or header.frame_id or \
+            self.get_parameter('frame_id').value
+        digest = hashlib.sha1(content + frame.encode()).hexdigest()
+        if digest == self._floor_digest[name]:
+            return                                    # the same map again: keep the dialog
+        if self.floors.turns:
+            self.get_logger().info(f'new map of floor {name!r} mid-dialog: the dialog state '
+                                   'is reset on every floor')
+        self.floors.set_map(name, grid)
+        self._floor_digest[name] = digest
+        self._floor_frames[name] = (frame, header.frame_id or frame)
+        self._suggestion, self._no_question, self._handoff_xy = None, '', None
+        self._questions.reset()
+        self.get_logger().info(f'floor {name!r}: map {grid.cols} x {grid.rows} cells at '
+                               f'{grid.resolution_m:.3f} m in frame {frame!r} from {source}; '
+                               f'encoded in {self.floors[name].map_encode_s * 1000:.0f} ms')
+        if name in self._floor_waypoints:             # they came ahead of their map
+            self._apply_floor_waypoints(name, self._floor_waypoints[name])
+
+    def _handle_floor_waypoints(self, name: str, msg: PoseArray) -> None:
+        self._floor_waypoints[name] = msg
+        if self.floors[name].map is not None:
+            self._apply_floor_waypoints(name, msg)
+
+    def _apply_floor_waypoints(self, name: str, msg: PoseArray) -> None:
+        if msg.header.frame_id and msg.header.frame_id not in self._floor_frames[name]:
+            self._warn(f'waypoints_frame {name}', f'ignoring the waypoints of floor {name!r} '
+                       f'in frame {msg.header.frame_id!r}: its map is in '
+                       f'{self._floor_frames[name][0]!r}')
+            self.floors.set_waypoints(name, None)
+            return
+        dropped = self.floors.set_waypoints(name, conversions.waypoints_from_pose_array(msg))
+        if dropped:
+            self._warn(f'waypoints_outside {name}', f'floor {name!r}: {dropped} of '
+                       f'{len(msg.poses)} waypoints lie off its map (or are not finite) and '
+                       'are ignored')
+
+    def _handle_floor_turn(self, text: str) -> None:
+        started = time.perf_counter()
+        try:
+            building = self.floors.add_turn(text)
+        except TurnError as e:
+            self._turns_ignored += 1
+            self._warn('empty', f'ignoring turn: {e}')
+            return
+        for name, belief in building.beliefs.items():
+            for note in belief.warnings:
+                self._warn(f'turn: {note[:40]}', f'turn {building.turn} (floor {name}): {note}')
+        self._turns_applied += 1
+        self._last_latency_s = time.perf_counter() - started
+        self._last_confidence = building.confidence
+        self._last_free_mass = building.picked.free_mass
+        self._questions.observe(text, None if self._suggestion is None
+                                else self._suggestion.question.qid)
+        self._publish_floor_outputs(building)
+
+    def _publish_floor_outputs(self, building: BuildingBelief) -> None:
+        # The building's outputs are the picked floor's, in its frame; then each floor's own,
+        # its heatmap and belief grid scaled by its share (one belief over the building).
+        stamp = self.get_clock().now().to_msg()
+        headers = {n: Header(frame_id=self._floor_frames[n][0], stamp=stamp)
+                   for n in self.floors.names}
+        name, picked = building.floor, building.picked
+        header, grid = headers[name], self.floors[name].map
+        self.pub_floor.publish(String(data=name))
+        self.pub_pose.publish(conversions.pose_stamped(header, picked.pose_xy))
+        with_covariance = conversions.pose_with_covariance(header, picked.pose_xy,
+                                                           picked.covariance_xy)
+        self.pub_pose_cov.publish(with_covariance)
+        self.pub_confidence.publish(Float32(data=float(building.confidence)))
+        self.pub_hypotheses.publish(conversions.pose_array(header, picked.hypotheses))
+        self.pub_grid.publish(conversions.serialized(
+            conversions.belief_grid_parts(header, picked.heatmap, grid)))
+        if self.pub_heatmap.get_subscription_count():
+            self.pub_heatmap.publish(conversions.serialized(
+                conversions.heatmap_parts(header, picked.heatmap)))
+        if self.pub_overlay.get_subscription_count():
+            key = (self._floor_digest[name], self.get_parameter('overlay_max_side').value)
+            if self._floor_overlay.get(name, ((),))[0] != key:
+                self._floor_overlay[name] = (key, conversions.display_rgb(grid.rgb, key[1]))
+            self.pub_overlay.publish(conversions.serialized(conversions.overlay_parts(
+                header, self._floor_overlay[name][1], picked.heatmap)))
+        top = max(building.shares.values())
+        for floor, belief in building.beliefs.items():
+            pubs, scale = self.floor_pubs[floor], building.shares[floor] / top
+            heat = belief.heatmap if scale == 1.0 else belief.heatmap * np.float32(scale)
+            pubs['hypotheses'].publish(conversions.pose_array(headers[floor],
+                                                              belief.hypotheses))
+            pubs['belief_grid'].publish(conversions.serialized(conversions.belief_grid_parts(
+                headers[floor], heat, self.floors[floor].map)))
+            if pubs['heatmap'].get_subscription_count():
+                pubs['heatmap'].publish(conversions.serialized(
+                    conversions.heatmap_parts(headers[floor], heat)))
+        self._hand_off_floor(building, with_covariance)
+        if self.pub_question.get_subscription_count():
+            session = self.floors[name]
+            key = (self._floor_digest[name], id(session.waypoints_xy))
+            if self._floor_choosers.get(name, ((),))[0] != key:
+                chooser = QuestionChooser(session)
+                chooser.prepare()
+                self._floor_choosers[name] = (key, chooser)
+            self.chooser = self._floor_choosers[name][1]
+            self._suggestion, self._no_question = next_question(
+                self.chooser, picked.probabilities, self._questions.done)
+            self.pub_question.publish(String(data='' if self._suggestion is None
+                                             else self._suggestion.wording))
+
+    def _hand_off_floor(self, building: BuildingBelief, msg: PoseWithCovarianceStamped) -> None:
+        """Hand the pose to AMCL only while the belief picks the floor AMCL runs on."""
+        if building.floor != self.get_parameter(AMCL_FLOOR).value:
+            return
+        self._hand_off(types.SimpleNamespace(confidence=building.confidence,
+                                             pose_xy=building.picked.pose_xy), msg)
+
+    def _handle_amcl_floor(self, floor: str) -> None:
+        """AMCL runs on another floor's map now: hand it the pose there if picked and sure."""
+        self._handoff_xy = None
+        self.get_logger().info(f'{AMCL_FLOOR} is now {floor!r}: /initialpose goes out while '
+                               'the belief picks it')
+        building = self.floors.last if self.floors is not None else None
+        if building is not None and building.floor == floor:
+            header = Header(frame_id=self._floor_frames[floor][0],
+                            stamp=self.get_clock().now().to_msg())
+            self._hand_off_floor(building, conversions.pose_with_covariance(
+                header, building.picked.pose_xy, building.picked.covariance_xy))
+
+    def _floor_diagnostics(self, status: DiagnosticStatus, values: dict[str, Any]) -> None:
+        """Add the floors to the status: the picked one, each one's share, maps missing."""
+        floors, building = self.floors, self.floors.last
+        missing = floors.missing
+        values.update(map_received=str(not missing), floors=', '.join(floors.names),
+                      floors_without_map=', '.join(missing),
+                      floor='' if building is None else building.floor,
+                      floor_named=str(building is not None and building.named),
+                      amcl_floor=self.get_parameter(AMCL_FLOOR).value)
+        for name in floors.names:
+            values[f'floor_share.{name}'] = '' if building is None else \
+                f'{building.shares[name]:.3f}'
+        if missing:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'waiting for the map of floor {", ".join(missing)}' + \
+                (f'; {self._turns_dropped} turns dropped' if self._turns_dropped else '')
 
 
 @contextlib.contextmanager
