@@ -313,6 +313,21 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Compare two runs' predictions paired, on the episodes they share."""
+    from dialoc_ros.data.compare import compare_runs, format_comparison
+    from dialoc_ros.data.way import WayDataset
+
+    result = compare_runs(WayDataset(args.data), args.split, args.run_a, args.run_b)
+    print(format_comparison(result))
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1) + '\n', encoding='utf-8')
+        print(f'wrote {out}')
+    return 0
+
+
 def cmd_tables(args: argparse.Namespace) -> int:
     """Make the paper's comparison and ablation tables from trained runs."""
     from dialoc_ros.model.tables import make_tables
@@ -644,6 +659,17 @@ def add_report(sub: Subparsers) -> None:
     p.add_argument('--out', help='also write the report to this JSON file')
 
 
+def add_compare(sub: Subparsers) -> None:
+    """``dialoc compare``."""
+    p = _command(sub, 'compare', cmd_compare,
+                 'two runs paired on the episodes they share (final error, bootstrap interval)',
+                 DATA)
+    p.add_argument('run_a', help='a `dialoc eval` output folder or a predictions.json')
+    p.add_argument('run_b', help='the run compared with it (b minus a)')
+    p.add_argument('--split', default='valUnseen', choices=SPLITS)
+    p.add_argument('--out', help='also write the comparison to this JSON file')
+
+
 def add_eval(sub: Subparsers) -> None:
     """``dialoc eval``."""
     p = _command(sub, 'eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)',
@@ -807,8 +833,8 @@ def add_demo(sub: Subparsers) -> None:
 # an ``add_<name>`` and a line here.
 COMMANDS: tuple[Callable[[Subparsers], None], ...] = (
     add_synth, add_score, add_baseline, add_show, add_train, add_average, add_pretrain,
-    add_room_reader, add_eval, add_report, add_tables, add_localize, add_bag, add_coop,
-    add_bench, add_soak, add_demo)
+    add_room_reader, add_eval, add_report, add_compare, add_tables, add_localize, add_bag,
+    add_coop, add_bench, add_soak, add_demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

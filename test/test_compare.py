@@ -60,3 +60,20 @@ def test_compare_refuses_foreign_or_disjoint(tiny_synth: Path, tmp_path: Path):
         compare_runs(dataset, 'valUnseen', a, _write(tmp_path / 'b.json', second))
     with pytest.raises(WayFormatError, match='not in valUnseen'):
         compare_runs(dataset, 'valUnseen', a, _write(tmp_path / 'c.json', {'nope': 'x'}))
+
+
+def test_compare_command(tiny_synth: Path, tmp_path: Path, capsys):
+    """Check ``dialoc compare`` prints the pair and writes JSON; disjoint runs get one line."""
+    from dialoc_ros.cli import main
+
+    episodes = WayDataset(tiny_synth).episodes('valUnseen')
+    truth = {e.episode_id: e.final.viewpoint for e in episodes}
+    a = _write(tmp_path / 'a.json', truth)
+    assert main(['compare', '--data', str(tiny_synth), str(a), str(a),
+                 '--out', str(tmp_path / 'c.json')]) == 0
+    assert f'{len(truth)} episodes of valUnseen in common' in capsys.readouterr().out
+    assert json.loads((tmp_path / 'c.json').read_text())['b_minus_a']['acc_pct']['5']['mean'] == 0
+    first = _write(tmp_path / 'f.json', {episodes[0].episode_id: episodes[0].final.viewpoint})
+    second = _write(tmp_path / 's.json', {episodes[1].episode_id: episodes[1].final.viewpoint})
+    assert main(['compare', '--data', str(tiny_synth), str(first), str(second)]) == 2
+    assert 'no episode of valUnseen in common' in capsys.readouterr().err
