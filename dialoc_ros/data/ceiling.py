@@ -54,13 +54,13 @@ def oracle_predictions(dataset: WayDataset, episodes: Sequence[Episode],
     Per-turn medoids of the consistent sets (floor given), in the submission format.
 
     A turn whose set is empty on the given floor (it cannot be, for a benchmark written by the
-    generator, but a hand-edited file may) answers the medoid of the whole floor.
+    generator, but a hand-edited file may) answers the medoid of the whole floor. Raises
+    :class:`~dialoc_ros.data.facts.FactsMismatch` when the facts do not fit the episodes'
+    dialogs (an episode missing, another number of turns).
     """
+    facts.check(episodes)
     out = {}
     for e in episodes:
-        if e.episode_id not in facts:
-            raise ValueError(f'{facts.root}: no facts for episode {e.episode_id} of '
-                             f'{facts.split}')
         nodes = dataset.scan_nodes(e.scan)
         turns = []
         for t in range(e.num_turns):

@@ -34,7 +34,9 @@ turn whose answer stated a wrong fact adds ``"wrong": {"fact": index into facts,
 
 The facts serve scoring (the ceiling, :mod:`dialoc_ros.data.ceiling`) and training targets
 only: a model's predictions use nothing but the map and the dialog. A real WAY root simply has
-no ``facts/`` folder, and everything that needs it says so in one line.
+no ``facts/`` folder, and everything that needs it says so in one line. Dialogs edited or
+replaced after the benchmark was written may no longer fit their facts (an episode missing, another
+number of turns): :meth:`BenchmarkFacts.mismatch` says which episode and how.
 """
 
 from __future__ import annotations
@@ -42,10 +44,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 from dialoc_ros.data.synth.buildings import is_corridor
-from dialoc_ros.data.way import WayFormatError
+from dialoc_ros.data.way import Episode, WayFormatError
 
 FACTS_FORMAT = 'dialoc-synth-facts/1'
 FACTS_DIR = 'facts'
@@ -59,6 +61,10 @@ FACT_GROUPS = {
 
 class FactsMissing(WayFormatError):
     """The root has no facts (a real WAY root, or a benchmark written before facts existed)."""
+
+
+class FactsMismatch(WayFormatError):
+    """The facts do not describe these dialogs (edited or replaced after the benchmark was)."""
 
 
 @dataclass(frozen=True)
@@ -96,7 +102,7 @@ class BenchmarkFacts:
 
     def __init__(self, root: Path | str, split: str):
         self.root, self.split = Path(root), split
-        path = self.root / FACTS_DIR / f'{split}_facts.json'
+        path = self.path
         scans_path = self.root / FACTS_DIR / 'scans.json'
         if not path.is_file() or not scans_path.is_file():
             raise FactsMissing(f'{self.root}: no {FACTS_DIR}/{split}_facts.json; only a '
@@ -134,6 +140,40 @@ class BenchmarkFacts:
 
     def __contains__(self, episode_id: str) -> bool:
         return episode_id in self.turns
+
+    @property
+    def path(self) -> Path:
+        """Return the split's facts file."""
+        return self.root / FACTS_DIR / f'{self.split}_facts.json'
+
+    def mismatch(self, episodes: Iterable[Episode]) -> str | None:
+        """
+        Say in one line which of ``episodes`` these facts do not describe; None if they all fit.
+
+        An episode fits when the facts hold it, in the same scan, with one entry per turn of its
+        dialog: a dialog edited or replaced after the benchmark was written may not.
+        """
+        bad = []
+        for e in episodes:
+            turns = self.turns.get(e.episode_id)
+            if turns is None:
+                bad.append(f'episode {e.episode_id} is not in it')
+            elif self.scan_of[e.episode_id] != e.scan:
+                bad.append(f'episode {e.episode_id} is in scan {e.scan} in its dialog, '
+                           f'{self.scan_of[e.episode_id]} in the facts')
+            elif len(turns) != e.num_turns:
+                bad.append(f'episode {e.episode_id} has {e.num_turns} turns in its dialog, '
+                           f'{len(turns)} in the facts')
+        if not bad:
+            return None
+        more = f' (and {len(bad) - 1} more episodes)' if len(bad) > 1 else ''
+        return f'{self.path} does not match the dialogs of {self.split}: {bad[0]}{more}'
+
+    def check(self, episodes: Iterable[Episode]) -> None:
+        """Raise :class:`FactsMismatch` (the message of :meth:`mismatch`) unless all fit."""
+        reason = self.mismatch(episodes)
+        if reason is not None:
+            raise FactsMismatch(reason)
 
     def room(self, scan: str, viewpoint: str) -> Room:
         """Return the room of ``viewpoint`` in ``scan``."""

@@ -45,6 +45,7 @@ from dialoc_ros.data.scoring import (
     write_predictions)
 from dialoc_ros.data.synth.observer import load_scenes, node_of, Observer, true_answers
 from dialoc_ros.data.way import Episode, WayDataset
+from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.localizer.choose import (
     DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_START, DEFAULT_UPDATE, QuestionChooser)
 from dialoc_ros.localizer.maps import from_image
@@ -78,7 +79,7 @@ def _entropy(p: np.ndarray) -> float:
 
 def play(data: Path | str, split: str, turns: int, out: Path | str,
          policies: Sequence[str] = POLICIES, checkpoint: str = 'default', limit: int = 0,
-         decode: str = 'argmax', seed: int = 0, criterion: str = DEFAULT_CRITERION,
+         decode: str = DEFAULT_DECODE, seed: int = 0, criterion: str = DEFAULT_CRITERION,
          prior: str = 'frequency', temperature: float | dict[str, float] = 0.5,
          device: str = 'cpu',
          ceiling: Sequence[float] | None = None, questions: Sequence[str] = (),
@@ -88,7 +89,9 @@ def play(data: Path | str, split: str, turns: int, out: Path | str,
     Play the split's episodes under each policy; write and return the metrics.
 
     ``questions`` (bank question ids) limits what chosen and random ask (default: the ones the
-    chooser proposes, :func:`~dialoc_ros.localizer.choose.proposable`).
+    chooser proposes, :func:`~dialoc_ros.localizer.choose.proposable`). ``decode`` is the rule
+    from belief to waypoint (``scoring.DECODERS``), by default the node's
+    (:data:`~dialoc_ros.localizer.DEFAULT_DECODE`).
     """
     import torch
     from tqdm import tqdm
@@ -347,8 +350,10 @@ def format_coop(metrics: dict[str, Any]) -> str:
                      f'[{acc["low"]:+.1f}, {acc["high"]:+.1f}], turns to 5 m '
                      f'{steps["mean"]:+.2f} [{steps["low"]:+.2f}, {steps["high"]:+.2f}]')
     c = metrics['cost']
-    lines.append(f'chooser: {c["questions"]} questions, {c["answers"]} answers; '
-                 f'{c["suggest_ms_median"]} ms median per turn (p95 {c["suggest_ms_p95"]}), '
+    # Only the chosen policy asks the chooser for a suggestion; without it there is no timing.
+    timed = '' if c['suggest_ms_median'] is None else \
+        f'{c["suggest_ms_median"]} ms median per turn (p95 {c["suggest_ms_p95"]}), '
+    lines.append(f'chooser: {c["questions"]} questions, {c["answers"]} answers; {timed}'
                  f'{c["prepare_s_median"]} s per map, {c["torch_threads"]} torch threads, '
                  f'load average {c["load_average_1min"]}')
     return '\n'.join(lines)
