@@ -23,7 +23,8 @@ furniture with colours and where each piece is seen from the spot, its doors and
 behind them, its windows, the floor). No generated dialog is shown, so the wording is the
 author's own. ``merge ROOT DIALOGS OUT`` turns an author's ``{episodeId: [messages...]}`` file
 into a WAY split file with the episode's own ground truth (the same ids as the generated
-episodes, so a template run and a hand-written run compare episode by episode).
+episodes, so a template run and a hand-written run compare episode by episode);
+``--train-buildings A,B`` writes two files, the part training may use and the test part.
 """
 
 from __future__ import annotations
@@ -152,7 +153,8 @@ def briefs(root: Path, out: Path, authors: int, per_author: int, split: str, see
         print(f'{folder}: {len(spots)} spots')
 
 
-def merge(root: Path, dialogs_path: Path, out: Path, split: str) -> None:
+def merge(root: Path, dialogs_path: Path, out: Path, split: str,
+          train_buildings: frozenset[str] = frozenset()) -> None:
     dataset = WayDataset(root)
     written = json.loads(dialogs_path.read_text(encoding='utf-8'))
     records = {r['episodeId']: r for r in json.loads(
@@ -170,10 +172,18 @@ def merge(root: Path, dialogs_path: Path, out: Path, split: str) -> None:
         record['dialogArray'] = list(messages)
         record['detailedNavPath'] = [[spot] for _ in range(len(messages) // 2)]
         merged.append(record)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(merged, indent=1) + '\n', encoding='utf-8')
     dataset.episodes(split)     # the root reads, so the ids above were checked against it
-    print(f'{out}: {len(merged)} episodes')
+    out.parent.mkdir(parents=True, exist_ok=True)
+    parts = {out: merged}
+    if train_buildings:         # the part training may use, and the test part it never sees
+        stem = out.name[:-len('.json')] if out.name.endswith('.json') else out.name
+        parts = {out.with_name(f'{stem}_train.json'):
+                 [r for r in merged if r['scanName'] in train_buildings],
+                 out.with_name(f'{stem}_test.json'):
+                 [r for r in merged if r['scanName'] not in train_buildings]}
+    for path, records in parts.items():
+        path.write_text(json.dumps(records, indent=1) + '\n', encoding='utf-8')
+        print(f'{path}: {len(records)} episodes')
 
 
 def main() -> None:
@@ -191,11 +201,14 @@ def main() -> None:
     m.add_argument('dialogs', type=Path)
     m.add_argument('out', type=Path)
     m.add_argument('--split', default='valUnseen')
+    m.add_argument('--train-buildings', default='', metavar='SCAN,SCAN',
+                   help='write OUT_train.json (these buildings) and OUT_test.json (the rest)')
     args = p.parse_args()
     if args.cmd == 'briefs':
         briefs(args.root, args.out, args.authors, args.per_author, args.split, args.seed)
     else:
-        merge(args.root, args.dialogs, args.out, args.split)
+        merge(args.root, args.dialogs, args.out, args.split,
+              frozenset(b for b in args.train_buildings.split(',') if b))
 
 
 if __name__ == '__main__':

@@ -223,3 +223,30 @@ def test_eval_on_the_dialogs_and_the_control(seed17, tiny_checkpoint, tmp_path, 
     assert main(['eval', *common, '--dialogs', str(bad), '--out', str(tmp_path / 'y')]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and 'hw-x' in err and 'scanName' in err
+
+
+SEED70 = Path(__file__).resolve().parents[1] / 'dialoc_ros/data/handwritten/seed70'
+TRAIN_BUILDINGS_70 = {'0eT059YchVQ', '70OduK9HYZY', 'A3yQnVNMCpp'}
+
+
+def test_seed70_files_validate_and_keep_their_split(tmp_path):
+    """Check the three authors' files against a fresh seed-70 root and the fixed split."""
+    root = tmp_path / 'synth70'
+    generate(root, seed=70, config=replace(PRESETS['small'], val_unseen_buildings=9,
+                                           val_unseen_episodes=300), progress=False)
+    dataset = WayDataset(root)
+    truth = {e.episode_id: e for e in dataset.episodes('valUnseen')}
+    seen: set[str] = set()
+    for author in (1, 2, 3):
+        for part in ('train', 'test'):
+            loaded = load_dialogs(SEED70 / f'author{author}_{part}.json', dataset, 'valUnseen')
+            assert len(loaded) == (11 if part == 'train' else 21)
+            assert all((e.scan in TRAIN_BUILDINGS_70) == (part == 'train') for e in loaded)
+            for e in loaded:          # the generated episode's own spot, the observer stays
+                assert e.final == truth[e.episode_id].final
+                assert {loc.viewpoint for turn in e.detailed_nav_path for loc in turn} == \
+                    {e.final.viewpoint}
+            ids = {e.episode_id for e in loaded}
+            assert not ids & seen
+            seen |= ids
+    assert len(seen) == 96
