@@ -25,13 +25,22 @@ latches them. Geometry and occupancy codes are those of :mod:`dialoc_ros.data.ge
 (pixel (x=col, y=row) of a W x H map at ``x = col / px_per_m``, ``y = (H - row) / px_per_m``
 in frame ``map``). Times are fixed (a turn every ``TURN_PERIOD_NS``), so the same episode
 gives the same bytes.
+
+A building of several floors also carries every floor's map, latched, after ``/episode``:
+``/floors/<floor>/map``, ``/floors/<floor>/map_image`` and ``/floors/<floor>/waypoints`` (the
+same renders, each floor in its own geometry, ``<floor>`` from :func:`floor_name`), and its
+``/episode`` record lists the floors with their scale, waypoint ids and the geodesic distances
+from each turn's ground truth to every waypoint of every floor (across the stairs), for the
+node's ``floors`` mode. A one-floor building's bag is as before.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import json
+import math
 from pathlib import Path
+import re
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 from dialoc_ros.data.geometry import occupancy_values, pixels_to_map_m
@@ -50,6 +59,20 @@ TOPIC_TYPES = {
     '/waypoints': 'geometry_msgs/msg/PoseArray', '/episode': 'std_msgs/msg/String',
     '/dialog': 'std_msgs/msg/String', '/ground_truth/pose': 'geometry_msgs/msg/PoseStamped',
 }
+# Every floor's map of a building of several floors: /floors/<floor>/<kind>, latched.
+FLOOR_TOPIC = re.compile(r'/floors/([A-Za-z][A-Za-z0-9_]*)/(map|map_image|waypoints)\Z')
+FLOOR_TOPIC_TYPES = {'map': TOPIC_TYPES['/map'], 'map_image': TOPIC_TYPES['/map_image'],
+                     'waypoints': TOPIC_TYPES['/waypoints']}
+
+
+def floor_name(level: int) -> str:
+    """Name a WAY floor as the node's ``floors`` do: ``floor0``, ``floor1``, ``floor_minus1``."""
+    return f'floor{level}' if level >= 0 else f'floor_minus{-level}'
+
+
+def floor_topic(name: str, kind: str) -> str:
+    """Return the bag topic of one floor's ``map``, ``map_image`` or ``waypoints``."""
+    return f'/floors/{name}/{kind}'
 
 
 class BagError(ValueError):
@@ -174,41 +197,82 @@ def write_episode_bag(dataset: WayDataset, episode: Episode, out: Path,
     floor = episode.final.floor
     px_per_m = dataset.px_per_m(episode.scan, floor)
     nodes = dataset.scan_nodes(episode.scan)
-    on_floor = nodes.on_floor(floor)
-    viewpoints = [nodes.viewpoints[i] for i in on_floor]
-    height = None
-    messages: list[tuple[str, int, Any]] = []
     t0 = START_NS
     # 'both': the clean occupancy map and the floor plan; an occupancy style goes on /map as
     # an OccupancyGrid, a floor-plan style on /map_image.
     styles = ('occupancy', 'floorplan') if map_style == 'both' else (map_style,)
-    for style in (s for s in styles if map_style_kind(s) == 'occupancy'):
-        grey = dataset.load_map(episode.scan, floor, style)
-        height = grey.shape[0]
-        messages.append(('/map', t0, m.grid(t0, occupancy_values(grey), 1.0 / px_per_m)))
-    for style in (s for s in styles if map_style_kind(s) == 'floorplan'):
-        rgb = map_to_rgb(dataset.load_map(episode.scan, floor, style))
-        height = rgb.shape[0]
-        messages.append(('/map_image', t0, m.image(t0, rgb)))
+    messages, height, on_floor = _floor_messages(dataset, episode.scan, floor, styles, m, t0,
+                                                 {k: f'/{k}' for k in FLOOR_TOPIC_TYPES})
+    viewpoints = [nodes.viewpoints[i] for i in on_floor]
 
     def to_map(pixel_xy) -> tuple[float, float]:
         x, y = pixels_to_map_m(pixel_xy, height, px_per_m)[0]
         return float(x), float(y)
 
-    poses = [m.pose(*to_map(nodes.pixels_xy[i])) for i in on_floor]
-    messages.append(('/waypoints', t0, store.types['geometry_msgs/msg/PoseArray'](
-        header=m.header(t0), poses=poses)))
     record = episode_record(dataset, episode, viewpoints)
+    levels = sorted(dataset.floors(episode.scan))
+    floor_messages: list[tuple[str, int, Any]] = []
+    if len(levels) > 1:                           # a building: every floor's map as well
+        record['floor_name'] = floor_name(floor)
+        record['floors'] = []
+        for level in levels:
+            name = floor_name(level)
+            more, _, indices = _floor_messages(
+                dataset, episode.scan, level, styles, m, t0,
+                {k: floor_topic(name, k) for k in FLOOR_TOPIC_TYPES})
+            floor_messages += more
+            record['floors'].append(_floor_record(dataset, episode, nodes, level, indices))
     messages.append(('/episode', t0, m.string(json.dumps(record, sort_keys=True))))
+    messages += floor_messages
     for t, text in enumerate(episode.turn_texts()):
         ns = t0 + FIRST_TURN_NS + t * TURN_PERIOD_NS
         messages.append(('/dialog', ns, m.string(text)))
         location = episode.turn_location(t)
         messages.append(('/ground_truth/pose', ns, store.types['geometry_msgs/msg/PoseStamped'](
             header=m.header(ns), pose=m.pose(*to_map(location.pixel_xy)))))
-    return write_bag(out, {t: (TOPIC_TYPES[t], t in LATCHED) for t in TOPIC_TYPES},
-                     ((topic, ns, store.serialize_cdr(msg, TOPIC_TYPES[topic]))
-                      for topic, ns, msg in messages))
+    types = {t: (TOPIC_TYPES[t], t in LATCHED) for t in TOPIC_TYPES}
+    types.update({topic: (FLOOR_TOPIC_TYPES[FLOOR_TOPIC.match(topic).group(2)], True)
+                  for topic, _, _ in floor_messages})
+    return write_bag(out, types, ((topic, ns, store.serialize_cdr(msg, types[topic][0]))
+                                  for topic, ns, msg in messages))
+
+
+def _floor_messages(dataset: WayDataset, scan: str, floor: int, styles: Sequence[str],
+                    m: _Messages, t0: int, topics: Mapping[str, str]
+                    ) -> tuple[list[tuple[str, int, Any]], int, np.ndarray]:
+    """Return one floor's map, map image and waypoints messages, its height and node ids."""
+    px_per_m = dataset.px_per_m(scan, floor)
+    nodes = dataset.scan_nodes(scan)
+    on_floor = nodes.on_floor(floor)
+    height = None
+    messages: list[tuple[str, int, Any]] = []
+    for style in (s for s in styles if map_style_kind(s) == 'occupancy'):
+        grey = dataset.load_map(scan, floor, style)
+        height = grey.shape[0]
+        messages.append((topics['map'], t0, m.grid(t0, occupancy_values(grey),
+                                                   1.0 / px_per_m)))
+    for style in (s for s in styles if map_style_kind(s) == 'floorplan'):
+        rgb = map_to_rgb(dataset.load_map(scan, floor, style))
+        height = rgb.shape[0]
+        messages.append((topics['map_image'], t0, m.image(t0, rgb)))
+    poses = []
+    for i in on_floor:
+        x, y = pixels_to_map_m(nodes.pixels_xy[i], height, px_per_m)[0]
+        poses.append(m.pose(float(x), float(y)))
+    messages.append((topics['waypoints'], t0, m.store.types['geometry_msgs/msg/PoseArray'](
+        header=m.header(t0), poses=poses)))
+    return messages, height, on_floor
+
+
+def _floor_record(dataset: WayDataset, episode: Episode, nodes, level: int,
+                  indices: np.ndarray) -> dict[str, Any]:
+    """Describe one floor for ``/episode``: name, level, scale, waypoints, geodesic rows."""
+    turns = [nodes.index[episode.turn_location(t).viewpoint] for t in range(episode.num_turns)]
+    geodesic = [[round(float(d), 3) if math.isfinite(d) else None
+                 for d in nodes.geodesic_m[gt, indices]] for gt in turns]
+    return {'name': floor_name(level), 'level': int(level),
+            'px_per_m': dataset.px_per_m(episode.scan, level),
+            'waypoint_ids': [nodes.viewpoints[i] for i in indices], 'geodesic_m': geodesic}
 
 
 def convert(data: Path | str, split: str, out: Path | str, limit: int = 0,
@@ -264,6 +328,22 @@ class EpisodeBag:
     ground_truth: list[tuple[float, float]]          # map frame, metres, one per turn
     episode: dict[str, Any]                          # the /episode record
     waypoints: np.ndarray                            # [N, 2] map frame, metres
+    # A building of several floors: every floor's latched maps and waypoints, in order.
+    floor_maps: list[tuple[str, str, int, bytes]] = field(default_factory=list)
+
+    @property
+    def floors(self) -> list[str]:
+        """Return the building's floor names, lowest first ([] for a one-floor bag)."""
+        return [f['name'] for f in self.episode.get('floors', [])]
+
+    def floor_waypoints(self, name: str) -> np.ndarray:
+        """Return one floor's waypoints ([N, 2] its map frame, metres)."""
+        from rclpy.serialization import deserialize_message
+        from geometry_msgs.msg import PoseArray
+
+        raw = next(r for t, _, _, r in self.floor_maps if t == floor_topic(name, 'waypoints'))
+        msg = deserialize_message(raw, PoseArray)
+        return np.array([[q.position.x, q.position.y] for q in msg.poses]).reshape(-1, 2)
 
     def turn_texts(self) -> list[str]:
         """Return the text of each turn (the locator's question and the observer's answer)."""
@@ -280,7 +360,15 @@ def load_episode_bag(path: Path | str) -> EpisodeBag:
     from std_msgs.msg import String
 
     latched, turns, truth, episode, waypoints = [], [], [], None, None
+    floor_maps = []
     for topic, msgtype, ns, raw in read_bag(path):
+        floor = FLOOR_TOPIC.match(topic)
+        if floor:
+            if msgtype != FLOOR_TOPIC_TYPES[floor.group(2)]:
+                raise BagError(f'{path}: {topic} has type {msgtype}, expected '
+                               f'{FLOOR_TOPIC_TYPES[floor.group(2)]}')
+            floor_maps.append((topic, msgtype, ns, raw))
+            continue
         expected = TOPIC_TYPES.get(topic)
         if expected is not None and msgtype != expected:
             raise BagError(f'{path}: {topic} has type {msgtype}, expected {expected}')
@@ -311,4 +399,12 @@ def load_episode_bag(path: Path | str) -> EpisodeBag:
     if len(truth) != len(turns) or len(episode.get('geodesic_m', [])) != len(turns):
         raise BagError(f'{path}: {len(turns)} turns but {len(truth)} ground-truth poses and '
                        f'{len(episode.get("geodesic_m", []))} geodesic rows')
-    return EpisodeBag(Path(path), latched, turns, truth, episode, waypoints)
+    bag = EpisodeBag(Path(path), latched, turns, truth, episode, waypoints, floor_maps)
+    recorded = {t for t, *_ in floor_maps}
+    for name in bag.floors:
+        if floor_topic(name, 'waypoints') not in recorded or not recorded & {
+                floor_topic(name, 'map'), floor_topic(name, 'map_image')}:
+            raise BagError(f'{path}: /episode lists floor {name} but the bag has not its map '
+                           f'and waypoints ({floor_topic(name, "map")}, '
+                           f'{floor_topic(name, "waypoints")})')
+    return bag
