@@ -19,11 +19,12 @@ Score a checkpoint on hand-written dialog files against their template dialogs a
 
 For each file (a WAY split file of hand-written dialogs for episodes of ROOT's valUnseen, such
 as ``dialoc_ros/data/handwritten/seed70/author2_test.json``) it runs ``dialoc eval`` three
-times on the same episodes: the root's template dialogs (``--episodes``), the hand-written
-dialogs (``--dialogs``) and the swapped control (``--swap-dialogs``), then compares hand-written
-against template and against swapped, paired (``dialoc compare``: final error, 2000 bootstrap
-rounds, 95 %). A pooled row takes every file's episodes together. It prints one table and
-writes ``OUT/summary.json``.
+times on the same episodes: the root's template dialogs (``--episodes``) and the hand-written
+dialogs (``--dialogs``); the swapped control (``--swap-dialogs``) runs once on all the files'
+episodes together, so that every building has spots enough to swap among. Hand-written is
+compared with template and with swapped, paired (``dialoc compare``: final error, 2000
+bootstrap rounds, 95 %); a pooled row takes every file's episodes together. It prints one table
+and writes ``OUT/summary.json``.
 """
 
 from __future__ import annotations
@@ -66,21 +67,25 @@ def main() -> None:
     p.add_argument('--checkpoint', default='default')
     args = p.parse_args()
     dataset = WayDataset(args.root)
-    rows, runs = [], {'template': [], 'handwritten': [], 'swapped': []}
-    for path in args.files:
-        ids = [e['episodeId'] for e in json.loads(path.read_text(encoding='utf-8'))]
+    records = [json.loads(path.read_text(encoding='utf-8')) for path in args.files]
+    every = args.out / 'pooled' / 'dialogs.json'
+    every.parent.mkdir(parents=True, exist_ok=True)
+    every.write_text(json.dumps([r for file in records for r in file]) + '\n', encoding='utf-8')
+    swapped = _eval(args.root, args.checkpoint, args.out / 'pooled' / 'swapped',
+                    '--dialogs', str(every), '--swap-dialogs')
+    rows, runs = [], {'template': [], 'handwritten': []}
+    for path, file in zip(args.files, records):
         base = args.out / path.stem
         done = {'template': _eval(args.root, args.checkpoint, base / 'template',
-                                  '--episodes', *ids),
+                                  '--episodes', *[r['episodeId'] for r in file]),
                 'handwritten': _eval(args.root, args.checkpoint, base / 'handwritten',
-                                     '--dialogs', str(path)),
-                'swapped': _eval(args.root, args.checkpoint, base / 'swapped',
-                                 '--dialogs', str(path), '--swap-dialogs')}
+                                     '--dialogs', str(path))}
         for k, v in done.items():
             runs[k].append(v)
-        rows.append((path.stem, done))
+        rows.append((path.stem, {**done, 'swapped': swapped}))
     if len(rows) > 1:
-        rows.append(('pooled', {k: _pooled(v, args.out / 'pooled' / k) for k, v in runs.items()}))
+        rows.append(('pooled', {**{k: _pooled(v, args.out / 'pooled' / k)
+                                   for k, v in runs.items()}, 'swapped': swapped}))
     summary = []
     print(f'{"file":<16}{"n":>4}{"template":>10}{"hand":>7}{"swapped":>9}'
           f'{"hand - template":>26}{"hand - swapped":>26}  (Acc@5 %, points [95 %])')

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from dialoc_ros.data.scoring import (
-    ACC_THRESHOLDS_M, paired_difference, read_predictions, score_episodes)
+    ACC_THRESHOLDS_M, paired_difference, Prediction, read_predictions, score_episodes)
 from dialoc_ros.data.way import WayDataset, WayFormatError
 
 
@@ -58,9 +58,11 @@ def compare_runs(dataset: WayDataset, split: str, run_a: Path | str, run_b: Path
     shared = [episodes[i] for i in episodes if i in preds[0] and i in preds[1]]
     if not shared:
         raise WayFormatError(f'{paths[0]} and {paths[1]}: no episode of {split} in common')
+    # The final answer only: a run of other dialogs (a swapped control, hand-written ones) has
+    # other turn counts than the split's dialogs, and the final error is what is compared.
     errors = [[s.error_m for s in score_episodes(
-        dataset, shared, {e.episode_id: p[e.episode_id] for e in shared}, str(path))]
-        for path, p in zip(paths, preds)]
+        dataset, shared, {e.episode_id: Prediction(p[e.episode_id].viewpoint) for e in shared},
+        str(path))] for path, p in zip(paths, preds)]
     acc = [{str(k): round(100.0 * sum(v <= k for v in e) / len(e), 2) for k in ACC_THRESHOLDS_M}
            for e in errors]
     le = [round(sum(e) / len(e), 3) for e in errors]
