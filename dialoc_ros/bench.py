@@ -21,11 +21,16 @@ Measured on the machine it runs on, with the threads torch uses; prints a table 
   1 to 12 turns, against recomputing single-shot over the whole dialog so far at every turn (map
   encoding, the dialog as one text, one fusion pass, head), which a non-iterative model must do;
 - the same for the ``paper`` preset's architecture with random weights (timing only);
-- the node end to end: a turn published to the pose received, over a real rclpy graph;
+- the incremental turn and its text encoding at each text precision (fp32, int8), interleaved;
+- the node end to end: a turn published to the pose received, over a real rclpy graph, and a
+  new map published to the node's word that it took it in;
 - a training step of the same architecture (forward, loss, backward, AdamW) at batch 16, with
   the map encoder fine-tuned and frozen (``train.encoder_lr_scale=0``), in fp32 and, on a CPU
   with native bf16, under bf16 autocast;
 - evaluation throughput (episodes per second) and the peak resident memory of the process.
+
+:func:`target_rows` holds each figure against issue #41's targets (:data:`TARGETS`), PASS or
+MISS.
 """
 
 from __future__ import annotations
@@ -38,10 +43,21 @@ import time
 from typing import Any, Callable
 
 from dialoc_ros.data.timing import stats_ms
+from dialoc_ros.localizer import DEFAULT_TEXT_PRECISION, TEXT_PRECISIONS
 import numpy as np
 
 TURN = ('Locator: what do you see around you?\nObserver: i am in a bedroom, there is a red bed '
         'and a plant in the corner, the window is on my left')
+# Issue #41's targets: figure -> (limit, unit, what is held against it). A figure at or under
+# its limit passes (the node's peak RSS must be under 1 GB, counted as 1000 MB).
+TARGETS: dict[str, tuple[float, str, str]] = {
+    'incremental_turn': (10.0, 'ms', 'incremental turn, median'),
+    'node_pose': (15.0, 'ms', 'node, turn to pose, median, default grid'),
+    'node_all_outputs': (20.0, 'ms', 'node, turn to every output, median, default grid'),
+    'node_all_outputs_large_map': (30.0, 'ms', 'node, turn to every output, median, large map'),
+    'node_peak_rss': (1000.0, 'MB', 'node peak RSS'),
+    'map_intake': (500.0, 'ms', 'a new map taken in, median'),
+}
 
 
 def _timed(fn: Callable[[], Any], repeats: int) -> list[float]:
@@ -95,6 +111,51 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
                      lambda: model.heatmap(model.step(encoded, state, f, m)), 4 * repeats)),
                  'text_layers': int(getattr(text_encoder, 'layers', 0))}
     return {'map_encoding': stats_ms(encode), 'per_length': rows, 'turn_parts': parts}
+
+
+def bench_text_precisions(model, encoders: dict[str, Any], max_turns: int = 12,
+                          rounds: int = 10) -> dict[str, Any]:
+    """
+    Time the incremental turn and its text encoding with each text encoder, interleaved.
+
+    ``encoders`` maps a precision to its :class:`~dialoc_ros.model.text.TextEncoder`. Each
+    round times, for every dialog length 1 to ``max_turns`` and every precision in turn, the
+    text encoding alone and one whole incremental turn (text, fusion, head), so that a machine
+    whose speed drifts slows every precision alike. Each precision's state is built from its own
+    features. The medians pool every length and round.
+    """
+    import torch
+
+    from dialoc_ros.model.data import normalise
+
+    h, w = model.input_hw
+    image = normalise(torch.randint(0, 255, (1, 3, h, w), dtype=torch.uint8,
+                                    generator=torch.Generator().manual_seed(0)))
+    rooms = torch.zeros(1, model.config.room_channels, *model.config.cell_hw, dtype=torch.long)
+    limit = model.config.max_turn_tokens
+    times: dict[str, dict[str, list[float]]] = {p: {'turn': [], 'text': []} for p in encoders}
+    with torch.no_grad():
+        encoded = model.encode(image, rooms)
+        states = {}
+        for precision, encoder in encoders.items():
+            chain = [model.initial_state(encoded)]
+            for _ in range(max_turns - 1):
+                f, m = encoder([TURN], limit)
+                chain.append(model.step(encoded, chain[-1], f, m))
+            states[precision] = chain
+            encoder([TURN], limit)                         # warm-up
+
+        def turn(encoder, state) -> None:
+            f, m = encoder([TURN], limit)
+            model.heatmap(model.step(encoded, state, f, m))
+        for _ in range(rounds):
+            for length in range(max_turns):
+                for precision, encoder in encoders.items():
+                    times[precision]['text'] += _timed(lambda e=encoder: e([TURN], limit), 1)
+                    times[precision]['turn'] += _timed(
+                        lambda e=encoder, s=states[precision][length]: turn(e, s), 1)
+    return {p: {'incremental': stats_ms(t['turn']), 'text_encoding': stats_ms(t['text']),
+                'timings': len(t['turn'])} for p, t in times.items()}
 
 
 def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 24,
@@ -193,7 +254,7 @@ def benchmark_grid(map_path: Path | str | None = None) -> tuple[np.ndarray, floa
 
 def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
                map_path: Path | str | None = None,
-               params: dict[str, Any] | None = None) -> dict[str, Any]:
+               params: dict[str, Any] | None = None, maps: int = 3) -> dict[str, Any]:
     """
     Time a turn published to its answer, with the node in its own process.
 
@@ -203,7 +264,9 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
     (turn to the last of its outputs, the full-resolution images included; the subscriber keeps
     freed memory as the node does, :mod:`dialoc_ros.ros.memory`). The node's peak
     resident memory (``VmHWM``) is read from ``/proc``. ``params`` are node parameters (e.g.
-    ``{'overlay_max_side': 0}`` for a full-size overlay).
+    ``{'overlay_max_side': 0}`` for a full-size overlay). First ``maps`` new maps (the map with
+    one corner cell changed, then the map itself) are each timed from their publication to the
+    node's log line that it encoded them: a new map taken in.
     """
     import tempfile
 
@@ -223,8 +286,15 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
         proc = start_node(checkpoint, domain_id, '/bench', log, params=params)
         try:
             driver.wait_for_node(proc, 120.0)
-            driver.publish_map(occupancy_grid(Header(frame_id='map'), values, resolution,
-                                              origin))
+            intake = []
+            for k in range(max(1, maps)):
+                grid = values.copy()
+                if k < maps - 1:          # a map the node has not seen: one cell differs
+                    grid[-1, -1 - k] = 0 if grid[-1, -1 - k] == 100 else 100
+                sent = time.perf_counter()
+                driver.publish_map(occupancy_grid(Header(frame_id='map'), grid, resolution,
+                                                  origin))
+                intake.append(time.perf_counter() - sent)
             for name in ('pose_only', 'all_outputs'):
                 if name == 'all_outputs':
                     driver.subscribe_outputs()
@@ -249,10 +319,11 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
             driver.close()
             stop_node(proc)
     return {'turns': turns, **passes['pose_only'], 'all_outputs': passes['all_outputs'],
-            'node_peak_rss_mb': peak,
+            'map_intake': stats_ms(intake), 'node_peak_rss_mb': peak,
             'map': str(map_path) if map_path else 'synthetic 600 x 400 at 0.05 m',
             'map_cells': [int(values.shape[1]), int(values.shape[0])],
-            'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)'}
+            'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)',
+            'text_precision': (params or {}).get('text_precision', DEFAULT_TEXT_PRECISION)}
 
 
 def _episode_map(dataset, scan: str, floor: int, style: str):
@@ -426,11 +497,17 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     from dialoc_ros.model.text import TextEncoder
 
     model, config, _ = ckpt.load(checkpoint)
-    text = TextEncoder.shared(config.model.text_encoder, layers=config.model.text_layers)
+    encoders = {p: TextEncoder.shared(config.model.text_encoder, layers=config.model.text_layers,
+                                      precision=p) for p in TEXT_PRECISIONS}
+    # The bundled model's table at the node's text precision; the rest (the paper's
+    # architecture, evaluation) in fp32, as dialoc eval and training encode.
+    text = encoders['fp32']
     figures: dict[str, Any] = {
         'machine': machine(),
         'checkpoint': str(ckpt.resolve(checkpoint)),
-        'bundled': bench_model(model, text, repeats=repeats)}
+        'bundled': bench_model(model, encoders[DEFAULT_TEXT_PRECISION], repeats=repeats)}
+    figures['bundled']['text_precision'] = DEFAULT_TEXT_PRECISION
+    figures['text_precisions'] = bench_text_precisions(model, encoders, rounds=2 * repeats)
     paper = preset('paper').model
     # BERT-base is not on this machine: MiniLM stands in for the text encoder, with a
     # projection to the paper's width, so the fusion, head and ViT-B/16 are the paper's.
@@ -452,10 +529,56 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
         predict(model, eval_data, torch.device('cpu'), progress=False)
         figures['eval_episodes_per_s'] = round(100 / (time.perf_counter() - started), 2)
     figures['peak_rss_mb'] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    figures['targets'] = target_rows(figures)
     if out is not None:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(json.dumps(figures, indent=1) + '\n')
     return figures
+
+
+def target_rows(figures: dict[str, Any]) -> list[dict[str, Any]]:
+    """
+    Hold each figure the bench took against its target in :data:`TARGETS`: PASS or MISS.
+
+    The incremental turn is judged at every text precision timed; the node's turn-to-pose and
+    every-output targets on the default grid, or, with ``--map``, every output against the
+    large map's target (the pose has none there); its peak RSS and the map intake wherever it
+    ran. A figure that was not taken gets no row.
+    """
+    rows = []
+
+    def row(key: str, value: float, label: str = '') -> None:
+        limit, unit, what = TARGETS[key]
+        ok = value < limit if key == 'node_peak_rss' else value <= limit
+        rows.append({'target': key, 'what': what + (f' ({label})' if label else ''),
+                     'value': value, 'limit': limit, 'unit': unit,
+                     'verdict': 'PASS' if ok else 'MISS'})
+    for precision, f in figures.get('text_precisions', {}).items():
+        row('incremental_turn', f['incremental']['median_ms'], f'{precision} text')
+    node = figures.get('node')
+    if node:
+        on = f"{node.get('text_precision', '?')} text"
+        if str(node.get('map', '')).startswith('synthetic'):
+            row('node_pose', node['median_ms'], on)
+            if 'all_outputs' in node:
+                row('node_all_outputs', node['all_outputs']['median_ms'], on)
+        elif 'all_outputs' in node:
+            row('node_all_outputs_large_map', node['all_outputs']['median_ms'],
+                f'{on}, {node["map"]}')
+        row('node_peak_rss', node['node_peak_rss_mb'])
+        if 'map_intake' in node:
+            row('map_intake', node['map_intake']['median_ms'], node.get('map', ''))
+    return rows
+
+
+def format_targets(rows: list[dict[str, Any]]) -> list[str]:
+    """Format the target rows: each figure, its limit and PASS or MISS."""
+    lines = ['against the targets of issue #41:'] if rows else []
+    for r in rows:
+        bound = '<' if r['target'] == 'node_peak_rss' else '<='
+        lines.append(f'  {r["verdict"]:<4} {r["what"]}: {r["value"]} {r["unit"]} (target '
+                     f'{bound} {r["limit"]:g} {r["unit"]})')
+    return lines
 
 
 def format_bench(figures: dict[str, Any]) -> str:
@@ -465,7 +588,8 @@ def format_bench(figures: dict[str, Any]) -> str:
              f'{m["threads"]} threads, bf16 {m["bf16"]}, {m["device"]}']
     for name in ('bundled', 'paper_architecture'):
         f = figures[name]
-        lines.append(f'{name}: map encoding median {f["map_encoding"]["median_ms"]} ms')
+        text = f', {f["text_precision"]} text' if 'text_precision' in f else ''
+        lines.append(f'{name}{text}: map encoding median {f["map_encoding"]["median_ms"]} ms')
         lines.append(f'  {"turns":>5} {"incremental ms (p95)":>22} {"recompute ms (p95)":>20} '
                      f'{"ratio":>6}')
         for r in f['per_length']:
@@ -477,6 +601,11 @@ def format_bench(figures: dict[str, Any]) -> str:
             lines.append(f'  a turn: text encoding ({parts["text_layers"]} layers) median '
                          f'{parts["text_encoding"]["median_ms"]} ms, state update median '
                          f'{parts["state_update"]["median_ms"]} ms')
+    for precision, f in figures.get('text_precisions', {}).items():
+        lines.append(f'incremental turn, {precision} text ({f["timings"]} interleaved, every '
+                     f'length): median {f["incremental"]["median_ms"]} ms (p95 '
+                     f'{f["incremental"]["p95_ms"]}), text encoding median '
+                     f'{f["text_encoding"]["median_ms"]} ms')
     t = figures.get('training_step')
     if t:
         lines.append(f'training step of the same architecture, batch {t["batch"]}, '
@@ -495,6 +624,10 @@ def format_bench(figures: dict[str, Any]) -> str:
     if 'all_outputs' in n:
         lines.append(f'  with every output subscribed (turn to its last output): median '
                      f'{n["all_outputs"]["median_ms"]} ms, p95 {n["all_outputs"]["p95_ms"]} ms')
+    if 'map_intake' in n:
+        lines.append(f'  a new map published to the node taking it in: median '
+                     f'{n["map_intake"]["median_ms"]} ms, p95 {n["map_intake"]["p95_ms"]} ms; '
+                     f'{n.get("text_precision", "?")} text')
     if 'session' in figures:
         f = figures['session']
         lines.append(f'localizer session on {f["split"]} ({f["episodes"]} episodes, decode '
@@ -510,4 +643,5 @@ def format_bench(figures: dict[str, Any]) -> str:
         lines.append(f'evaluation: {figures["eval_episodes_per_s"]} episodes/s')
     lines.append(f'peak resident memory of this process (models, evaluation): '
                  f'{figures["peak_rss_mb"]} MB')
+    lines += format_targets(figures.get('targets') or target_rows(figures))
     return '\n'.join(lines)

@@ -18,6 +18,13 @@
 # demo alike (one of dialoc_ros.data.scoring.DECODERS): change it here. Kept in this light module
 # so that the CLI can show it without importing torch.
 DEFAULT_DECODE = 'acc5'
+# The text encoder's precision (dialoc_ros.model.text.TextEncoder) for the localizer session,
+# the node and dialoc localize: change it here. 'int8' quantises the one-turn pass's attention
+# and first feed-forward projection (smoothed); its Acc@5 was fp32's within a point, paired, on
+# the fresh seeds 68 and 168 (docs/performance.md). Training always encodes in fp32, dialoc eval
+# unless told (--text-precision). Listed here for the CLI, as the others.
+TEXT_PRECISIONS = ('fp32', 'int8')
+DEFAULT_TEXT_PRECISION = 'int8'
 # What the question chooser scores by (dialoc_ros.localizer.choose.CRITERIA), picked on the
 # seed-5 benchmark (docs/coop.md); here for the same reason.
 DEFAULT_CRITERION = 'acc5'

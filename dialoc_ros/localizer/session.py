@@ -34,12 +34,12 @@ import cv2
 from dialoc_ros.data.rooms import parse_rooms, Rooms
 from dialoc_ros.data.scoring import BeliefDecoder, DECODERS
 from dialoc_ros.data.way import ScanNodes
-from dialoc_ros.localizer import DEFAULT_DECODE
+from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
 from dialoc_ros.model.room_reader import model_room_input
-from dialoc_ros.model.text import TextEncoder
+from dialoc_ros.model.text import check_text_precision, TextEncoder
 from dialoc_ros.model.train import pick_device
 import numpy as np
 import torch
@@ -106,16 +106,19 @@ class LocalizerSession:
                  waypoint_spacing_m: float = 2.0, separation_m: float = 2.0,
                  text_encoder: TextEncoder | None = None, decode: str = DEFAULT_DECODE,
                  free_space_only: bool = True,
-                 confidence_radius_m: float = DEFAULT_CONFIDENCE_RADIUS_M):
+                 confidence_radius_m: float = DEFAULT_CONFIDENCE_RADIUS_M,
+                 text_precision: str = DEFAULT_TEXT_PRECISION):
         if decode not in DECODERS:
             raise ValueError(f'decode {decode!r}: expected one of {", ".join(DECODERS)}')
+        check_text_precision(text_precision)       # fp32 or int8 (ValueError)
         self.device = pick_device(device)          # 'auto', 'cpu', 'cuda[:N]' (ValueError)
         self.model, self.config, self.meta = checkpoint.load(checkpoint_path, device=self.device)
         self.checkpoint = str(checkpoint.resolve(checkpoint_path))
         name, layers = self.config.model.text_encoder, self.config.model.text_layers
-        if text_encoder is None or not text_encoder.gives(name, layers):
-            # A given encoder is used only if it gives the features this checkpoint read.
-            text_encoder = TextEncoder.shared(name, self.device, layers)
+        if text_encoder is None or not text_encoder.gives(name, layers, text_precision):
+            # A given encoder is used only if it gives the features this checkpoint read, at
+            # the precision asked for (int8 stays fp32 off the CPU: TextEncoder.precision).
+            text_encoder = TextEncoder.shared(name, self.device, layers, text_precision)
         self.text = text_encoder
         self.top_k = top_k
         self.waypoint_spacing_m = waypoint_spacing_m

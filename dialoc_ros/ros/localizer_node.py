@@ -58,7 +58,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dialoc_ros.data.scoring import DECODERS
-from dialoc_ros.localizer import DEFAULT_DECODE
+from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, TEXT_PRECISIONS
 from dialoc_ros.localizer.asked import DialogQuestions, next_question
 from dialoc_ros.localizer.choose import QuestionChooser
 from dialoc_ros.localizer.floors import BuildingBelief, MultiFloorSession
@@ -130,6 +130,8 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'checkpoint': ('default', 'DiaLoc checkpoint file; "default" is the one bundled with the '
                    'package', True, {}),
     'device': ('cpu', f'torch device: {DEVICES}', True, {}),
+    'text_precision': (DEFAULT_TEXT_PRECISION, 'text encoder: fp32 or int8 (its attention and '
+                       'first feed-forward projection quantised; CPU only)', True, {}),
     'frame_id': ('map', "frame of the outputs when the map's header has none", False, {}),
     'top_k': (5, 'number of distinct waypoint hypotheses', False, {'int_range': (1, 100)}),
     'waypoint_spacing': (2.0, 'metres between grid waypoints when no waypoints topic is given',
@@ -165,7 +167,7 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'initialpose.min_move': (2.0, 'metres the pose must move before it is handed over again',
                              False, {'float_range': (0.0, 1000.0)}),
 }
-CHOICES = {'map_source': MAP_SOURCES, 'decode': DECODERS}
+CHOICES = {'map_source': MAP_SOURCES, 'decode': DECODERS, 'text_precision': TEXT_PRECISIONS}
 _TYPE_NAMES = {bool: 'true or false', int: 'an integer', float: 'a number', str: 'a string',
                list: 'a list of 3 numbers'}
 
@@ -400,7 +402,8 @@ class LocalizerNode(LifecycleNode):
                     'top_k': g('top_k').value, 'waypoint_spacing_m': g('waypoint_spacing').value,
                     'separation_m': g('hypothesis_separation').value,
                     'decode': g('decode').value, 'free_space_only': g('free_space_only').value,
-                    'confidence_radius_m': g('confidence_radius').value}
+                    'confidence_radius_m': g('confidence_radius').value,
+                    'text_precision': g('text_precision').value}
         # The session is built on the worker thread that runs every turn: torch's OpenMP
         # threads belong to the thread that first ran parallel work, and a model built on one
         # thread and run on another took 1.5x as long per turn.
@@ -423,7 +426,8 @@ class LocalizerNode(LifecycleNode):
         self._no_question = ''                        # why none is suggested
         self._overlay_base: tuple = ((), None)
         self.get_logger().info(f'loaded {s.checkpoint} ({s.config.model.arch}-'
-                               f'{s.config.model.mode}) on {s.device}; decode {s.decode}')
+                               f'{s.config.model.mode}) on {s.device}; decode {s.decode}; '
+                               f'text {s.text.precision}')
         self._clear_counters()
         source = g('map_source').value
         map_qos = latched_qos(g('map_transient_local').value)
