@@ -34,8 +34,8 @@ from dialoc_ros.data.floors import FLOOR_SELECTIONS
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_STYLES, parse_map_styles, SPLITS
 from dialoc_ros.localizer import (
-    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_START, DEFAULT_UPDATE, HORIZONS,
-    STARTS, UPDATES)
+    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_START, DEFAULT_TEXT_PRECISION,
+    DEFAULT_UPDATE, HORIZONS, STARTS, TEXT_PRECISIONS, UPDATES)
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -293,7 +293,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
              style=args.map_style, device=device, limit=args.limit,
              cache_dir=text_cache_dir(args.cache), progress=not args.quiet,
              decode=decodes[0] if len(decodes) == 1 else decodes, episodes=episodes,
-             episode_ids=args.episodes or (), floors=args.floors)
+             episode_ids=args.episodes or (), floors=args.floors,
+             text_precision=args.text_precision)
     where = args.out if len(decodes) == 1 else f'{args.out}/{{{",".join(decodes)}}}'
     print(f'wrote {where}/predictions.json, metrics.json and figures')
     return 0
@@ -346,7 +347,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
     applied = localize(Path(args.map), sys.stdin, Path(args.out), checkpoint=args.checkpoint,
                        resolution_m=args.resolution,
                        waypoints=Path(args.waypoints) if args.waypoints else None,
-                       top_k=args.top_k, device=_device(args.device), decode=args.decode)
+                       top_k=args.top_k, device=_device(args.device), decode=args.decode,
+                       text_precision=args.text_precision)
     print(f'{applied} turns applied')
     return 0
 
@@ -674,11 +676,11 @@ def add_eval(sub: Subparsers) -> None:
     """``dialoc eval``."""
     p = _command(sub, 'eval', cmd_eval, 'evaluate a checkpoint (predictions, metrics, figures)',
                  CHECKPOINT, DATA, SPLIT, OUT, DEVICE, CACHE, QUIET)
-    p.add_argument('--decode', nargs='+', choices=DECODERS, default=['argmax'],
-                   help="belief to waypoint: argmax (the paper's, default), acc5 (most belief "
-                        'within 5 m), le (least expected error) or capped (least expected error '
-                        'capped at 7.5 m); several rules score the same beliefs, each in '
-                        'OUT/<rule>/')
+    p.add_argument('--decode', nargs='+', choices=DECODERS, default=[DEFAULT_DECODE],
+                   help=f"belief to waypoint: argmax (the paper's), acc5 (most belief within "
+                        f'5 m), le (least expected error) or capped (least expected error capped '
+                        f'at 7.5 m); default {DEFAULT_DECODE}, as the node, localize and coop; '
+                        'several rules score the same beliefs, each in OUT/<rule>/')
     p.add_argument('--mode', choices=('multi', 'single'), default='multi',
                    help='multi: a prediction after every turn; single: one from the dialog')
     p.add_argument('--map-style', choices=MAP_STYLES, default='floorplan',
@@ -697,6 +699,11 @@ def add_eval(sub: Subparsers) -> None:
     p.add_argument('--evidence-floor', type=float, metavar='EPS',
                    help="a Bayes model's robust update: each turn's evidence keeps at least EPS "
                    "of its best cell's (model.evidence_floor; default: the checkpoint's, 0)")
+    p.add_argument('--text-precision', choices=TEXT_PRECISIONS, default='fp32',
+                   help='the text encoder: fp32 (default, as trained) or int8 (attention and '
+                   'first feed-forward projection quantised, one turn at a time as a session '
+                   f"encodes; the node's default is {DEFAULT_TEXT_PRECISION}; "
+                   'docs/performance.md)')
 
 
 def add_tables(sub: Subparsers) -> None:
@@ -717,6 +724,9 @@ def add_localize(sub: Subparsers) -> None:
     p.add_argument('--resolution', type=float, help='metres per pixel of an image map')
     p.add_argument('--waypoints', help='JSON list of [x, y] or lines "x,y" (map frame, m)')
     p.add_argument('--top-k', type=int, default=3, help='hypotheses to print (default 3)')
+    p.add_argument('--text-precision', choices=TEXT_PRECISIONS, default=DEFAULT_TEXT_PRECISION,
+                   help=f'the text encoder: fp32 or int8 (default {DEFAULT_TEXT_PRECISION}, as '
+                   'the node; docs/performance.md)')
     p.add_argument('--out', default='runs/localize', help='folder for the overlay PNGs')
 
 
@@ -762,8 +772,9 @@ def add_coop(sub: Subparsers) -> None:
                    default=['chosen', 'dataset', 'random'], help='policies (default: all)')
     p.add_argument('--out', required=True, help='folder for metrics, predictions, figure')
     p.add_argument('--limit', type=int, default=0, help='only the first N episodes')
-    p.add_argument('--decode', choices=DECODERS, default='argmax',
-                   help='belief to waypoint, as in dialoc eval (default: argmax)')
+    p.add_argument('--decode', choices=DECODERS, default=DEFAULT_DECODE,
+                   help=f'belief to waypoint, as in dialoc eval (default {DEFAULT_DECODE}, as '
+                   'the node and dialoc localize)')
     p.add_argument('--criterion', choices=('entropy', 'acc5'), default=DEFAULT_CRITERION,
                    help='acc5: expected mass within 5 m; entropy: expected entropy drop '
                    f'(default {DEFAULT_CRITERION})')

@@ -20,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from dialoc_ros.data.way import WayDataset
 from dialoc_ros.localizer.questions import bank
 from dialoc_ros.localizer.terminal import localize
+import numpy as np
 from std_msgs.msg import String
 from test_node import Graph, occupancy_grid
 
@@ -36,9 +37,14 @@ def test_a_suggested_question_after_every_turn(tiny_checkpoint):
     try:
         questions = _listen(graph, '/dialoc_localizer/suggested_question', String)
         diagnostics = _listen(graph, '/diagnostics', DiagnosticArray)
-        graph.map_pub.publish(occupancy_grid())
+        # 40 m x 20 m: in the default 6 m x 4 m room no question can help (none is suggested).
+        graph.map_pub.publish(occupancy_grid(400, 200, 0.1))
         assert graph.wait(lambda: graph.node.session.map is not None)
         graph.node.chooser.warm()       # what the first suggestion costs once per process
+        # An untrained model's gains are noise, often all 0: fixed, distinct ones make the best
+        # question the same every turn unless it was asked (what is checked here).
+        fixed = np.arange(len(graph.node.chooser.questions), 0, -1, dtype=float)
+        graph.node.chooser.scores = lambda belief: fixed.copy()
         assert graph.wait(lambda: graph.node.pub_question.get_subscription_count() > 0)
         wordings = {w: q.qid for q in bank() for w in q.wordings}
         graph.say('Locator: what kind of room is it?\nObserver: a kitchen')

@@ -22,6 +22,7 @@ import sys
 
 from dialoc_ros.cli import main
 from dialoc_ros.data.way import WayDataset
+from dialoc_ros.localizer import DEFAULT_DECODE
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.config import override, preset
 from dialoc_ros.model.data import augment, collate, EpisodeDataset, MapStore, normalise
@@ -422,7 +423,7 @@ def test_eval_writes_predictions_metrics_and_figures(run_e, tiny_synth, tmp_path
                  '--mode', 'single', '--decode', 'le', '--cache', cache, '--quiet']) == 0
     single = json.loads((occ / 'metrics.json').read_text())
     assert single['map_style'] == 'occupancy' and 'per_turn' not in single
-    assert metrics['decode'] == 'argmax' and single['decode'] == 'le'
+    assert metrics['decode'] == DEFAULT_DECODE and single['decode'] == 'le'
 
 
 def test_eval_errors(run_e, tiny_synth, tmp_path, capsys):

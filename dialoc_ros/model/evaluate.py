@@ -28,6 +28,7 @@ import json
 from pathlib import Path
 import time
 from typing import Any, Callable, Sequence
+import warnings
 
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.ceiling import ceiling_report, format_ceiling, per_turn_acc5
@@ -35,7 +36,7 @@ from dialoc_ros.data.facts import BenchmarkFacts, has_facts
 from dialoc_ros.data.scoring import (
     BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_episodes,
     score_predictions, snap_to_node, write_metrics, write_predictions)
-from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset
+from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset, WayWarning
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.data import (
@@ -187,17 +188,22 @@ def score_beliefs(dataset: WayDataset, beliefs: list[EpisodeBelief], per_turn: b
                              where='evaluation', confidences=confidences)
 
 
-def against_ceiling(dataset: WayDataset, split: str, beliefs: list[EpisodeBelief]
-                    ) -> dict[str, Any] | None:
+def against_ceiling(dataset: WayDataset, split: str, beliefs: list[EpisodeBelief],
+                    warn: bool = True) -> dict[str, Any] | None:
     """
     Read beliefs against the ceiling (:mod:`dialoc_ros.data.ceiling`), with the centre per turn.
 
     Only scoring reads the facts; the beliefs were made from the map and the dialog alone.
-    None when some episode has no facts (dialogs written by hand, for instance).
+    None, with one warning line saying why, when the facts do not fit the dialogs: an episode
+    without facts (dialogs written by hand, for instance) or with another number of turns
+    (no line when not ``warn``: the same beliefs decoded by another rule).
     """
     episodes = [b.episode for b in beliefs]
     facts = BenchmarkFacts(dataset.root, split)
-    if not all(e.episode_id in facts for e in episodes):
+    reason = facts.mismatch(episodes)
+    if reason is not None:
+        if warn:
+            warnings.warn(f'no ceiling report: {reason}', WayWarning)
         return None
     report = ceiling_report(dataset, episodes, to_predictions(beliefs, per_turn=True), facts)
     centre = score_episodes(dataset, episodes, baseline_predictions(dataset, episodes, 'center'),
@@ -240,7 +246,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
              episode_ids: Sequence[str] = (), maps: MapStore | None = None,
              map_extra: Callable[[Batch], torch.Tensor] | None = None,
              text_extra_for: Callable[[list[Episode]], Callable[[Batch], torch.Tensor]]
-             | None = None, floors: str = 'given') -> dict[str, Any]:
+             | None = None, floors: str = 'given', text_precision: str = 'fp32'
+             ) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
@@ -253,10 +260,13 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     ``text_extra_for`` makes its ``text_extra`` from the episodes being scored. ``floors``
     'given' decodes on the observer's floor; 'all' reads every floor of the building and picks
     one (:mod:`dialoc_ros.model.floors`), and the metrics get a ``floors`` report.
+    ``text_precision`` 'int8' encodes the turns as the localizer session does with it
+    (:class:`~dialoc_ros.model.text.TextEncoder`), one turn at a time.
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
-    encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers)
+    encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers,
+                          text_precision)
     # Keyed by the encoder too: features of another encoder (or of more layers) do not fit.
     cache = cache_dir / f'text_{encoder.fingerprint}_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
@@ -265,6 +275,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     decodes = [decode] if isinstance(decode, str) else list(decode)
     started = time.perf_counter()
     floor_extra: dict[str, Any] = {}
+    if encoder.precision != 'fp32':                 # fp32 metrics stay as they were
+        floor_extra['text_precision'] = encoder.precision
     if floors == 'all':
         from dialoc_ros.model.floors import floor_report, predict_all_floors
 
@@ -284,18 +296,19 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
         where = Path(out) if len(decodes) == 1 else Path(out) / rule
         results[rule] = _write_evaluation(decoded, dataset, config, split, where, mode, style,
                                           rule, seconds, figures, progress, data_root,
-                                          floor_extra)
+                                          floor_extra, warn=rule == decodes[0])
     return results[decodes[0]] if len(decodes) == 1 else results
 
 
 def _write_evaluation(beliefs: list[EpisodeBelief], dataset: WayDataset, config: Config,
                       split: str, out: Path, mode: str, style: str, decode: str,
                       seconds: float, figures: bool, progress: bool, data_root: Path | str,
-                      extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                      extra: dict[str, Any] | None = None, warn: bool = True
+                      ) -> dict[str, Any]:
     """Score decoded beliefs and write predictions, metrics and figures to ``out``."""
     per_turn = mode == 'multi'
     metrics = score_beliefs(dataset, beliefs, per_turn)
-    report = against_ceiling(dataset, split, beliefs) if per_turn and \
+    report = against_ceiling(dataset, split, beliefs, warn) if per_turn and \
         has_facts(data_root, split) else None
     if report is not None:
         metrics['ceiling'] = report
