@@ -305,13 +305,18 @@ def cmd_report(args: argparse.Namespace) -> int:
     from dialoc_ros.data.report import format_report, generalization_report
 
     report = generalization_report(args.data, args.runs)
-    print(format_report(report))
-    if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(report, indent=1) + '\n', encoding='utf-8')
-        print(f'wrote {out}')
+    _print_and_write(format_report(report), report, args.out)
     return 0
+
+
+def _print_and_write(text: str, result: Any, out: str | None) -> None:
+    """Print ``text`` and, given ``out``, write ``result`` there as JSON."""
+    print(text)
+    if out:
+        path = Path(out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result, indent=1) + '\n', encoding='utf-8')
+        print(f'wrote {path}')
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -320,12 +325,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from dialoc_ros.data.way import WayDataset
 
     result = compare_runs(WayDataset(args.data), args.split, args.run_a, args.run_b)
-    print(format_comparison(result))
-    if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=1) + '\n', encoding='utf-8')
-        print(f'wrote {out}')
+    _print_and_write(format_comparison(result), result, args.out)
     return 0
 
 

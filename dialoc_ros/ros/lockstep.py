@@ -169,6 +169,17 @@ def play_episode(graph: LockstepGraph, bag: EpisodeBag) -> list[float]:
     if not graph.spin_until(lambda: graph.node.maps_received >= before + expected_maps, 30.0):
         raise RuntimeError(f'{bag.path}: the node did not take the map')
     graph.spin_until(lambda: graph.node.waypoints_received > 0, 5.0)
+    return play_turns(graph, bag, len(graph.outputs), 5.0)
+
+
+def play_turns(graph: LockstepGraph, bag: EpisodeBag, expected: int, settle_s: float
+               ) -> list[float]:
+    """
+    Publish the bag's turns on bag time, each once the last one's outputs are in.
+
+    After a turn's pose it waits up to ``settle_s`` for ``expected`` messages stamped with the
+    turn's time. Returns each turn's latency, publication to pose, in ms.
+    """
     dialog = graph.publisher('/dialog', 'std_msgs/msg/String')
     graph.spin_until(lambda: dialog.get_subscription_count() > 0, 10.0)
     latencies = []
@@ -181,5 +192,5 @@ def play_episode(graph: LockstepGraph, bag: EpisodeBag) -> list[float]:
             raise RuntimeError(f'{bag.path}: no pose after turn {t + 1}')
         latencies.append((time.perf_counter() - sent) * 1000.0)
         graph.spin_until(lambda: sum(1 for m in graph.recorder.messages if m[1] == ns)
-                         >= len(graph.outputs), 5.0)
+                         >= expected, settle_s)
     return latencies

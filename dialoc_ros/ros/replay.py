@@ -42,13 +42,12 @@ import math
 import os
 from pathlib import Path
 import shutil
-import time
 from typing import Any, Sequence
 
 from dialoc_ros.ros.bags import (
     BagError, EpisodeBag, floor_topic, load_episode_bag, message_class, write_bag)
 from dialoc_ros.ros.lockstep import (
-    IMAGE_OUTPUTS, LockstepGraph, NODE, OUTPUT_TOPICS, play_episode)
+    IMAGE_OUTPUTS, LockstepGraph, NODE, OUTPUT_TOPICS, play_episode, play_turns)
 from dialoc_ros.ros.play import play_realtime
 from dialoc_ros.ros.replay_outputs import write_outputs, write_strip
 from dialoc_ros.ros.replay_results import format_summary, score_turns, summarize, TurnResult
@@ -202,21 +201,7 @@ def play_floor_episode(graph: LockstepGraph, bag: EpisodeBag,
     if not graph.spin_until(lambda: graph.node.maps_received >= maps + sent_maps and
                             graph.node.waypoints_received >= waypoints + sent_waypoints, 30.0):
         raise RuntimeError(f"{bag.path}: the node did not take every floor's map")
-    dialog = graph.publisher('/dialog', 'std_msgs/msg/String')
-    graph.spin_until(lambda: dialog.get_subscription_count() > 0, 10.0)
-    expected = len(graph.outputs) + len(extra)
-    latencies = []
-    for t, (ns, raw) in enumerate(bag.turns):
-        graph.set_clock(ns)
-        poses_before = graph.recorder.poses
-        sent = time.perf_counter()
-        dialog.publish(raw)
-        if not graph.spin_until(lambda: graph.recorder.poses > poses_before, 60.0):
-            raise RuntimeError(f'{bag.path}: no pose after turn {t + 1}')
-        latencies.append((time.perf_counter() - sent) * 1000.0)
-        graph.spin_until(lambda: sum(1 for m in graph.recorder.messages if m[1] == ns)
-                         >= expected, 10.0)
-    return latencies
+    return play_turns(graph, bag, len(graph.outputs) + len(extra), 10.0)
 
 
 def score_floor_turns(bag: EpisodeBag, messages: Sequence[tuple[str, int, bytes]],

@@ -200,49 +200,46 @@ def _band(rng: np.random.Generator, plan: _Plan, x: tuple[float, float],
     Each has a door to ``corridor`` in the wall at ``y_near``; deep ones split into a front
     and a back room.
     """
-    cuts = _cuts(rng, x[0], x[1], width_m)
-    lo, hi = sorted((y_far, y_near))
-    fronts = []
-    for xa, xb in zip(cuts[:-1], cuts[1:]):
-        if hi - lo > 6.0 and rng.random() < split_p:
-            split = (lo + hi) / 2 + float(rng.uniform(-0.1, 0.1)) * (hi - lo)
-            far, near = (Rect(xa, lo, xb, split), Rect(xa, split, xb, hi)) if y_far < y_near \
-                else (Rect(xa, split, xb, hi), Rect(xa, lo, xb, split))
-            back, front = plan.room(far), plan.room(near)
-            plan.connect(rng, back, front)
-        else:
-            front = plan.room(Rect(xa, lo, xb, hi))
-        if corridor is not None:
-            plan.connect(rng, front, corridor, avoid)
-        fronts.append(front)
-    for left, right in zip(fronts[:-1], fronts[1:]):
-        if rng.random() < 0.25:
-            plan.connect(rng, left, right)
-    return fronts
+    return _strip(rng, plan, x, y_far, y_near, corridor, avoid, width_m, split_p,
+                  lambda a, b, lo, hi: Rect(a, lo, b, hi))
 
 
 def _column(rng: np.random.Generator, plan: _Plan, x_far: float, x_near: float,
             y: tuple[float, float], corridor: Room | None, avoid: tuple[Rect, ...],
             split_p: float = 0.45) -> list[Room]:
-    """Rooms stacked between ``x_far`` and ``x_near`` over ``y``, doors at ``x_near``."""
-    cuts = _cuts(rng, y[0], y[1])
-    lo, hi = sorted((x_far, x_near))
+    """Return rooms stacked between ``x_far`` and ``x_near`` over ``y``, doors at ``x_near``."""
+    return _strip(rng, plan, y, x_far, x_near, corridor, avoid, None, split_p,
+                  lambda a, b, lo, hi: Rect(lo, a, hi, b))
+
+
+def _strip(rng: np.random.Generator, plan: _Plan, span: tuple[float, float], far: float,
+           near: float, corridor: Room | None, avoid: tuple[Rect, ...],
+           width_m: float | None, split_p: float,
+           rect: Callable[[float, float, float, float], Rect]) -> list[Room]:
+    """
+    Return the rooms of a band (``_band``) or a column (``_column``).
+
+    ``span`` is cut into rooms along the strip, ``far`` to ``near`` is their depth, and
+    ``rect(a, b, lo, hi)`` makes the rectangle of the cut [a, b] between depths lo and hi.
+    """
+    cuts = _cuts(rng, span[0], span[1], width_m)
+    lo, hi = sorted((far, near))
     fronts = []
-    for ya, yb in zip(cuts[:-1], cuts[1:]):
+    for a, b in zip(cuts[:-1], cuts[1:]):
         if hi - lo > 6.0 and rng.random() < split_p:
             split = (lo + hi) / 2 + float(rng.uniform(-0.1, 0.1)) * (hi - lo)
-            far, near = (Rect(lo, ya, split, yb), Rect(split, ya, hi, yb)) if x_far < x_near \
-                else (Rect(split, ya, hi, yb), Rect(lo, ya, split, yb))
-            back, front = plan.room(far), plan.room(near)
+            back_rect, front_rect = (rect(a, b, lo, split), rect(a, b, split, hi)) \
+                if far < near else (rect(a, b, split, hi), rect(a, b, lo, split))
+            back, front = plan.room(back_rect), plan.room(front_rect)
             plan.connect(rng, back, front)
         else:
-            front = plan.room(Rect(lo, ya, hi, yb))
+            front = plan.room(rect(a, b, lo, hi))
         if corridor is not None:
             plan.connect(rng, front, corridor, avoid)
         fronts.append(front)
-    for up, down in zip(fronts[:-1], fronts[1:]):
+    for first, second in zip(fronts[:-1], fronts[1:]):
         if rng.random() < 0.25:
-            plan.connect(rng, up, down)
+            plan.connect(rng, first, second)
     return fronts
 
 
