@@ -370,28 +370,20 @@ def _school(rng: np.random.Generator, plate: Rect, num_floors: int):
     """Classrooms of one width on both sides of a corridor, deep enough for rows of desks."""
     hh = float(rng.uniform(2.2, 2.8))
     hy0 = plate.y0 + plate.h * float(rng.uniform(0.45, 0.55)) - hh / 2
-    corridor = Rect(plate.x0, hy0, plate.x1, hy0 + hh)
-    width_m = float(rng.uniform(6.0, 8.0))
-    end = 'left' if rng.random() < 0.5 else 'right'
-    stairs = _corridor_stairs(corridor, end) if num_floors > 1 else None
-    avoid = (stairs,) if stairs else ()
-
-    def floor(level: int) -> tuple[_Plan, int]:
-        plan = _Plan(plate)
-        c = plan.room(corridor, CORRIDOR_TYPE)
-        _band(rng, plan, (plate.x0, plate.x1), plate.y0, hy0, c, avoid, width_m, split_p=0.0)
-        _band(rng, plan, (plate.x0, plate.x1), plate.y1, hy0 + hh, c, avoid, width_m,
-              split_p=0.0)
-        return plan, c.index
-    return _levels(num_floors, floor), stairs
+    return _two_sided(rng, plate, num_floors, hh, hy0, float(rng.uniform(6.0, 8.0)))
 
 
 def _ward(rng: np.random.Generator, plate: Rect, num_floors: int):
     """Rooms of one width (the same on both floors) along both sides of a corridor."""
     hh = float(rng.uniform(2.0, 2.6))
     hy0 = plate.y0 + plate.h / 2 - hh / 2
+    return _two_sided(rng, plate, num_floors, hh, hy0, float(rng.uniform(3.2, 3.8)))
+
+
+def _two_sided(rng: np.random.Generator, plate: Rect, num_floors: int, hh: float, hy0: float,
+               width_m: float):
+    """Lay out a corridor ``hh`` wide at ``hy0`` across the plate, rooms ``width_m`` wide."""
     corridor = Rect(plate.x0, hy0, plate.x1, hy0 + hh)
-    width_m = float(rng.uniform(3.2, 3.8))
     end = 'left' if rng.random() < 0.5 else 'right'
     stairs = _corridor_stairs(corridor, end) if num_floors > 1 else None
     avoid = (stairs,) if stairs else ()
