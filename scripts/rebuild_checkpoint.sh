@@ -25,8 +25,10 @@
 #      (600 buildings, 15,000 dialogs; training seed 4, 977 steps, about 40 minutes on 2
 #      threads);
 #   8. the room reader, trained on seed 104's rooms, and that checkpoint fine-tuned one epoch
-#      on seed 104 with the rooms read from the map (model.room_facts, model.room_types), the
-#      result into the package.
+#      on seed 104 with the rooms read from the map (model.room_facts, model.room_types), then
+#      the object reader and two epochs with the rooms' furniture kinds too (stages 6 and 7);
+#   9. that checkpoint one epoch on a mixture of building families, map styles and wrong
+#      answers (seed 105; MX, stage 8), the result into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -121,6 +123,24 @@ furniture_stage runs/PO runs/PT/best.pt 7 5e-4 "$@"
 # And (the thirty-ninth round) that checkpoint one more epoch on the same buildings, another
 # shuffle (training seed 8) at half the rate (983 steps, about 21 minutes on 2 threads).
 furniture_stage runs/PO2 runs/PO/best.pt 8 2.5e-4 "$@"
+# And (the forty-first round, issue 40) that checkpoint one epoch on 4000 dialogs of a mixture:
+# eight building families, five map styles, one wrong answer in a fifth of the dialogs (259
+# steps, about 21 minutes on 2 threads), selected on seed 74's mixed set.
+FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
+[ -f data/train105/summary.json ] || .venv/bin/dialoc synth --out data/train105 --seed 105 \
+  --train-buildings 240 --train-episodes 8000 --val-seen-episodes 100 --val-unseen-buildings 2 \
+  --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10 --families "$FAMILIES" \
+  --map-styles floorplan,occupancy,slam,grey,mono --wrong-answer-share 0.2
+[ -f data/fam74/summary.json ] || .venv/bin/dialoc synth --out data/fam74 --seed 74 \
+  --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
+  --map-styles floorplan,occupancy,slam,mono
+.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train105 --out runs/MX \
+  --set train.init=runs/PO2/best.pt --set model.room_facts=true --set model.room_types=true \
+  --set model.room_objects=true --set train.encoder_lr_scale=0 --set train.epochs=1 \
+  --set train.lr=2.5e-4 --set train.warmup_steps=50 --set train.evidence_weight=1.0 \
+  --set train.paraphrase_p=0 --set train.train_limit=4000 --set train.seed=9 \
+  --set train.select_root=data/fam74 --set train.val_limit=60 --set train.select_decode=acc5 \
+  --set train.threads=2 --set train.map_style=mixed:floorplan,occupancy,slam,grey,mono "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/PO2/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/MX/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
