@@ -401,7 +401,8 @@ def cmd_bag_replay(args: argparse.Namespace) -> int:
     if not args.out:
         raise CliError('lock-step replay needs --out (a folder for results and output bags)')
     payload = replay(bags, args.out, checkpoint=args.checkpoint, map_source=args.map_source,
-                     progress=not args.quiet, images=args.images, decode=args.decode)
+                     progress=not args.quiet, images=args.images, decode=args.decode,
+                     floors=args.floors)
     if payload['summary']['episodes']:
         print(format_summary(payload['summary']))
     print(f'wrote {Path(args.out) / "results.json"}, output bags and strips')
@@ -757,6 +758,10 @@ def add_bag(sub: Subparsers) -> None:
                    help="publish onto the live ROS graph with the bag's timing and /clock "
                    '(for a running robot stack) instead of the in-process lock-step replay')
     p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
+    p.add_argument('--floors', action='store_true',
+                   help="a bag of a building with several floors runs the node on every "
+                   "floor's map (its floors parameter) and scores the floor it picks "
+                   '(docs/ros.md, Floors)')
 
 
 def add_coop(sub: Subparsers) -> None:

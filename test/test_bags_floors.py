@@ -162,3 +162,12 @@ def test_bag_convert_command_writes_every_floor(tiny_synth, tmp_path):
     topics = {m[0] for m in read_bag(bag)}
     assert {'/floors/floor0/map', '/floors/floor1/map', '/floors/floor1/waypoints'} <= topics
     assert not any(t.endswith('/map_image') for t in topics)
+
+
+def test_bag_replay_command_takes_floors(building_bags, tiny_checkpoint, tmp_path, capsys):
+    """Check ``dialoc bag replay --floors`` replays on every floor, as the library does."""
+    assert main(['bag', 'replay', *map(str, building_bags), '--out', str(tmp_path / 'cli'),
+                 '--checkpoint', str(tiny_checkpoint), '--floors', '--quiet']) == 0
+    results = json.loads((tmp_path / 'cli' / 'results.json').read_text())
+    assert results['summary']['floors']['episodes_with_floors'] == 2
+    assert 'results.json' in capsys.readouterr().out
