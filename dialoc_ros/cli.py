@@ -759,8 +759,8 @@ def add_bag(sub: Subparsers) -> None:
                    '(for a running robot stack) instead of the in-process lock-step replay')
     p.add_argument('--rate', type=float, default=1.0, help='speed factor with --realtime')
     p.add_argument('--floors', action='store_true',
-                   help="a bag of a building with several floors runs the node on every "
-                   "floor's map (its floors parameter) and scores the floor it picks "
+                   help='a bag of a building with several floors runs the node on the map of '
+                   'every floor (its floors parameter) and scores the floor it picks '
                    '(docs/ros.md, Floors)')
 
 
