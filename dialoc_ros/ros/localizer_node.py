@@ -424,7 +424,7 @@ class LocalizerNode(LifecycleNode):
         self._questions = DialogQuestions()           # asked and answered in this dialog
         self._suggestion = None
         self._no_question = ''                        # why none is suggested
-        self._overlay_base: tuple = ((), None)
+        self._overlay_bases: dict[str, tuple] = {}     # slot: (map digest and size, image)
         self.get_logger().info(f'loaded {s.checkpoint} ({s.config.model.arch}-'
                                f'{s.config.model.mode}) on {s.device}; decode {s.decode}; '
                                f'text {s.text.precision}')
@@ -757,12 +757,30 @@ class LocalizerNode(LifecycleNode):
         # out (a late subscriber gets them); the two images, volatile and the costliest to
         # build on a large map, only when someone listens.
         header = Header(frame_id=self.map_frame, stamp=self.get_clock().now().to_msg())
-        grid = self.session.map
+        with_covariance = self._publish_belief(header, belief, self.session.map,
+                                               belief.confidence, '', self._map_digest)
+        self._hand_off(belief, with_covariance)
+        # Only for a listener: the first turn on a map reads every bank answer (seconds).
+        if self.pub_question.get_subscription_count():
+            key = (self._map_digest, id(self.session.waypoints_xy))
+            if key != self._chooser_for:        # a new map or new waypoints: read the bank
+                self.chooser.prepare()
+                self._chooser_for = key
+            self._publish_suggestion(belief.probabilities)
+
+    def _publish_belief(self, header: Header, belief, grid: GridMap, confidence: float,
+                        slot: str, digest: str) -> PoseWithCovarianceStamped:
+        """
+        Publish a belief's pose, covariance, confidence, hypotheses and map-sized outputs.
+
+        ``slot`` and ``digest`` name the map the overlay is drawn on (:meth:`_overlay_map`).
+        Returns the pose with covariance, for the AMCL hand-off.
+        """
         self.pub_pose.publish(conversions.pose_stamped(header, belief.pose_xy))
         with_covariance = conversions.pose_with_covariance(header, belief.pose_xy,
                                                            belief.covariance_xy)
         self.pub_pose_cov.publish(with_covariance)
-        self.pub_confidence.publish(Float32(data=float(belief.confidence)))
+        self.pub_confidence.publish(Float32(data=float(confidence)))
         self.pub_hypotheses.publish(conversions.pose_array(header, belief.hypotheses))
         # The map-sized outputs go out as CDR bytes built with one copy of their array.
         self.pub_grid.publish(conversions.serialized(
@@ -771,27 +789,24 @@ class LocalizerNode(LifecycleNode):
             self.pub_heatmap.publish(conversions.serialized(
                 conversions.heatmap_parts(header, belief.heatmap)))
         if self.pub_overlay.get_subscription_count():
-            self.pub_overlay.publish(conversions.serialized(
-                conversions.overlay_parts(header, self._overlay_map(grid), belief.heatmap)))
-        self._hand_off(belief, with_covariance)
-        # Only for a listener: the first turn on a map reads every bank answer (seconds).
-        if self.pub_question.get_subscription_count():
-            key = (self._map_digest, id(self.session.waypoints_xy))
-            if key != self._chooser_for:        # a new map or new waypoints: read the bank
-                self.chooser.prepare()
-                self._chooser_for = key
-            # None asked or answered again; nothing (an empty string) when none would help.
-            self._suggestion, self._no_question = next_question(
-                self.chooser, belief.probabilities, self._questions.done)
-            self.pub_question.publish(String(data='' if self._suggestion is None
-                                             else self._suggestion.wording))
+            self.pub_overlay.publish(conversions.serialized(conversions.overlay_parts(
+                header, self._overlay_map(grid, slot, digest), belief.heatmap)))
+        return with_covariance
 
-    def _overlay_map(self, grid: GridMap) -> np.ndarray:
+    def _publish_suggestion(self, probabilities: np.ndarray) -> None:
+        """Publish ``self.chooser``'s question for the belief; none asked or answered again."""
+        # Nothing (an empty string) when no question would help.
+        self._suggestion, self._no_question = next_question(
+            self.chooser, probabilities, self._questions.done)
+        self.pub_question.publish(String(data='' if self._suggestion is None
+                                         else self._suggestion.wording))
+
+    def _overlay_map(self, grid: GridMap, slot: str, digest: str) -> np.ndarray:
         """Return the map image the overlay is drawn on, scaled once per map and size."""
-        key = (self._map_digest, self.get_parameter('overlay_max_side').value)
-        if self._overlay_base[0] != key:
-            self._overlay_base = (key, conversions.display_rgb(grid.rgb, key[1]))
-        return self._overlay_base[1]
+        key = (digest, self.get_parameter('overlay_max_side').value)
+        if self._overlay_bases.get(slot, ((),))[0] != key:     # slot: '' or a floor's name
+            self._overlay_bases[slot] = (key, conversions.display_rgb(grid.rgb, key[1]))
+        return self._overlay_bases[slot][1]
 
     def _hand_off(self, belief, msg: PoseWithCovarianceStamped) -> None:
         """Give AMCL the pose once confident, and again when it has moved ``min_move``."""
@@ -859,7 +874,6 @@ class LocalizerNode(LifecycleNode):
         self._floor_digest = dict.fromkeys(specs, '')
         self._floor_frames: dict[str, tuple[str, str]] = {}    # (outputs', map header's)
         self._floor_waypoints: dict[str, PoseArray] = {}
-        self._floor_overlay: dict[str, tuple] = {}
         self._floor_choosers: dict[str, tuple] = {}
         add, pub = self._entities.append, self.create_publisher
         self.pub_floor = pub(String, '~/floor', output_qos())
@@ -986,25 +1000,10 @@ class LocalizerNode(LifecycleNode):
         headers = {n: Header(frame_id=self._floor_frames[n][0], stamp=stamp)
                    for n in self.floors.names}
         name, picked = building.floor, building.picked
-        header, grid = headers[name], self.floors[name].map
         self.pub_floor.publish(String(data=name))
-        self.pub_pose.publish(conversions.pose_stamped(header, picked.pose_xy))
-        with_covariance = conversions.pose_with_covariance(header, picked.pose_xy,
-                                                           picked.covariance_xy)
-        self.pub_pose_cov.publish(with_covariance)
-        self.pub_confidence.publish(Float32(data=float(building.confidence)))
-        self.pub_hypotheses.publish(conversions.pose_array(header, picked.hypotheses))
-        self.pub_grid.publish(conversions.serialized(
-            conversions.belief_grid_parts(header, picked.heatmap, grid)))
-        if self.pub_heatmap.get_subscription_count():
-            self.pub_heatmap.publish(conversions.serialized(
-                conversions.heatmap_parts(header, picked.heatmap)))
-        if self.pub_overlay.get_subscription_count():
-            key = (self._floor_digest[name], self.get_parameter('overlay_max_side').value)
-            if self._floor_overlay.get(name, ((),))[0] != key:
-                self._floor_overlay[name] = (key, conversions.display_rgb(grid.rgb, key[1]))
-            self.pub_overlay.publish(conversions.serialized(conversions.overlay_parts(
-                header, self._floor_overlay[name][1], picked.heatmap)))
+        with_covariance = self._publish_belief(headers[name], picked, self.floors[name].map,
+                                               building.confidence, name,
+                                               self._floor_digest[name])
         top = max(building.shares.values())
         for floor, belief in building.beliefs.items():
             pubs, scale = self.floor_pubs[floor], building.shares[floor] / top
@@ -1025,10 +1024,7 @@ class LocalizerNode(LifecycleNode):
                 chooser.prepare()
                 self._floor_choosers[name] = (key, chooser)
             self.chooser = self._floor_choosers[name][1]
-            self._suggestion, self._no_question = next_question(
-                self.chooser, picked.probabilities, self._questions.done)
-            self.pub_question.publish(String(data='' if self._suggestion is None
-                                             else self._suggestion.wording))
+            self._publish_suggestion(picked.probabilities)
 
     def _hand_off_floor(self, building: BuildingBelief, msg: PoseWithCovarianceStamped) -> None:
         """Hand the pose to AMCL only while the belief picks the floor AMCL runs on."""
