@@ -19,7 +19,7 @@ import json
 import math
 
 from dialoc_ros.data.floors import (
-    floor_log_likelihood, floor_mentions, FloorMass, log_marginal, observer_text,
+    floor_log_likelihood, floor_mentions, FloorMass, observer_text,
     RULED_OUT_LIKELIHOOD)
 import numpy as np
 import pytest
@@ -80,6 +80,13 @@ def test_floor_mass_sums_evidence_and_words():
         mass.add_turn([0.0])
     with pytest.raises(ValueError, match='repeat'):
         FloorMass([0, 0])
+
+
+def log_marginal(belief_log: np.ndarray, evidence_log: np.ndarray) -> float:
+    """Return log Z = logsumexp(B_t) - logsumexp(B_t - E_t) in numpy, the reference."""
+    b = np.asarray(belief_log, dtype=np.float64).ravel()
+    prior = b - np.asarray(evidence_log, dtype=np.float64).ravel()
+    return float(np.logaddexp.reduce(b) - np.logaddexp.reduce(prior))
 
 
 def test_static_filter_marginals_sum_to_the_dialogs_marginal_likelihood():

@@ -23,8 +23,9 @@ mean evidence of each floor). Each floor's log mass is the sum of its turns' log
 likelihood of the floor words the turn has (:func:`floor_log_likelihood`), and the belief over
 (floor, cell) is softmax over floors of the log mass times each floor's own normalised belief.
 The per-floor belief alone cannot carry this: the motion step re-centres it every turn, which
-drops its level. This module holds the arithmetic and the words (no torch); the model layer
-computes log Z, the localizer and evaluation apply it.
+drops its level. This module holds the floors' mass and the words (no torch); the model layer
+computes log Z (:func:`dialoc_ros.model.floors.turn_log_evidence`), the localizer and
+evaluation apply it.
 
 Floors are named by their level: 0 is the ground floor, 1 the one above it, -1 a basement.
 """
@@ -180,20 +181,3 @@ class FloorMass:
     def picked(self) -> int:
         """Index (into ``levels``) of the most probable floor; ties go to the lower index."""
         return int(np.argmax(self.log_mass))
-
-
-def log_marginal(belief_log: np.ndarray, evidence_log: np.ndarray) -> float:
-    """
-    Return a turn's log marginal likelihood of one floor from its filter's B_t and E_t.
-
-    Arrays of any shape. ``logsumexp(B_t) - logsumexp(B_t - E_t)``: the predicted belief
-    (B_t - E_t, the motion step's output) normalised, times the evidence, summed over cells.
-    """
-    b = np.asarray(belief_log, dtype=np.float64).ravel()
-    prior = b - np.asarray(evidence_log, dtype=np.float64).ravel()
-    return _logsumexp(b) - _logsumexp(prior)
-
-
-def _logsumexp(x: np.ndarray) -> float:
-    top = float(x.max())
-    return top + math.log(float(np.exp(x - top).sum()))

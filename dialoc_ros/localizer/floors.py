@@ -34,6 +34,7 @@ from typing import Sequence
 from dialoc_ros.data.floors import FloorMass
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.localizer.session import Belief, LocalizerSession
+from dialoc_ros.model.floors import turn_log_evidence
 import numpy as np
 import torch
 
@@ -161,11 +162,10 @@ class MultiFloorSession:
         """Return the turn's log marginal likelihood of ``floor`` (data.floors: the choice)."""
         session = self.sessions[floor]
         model = session.model
-        logits = model.heatmap(session.state)[0].float().flatten()
-        level = float(logits.logsumexp(0))
-        if model.evidence is not None:        # Bayes filter: log Z = lse(B_t) - lse(B_t - E_t)
-            prior = logits - model.evidence[0].float().flatten()
-            return level - float(prior.logsumexp(0))
+        evidence = None if model.evidence is None else model.evidence[None]
+        value = float(turn_log_evidence(model.heatmap(session.state)[None], evidence)[0, 0])
+        if evidence is not None:              # Bayes filter: the turn's log Z itself
+            return value
         before = self._level.get(floor, 0.0)  # other models: the heatmap's level is the mass
-        self._level[floor] = level
-        return level - before
+        self._level[floor] = value
+        return value - before
