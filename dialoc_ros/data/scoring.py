@@ -161,15 +161,11 @@ class BeliefDecoder:
         Return the floor's node indices and each one's score under the rule, higher better.
 
         ``acc5``: the belief mass within 5 m; ``le`` and ``capped``: minus the expected
-        (capped) distance in metres; ``argmax``: the heatmap at the node, peak 1.
+        (capped) distance in metres. ``argmax`` has no score per node: it snaps the heatmap's
+        maximum (:func:`snap_heatmap`).
         """
         if self.rule == 'argmax':
-            candidates = scored_nodes_on(nodes, floor)
-            up = upsample_heatmap(heatmap, self.shape)
-            px = np.clip(nodes.pixels_xy[candidates].round().astype(int), 0,
-                         [self.shape[1] - 1, self.shape[0] - 1])
-            top = float(up.max())
-            return candidates, up[px[:, 1], px[:, 0]] / (top if top > 0 else 1.0)
+            raise ValueError('the argmax decode snaps the maximum; it scores no nodes')
         candidates, mass = self.node_belief(nodes, floor, heatmap)
         geo = nodes.geodesic_m[np.ix_(candidates, candidates)]
         if self.rule == 'acc5':
