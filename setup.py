@@ -24,6 +24,7 @@ setup(
     packages=find_packages(include=[PACKAGE, f'{PACKAGE}.*']),
     # The bundled DiaLoc-e checkpoint (scripts/rebuild_checkpoint.sh makes it again).
     package_data={PACKAGE: ['checkpoints/*.pt', 'data/handwritten/*', 'data/handwritten/seed70/*',
+                            'data/phrasebanks/*.json',
                             'ros/fastdds_profile.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),

@@ -569,7 +569,8 @@ def word_turn(rng: np.random.Generator, turn: Turn, first: bool,
 
 
 def word_plan(rng: np.random.Generator, plan: EpisodePlan, paraphrase_of: list[bool] | None = None,
-              said: EpisodePlan | None = None) -> tuple[list[str], list[bool]]:
+              said: EpisodePlan | None = None, say=None,
+              closings: tuple[str, ...] = CLOSING) -> tuple[list[str], list[bool]]:
     """
     Word a plan as a dialogArray; also return the register (written or not) per turn.
 
@@ -577,17 +578,20 @@ def word_plan(rng: np.random.Generator, plan: EpisodePlan, paraphrase_of: list[b
     register, so the paraphrase says the same facts in different words. Given ``said`` (the
     plan with a wrong fact, ``wrong.said_plan``), a turn that differs is answered with its
     facts, worded from a copy of the random state, and the rest of the dialog stays the same.
+    ``say(rng, turn, first, written)`` words a turn (default :func:`word_turn`; a phrase bank's
+    is ``banks.say_turn``), ``closings`` the Locator's last messages.
     """
+    say = say or word_turn
     registers = [not r for r in paraphrase_of] if paraphrase_of is not None else \
         [bool(rng.random() < 0.25) for _ in plan.turns]
     messages: list[str] = []
     for t, (turn, written) in enumerate(zip(plan.turns, registers)):
         if said is not None and said.turns[t] is not turn:
             twin = copy.deepcopy(rng)
-            question, _ = word_turn(rng, turn, t == 0, written)
-            messages.extend((question, word_turn(twin, said.turns[t], t == 0, written)[1]))
+            question, _ = say(rng, turn, t == 0, written)
+            messages.extend((question, say(twin, said.turns[t], t == 0, written)[1]))
             continue
-        messages.extend(word_turn(rng, turn, t == 0, written))
+        messages.extend(say(rng, turn, t == 0, written))
     if plan.closing:
-        messages.append(_c(rng, CLOSING))
+        messages.append(_c(rng, closings))
     return messages, registers

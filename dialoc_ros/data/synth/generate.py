@@ -30,8 +30,9 @@ import time
 from typing import Any, Iterator, Sequence
 
 from dialoc_ros.data.facts import FACTS_DIR, FACTS_FORMAT
+from dialoc_ros.data.synth.banks import load_bank, say_turn, TEMPLATE, wording_names
 from dialoc_ros.data.synth.buildings import Building, scan_name
-from dialoc_ros.data.synth.dialogs import EpisodePlan, plan_episode, Scene, word_plan
+from dialoc_ros.data.synth.dialogs import CLOSING, EpisodePlan, plan_episode, Scene, word_plan
 from dialoc_ros.data.synth.families import (
     check_families, DEFAULT_FAMILY, family_of, make_family_building)
 from dialoc_ros.data.synth.graph import build_graph, FLOOR_HEIGHT_M
@@ -45,6 +46,7 @@ from tqdm import tqdm
 CAMERA_HEIGHT_M = 1.5
 _SPLIT_CODES = {'train': 1, 'valSeen': 2, 'valUnseen': 3, 'test': 4}
 _WRONG_STREAM = 40             # (seed, 40 + split code, k): the wrong answers' own draws
+_WORDING_STREAM = 50           # (seed, 50 + split code, k): which wording an episode gets
 
 
 @dataclass
@@ -65,13 +67,21 @@ class SynthConfig:
     # The building families (data.synth.families), in turn within each split; the default
     # writes the benchmark as before families existed.
     families: tuple[str, ...] = (DEFAULT_FAMILY,)
+    # The wordings (data.synth.banks: 'template', the generator's own, and phrase banks), one
+    # per episode drawn from its own stream, and the share of turns said in a way of speaking
+    # (rambling, terse, typos, another order). The defaults word the benchmark as before; the
+    # same seed plans the same episodes whatever the wording.
+    wording: tuple[str, ...] = (TEMPLATE,)
+    speech_share: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name == 'families':
                 self.families = check_families(value)
-            elif f.name in ('two_floor_share', 'wrong_answer_share'):
+            elif f.name == 'wording':
+                self.wording = wording_names(','.join(value))
+            elif f.name in ('two_floor_share', 'wrong_answer_share', 'speech_share'):
                 if not 0.0 <= value <= 1.0:
                     raise ValueError(f'{f.name} must be in [0, 1], got {value}')
             elif value < 1:
@@ -320,9 +330,10 @@ def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
                     wrong = choose_wrong(draw, sb.scene, plan)
                     said = said_plan(plan, wrong) if wrong is not None else None
                     stats[split].wrong_answers += wrong is not None
-            dialog, registers = word_plan(rng, plan, said=said)
+            say, closings = _wording(config, _rng(seed, _WORDING_STREAM + _SPLIT_CODES[split], k))
+            dialog, registers = word_plan(rng, plan, said=said, say=say, closings=closings)
             para, _ = word_plan(_rng(seed, 10 + _SPLIT_CODES[split], k), plan, registers,
-                                said=said)
+                                said=said, say=say, closings=closings)
             socket_id = rng.bytes(8).hex()
             record = episode_record(sb, plan, dialog, str(next_id), socket_id, split != 'test')
             next_id += 1
@@ -344,7 +355,9 @@ def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
     summary = {
         'seed': seed, 'config': {k: v for k, v in asdict(config).items()
                                  if (k != 'wrong_answer_share' or v) and   # clean: as before
-                                 (k != 'families' or v != (DEFAULT_FAMILY,))},
+                                 (k != 'families' or v != (DEFAULT_FAMILY,)) and
+                                 (k != 'wording' or v != (TEMPLATE,)) and
+                                 (k != 'speech_share' or v)},
         'buildings': {'train': [sb.building.scan for sb in train_b],
                       'valUnseen': [sb.building.scan for sb in unseen_b],
                       'test': [sb.building.scan for sb in test_b]},
@@ -356,6 +369,18 @@ def generate(out: Path | str, seed: int = 0, config: SynthConfig | None = None,
     _write_json(root / 'summary.json', summary, indent=1)
     summary['seconds'] = round(time.perf_counter() - started, 1)
     return summary
+
+
+def _wording(config: SynthConfig, draw: np.random.Generator):
+    """Return (say, closings) for one episode: its wording drawn from ``config.wording``."""
+    if config.wording == (TEMPLATE,) and not config.speech_share:
+        return None, CLOSING                               # as before banks existed
+    name = config.wording[int(draw.integers(len(config.wording)))]
+    bank = None if name == TEMPLATE else load_bank(name)
+
+    def say(rng, turn, first, written):
+        return say_turn(rng, bank, config.speech_share, turn, first, written)
+    return say, CLOSING if bank is None else bank.questions['closing']
 
 
 def format_summary(summary: dict[str, Any]) -> str:
