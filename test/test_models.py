@@ -394,3 +394,36 @@ def test_config_overrides_and_presets():
     assert paper.model.vit == 'vit_base_patch16_224' and paper.model.fusion_depth == 3
     assert paper.train.batch_size == 16 and paper.train.epochs == 30 and paper.train.lr == 2e-5
     assert preset('tiny-cpu').train.map_style == 'mixed'
+
+
+@pytest.mark.parametrize('stem', ['patch', 'conv', 'detail'])
+def test_own_vit_is_timms(stem):
+    """Check dialoc's ViT has timm's parameter names and gives timm's tokens, every stem."""
+    import timm
+
+    from dialoc_ros.model.dialoc import conv_stem, DetailStem
+    from dialoc_ros.model.vit import VisionTransformer
+
+    torch.manual_seed(0)
+    theirs = timm.create_model('vit_tiny_patch16_224', pretrained=False, num_classes=0,
+                               img_size=(64, 96), depth=2)
+    ours = VisionTransformer('vit_tiny_patch16_224', (64, 96), 2)
+    size = (64, 96)
+    for vit in (theirs, ours):
+        if stem == 'conv':
+            vit.patch_embed.proj = conv_stem(192)
+        elif stem == 'detail':
+            vit.patch_embed.proj = DetailStem(conv_stem(192))
+            vit.patch_embed.strict_img_size = False
+            size = (128, 192)
+    assert list(ours.state_dict()) == list(theirs.state_dict())
+    ours.load_state_dict(theirs.state_dict())
+    maps = torch.randn(2, 3, *size)
+    with torch.no_grad():
+        assert torch.allclose(ours.eval().forward_features(maps),
+                              theirs.eval().forward_features(maps), atol=1e-6)
+    assert ours.patch_embed.grid_size == theirs.patch_embed.grid_size == (4, 6)
+    assert ours.num_prefix_tokens == theirs.num_prefix_tokens and ours.embed_dim == 192
+    if stem == 'patch':
+        with pytest.raises(ValueError, match='input 64 x 64, the model takes 64 x 96'):
+            ours.forward_features(torch.randn(1, 3, 64, 64))

@@ -198,3 +198,40 @@ def test_node_parameter_picks_the_precision(tiny_checkpoint):
         assert str(error.value) == "text_precision: 'fp16' is not one of fp32, int8"
     finally:
         context.try_shutdown()
+
+
+def test_int8_pass_is_built_without_transformers(text_encoder, int8_encoder):
+    """Check the int8 pass read from the weights file is the one made from transformers' model."""
+    import torch
+
+    from dialoc_ros.model.text import _LeanBert, CALIBRATION_TURNS
+
+    assert int8_encoder.model is None and int8_encoder.dim == 384
+    assert (int8_encoder.layers, int8_encoder.full_layers) == (6, 6)
+    reference = _LeanBert.of(text_encoder.model)        # from the fp32 BertModel
+    reference.quantise([text_encoder.tokenizer([t], return_tensors='pt')['input_ids']
+                        for t in CALIBRATION_TURNS])
+    for text in TURNS + ['Observer: ' + 'word ' * 300, 'Café NAÏVE, über-tidy; room #3!']:
+        ids = text_encoder.tokenizer([text], truncation=True, max_length=60,
+                                     return_tensors='pt')['input_ids']
+        own = int8_encoder.tokenizer([text], truncation=True, max_length=60,
+                                     return_tensors='pt')['input_ids']
+        assert torch.equal(own, ids), text                # the same tokens, truncation too
+        assert int8_encoder.count_tokens(text) == text_encoder.count_tokens(text)
+        assert torch.equal(int8_encoder([text], 60)[0], reference(ids)), text
+
+
+def test_the_node_session_imports_neither_transformers_nor_timm(tiny_checkpoint):
+    """Check a session (the node's, int8) loads without transformers, timm or torchvision."""
+    import subprocess
+    import sys
+
+    code = ('import sys\n'
+            'from dialoc_ros.localizer.session import LocalizerSession\n'
+            f'LocalizerSession({str(tiny_checkpoint)!r}, text_precision="int8")\n'
+            'print(sorted(m for m in ("transformers", "timm", "torchvision") '
+            'if m in sys.modules))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == '[]'

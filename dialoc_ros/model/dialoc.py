@@ -59,14 +59,25 @@ import torch.nn.functional as F
 
 
 def build_vit(config: ModelConfig) -> nn.Module:
-    """Create the timm ViT map encoder, loading local weights when ``vit_weights`` is set."""
-    import timm
+    """
+    Create the ViT map encoder, loading local weights when ``vit_weights`` is set.
 
-    kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.token_hw,
-              'drop_path_rate': config.vit_drop_path}
-    if config.vit_depth:
-        kwargs['depth'] = config.vit_depth
-    vit = timm.create_model(config.vit, **kwargs)
+    The variants of :data:`dialoc_ros.model.vit.VARIANTS` are built without timm (the same
+    network and names); any other timm name, or original .npz weights, through timm.
+    """
+    from dialoc_ros.model.vit import VARIANTS, VisionTransformer
+
+    if config.vit in VARIANTS and not config.vit_weights.endswith('.npz'):
+        vit = VisionTransformer(config.vit, config.token_hw, config.vit_depth,
+                                config.vit_drop_path)
+    else:
+        import timm
+
+        kwargs = {'pretrained': False, 'num_classes': 0, 'img_size': config.token_hw,
+                  'drop_path_rate': config.vit_drop_path}
+        if config.vit_depth:
+            kwargs['depth'] = config.vit_depth
+        vit = timm.create_model(config.vit, **kwargs)
     if config.vit_stem == 'conv' and config.map_detail == 2:
         vit.patch_embed.proj = DetailStem(conv_stem(vit.embed_dim))
         vit.patch_embed.strict_img_size = False       # it takes twice the patches' input

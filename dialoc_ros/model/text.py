@@ -151,30 +151,42 @@ class TextEncoder(nn.Module):
                  precision: str = 'fp32'):
         super().__init__()
         check_text_precision(precision)
-        os.environ.setdefault('HF_HUB_OFFLINE', '1')
-        os.environ.setdefault('TRANSFORMERS_OFFLINE', '1')
-        from transformers import AutoModel, AutoTokenizer
-        from transformers.utils import logging as hf_logging
-
-        hf_logging.set_verbosity_error()
-        hf_logging.disable_progress_bar()
         self.path = resolve_text_encoder(name)
-        self.tokenizer = AutoTokenizer.from_pretrained(str(self.path))
-        self.model = AutoModel.from_pretrained(str(self.path)).eval().to(device)
-        self.full_layers = int(getattr(self.model.config, 'num_hidden_layers', 0))
-        self.layers = keep_first_layers(self.model, layers, name)
-        for p in self.model.parameters():
-            p.requires_grad_(False)
-        self.dim = int(self.model.config.hidden_size)
         self.precision = precision if torch.device(device).type == 'cpu' else 'fp32'
-        self._lean = _LeanBert.of(self.model)
+        lean_only = self.precision == 'int8' and _LeanBert.describes(self.path)
+        if lean_only:
+            # int8 on the CPU, a plain BERT: the lean pass is all that runs, so it is built
+            # from the weights file itself and the tokenizer from tokenizer.json; neither
+            # transformers' model nor its fp32 copy of the weights is ever made (hundreds of
+            # MB of the node's memory and a second of its start-up).
+            self.tokenizer = _FastTokenizer(self.path)
+            self.model = None
+            self._lean = _LeanBert.from_folder(self.path)
+            self.full_layers = self._lean.count
+            self.layers = self._lean.keep(layers, name)
+            self.dim = self._lean.dim
+        else:
+            os.environ.setdefault('HF_HUB_OFFLINE', '1')
+            os.environ.setdefault('TRANSFORMERS_OFFLINE', '1')
+            from transformers import AutoModel, AutoTokenizer
+            from transformers.utils import logging as hf_logging
+
+            hf_logging.set_verbosity_error()
+            hf_logging.disable_progress_bar()
+            self.tokenizer = AutoTokenizer.from_pretrained(str(self.path))
+            self.model = AutoModel.from_pretrained(str(self.path)).eval().to(device)
+            self.full_layers = int(getattr(self.model.config, 'num_hidden_layers', 0))
+            self.layers = keep_first_layers(self.model, layers, name)
+            for p in self.model.parameters():
+                p.requires_grad_(False)
+            self.dim = int(self.model.config.hidden_size)
+            self._lean = _LeanBert.of(self.model)
         if self.precision == 'int8':
             if self._lean is not None:
                 self._lean.quantise([self.tokenizer([t], return_tensors='pt')['input_ids']
                                      for t in CALIBRATION_TURNS])
-            # A plain BERT: its own projections the lean pass quantised (their fp32 weights
-            # freed; the model runs only as the lean pass then). Another model: every Linear.
-            self.model = _quantised(self.model, None if self._lean is None else _LEAN_INT8)
+            else:       # another model than a plain BERT: every Linear, transformers' pass
+                self.model = _quantised(self.model)
 
     @classmethod
     def shared(cls, name: str = '', device: str | torch.device = 'cpu', layers: int = 0,
@@ -217,7 +229,7 @@ class TextEncoder(nn.Module):
 
     @property
     def device(self) -> torch.device:
-        return next(self.model.parameters()).device
+        return torch.device('cpu') if self.model is None else next(self.model.parameters()).device
 
     @torch.no_grad()
     def forward(self, texts: Sequence[str], max_tokens: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -227,7 +239,8 @@ class TextEncoder(nn.Module):
             return features.to(self.device), mask.to(self.device)
         batch = self.tokenizer(list(texts), padding=True, truncation=True,
                                max_length=max_tokens, return_tensors='pt').to(self.device)
-        if len(texts) == 1 and self._lean is not None and not self.model.training:
+        if len(texts) == 1 and self._lean is not None and \
+                (self.model is None or not self.model.training):
             # One turn, as the node and a session encode them: nothing is padded, and the
             # same arithmetic without transformers' per-layer bookkeeping takes 2/3 the time.
             return self._lean(batch['input_ids']), batch['attention_mask'].bool()
@@ -266,46 +279,115 @@ class _LeanBert:
     A BERT encoder's forward pass over one unpadded sequence, on the model's own weights.
 
     It is transformers' BertModel arithmetic (post-norm layers, exact GELU, absolute positions,
-    token type 0) with the query, key and value projections fused into one matrix product;
-    :meth:`of` returns None for any model it does not describe, which then runs as it is.
+    token type 0) with the query, key and value projections fused into one matrix product.
+    :meth:`of` makes it from a BertModel (None for any model it does not describe, which then
+    runs as it is), :meth:`from_folder` from the folder's safetensors file without transformers.
     :meth:`quantise` makes the fused query/key/value, attention output and intermediate
     projections int8 dynamic linears (:func:`_int8_linears`); the output one stays fp32.
     """
 
-    def __init__(self, model):
-        self.model = model
-        config = model.config
-        self.heads = int(config.num_attention_heads)
-        self.dim = int(config.hidden_size)
-        self.eps = float(config.layer_norm_eps)
+    def __init__(self, weights, heads: int, dim: int, eps: float):
+        def w(key: str) -> torch.Tensor:
+            return weights[key]
+
+        self.heads, self.dim, self.eps = heads, dim, eps
+        self.embeddings = (w('embeddings.word_embeddings.weight'),
+                           w('embeddings.position_embeddings.weight'),
+                           w('embeddings.token_type_embeddings.weight')[0],
+                           w('embeddings.LayerNorm.weight'), w('embeddings.LayerNorm.bias'))
+        self.count = len({k.split('.')[2] for k in weights.keys()
+                          if k.startswith('encoder.layer.')})
         # Per layer: the fused query/key/value, attention output, intermediate and output
         # projections, each as (weight transposed to [in, out] and made contiguous, bias).
         # addmm on a contiguous [in, out] matrix takes about half the time of F.linear on the
         # stored [out, in] one for a single short sequence (a different BLAS path, same sums).
-        self.layers = []
-        for layer in model.encoder.layer:
-            a = layer.attention.self
-            qkv = (torch.cat([a.query.weight, a.key.weight, a.value.weight]),
-                   torch.cat([a.query.bias, a.key.bias, a.value.bias]))
-            self.layers.append(tuple(
-                (w.t().contiguous(), b) for w, b in (
-                    qkv,
-                    (layer.attention.output.dense.weight, layer.attention.output.dense.bias),
-                    (layer.intermediate.dense.weight, layer.intermediate.dense.bias),
-                    (layer.output.dense.weight, layer.output.dense.bias))))
+        # And the two LayerNorms' (weight, bias).
+        self.layers, self.norms = [], []
+        for i in range(self.count):
+            q = f'encoder.layer.{i}.'
+            qkv = (torch.cat([w(q + f'attention.self.{x}.weight') for x in ('query', 'key',
+                                                                            'value')]),
+                   torch.cat([w(q + f'attention.self.{x}.bias') for x in ('query', 'key',
+                                                                          'value')]))
+            self.layers.append(tuple((m.t().contiguous(), bias) for m, bias in (
+                qkv,
+                (w(q + 'attention.output.dense.weight'), w(q + 'attention.output.dense.bias')),
+                (w(q + 'intermediate.dense.weight'), w(q + 'intermediate.dense.bias')),
+                (w(q + 'output.dense.weight'), w(q + 'output.dense.bias')))))
+            self.norms.append(((w(q + 'attention.output.LayerNorm.weight'),
+                                w(q + 'attention.output.LayerNorm.bias')),
+                               (w(q + 'output.LayerNorm.weight'), w(q + 'output.LayerNorm.bias'))))
         # Per layer, once quantised: (1 / smoothing of the query/key/value input, 1 /
         # smoothing of the intermediate input, the three int8 linears).
         self.int8: list[tuple] | None = None
 
+    @staticmethod
+    def _plain(config) -> bool:
+        get = config.get if isinstance(config, dict) else \
+            (lambda key, default=None: getattr(config, key, default))
+        return get('model_type') == 'bert' and get('hidden_act') == 'gelu' and \
+            get('position_embedding_type', 'absolute') == 'absolute' and \
+            not get('is_decoder', False)
+
+    @classmethod
+    def describes(cls, path: Path) -> bool:
+        """Whether the folder holds a plain BERT in one safetensors file, with tokenizer.json."""
+        import json
+
+        try:
+            config = json.loads((path / 'config.json').read_text())
+        except (OSError, ValueError):
+            return False
+        return cls._plain(config) and 'BertModel' in config.get('architectures', ['BertModel']) \
+            and (path / 'model.safetensors').is_file() and (path / 'tokenizer.json').is_file()
+
+    @classmethod
+    def from_folder(cls, path: Path) -> '_LeanBert':
+        """
+        Make the pass from ``path``'s config.json and model.safetensors.
+
+        The file is memory-mapped: the pass keeps its own copies of every weight but the word
+        embeddings, which it reads from a fresh mapping of the file, so only the rows that
+        turns look up are ever resident (most of the vocabulary's 45 MB never is).
+        """
+        import json
+
+        from safetensors import safe_open
+
+        config = json.loads((path / 'config.json').read_text())
+        file = str(path / 'model.safetensors')
+        with safe_open(file, 'pt') as f:
+            keys = list(f.keys())
+            prefix = 'bert.' if 'bert.embeddings.word_embeddings.weight' in keys else ''
+            weights = {k[len(prefix):]: f.get_tensor(k) for k in keys if k.startswith(prefix)}
+        lean = cls(weights, int(config['num_attention_heads']), int(config['hidden_size']),
+                   float(config.get('layer_norm_eps', 1e-12)))
+        del weights
+        lean.embeddings = (None,) + tuple(t.clone() for t in lean.embeddings[1:])
+        lean.layers = [tuple((w, b.clone()) for w, b in layer) for layer in lean.layers]
+        lean.norms = [tuple((w.clone(), b.clone()) for w, b in pair) for pair in lean.norms]
+        with safe_open(file, 'pt') as f:          # the first mapping is gone with ``weights``
+            word = f.get_tensor(prefix + 'embeddings.word_embeddings.weight')
+        lean.embeddings = (word,) + lean.embeddings[1:]
+        return lean
+
     @classmethod
     def of(cls, model) -> '_LeanBert | None':
         """Return the lean pass for a plain BertModel, else None."""
-        config = model.config
-        if type(model).__name__ != 'BertModel' or config.model_type != 'bert' or \
-                getattr(config, 'position_embedding_type', 'absolute') != 'absolute' or \
-                config.hidden_act != 'gelu' or getattr(config, 'is_decoder', False):
+        if type(model).__name__ != 'BertModel' or not cls._plain(model.config):
             return None
-        return cls(model)
+        config = model.config
+        return cls(dict(model.state_dict()), int(config.num_attention_heads),
+                   int(config.hidden_size), float(config.layer_norm_eps))
+
+    def keep(self, layers: int, name: str = '') -> int:
+        """Keep the first ``layers`` layers (0: all), as :func:`keep_first_layers` does."""
+        if not 0 <= layers <= self.count:
+            raise ValueError(f'model.text_layers={layers}: the text encoder '
+                             f'{name or "all-MiniLM-L6-v2"} has {self.count} layers (0 keeps all)')
+        if layers:
+            self.layers, self.norms = self.layers[:layers], self.norms[:layers]
+        return len(self.layers)
 
     @torch.no_grad()
     def quantise(self, calibration: Sequence[torch.Tensor], alpha: float = SMOOTHING) -> None:
@@ -342,28 +424,70 @@ class _LeanBert:
         """
         import torch.nn.functional as F
 
-        e, n, d = self.model.embeddings, ids.shape[1], self.dim
-        x = e.word_embeddings(ids[0]) + e.position_embeddings.weight[:n] + \
-            e.token_type_embeddings.weight[0]
-        x = F.layer_norm(x, (d,), e.LayerNorm.weight, e.LayerNorm.bias, self.eps)
+        (word, position, type0, ln_w, ln_b), n, d = self.embeddings, ids.shape[1], self.dim
+        x = F.embedding(ids[0], word) + position[:n] + type0
+        x = F.layer_norm(x, (d,), ln_w, ln_b, self.eps)
         int8 = self.int8 or [None] * len(self.layers)
-        for i, (layer, (qkv, attn_out, inter, out), q8) in enumerate(zip(
-                self.model.encoder.layer, self.layers, int8)):
+        for i, ((qkv, attn_out, inter, out), (norm1, norm2), q8) in enumerate(zip(
+                self.layers, self.norms, int8)):
             if peaks is not None:
                 peaks[i][0] = torch.maximum(peaks[i][0], x.abs().amax(0))
             y = torch.addmm(qkv[1], x, qkv[0]) if q8 is None else q8[2](x * q8[0])
             q, k, v = y.view(n, 3, self.heads, d // self.heads).permute(1, 2, 0, 3)
             a = F.scaled_dot_product_attention(q, k, v).transpose(0, 1).reshape(n, d)
             a = torch.addmm(attn_out[1], a, attn_out[0]) if q8 is None else q8[3](a)
-            x = F.layer_norm(a + x, (d,), layer.attention.output.LayerNorm.weight,
-                             layer.attention.output.LayerNorm.bias, self.eps)
+            x = F.layer_norm(a + x, (d,), norm1[0], norm1[1], self.eps)
             if peaks is not None:
                 peaks[i][1] = torch.maximum(peaks[i][1], x.abs().amax(0))
             y = torch.addmm(inter[1], x, inter[0]) if q8 is None else q8[4](x * q8[1])
             h = torch.addmm(out[1], F.gelu(y), out[0])
-            x = F.layer_norm(h + x, (d,), layer.output.LayerNorm.weight,
-                             layer.output.LayerNorm.bias, self.eps)
+            x = F.layer_norm(h + x, (d,), norm2[0], norm2[1], self.eps)
         return x.unsqueeze(0)
+
+
+class _Batch(dict):
+    """Token ids and mask as transformers' BatchEncoding gives them (``.to(device)`` too)."""
+
+    def to(self, device) -> '_Batch':
+        return _Batch({k: v.to(device) for k, v in self.items()})
+
+
+class _FastTokenizer:
+    """
+    The folder's tokenizer.json through the tokenizers library, called as transformers' is.
+
+    It is the tokenizer transformers' fast BERT tokenizer runs (the test checks the ids are
+    equal); truncation keeps the first ``max_length - 1`` tokens and the closing [SEP], as
+    transformers does for one sequence.
+    """
+
+    def __init__(self, path: Path):
+        from tokenizers import Tokenizer
+
+        self.tokenizer = Tokenizer.from_file(str(path / 'tokenizer.json'))
+        self.tokenizer.no_truncation()
+        self.tokenizer.no_padding()
+
+    def _ids(self, text: str, truncation: bool, max_length: int | None) -> list[int]:
+        ids = self.tokenizer.encode(text).ids
+        if truncation and max_length and len(ids) > max_length:
+            ids = ids[:max_length - 1] + ids[-1:]
+        return ids
+
+    def __call__(self, texts, padding: bool = False, truncation: bool = False,
+                 max_length: int | None = None, return_tensors: str | None = None):
+        if isinstance(texts, str):
+            return {'input_ids': self._ids(texts, truncation, max_length)}
+        rows = [self._ids(t, truncation, max_length) for t in texts]
+        if len({len(r) for r in rows}) > 1 and not padding:
+            raise ValueError('texts of different lengths need padding=True')
+        n = max(len(r) for r in rows)
+        ids = torch.zeros(len(rows), n, dtype=torch.long)
+        mask = torch.zeros(len(rows), n, dtype=torch.long)
+        for i, r in enumerate(rows):
+            ids[i, :len(r)] = torch.tensor(r)
+            mask[i, :len(r)] = 1
+        return _Batch(input_ids=ids, attention_mask=mask)
 
 
 def _smoothing(peak: torch.Tensor, weight: torch.Tensor, alpha: float) -> torch.Tensor:
@@ -372,27 +496,16 @@ def _smoothing(peak: torch.Tensor, weight: torch.Tensor, alpha: float) -> torch.
     return s.clamp(min=1e-5)
 
 
-# The BertModel submodules that the lean int8 pass quantises (the output projection stays).
-_LEAN_INT8 = ('attention.self.query', 'attention.self.key', 'attention.self.value',
-              'attention.output.dense', 'intermediate.dense')
-
-
-def _quantised(module: nn.Module, endings: Sequence[str] | None = None) -> nn.Module:
-    """
-    Make ``module``'s Linear layers int8 dynamic linears (per-channel weights), in place.
-
-    ``endings`` keeps it to the Linear layers whose names end so (None: every one).
-    """
+def _quantised(module: nn.Module) -> nn.Module:
+    """Make ``module``'s Linear layers int8 dynamic linears (per-channel weights), in place."""
     import warnings
 
     from torch.ao.quantization import per_channel_dynamic_qconfig, quantize_dynamic
 
-    spec: dict = {nn.Linear: per_channel_dynamic_qconfig} if endings is None else {
-        name: per_channel_dynamic_qconfig for name, m in module.named_modules()
-        if isinstance(m, nn.Linear) and name.endswith(tuple(endings))}
     with warnings.catch_warnings():   # torch.ao.quantization is deprecated, still shipped
         warnings.simplefilter('ignore')
-        return quantize_dynamic(module, spec, dtype=torch.qint8, inplace=True)
+        return quantize_dynamic(module, {nn.Linear: per_channel_dynamic_qconfig},
+                                dtype=torch.qint8, inplace=True)
 
 
 def _int8_linears(layer: Sequence[tuple]) -> list[Callable[[torch.Tensor], torch.Tensor]]:
