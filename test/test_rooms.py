@@ -352,3 +352,16 @@ def test_room_objects_reader_and_model(tiny_synth, tmp_path, text_encoder):
     assert model.room_object_writer.linear.weight.abs().sum() > 0
     assert np.isfinite(_localize(out / 'best.pt', tiny_synth, text_encoder,
                                  'There is a piano next to me.')).all()
+
+
+def test_square_opening_is_scipys():
+    """Check the separable opening gives ndimage.binary_opening's mask, odd and even squares."""
+    from scipy import ndimage
+
+    from dialoc_ros.data.rooms import _opened
+
+    rng = np.random.default_rng(4)
+    for size in (2, 3, 4, 5, 8, 9, 10):
+        mask = ndimage.binary_dilation(rng.random((90, 130)) < 0.6, np.ones((2, 2), bool))
+        assert np.array_equal(_opened(mask, size),
+                              ndimage.binary_opening(mask, np.ones((size, size), bool))), size

@@ -127,6 +127,24 @@ def _closed(barrier: np.ndarray, length: int) -> np.ndarray:
     return out[pad:-pad, pad:-pad]
 
 
+def _opened(mask: np.ndarray, size: int) -> np.ndarray:
+    """
+    Open ``mask`` by a ``size`` x ``size`` square: ``ndimage.binary_opening``'s result, faster.
+
+    A square is a row times a column, so the erosion and the dilation are each two 1-D
+    minimum or maximum filters, whose cost does not grow with the square (the 2-D opening's
+    does: it took most of a large map's intake). An even square's dilation is shifted by one
+    pixel, as scipy reflects the structure.
+    """
+    out = np.ascontiguousarray(mask, dtype=bool).view(np.uint8)
+    for axis in (0, 1):
+        out = ndimage.minimum_filter1d(out, size, axis=axis, mode='constant', cval=0)
+    for axis in (0, 1):
+        out = ndimage.maximum_filter1d(out, size, axis=axis, mode='constant', cval=0,
+                                       origin=-1 + size % 2)
+    return out.astype(bool)
+
+
 def _wall_centres(walls: np.ndarray, box: tuple[slice, slice], px_per_m: float
                   ) -> tuple[float, float, float, float]:
     """
@@ -169,7 +187,7 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
         occupied = grey <= OCCUPIED_GREY
         # Walls are thin; what a square wider than a wall fits into is furniture (or the wall
         # it stands against), which bounds the free space but does not split rooms.
-        obstacles = ndimage.binary_opening(occupied, np.ones((square, square), bool))
+        obstacles = _opened(occupied, square)
         walls = occupied & ~obstacles
         window = np.zeros(grey.shape, bool)
     else:
