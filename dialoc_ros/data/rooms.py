@@ -206,8 +206,9 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
     sizes = np.bincount(label.ravel(), minlength=n + 1)
     keep = sizes >= MIN_ROOM_M2 * area
     keep[0] = False
-    remap = np.zeros(n + 1, np.int64)
-    remap[keep] = np.arange(1, int(keep.sum()) + 1)
+    # int32 labels (ndimage's own) throughout: a large map's parse is a few full-size arrays.
+    remap = np.zeros(n + 1, np.int32)
+    remap[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.int32)
     label = remap[label]
     n = int(keep.sum())
     # Every pixel of the building belongs to its nearest room: furniture, walls and doorways.
