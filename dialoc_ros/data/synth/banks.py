@@ -36,7 +36,8 @@ from pathlib import Path
 import re
 from typing import Any
 
-from dialoc_ros.data.synth.dialogs import Fact, ITEM_WORDS, room_words, Turn, word_turn
+from dialoc_ros.data.synth.dialogs import (
+    Fact, FAMILY_ROOM_WORDS, ITEM_WORDS, ROOM_WORDS, room_words, Turn, word_turn)
 import numpy as np
 
 BANK_DIR = Path(__file__).resolve().parents[1] / 'phrasebanks'
@@ -132,7 +133,6 @@ def _checked(path: Path, raw: Any) -> PhraseBank:
     if missing:
         raise BankError(f'phrase bank {path}: missing {", ".join(missing)}')
     rooms = {}
-    from dialoc_ros.data.synth.dialogs import FAMILY_ROOM_WORDS, ROOM_WORDS
     for room in list(ROOM_WORDS) + list(FAMILY_ROOM_WORDS):
         rooms[room] = _strings(path, f'room_words[{room!r}]', raw['room_words'].get(room), 1)
     items = {k: _strings(path, f'item_words[{k!r}]', raw['item_words'].get(k), 1)
@@ -176,20 +176,22 @@ def _a(phrase: str, kind: str = '') -> str:
     return f'{"an" if phrase[0] in "aeio" or phrase.startswith(("un", "up")) else "a"} {phrase}'
 
 
-def _fill(rng: np.random.Generator, template: str, values: dict[str, str]) -> str:
+def _fill(template: str, values: dict[str, str]) -> str:
     return _FIELD.sub(lambda m: values[m.group(1)], template)
 
 
-def _room(bank: PhraseBank, rng: np.random.Generator, room_type: str) -> dict[str, str]:
-    words = bank.room_words.get(room_type) or room_words(room_type)
-    word = _c(rng, words)
+def _room(bank: PhraseBank | None, rng: np.random.Generator, room_type: str) -> dict[str, str]:
+    """Return a word for ``room_type`` (the bank's, else the generator's), bare and with 'a'."""
+    word = _c(rng, (bank.room_words.get(room_type) if bank else None) or room_words(room_type))
     return {'room': word, 'a_room': _a(word)}
 
 
-def _thing(bank: PhraseBank, rng: np.random.Generator, kind: str, colour: str = '') -> str:
+def _thing(bank: PhraseBank | None, rng: np.random.Generator, kind: str,
+           colour: str = '') -> str:
+    """Return a word for furniture ``kind`` (the bank's, else the generator's), coloured."""
     if kind in ('door', 'window'):
         return kind
-    word = _c(rng, bank.item_words.get(kind) or ITEM_WORDS.get(kind, (kind,)))
+    word = _c(rng, (bank.item_words.get(kind) if bank else None) or ITEM_WORDS.get(kind, (kind,)))
     return f'{colour} {word}' if colour else word
 
 
@@ -218,7 +220,7 @@ def bank_fact(rng: np.random.Generator, bank: PhraseBank, fact: Fact, written: b
                   'other': 'the ' + _thing(bank, rng, v[1]), 'side': _c(rng, bank.sides[v[2]])}
     elif k not in ('corner', 'middle'):
         raise ValueError(f'no wording for {fact}')
-    return _fill(rng, _c(rng, bank.facts[key]['written' if written else 'spoken']), values)
+    return _fill(_c(rng, bank.facts[key]['written' if written else 'spoken']), values)
 
 
 def bank_question(rng: np.random.Generator, bank: PhraseBank, intent: str, first: bool) -> str:
@@ -266,23 +268,18 @@ def short_answer(rng: np.random.Generator, turn: Turn, bank: PhraseBank | None) 
         if k in _SHORT:
             words.append(_SHORT[k](v))
         elif k in ('type', 'through', 'hall_door'):
-            room = (bank.room_words.get(v[0]) if bank else None) or room_words(v[0])
-            room = _c(rng, room)
+            room = _room(bank, rng, v[0])['room']
             words.append(room if k == 'type' else
                          f'{room} next door' if k == 'through' else f'by the {room} door')
         elif k in ('object', 'on', 'near'):
-            thing = _thing(bank, rng, v[0], v[1] if k != 'near' else '') if bank else \
-                ' '.join(x for x in (v[1] if k != 'near' else '',
-                                     _c(rng, ITEM_WORDS.get(v[0], (v[0],)))) if x)
+            thing = _thing(bank, rng, v[0], v[1] if k != 'near' else '')
             words.append(thing if k == 'object' else f'on {thing}' if k == 'on' else
                          f'by the {thing}')
         elif k == 'doors':
             words.append(f'{v[0]} door' + ('' if v[0] == 1 else 's'))
         elif k == 'facing':
-            side = ('ahead', 'right', 'behind', 'left')[v[2]]
-            anchor, other = (_thing(bank, rng, v[0]), _thing(bank, rng, v[1])) if bank else \
-                (_c(rng, ITEM_WORDS.get(v[0], (v[0],))), _c(rng, ITEM_WORDS.get(v[1], (v[1],))))
-            words.append(f'facing {anchor}, {other} {side}')
+            side = SIDE_KEYS[v[2]]
+            words.append(f'facing {_thing(bank, rng, v[0])}, {_thing(bank, rng, v[1])} {side}')
     return '. '.join(words)
 
 
