@@ -274,6 +274,9 @@ def keep_first_layers(model, layers: int, name: str = '') -> int:
     return len(model.encoder.layer)
 
 
+_QKV = ('query', 'key', 'value')
+
+
 class _LeanBert:
     """
     A BERT encoder's forward pass over one unpadded sequence, on the model's own weights.
@@ -287,14 +290,19 @@ class _LeanBert:
     """
 
     def __init__(self, weights, heads: int, dim: int, eps: float):
-        def w(key: str) -> torch.Tensor:
+        def own(key: str) -> torch.Tensor:        # kept as it is: a copy, so that nothing
+            return weights[key].clone()           # keeps ``weights`` (or its file) alive
+
+        def matrix(key: str) -> torch.Tensor:     # transposed or concatenated: copied anyway
             return weights[key]
 
         self.heads, self.dim, self.eps = heads, dim, eps
-        self.embeddings = (w('embeddings.word_embeddings.weight'),
-                           w('embeddings.position_embeddings.weight'),
-                           w('embeddings.token_type_embeddings.weight')[0],
-                           w('embeddings.LayerNorm.weight'), w('embeddings.LayerNorm.bias'))
+        # The word embeddings are the one weight read where it lies (a memory-mapped file's
+        # rows stay on disk until a turn looks them up).
+        self.embeddings = (weights['embeddings.word_embeddings.weight'],
+                           own('embeddings.position_embeddings.weight'),
+                           own('embeddings.token_type_embeddings.weight')[0],
+                           own('embeddings.LayerNorm.weight'), own('embeddings.LayerNorm.bias'))
         self.count = len({k.split('.')[2] for k in weights.keys()
                           if k.startswith('encoder.layer.')})
         # Per layer: the fused query/key/value, attention output, intermediate and output
@@ -305,18 +313,19 @@ class _LeanBert:
         self.layers, self.norms = [], []
         for i in range(self.count):
             q = f'encoder.layer.{i}.'
-            qkv = (torch.cat([w(q + f'attention.self.{x}.weight') for x in ('query', 'key',
-                                                                            'value')]),
-                   torch.cat([w(q + f'attention.self.{x}.bias') for x in ('query', 'key',
-                                                                          'value')]))
-            self.layers.append(tuple((m.t().contiguous(), bias) for m, bias in (
-                qkv,
-                (w(q + 'attention.output.dense.weight'), w(q + 'attention.output.dense.bias')),
-                (w(q + 'intermediate.dense.weight'), w(q + 'intermediate.dense.bias')),
-                (w(q + 'output.dense.weight'), w(q + 'output.dense.bias')))))
-            self.norms.append(((w(q + 'attention.output.LayerNorm.weight'),
-                                w(q + 'attention.output.LayerNorm.bias')),
-                               (w(q + 'output.LayerNorm.weight'), w(q + 'output.LayerNorm.bias'))))
+            qkv = (torch.cat([matrix(q + f'attention.self.{x}.weight') for x in _QKV]),
+                   torch.cat([matrix(q + f'attention.self.{x}.bias') for x in _QKV]))
+            self.layers.append(tuple(
+                (m.t().contiguous(), bias) for m, bias in (
+                    qkv,
+                    (matrix(q + 'attention.output.dense.weight'),
+                     own(q + 'attention.output.dense.bias')),
+                    (matrix(q + 'intermediate.dense.weight'), own(q + 'intermediate.dense.bias')),
+                    (matrix(q + 'output.dense.weight'), own(q + 'output.dense.bias')))))
+            self.norms.append(((own(q + 'attention.output.LayerNorm.weight'),
+                                own(q + 'attention.output.LayerNorm.bias')),
+                               (own(q + 'output.LayerNorm.weight'),
+                                own(q + 'output.LayerNorm.bias'))))
         # Per layer, once quantised: (1 / smoothing of the query/key/value input, 1 /
         # smoothing of the intermediate input, the three int8 linears).
         self.int8: list[tuple] | None = None
@@ -346,8 +355,8 @@ class _LeanBert:
         """
         Make the pass from ``path``'s config.json and model.safetensors.
 
-        The file is memory-mapped: the pass keeps its own copies of every weight but the word
-        embeddings, which it reads from a fresh mapping of the file, so only the rows that
+        The file is memory-mapped: the pass has its own copies of every weight but the word
+        embeddings, which it then reads from a fresh mapping of the file, so only the rows that
         turns look up are ever resident (most of the vocabulary's 45 MB never is).
         """
         import json
@@ -363,12 +372,9 @@ class _LeanBert:
         lean = cls(weights, int(config['num_attention_heads']), int(config['hidden_size']),
                    float(config.get('layer_norm_eps', 1e-12)))
         del weights
-        lean.embeddings = (None,) + tuple(t.clone() for t in lean.embeddings[1:])
-        lean.layers = [tuple((w, b.clone()) for w, b in layer) for layer in lean.layers]
-        lean.norms = [tuple((w.clone(), b.clone()) for w, b in pair) for pair in lean.norms]
-        with safe_open(file, 'pt') as f:          # the first mapping is gone with ``weights``
+        with safe_open(file, 'pt') as f:     # a fresh mapping: none of its pages read yet
             word = f.get_tensor(prefix + 'embeddings.word_embeddings.weight')
-        lean.embeddings = (word,) + lean.embeddings[1:]
+        lean.embeddings = (word,) + lean.embeddings[1:]      # the first mapping goes with it
         return lean
 
     @classmethod
