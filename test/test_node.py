@@ -54,7 +54,32 @@ def occupancy_grid(width=120, height=80, resolution=0.05, frame='map', origin=(1
     return msg
 
 
-class Graph:
+class Rig:
+    """Spinning and closing for a node under test and its probe, in one executor and context."""
+
+    WAIT_S = 10.0
+
+    def spin(self, seconds: float = 0.3) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait(self, condition, timeout: float | None = None) -> bool:
+        end = time.monotonic() + (self.WAIT_S if timeout is None else timeout)
+        while time.monotonic() < end:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.probe.destroy_node()
+        self.executor.shutdown()
+        self.context.try_shutdown()
+
+
+class Graph(Rig):
     """The node under test and a probe node in one executor, in a private context."""
 
     def __init__(self, ckpt, **params):
@@ -87,19 +112,6 @@ class Graph:
                   all(p.get_subscription_count() > 0 for p in
                       (self.map_pub, self.image_pub, self.waypoint_pub)))
 
-    def spin(self, seconds: float = 0.3) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def wait(self, condition, timeout: float = 10.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return condition()
-
     def say(self, text: str, expect_pose: bool = True) -> None:
         before = len(self.received['pose'])
         self.dialog_pub.publish(String(data=text))
@@ -108,12 +120,6 @@ class Graph:
             self.wait(lambda: all(len(v) > before for v in self.received.values()), 3.0)
         else:
             self.spin(0.5)
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        self.probe.destroy_node()
-        self.executor.shutdown()
-        self.context.try_shutdown()
 
 
 @pytest.fixture

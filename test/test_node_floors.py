@@ -17,7 +17,6 @@
 import os
 import subprocess
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from dialoc_ros.ros.localizer_node import latched_qos, LocalizerNode, StartupError
@@ -31,7 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
-from test_node import occupancy_grid
+from test_node import occupancy_grid, Rig
 
 DOMAIN = 40 + (os.getpid() + 75) % 150
 FLOORS = ('ground', 'first')
@@ -53,8 +52,10 @@ def reliable(depth: int = 10, latched: bool = False) -> QoSProfile:
     return qos
 
 
-class Building:
+class Building(Rig):
     """The node on two floors and a probe that feeds both maps and reads every output."""
+
+    WAIT_S = 20.0
 
     def __init__(self, ckpt, **params):
         self.context = rclpy.Context()
@@ -89,14 +90,6 @@ class Building:
         assert self.wait(lambda: self.dialog.get_subscription_count() > 0 and all(
             p.get_subscription_count() > 0 for p in topics))
 
-    def wait(self, condition, timeout: float = 20.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return condition()
-
     def publish_maps(self) -> None:
         for f in FLOORS:
             self.maps[f].publish(floor_grid(f))
@@ -108,12 +101,6 @@ class Building:
         self.dialog.publish(String(data=text))
         assert self.wait(lambda: all(len(v) > before for v in self.got.values())), \
             {k: len(v) for k, v in self.got.items()}
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        self.probe.destroy_node()
-        self.executor.shutdown()
-        self.context.try_shutdown()
 
 
 @pytest.fixture
