@@ -116,6 +116,8 @@ def test_bad_bags_fail_clearly(tmp_path, bags):
 
 
 def _without_latency(results: dict) -> dict:
+    """Return a copy of replay results without their timings (the rest is deterministic)."""
+    results = json.loads(json.dumps(results))
     for episode in results['episodes'].values():
         for turn in episode['turns']:
             turn.pop('latency_ms')

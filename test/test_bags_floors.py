@@ -24,6 +24,7 @@ from dialoc_ros.ros.bags import BagError, convert, load_episode_bag, read_bag, w
 from dialoc_ros.ros.replay import replay
 import numpy as np
 import pytest
+from test_bags import _without_latency
 import yaml
 
 NODE = '/dialoc_localizer'
@@ -101,15 +102,6 @@ def test_a_bag_missing_a_floor_fails_clearly(building_bags, tmp_path):
     write_bag(tmp_path / 'cut', types, kept)
     with pytest.raises(BagError, match='lists floor floor1 but the bag has not its map'):
         load_episode_bag(tmp_path / 'cut')
-
-
-def _without_latency(results: dict) -> dict:
-    results = json.loads(json.dumps(results))
-    for episode in results['episodes'].values():
-        for turn in episode['turns']:
-            turn.pop('latency_ms')
-    results['summary'].pop('latency_ms')
-    return results
 
 
 def test_replay_on_every_floor_is_identical_twice(building_bags, tiny_checkpoint, tmp_path):
