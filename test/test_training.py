@@ -589,3 +589,63 @@ def test_torchrun_two_processes(tiny_synth, tmp_path, sets):
     summary = json.loads((out / 'train_summary.json').read_text())
     assert summary['world_size'] == 2
     checkpoint.load(out / 'best.pt')
+
+
+def test_floor_loss_follows_the_share_of_the_consistent_waypoints():
+    """Check L_floor: low when the given floor's log mass leads as its share says, else high."""
+    from dialoc_ros.model.losses import floor_loss
+
+    shape = (1, 2, 4, 4)
+    flat = torch.zeros(shape)
+    high = torch.full(shape, 3.0)          # evidence level 3 everywhere: log Z = 3 per turn
+    share = torch.tensor([[1.0, 1.0]])
+    turns = torch.tensor([2])
+    right = floor_loss(flat + high, high, flat, flat, share, turns)
+    wrong = floor_loss(flat, flat, flat + high, high, share, turns)
+    assert float(right) < 0.05 < 2.5 < float(wrong)
+    # an even split wants equal mass; a turn past num_turns or a NaN share counts for nothing
+    assert float(floor_loss(flat, flat, flat, flat, torch.tensor([[0.5, 0.5]]), turns)) == \
+        pytest.approx(float(np.log(2)), abs=1e-5)
+    skipped = floor_loss(flat + high, high, flat, flat, torch.tensor([[1.0, float('nan')]]),
+                         torch.tensor([1]))
+    assert float(skipped) == pytest.approx(float(np.log1p(np.exp(-3.0))), abs=1e-5)
+
+
+def test_floor_loss_reads_the_dialog_on_another_floor_of_the_building(text_encoder, tmp_path):
+    """Check train.floor_weight: samples of several floors draw one, training logs train_floor."""
+    from dataclasses import replace
+
+    from dialoc_ros.data.facts import BenchmarkFacts
+    from dialoc_ros.data.synth.generate import generate, PRESETS
+
+    tiny_synth = tmp_path / 'two_floors'
+    generate(tiny_synth, seed=1, progress=False,
+             config=replace(PRESETS['tiny'], train_buildings=2, two_floor_share=1.0))
+    config = override(preset('test'), ['train.floor_weight=1.0', 'train.target=posterior'])
+    dataset = WayDataset(tiny_synth)
+    episodes = dataset.episodes('train')
+    data = EpisodeDataset(dataset, episodes, config, TextCache(text_encoder),
+                          MapStore(dataset, (64, 64)), 'floorplan', 'turns',
+                          facts=BenchmarkFacts(tiny_synth, 'train'))
+    data.texts.fill_keys(data.text_keys(), progress=False)
+    several = 0
+    for i, e in enumerate(episodes):
+        sample = data[i]
+        if len(dataset.floors(e.scan)) < 2:
+            assert sample.other_map_id == -1 and sample.floor_share is None
+            continue
+        several += 1
+        scan, floor, _ = data.maps.key_of(sample.other_map_id)
+        assert scan == e.scan and floor != e.final.floor
+        assert len(sample.floor_share) == len(sample.texts)
+        kept = sample.floor_share[torch.isfinite(sample.floor_share)]
+        assert ((kept >= 0) & (kept <= 1)).all() and kept[-1] > 0, 'the observer is there'
+    assert several, 'the tiny benchmark has buildings of two floors'
+    bayes = ('model.accumulate=bayes', 'model.motion_kernel=3', 'train.target=posterior',
+             'train.beta=0', 'train.encoder_lr_scale=0', 'train.augment=false')
+    out = tmp_path / 'floor'
+    assert _train(tiny_synth, out, tmp_path / 'cache', *bayes, 'train.floor_weight=1.0') == 0
+    log = [json.loads(x) for x in (out / 'log.jsonl').read_text().splitlines()]
+    assert log[-1]['train_floor'] > 0 and log[-1]['train_loss'] > log[-1]['train_ms']
+    assert _train(tiny_synth, tmp_path / 'plain', tmp_path / 'cache', 'train.target=posterior',
+                  'train.floor_weight=1.0') == 2

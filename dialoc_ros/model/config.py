@@ -229,6 +229,12 @@ class TrainConfig:
     # sets, mixed with the true spot by target_truth_weight), so that adding the turns' log
     # evidence intersects what they say. 0 = off. Needs a synthetic root written with 'alone'.
     evidence_weight: float = 0.0
+    # Weight of the floor loss (Bayes filter only): in a building of several floors, the
+    # dialog is also read on one other floor's map, and each turn's log mass of the two floors
+    # (the summed log Z of :mod:`dialoc_ros.data.floors`) is trained towards the share of the
+    # consistent waypoints that lie on each, so that the floor-unknown belief (--floors all)
+    # can weigh the floors by it. 0 = off. Needs a synthetic root (its facts).
+    floor_weight: float = 0.0
     # Weight of an auxiliary loss on the map encoder's tokens: a linear read-out of each token's
     # cells learns what the generator drew there (room type, furniture, colour) and what a
     # dialog can say of it (the room's window and doors, corner or middle); see map_labels.py.
@@ -298,6 +304,8 @@ class TrainConfig:
         if self.evidence_weight < 0:
             raise ValueError(f'train.evidence_weight must be at least 0, '
                              f'got {self.evidence_weight}')
+        if self.floor_weight < 0:
+            raise ValueError(f'train.floor_weight must be at least 0, got {self.floor_weight}')
         if self.map_aux_weight < 0:
             raise ValueError(f'train.map_aux_weight must be at least 0, '
                              f'got {self.map_aux_weight}')

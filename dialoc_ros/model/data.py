@@ -120,6 +120,8 @@ class Sample:
     consistent_uv: list[torch.Tensor] | None = None   # per turn [K_t, 2], with facts
     alone_uv: list[torch.Tensor] | None = None        # per turn: where its own facts hold
     rooms: torch.Tensor | None = None                 # [4 or 5, h, w] room_facts' input
+    other_map_id: int = -1           # another floor's map (train.floor_weight; -1: none)
+    floor_share: torch.Tensor | None = None           # [T] consistent share on the given floor
 
 
 def turn_texts(episode: Episode, paraphrased: bool, max_turns: int) -> list[str]:
@@ -239,8 +241,36 @@ class EpisodeDataset(torch.utils.data.Dataset):
         rooms = None
         if self.config.model.room_facts:
             rooms = self.maps.rooms(e.scan, e.final.floor, style, self.config.model.cell_hw)
+        other_id, share = -1, None
+        if cfg.floor_weight and self.facts is not None:
+            other_id, share = self._other_floor(e, first, style, rng)
         return Sample(index, image, texts, center, sigma, [loc.floor for loc in locations],
-                      self.maps.id_of(e.scan, e.final.floor, style), consistent, alone, rooms)
+                      self.maps.id_of(e.scan, e.final.floor, style), consistent, alone, rooms,
+                      other_id, share)
+
+    def _other_floor(self, e: Episode, first: int, style: str, rng: np.random.Generator
+                     ) -> tuple[int, torch.Tensor | None]:
+        """
+        Draw another floor of the building for the floor loss: its map's number and, per kept
+        turn, the share of the consistent waypoints of the two floors on the given one (NaN
+        where neither has any). (-1, None) in a building of one floor.
+        """
+        assert self.facts is not None
+        given = e.final.floor
+        others = [f for f in self.dataset.floors(e.scan) if f != given]
+        if not others:
+            return -1, None
+        other = others[int(rng.integers(len(others)))]
+        self.maps.get(e.scan, other, style)
+        if self.config.model.room_facts:
+            self.maps.rooms(e.scan, other, style, self.config.model.cell_hw)
+        rooms = self.facts.rooms[e.scan]
+        share = []
+        for t in range(first, e.num_turns):
+            floors = [rooms[vp].floor for vp in self.facts.turns[e.episode_id][t].consistent]
+            on, off = floors.count(given), floors.count(other)
+            share.append(on / (on + off) if on + off else float('nan'))
+        return self.maps.id_of(e.scan, other, style), torch.tensor(share, dtype=torch.float32)
 
     def _consistent(self, e: Episode, first: int, alone: bool = False) -> list[torch.Tensor]:
         """
@@ -348,6 +378,8 @@ class Batch:
     alone_uv: torch.Tensor           # [B, T, K', 2] where each turn alone holds (K' = 0: none)
     alone_mask: torch.Tensor         # [B, T, K']
     rooms: torch.Tensor              # [B, 4 or 5, h, w] room_facts' input ([B, 0]: none)
+    other_map_ids: torch.Tensor      # [B] another floor's map for the floor loss (-1: none)
+    floor_share: torch.Tensor        # [B, T] consistent share on the given floor (NaN: none)
 
     def to(self, device: torch.device) -> 'Batch':
         """Move every tensor to ``device``."""
@@ -367,9 +399,12 @@ def collate(samples: Sequence[Sample]) -> Batch:
     masks[..., 0] |= empty
     center = torch.full((len(samples), turns, 2), 0.5)
     sigma = torch.full((len(samples), turns, 2), 0.1)
+    share = torch.full((len(samples), turns), float('nan'))
     for i, s in enumerate(samples):
         center[i, :len(s.texts)] = s.center_uv
         sigma[i, :len(s.texts)] = s.sigma_uv
+        if s.floor_share is not None:
+            share[i, :len(s.floor_share)] = s.floor_share
     return Batch(torch.tensor([s.index for s in samples]),
                  torch.stack([s.map_u8 for s in samples]),
                  texts, masks, torch.tensor([len(s.texts) for s in samples]), center, sigma,
@@ -377,7 +412,8 @@ def collate(samples: Sequence[Sample]) -> Batch:
                  *_pad_points([s.consistent_uv for s in samples], turns),
                  *_pad_points([s.alone_uv for s in samples], turns),
                  torch.stack([s.rooms for s in samples]) if samples[0].rooms is not None
-                 else torch.zeros(len(samples), 0, dtype=torch.int64))
+                 else torch.zeros(len(samples), 0, dtype=torch.int64),
+                 torch.tensor([s.other_map_id for s in samples]), share)
 
 
 def _pad_points(per_sample: Sequence[list[torch.Tensor] | None], turns: int

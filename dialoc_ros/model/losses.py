@@ -182,3 +182,30 @@ def dialoc_loss(logits: torch.Tensor, targets: torch.Tensor, num_turns: torch.Te
         total = total + gamma * ev
         parts['ev'] = float(ev.detach())
     return total, {'loss': float(total.detach()), **parts}
+
+
+def floor_loss(logits: torch.Tensor, evidence: torch.Tensor, other_logits: torch.Tensor,
+               other_evidence: torch.Tensor, share: torch.Tensor, num_turns: torch.Tensor
+               ) -> torch.Tensor:
+    """
+    L_floor: the floors' log mass after each turn against the consistent waypoints' split.
+
+    The dialog read on the given floor's map (``logits``, ``evidence`` [B, T, rows, cols], the
+    Bayes filter's beliefs and per-turn evidence) and on another floor's (``other_*``): each
+    floor's log mass after turn t is its summed log Z up to t
+    (:func:`dialoc_ros.model.floors.turn_log_evidence`), and the given floor's probability is
+    the logistic of the difference. ``share`` [B, T] is the share of the turn's consistent
+    waypoints of the two floors that lie on the given one, the target; turns past
+    ``num_turns`` and NaN shares count for nothing. Mean binary cross-entropy over the turns
+    that count (0 when none does).
+    """
+    from dialoc_ros.model.floors import turn_log_evidence
+
+    mass = (turn_log_evidence(logits, evidence).cumsum(1)
+            - turn_log_evidence(other_logits, other_evidence).cumsum(1))
+    steps = torch.arange(logits.shape[1], device=logits.device)[None, :]
+    valid = (steps < num_turns[:, None]) & torch.isfinite(share)
+    if not valid.any():
+        return mass.sum() * 0.0
+    return F.binary_cross_entropy_with_logits(mass[valid], share[valid].clamp(0, 1))
+

@@ -41,7 +41,7 @@ from dialoc_ros.model.data import (
     Batch, collate, EpisodeDataset, MapStore, normalise, text_form_for, TurnBuckets)
 from dialoc_ros.model.evaluate import build_eval_data, handed, predict, score_beliefs
 from dialoc_ros.model.factory import build_model
-from dialoc_ros.model.losses import belief_target, dialoc_loss
+from dialoc_ros.model.losses import belief_target, dialoc_loss, floor_loss
 from dialoc_ros.model.map_labels import cell_grid, CellReadout, CellWriter, FACT_SIZES, \
     LABEL_SIZES, map_fact_loss, MapFactTargets
 from dialoc_ros.model.text import text_cache_dir, TextCache, TextEncoder
@@ -236,21 +236,51 @@ class EncodedMaps:
         self.model = model
         self.features: dict[int, torch.Tensor] = {}
 
-    @torch.no_grad()
     def __call__(self, batch: Batch) -> torch.Tensor:
         """Return V [B, ...] for the batch's maps, encoding the ones not seen yet."""
-        ids = [int(i) for i in batch.map_ids]
+        return self.of([int(i) for i in batch.map_ids], batch.maps)
+
+    @torch.no_grad()
+    def of(self, ids: list[int], maps: torch.Tensor) -> torch.Tensor:
+        """Return V for the maps numbered ``ids`` (uint8 ``maps`` [B, 3, rows, cols])."""
         todo = sorted({i for i in ids if i not in self.features})
         if todo:
             first = {i: ids.index(i) for i in todo}
             encoder = self.model.map_encoder()
             was_training = encoder.training
             encoder.eval()
-            v = self.model.encode_map(normalise(batch.maps[[first[i] for i in todo]]))
+            v = self.model.encode_map(normalise(maps[[first[i] for i in todo]]))
             encoder.train(was_training)
             for i, feat in zip(todo, v):
                 self.features[i] = feat
         return torch.stack([self.features[i] for i in ids])
+
+
+def other_floor_loss(model: TurnByTurn, batch: Batch, logits: torch.Tensor,
+                     evidence: torch.Tensor, maps: MapStore, cached: EncodedMaps | None,
+                     cell_hw: tuple[int, int] | None) -> torch.Tensor:
+    """
+    The floor loss (:func:`dialoc_ros.model.losses.floor_loss`) of a batch: its dialogs of
+    buildings with several floors read again on the other floor the dataset drew.
+
+    ``logits`` and ``evidence`` are the batch's own (on the given floor); ``cell_hw`` is the
+    room facts' grid for a ``model.room_facts`` model, else None.
+    """
+    pick = (batch.other_map_ids >= 0).nonzero().flatten()
+    if pick.numel() == 0:
+        return logits.sum() * 0.0
+    ids = [int(batch.other_map_ids[i]) for i in pick]
+    keys = [maps.key_of(i) for i in ids]
+    images = torch.stack([maps.get(*key) for key in keys]).to(logits.device)
+    tokens = cached.of(ids, images) if cached is not None else \
+        model.encode_map(normalise(images))
+    if cell_hw is not None:
+        rooms = torch.stack([maps.rooms(*key, cell_hw) for key in keys]).to(logits.device)
+        tokens = model.with_rooms(tokens, rooms)
+    other_logits, other_evidence = model.run(tokens, batch.texts[pick], batch.text_masks[pick],
+                                             with_evidence=True)
+    return floor_loss(logits[pick].float(), evidence[pick].float(), other_logits.float(),
+                      other_evidence.float(), batch.floor_share[pick], batch.num_turns[pick])
 
 
 def train(config: Config, data_root: Path | str, out: Path | str, resume: bool = False,
@@ -293,6 +323,11 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     if cfg.evidence_weight and (config.model.accumulate != 'bayes' or cfg.target != 'posterior'):
         raise ValueError('train.evidence_weight needs the Bayes filter and posterior targets '
                          '(model.accumulate=bayes, train.target=posterior)')
+    if cfg.floor_weight and (config.model.accumulate != 'bayes' or cfg.target != 'posterior'
+                             or distributed or cfg.oracle_facts):
+        raise ValueError('train.floor_weight needs the Bayes filter and posterior targets on '
+                         'one process, without oracle facts (model.accumulate=bayes, '
+                         'train.target=posterior, no torchrun)')
     facts = BenchmarkFacts(data_root, 'train') if cfg.target == 'posterior' else None
     if cfg.evidence_weight and facts is not None and not facts.has_alone():
         raise FactsMissing(f'{data_root}: train.evidence_weight needs the per-turn "alone" sets, '
@@ -461,6 +496,13 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
             loss, parts = dialoc_loss(logits.float(), targets, batch.num_turns, cfg.alpha,
                                       cfg.beta, None if evidence is None else evidence.float(),
                                       evidence_targets, cfg.evidence_weight)
+            if cfg.floor_weight:
+                with autocast:
+                    lf = other_floor_loss(model, batch, logits, evidence, maps, cached,
+                                          config.model.cell_hw if config.model.room_facts
+                                          else None)
+                loss = loss + cfg.floor_weight * lf
+                parts['floor'], parts['loss'] = float(lf.detach()), float(loss.detach())
             if readout is not None:
                 aux = map_fact_loss(cell_logits, map_facts(batch.map_ids).to(dev))
                 loss = loss + cfg.map_aux_weight * aux
