@@ -30,7 +30,7 @@ import sys
 from typing import Any, Callable, Sequence
 import warnings
 
-from dialoc_ros.data.floors import FLOOR_SELECTIONS
+from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK, FLOOR_PICKS, FLOOR_SELECTIONS
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_STYLES, parse_map_styles, SPLITS
 from dialoc_ros.localizer import (
@@ -289,12 +289,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         except ValueError as e:
             raise CliError(f'--evidence-floor {args.evidence_floor}: {e}') from None
     decodes = list(dict.fromkeys(args.decode))
+    if args.floors == 'all' and args.floor_pick == 'joint' and decodes[0] != 'acc5':
+        raise CliError("--floor-pick joint weighs the acc5 decode's scores; --decode "
+                       f'{decodes[0]} has none (give --decode acc5 first)')
     evaluate(model, config, args.data, args.split, args.out, mode=args.mode,
              style=args.map_style, device=device, limit=args.limit,
              cache_dir=text_cache_dir(args.cache), progress=not args.quiet,
              decode=decodes[0] if len(decodes) == 1 else decodes, episodes=episodes,
              episode_ids=args.episodes or (), floors=args.floors,
-             text_precision=args.text_precision)
+             text_precision=args.text_precision, floor_pick=args.floor_pick)
     where = args.out if len(decodes) == 1 else f'{args.out}/{{{",".join(decodes)}}}'
     print(f'wrote {where}/predictions.json, metrics.json and figures')
     return 0
@@ -697,6 +700,10 @@ def add_eval(sub: Subparsers) -> None:
     p.add_argument('--floors', choices=FLOOR_SELECTIONS, default='given',
                    help="given: decode on the observer's floor (default); all: one belief over "
                    'every floor of the building, the floor picked from it (docs/ros.md, Floors)')
+    p.add_argument('--floor-pick', choices=FLOOR_PICKS, default=DEFAULT_FLOOR_PICK,
+                   help='with --floors all: likeliest (the most probable floor, then the decode '
+                   'on it) or joint (the floor and waypoint with the most belief within 5 m; '
+                   f'acc5 decode only); default {DEFAULT_FLOOR_PICK}')
     p.add_argument('--evidence-floor', type=float, metavar='EPS',
                    help="a Bayes model's robust update: each turn's evidence keeps at least EPS "
                    "of its best cell's (model.evidence_floor; default: the checkpoint's, 0)")

@@ -151,6 +151,33 @@ def test_eval_with_the_floor_unknown(bayes_checkpoint, tiny_synth, tmp_path):
             assert unknown == given
 
 
+def test_joint_floor_pick_weighs_each_floors_share_by_its_score():
+    """Check pick_floor: the likeliest floor, or the most belief within 5 m over the building."""
+    from dialoc_ros.data.floors import pick_floor
+
+    shares, scores = [0.55, 0.45], [0.2, 0.9]     # a likelier floor whose belief is spread out
+    assert pick_floor(shares, scores, 'likeliest') == 0
+    assert pick_floor(shares, scores, 'joint') == 1
+    assert pick_floor([0.5, 0.5], [0.3, 0.3], 'joint') == 0       # a tie: the lower floor
+    with pytest.raises(ValueError, match='floor pick'):
+        pick_floor(shares, scores, 'peak')
+
+
+def test_eval_with_the_joint_floor_pick(bayes_checkpoint, tiny_synth, tmp_path, capsys):
+    """Check --floor-pick joint: the report names it; without acc5 it ends in one line."""
+    from dialoc_ros.cli import main
+
+    args = ['eval', '--checkpoint', str(bayes_checkpoint), '--data', str(tiny_synth),
+            '--split', 'valUnseen', '--cache', str(tmp_path / 'c'), '--floors', 'all',
+            '--floor-pick', 'joint', '--quiet', '--device', 'cpu']
+    assert main(args + ['--out', str(tmp_path / 'j'), '--decode', 'acc5']) == 0
+    report = json.loads((tmp_path / 'j' / 'metrics.json').read_text())['floors']
+    assert report['pick'] == 'joint' and 0 <= report['multi_floor']['picked_floor_pct'] <= 100
+    assert main(args + ['--out', str(tmp_path / 'a'), '--decode', 'argmax']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and '--floor-pick joint' in err[0]
+
+
 def _floor_map(wall_col: int):
     from dialoc_ros.localizer.maps import from_occupancy
 
@@ -203,6 +230,23 @@ def test_building_belief_matches_the_evaluations_floor_mass(building):
     assert np.allclose(belief.beliefs['first'].probabilities,
                        torch.softmax(logits[1, -1].flatten(), 0).view_as(logits[1, -1]).numpy(),
                        atol=1e-5)
+
+
+def test_building_joint_pick_answers_where_share_times_confidence_is_highest(bayes_checkpoint):
+    """Check MultiFloorSession(pick='joint'): the floor of the largest share x confidence."""
+    from dialoc_ros.localizer.floors import MultiFloorSession
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    session = LocalizerSession(str(bayes_checkpoint), waypoint_spacing_m=1.0)
+    with pytest.raises(ValueError, match='floor pick'):
+        MultiFloorSession(session, ['ground', 'first'], pick='peak')
+    floors = MultiFloorSession(session, ['ground', 'first'], pick='joint')
+    floors.set_map('ground', _floor_map(30))
+    floors.set_map('first', _floor_map(70))
+    for text in ('Observer: a bed by the window', 'Observer: a red sofa'):
+        belief = floors.add_turn(text)
+        joint = {n: belief.shares[n] * belief.beliefs[n].confidence for n in belief.shares}
+        assert belief.floor == max(joint, key=lambda n: (joint[n], n == 'ground'))
 
 
 def test_a_turn_naming_the_floor_moves_the_belief(building):

@@ -43,6 +43,9 @@ import numpy as np
 # that a misread word, or an observer who is wrong, can be outvoted by the map.
 RULED_OUT_LIKELIHOOD = 0.05
 FLOOR_SELECTIONS = ('given', 'all')
+# How the floor is picked when it is unknown: the likeliest floor, or jointly with the waypoint.
+FLOOR_PICKS = ('likeliest', 'joint')
+DEFAULT_FLOOR_PICK = 'likeliest'
 
 _ORDINALS = {'first': 1, '1st': 1, 'second': 2, '2nd': 2, 'third': 3, '3rd': 3, 'fourth': 4,
              '4th': 4, 'fifth': 5, '5th': 5}
@@ -181,3 +184,19 @@ class FloorMass:
     def picked(self) -> int:
         """Index (into ``levels``) of the most probable floor; ties go to the lower index."""
         return int(np.argmax(self.log_mass))
+
+
+def pick_floor(shares: Sequence[float], scores: Sequence[float], pick: str) -> int:
+    """
+    Return the index of the floor to answer on, by ``pick`` (one of :data:`FLOOR_PICKS`).
+
+    'likeliest' takes the floor of the largest share; 'joint' the largest share times the
+    floor's score (for the acc5 decode, the belief within 5 m of its best waypoint, so that
+    the product is the expected Acc@5 of answering there). Ties go to the lower index.
+    """
+    if pick not in FLOOR_PICKS:
+        raise ValueError(f'floor pick {pick!r}: expected one of {", ".join(FLOOR_PICKS)}')
+    p = np.asarray(shares, dtype=np.float64)
+    if pick == 'joint':
+        p = p * np.asarray(scores, dtype=np.float64)
+    return int(np.argmax(p))

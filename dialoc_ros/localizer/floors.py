@@ -20,7 +20,9 @@ one text encoder serve them all), and each turn is read on every floor's map. Th
 weighed by their log mass (:class:`dialoc_ros.data.floors.FloorMass`): each turn adds the
 floor's marginal likelihood under the model's Bayes filter and the likelihood of the turn's
 floor words ("upstairs", "ground floor", "level 2"). The belief over the building is a floor's
-share times that floor's own belief; the pose is decoded on the most probable floor. Floors are
+share times that floor's own belief; the pose is decoded on the most probable floor
+(``pick='likeliest'``), or on the floor whose share times its confidence (the belief within
+5 m of its pose) is highest (``'joint'``, :func:`dialoc_ros.data.floors.pick_floor`). Floors are
 listed from the lowest, the first being the ground floor (level 0) unless levels are given.
 Knows no ROS.
 """
@@ -31,7 +33,7 @@ import copy
 from dataclasses import dataclass
 from typing import Sequence
 
-from dialoc_ros.data.floors import FloorMass
+from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK, FloorMass, pick_floor
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.localizer.session import Belief, LocalizerSession
 from dialoc_ros.model.floors import turn_log_evidence
@@ -84,13 +86,16 @@ class MultiFloorSession:
     """DiaLoc on every floor map of one building and one dialog at a time."""
 
     def __init__(self, session: LocalizerSession, floors: Sequence[str],
-                 levels: Sequence[int] | None = None):
+                 levels: Sequence[int] | None = None, pick: str = DEFAULT_FLOOR_PICK):
         """
         Serve ``floors`` (names, lowest first) with ``session``'s model and settings.
 
         ``session`` must not have a map yet; it becomes the first floor's. ``levels`` are the
         floors' levels for the floor words (default 0, 1, ...: the first is the ground floor).
+        ``pick`` says how the floor to answer on is picked (above).
         """
+        pick_floor([1.0], [1.0], pick)                  # a bad pick fails here, in one line
+        self.pick = pick
         names = [str(f) for f in floors]
         if not names or len(set(names)) != len(names) or not all(names):
             raise ValueError(f'floors {names}: expected distinct, non-empty names')
@@ -152,7 +157,8 @@ class MultiFloorSession:
             beliefs[name] = self.sessions[name].add_turn(text)
             evidence.append(self._log_evidence(name))
         shares = self.mass.add_turn(evidence, text)
-        floor = self.names[self.mass.picked]
+        floor = self.names[pick_floor(shares, [beliefs[n].confidence for n in self.names],
+                                      self.pick)]
         self.last = BuildingBelief(self.turns, floor,
                                    {n: float(p) for n, p in zip(self.names, shares)}, beliefs,
                                    self.mass.named)

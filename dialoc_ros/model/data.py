@@ -251,9 +251,11 @@ class EpisodeDataset(torch.utils.data.Dataset):
     def _other_floor(self, e: Episode, first: int, style: str, rng: np.random.Generator
                      ) -> tuple[int, torch.Tensor | None]:
         """
-        Draw another floor of the building for the floor loss: its map's number and, per kept
-        turn, the share of the consistent waypoints of the two floors on the given one (NaN
-        where neither has any). (-1, None) in a building of one floor.
+        Draw another floor of the building for the floor loss.
+
+        Returns its map's number and, per kept turn, the share of the consistent waypoints of
+        the two floors that lie on the given one (NaN where neither has any); (-1, None) in a
+        building of one floor.
         """
         assert self.facts is not None
         given = e.final.floor

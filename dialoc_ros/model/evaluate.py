@@ -33,6 +33,7 @@ import warnings
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.ceiling import ceiling_report, format_ceiling, per_turn_acc5
 from dialoc_ros.data.facts import BenchmarkFacts, has_facts
+from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK
 from dialoc_ros.data.scoring import (
     BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_episodes,
     score_predictions, snap_to_node, write_metrics, write_predictions)
@@ -246,8 +247,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
              episode_ids: Sequence[str] = (), maps: MapStore | None = None,
              map_extra: Callable[[Batch], torch.Tensor] | None = None,
              text_extra_for: Callable[[list[Episode]], Callable[[Batch], torch.Tensor]]
-             | None = None, floors: str = 'given', text_precision: str = 'fp32'
-             ) -> dict[str, Any]:
+             | None = None, floors: str = 'given', text_precision: str = 'fp32',
+             floor_pick: str = DEFAULT_FLOOR_PICK) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
@@ -259,7 +260,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     store when the caller holds one; ``map_extra`` is :func:`predict`'s, and
     ``text_extra_for`` makes its ``text_extra`` from the episodes being scored. ``floors``
     'given' decodes on the observer's floor; 'all' reads every floor of the building and picks
-    one (:mod:`dialoc_ros.model.floors`), and the metrics get a ``floors`` report.
+    one (:mod:`dialoc_ros.model.floors`, by ``floor_pick``), and the metrics get a ``floors``
+    report.
     ``text_precision`` 'int8' encodes the turns as the localizer session does with it
     (:class:`~dialoc_ros.model.text.TextEncoder`), one turn at a time.
     """
@@ -281,8 +283,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
         from dialoc_ros.model.floors import floor_report, predict_all_floors
 
         beliefs, outcomes = predict_all_floors(model.to(dev), data, dev, decode=decodes[0],
-                                               progress=progress)
-        floor_extra['floors'] = floor_report(outcomes)
+                                               progress=progress, pick=floor_pick)
+        floor_extra['floors'] = {**floor_report(outcomes), 'pick': floor_pick}
     elif floors == 'given':
         beliefs = predict(model.to(dev), data, dev, progress=progress, decode=decodes[0],
                           map_extra=map_extra,

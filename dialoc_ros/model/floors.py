@@ -18,8 +18,11 @@ Evaluation with the floor unknown: the dialog read on every floor's map, one bel
 ``predict_all_floors`` runs the model over each floor of an episode's building, weighs the
 floors by their log mass (:mod:`dialoc_ros.data.floors`: each turn's marginal likelihood and the
 turn's floor words), picks the most probable floor after each turn and decodes that floor's
-belief there. Scoring is then the usual geodesic one, which crosses floors by the stairs (as
-Graph_LED's all-floors setting). ``floor_report`` says how often the picked floor was right.
+belief there (``pick='likeliest'``), or picks the floor and waypoint together (``'joint'``: the
+floor whose share times its acc5 score, the belief within 5 m of its best waypoint, is highest,
+which maximises the expected Acc@5 over the building). Scoring is then the usual geodesic one,
+which crosses floors by the stairs (as Graph_LED's all-floors setting). ``floor_report`` says
+how often the picked floor was right.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from dialoc_ros.data.floors import FloorMass
+from dialoc_ros.data.floors import FloorMass, pick_floor
 from dialoc_ros.data.scoring import BeliefDecoder, probability_at_pixel
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.data import collate, EpisodeDataset, normalise, turn_texts
@@ -64,9 +67,10 @@ def turn_log_evidence(logits: torch.Tensor, evidence: torch.Tensor | None) -> to
 @torch.no_grad()
 def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                        decode: str = 'argmax', batch_size: int = 16, progress: bool = True,
-                       bf16: bool = False) -> tuple[list, list[FloorOutcome]]:
+                       bf16: bool = False, pick: str = 'likeliest'
+                       ) -> tuple[list, list[FloorOutcome]]:
     """
-    :func:`dialoc_ros.model.evaluate.predict` with the floor unknown.
+    :func:`dialoc_ros.model.evaluate.predict` with the floor unknown; ``pick`` as above.
 
     Each belief's ``floors`` are the floors picked, its ``probabilities`` that floor's belief;
     the outcomes (one per belief) say which floors were picked and why, for
@@ -78,6 +82,8 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
 
     if data.text_form != 'turns':
         raise ValueError('--floors all needs a multi-shot model read turn by turn')
+    if pick == 'joint' and decode != 'acc5':
+        raise ValueError(f'the joint floor pick weighs acc5 scores; decode {decode!r} has none')
     model.eval()
     loader = torch.utils.data.DataLoader(data, batch_size=batch_size, shuffle=False,
                                          collate_fn=collate)
@@ -110,10 +116,13 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
             n, first = len(texts), e.num_turns - len(texts)
             mass = FloorMass(list(levels[i]))
             picked, shares, probs, conf, truth = [], [], [], [], []
+            nodes = data.dataset.scan_nodes(e.scan)
             for t in range(n):
                 p = mass.add_turn([per_floor_evidence[k][i, t]
                                    for k in range(len(levels[i]))], texts[t])
-                k = mass.picked
+                k = mass.picked if pick == 'likeliest' or len(levels[i]) < 2 else pick_floor(
+                    p, [float(decoder.scores(nodes, f, per_floor_probs[j][i, t])[1].max())
+                        for j, f in enumerate(levels[i])], pick)
                 loc = e.turn_location(first + t)
                 picked.append(levels[i][k])
                 shares.append(p)
@@ -122,7 +131,6 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
                 true_k = levels[i].index(loc.floor) if loc.floor in levels[i] else k
                 conf.append(float(p[true_k]) * probability_at_pixel(
                     per_floor_probs[true_k][i, t], loc.pixel_xy))
-            nodes = data.dataset.scan_nodes(e.scan)
             viewpoints = [decoder(nodes, f, b) for f, b in zip(picked, probs)]
             out.append(EpisodeBelief(e, np.stack(probs), viewpoints, conf, picked))
             outcomes.append(FloorOutcome(list(levels[i]), picked, truth, np.stack(shares),

@@ -208,4 +208,3 @@ def floor_loss(logits: torch.Tensor, evidence: torch.Tensor, other_logits: torch
     if not valid.any():
         return mass.sum() * 0.0
     return F.binary_cross_entropy_with_logits(mass[valid], share[valid].clamp(0, 1))
-

@@ -260,9 +260,10 @@ def other_floor_loss(model: TurnByTurn, batch: Batch, logits: torch.Tensor,
                      evidence: torch.Tensor, maps: MapStore, cached: EncodedMaps | None,
                      cell_hw: tuple[int, int] | None) -> torch.Tensor:
     """
-    The floor loss (:func:`dialoc_ros.model.losses.floor_loss`) of a batch: its dialogs of
-    buildings with several floors read again on the other floor the dataset drew.
+    Return the floor loss (:func:`dialoc_ros.model.losses.floor_loss`) of a batch.
 
+    The batch's dialogs of buildings with several floors are read again on the other floor
+    the dataset drew for each.
     ``logits`` and ``evidence`` are the batch's own (on the given floor); ``cell_hw`` is the
     room facts' grid for a ``model.room_facts`` model, else None.
     """
