@@ -161,6 +161,7 @@ def test_diagnostics_name_the_floor_and_each_share(building):
     values = {kv.key: kv.value for kv in statuses[-1].status[0].values}
     shares = b.node.floors.last.shares
     assert values['floor'] == b.node.floors.last.floor and values['amcl_floor'] == 'ground'
+    assert values['floor_pick'] == b.node.floors.pick
     assert values['floors'] == 'ground, first' and values['floors_without_map'] == ''
     for f in FLOORS:
         assert float(values[f'floor_share.{f}']) == pytest.approx(shares[f], abs=1e-3)
@@ -235,6 +236,9 @@ def test_a_floor_from_a_map_file(tiny_checkpoint, tmp_path):
      'floors.ground.mapp_topic: unknown'),
     ({'floors': ['a', 'b'], 'floors.a.level': 1}, 'repeat a level'),
     ({'amcl_floor': 'ground'}, 'amcl_floor: given without floors'),
+    ({'floor_pick': 'joint'}, 'floor_pick: given without floors'),
+    ({'floors': ['ground', 'first'], 'floor_pick': 'peak'},
+     "floor_pick: 'peak' is not one of likeliest, joint"),
     ({'floors': ['ground'], 'floors.ground.map_file': '/nonexistent/ground.yaml'},
      'floors.ground.map_file: /nonexistent/ground.yaml: map file not found'),
 ])

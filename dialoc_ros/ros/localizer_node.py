@@ -57,6 +57,7 @@ import types
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK, FLOOR_PICKS
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, TEXT_PRECISIONS
 from dialoc_ros.localizer.asked import DialogQuestions, next_question
@@ -218,6 +219,7 @@ FLOOR_PARAMETERS: dict[str, tuple[Any, str]] = {
               '-1000: its place in floors)'),
 }
 AMCL_FLOOR = 'amcl_floor'
+FLOOR_PICK = 'floor_pick'
 FLOOR_NOTE = 'floors: expected a list of floor names, lowest first, e.g. [ground, first]'
 
 
@@ -297,7 +299,7 @@ class LocalizerNode(LifecycleNode):
             raise StartupError(FLOOR_NOTE) from None
         names = [str(n) for n in names or []]
         given = sorted(k for k in getattr(self, '_parameter_overrides', {})
-                       if k.startswith('floors.') or k == AMCL_FLOOR)
+                       if k.startswith('floors.') or k in (AMCL_FLOOR, FLOOR_PICK))
         if not names:
             if given:
                 raise StartupError(f'{given[0]}: given without floors; list the floors first, '
@@ -311,7 +313,7 @@ class LocalizerNode(LifecycleNode):
             raise StartupError(f'floors: {names} names a floor twice')
         for key in given:
             parts = key.split('.')
-            if key == AMCL_FLOOR:
+            if key in (AMCL_FLOOR, FLOOR_PICK):
                 continue
             if len(parts) < 3 or parts[1] not in names:
                 raise StartupError(f'{key}: {parts[1]!r} is not one of the floors '
@@ -360,6 +362,16 @@ class LocalizerNode(LifecycleNode):
         if amcl not in specs:
             raise StartupError(f'{AMCL_FLOOR}: {amcl!r} is not one of the floors '
                                f'({", ".join(names)})')
+        try:
+            self.floor_pick = self.declare_parameter(FLOOR_PICK, DEFAULT_FLOOR_PICK, _described(
+                'how the floor to answer on is picked: likeliest (the largest share) or joint '
+                '(the largest share times the belief within 5 m of its pose)',
+                read_only=True)).value
+        except (InvalidParameterValueException, InvalidParameterTypeException):
+            raise StartupError(f'{FLOOR_PICK}: expected one of {", ".join(FLOOR_PICKS)}') from None
+        if self.floor_pick not in FLOOR_PICKS:
+            raise StartupError(f'{FLOOR_PICK}: {self.floor_pick!r} is not one of '
+                               f'{", ".join(FLOOR_PICKS)}')
         return specs
 
     # -- lifecycle ----------------------------------------------------------------------------
@@ -870,7 +882,7 @@ class LocalizerNode(LifecycleNode):
         """Serve every floor: a session each, its map and waypoints inputs, its outputs."""
         specs = self.floor_specs
         self.floors = MultiFloorSession(self.session, list(specs),
-                                        [f.level for f in specs.values()])
+                                        [f.level for f in specs.values()], self.floor_pick)
         self._floor_digest = dict.fromkeys(specs, '')
         self._floor_frames: dict[str, tuple[str, str]] = {}    # (outputs', map header's)
         self._floor_waypoints: dict[str, PoseArray] = {}
@@ -1053,7 +1065,8 @@ class LocalizerNode(LifecycleNode):
                       floors_without_map=', '.join(missing),
                       floor='' if building is None else building.floor,
                       floor_named=str(building is not None and building.named),
-                      amcl_floor=self.get_parameter(AMCL_FLOOR).value)
+                      amcl_floor=self.get_parameter(AMCL_FLOOR).value,
+                      floor_pick=self.floors.pick)
         for name in floors.names:
             values[f'floor_share.{name}'] = '' if building is None else \
                 f'{building.shares[name]:.3f}'
