@@ -250,11 +250,21 @@ def cmd_room_reader(args: argparse.Namespace) -> int:
     """Train the room reader (or the object reader) on a synthetic root's rooms, both styles."""
     from dialoc_ros.model.room_reader import train_room_reader
 
+    try:
+        styles = parse_map_styles(args.styles)
+    except ValueError as e:
+        raise CliError(f'--styles: {e}') from None
+    if args.epochs < 0 or (args.epochs == 0 and not (args.init and args.held_out)):
+        raise CliError(f'--epochs {args.epochs}: expected 1 or more (0 only scores an --init '
+                       'reader on a --held-out root)')
     summary = train_room_reader(args.data, args.out, held_out=args.held_out,
                                 buildings=args.buildings or None, epochs=args.epochs,
                                 seed=args.seed, threads=args.threads, progress=not args.quiet,
-                                target=args.target)
+                                target=args.target, styles=styles, init=args.init)
     last = summary['history'][-1]
+    if not args.epochs:
+        print(f'scored {args.init} on {summary["held_out_rooms"]} rooms: {json.dumps(last)}')
+        return 0
     weights = Path(args.out) / 'reader.pt'
     use = f'model.room_types=true --set model.room_reader={weights}' if args.target == 'type' \
         else f'model.room_objects=true --set model.room_object_reader={weights}'
@@ -652,9 +662,16 @@ def add_room_reader(sub: Subparsers) -> None:
                    help='a synthetic root whose valUnseen rooms are scored after each epoch')
     p.add_argument('--buildings', type=int, default=0,
                    help='the first N training buildings (default: all)')
-    p.add_argument('--epochs', type=int, default=8, help='(default 8)')
+    p.add_argument('--epochs', type=int, default=8,
+                   help='(default 8; 0 only scores the --init reader on the --held-out root)')
     p.add_argument('--seed', type=int, default=0, help='(default 0)')
     p.add_argument('--threads', type=int, default=0, help="torch threads (default: torch's)")
+    p.add_argument('--styles', default=','.join(DEFAULT_MAP_STYLES),
+                   help='map styles to train and score on, comma-separated (default '
+                   f'{",".join(DEFAULT_MAP_STYLES)})')
+    p.add_argument('--init', metavar='PT',
+                   help="start from a reader.pt, or from a checkpoint's reader ('default': the "
+                   "bundled model's)")
 
 
 def add_report(sub: Subparsers) -> None:

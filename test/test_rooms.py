@@ -15,6 +15,7 @@
 """Rooms read from the map alone (data/rooms.py) and the model.room_facts model that uses them."""
 
 from dataclasses import replace
+import json
 
 from dialoc_ros.data.rooms import parse_rooms, room_cells, RoomParseError
 from dialoc_ros.data.synth.buildings import Building, Door, Floor, Item, Rect, Room, Window
@@ -271,6 +272,39 @@ def test_room_types_model_trains_and_localizes(tiny_synth, tmp_path, text_encode
     assert model.room_type_writer.linear.weight.abs().sum() > 0
     assert np.isfinite(_localize(out / 'best.pt', tiny_synth, text_encoder,
                                  'I am in a kitchen.')).all()
+
+
+def test_room_reader_on_other_styles_scores_and_replaces_a_models_reader(tiny_synth, tmp_path,
+                                                                         capsys):
+    """--styles trains on those styles, --epochs 0 scores an --init reader, init swaps it in."""
+    from dialoc_ros.cli import main
+
+    first, other = tmp_path / 'first', tmp_path / 'other'
+    assert main(['room-reader', '--data', str(tiny_synth), '--out', str(first), '--epochs', '1',
+                 '--quiet']) == 0
+    assert main(['room-reader', '--data', str(tiny_synth), '--out', str(other), '--epochs', '1',
+                 '--styles', 'occupancy', '--seed', '3', '--quiet']) == 0
+    summary = json.loads((other / 'summary.json').read_text())
+    assert summary['styles'] == ['occupancy']
+    assert main(['room-reader', '--data', str(tiny_synth), '--held-out', str(tiny_synth),
+                 '--out', str(tmp_path / 'scored'), '--epochs', '0', '--styles', 'occupancy',
+                 '--init', str(other / 'reader.pt')]) == 0
+    scored = json.loads((tmp_path / 'scored' / 'summary.json').read_text())['history']
+    assert set(scored[0]) == {'epoch', 'occupancy_acc_pct'} and 'scored' in capsys.readouterr().out
+    assert main(['room-reader', '--data', str(tiny_synth), '--out', str(tmp_path / 'x'),
+                 '--epochs', '0']) == 2
+    assert main(['room-reader', '--data', str(tiny_synth), '--out', str(tmp_path / 'x'),
+                 '--styles', 'sepia']) == 2
+    base = ['train', '--preset', 'test', '--data', str(tiny_synth), '--set', 'train.max_turns=2',
+            '--set', 'model.room_facts=true', '--set', 'model.room_types=true', '--quiet']
+    assert main(base + ['--out', str(tmp_path / 'typed'),
+                        '--set', f'model.room_reader={first / "reader.pt"}']) == 0
+    assert main(base + ['--out', str(tmp_path / 'swapped'),
+                        '--set', f'model.room_reader={other / "reader.pt"}',
+                        '--set', f'train.init={tmp_path / "typed" / "best.pt"}']) == 0
+    model, _, _ = checkpoint.load(tmp_path / 'swapped' / 'best.pt')
+    reader = torch.load(other / 'reader.pt', weights_only=True)
+    assert all(torch.equal(v, model.room_reader.state_dict()[k]) for k, v in reader.items())
 
 
 def _localize(path, root, text_encoder, turn: str) -> np.ndarray:

@@ -38,8 +38,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 import time
+from typing import Sequence
 
 from dialoc_ros.data.rooms import parse_rooms, room_cells, Rooms
+from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_STYLES
 from dialoc_ros.model.map_labels import ITEM_CLASSES, ROOM_CLASSES
 import numpy as np
 import torch
@@ -50,6 +52,7 @@ CROP = 96                   # pixels of a room's crop, each side
 MARGIN_M = 0.3              # the crop reaches this far past the room's walls
 OBJECT_KINDS = ITEM_CLASSES[1:]     # what the object reader tells, one yes or no each
 TARGETS = ('type', 'objects')
+READER_STYLES = DEFAULT_MAP_STYLES      # what a reader trains on unless told
 
 
 class RoomReader(nn.Module):
@@ -195,6 +198,23 @@ def load_reader_weights(reader: RoomReader, path: Path | str) -> None:
                          f'({str(e).strip().splitlines()[0][:160]})') from None
 
 
+def _reader_state(path: Path | str, target: str) -> dict[str, torch.Tensor]:
+    """Return the weights of a ``reader.pt``, or of a checkpoint's reader of ``target``."""
+    from dialoc_ros.model import checkpoint
+
+    source = checkpoint.resolve(path)
+    if not source.is_file():
+        raise FileNotFoundError(f'room reader init {path}: not found')
+    state = torch.load(source, map_location='cpu', weights_only=False)
+    if isinstance(state, dict) and 'model' in state and isinstance(state['model'], dict):
+        prefix = 'room_reader.' if target == 'type' else 'room_object_reader.'
+        state = {k[len(prefix):]: v for k, v in state['model'].items() if k.startswith(prefix)}
+        if not state:
+            raise ValueError(f'room reader init {path}: the checkpoint has no '
+                             f'{prefix[:-1]} (model.room_types / model.room_objects)')
+    return state
+
+
 def _labelled_crops(root: Path | str, split: str, buildings: int | None, styles: tuple[str, ...],
                     target: str = 'type') -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """
@@ -238,35 +258,52 @@ def _labelled_crops(root: Path | str, split: str, buildings: int | None, styles:
 def train_room_reader(root: Path | str, out: Path | str, held_out: Path | str | None = None,
                       buildings: int | None = None, epochs: int = 8, seed: int = 0,
                       lr: float = 2e-3, batch_size: int = 64, threads: int = 0,
-                      progress: bool = True, target: str = 'type') -> dict:
+                      progress: bool = True, target: str = 'type',
+                      styles: Sequence[str] = READER_STYLES, init: Path | str | None = None
+                      ) -> dict:
     """
-    Train a :class:`RoomReader` on the rooms of ``root``'s training buildings, both map styles.
+    Train a :class:`RoomReader` on the rooms of ``root``'s training buildings in ``styles``.
 
     ``target`` 'type' trains the room reader (cross-entropy over ``ROOM_CLASSES``), 'objects'
     the object reader (a yes-or-no cross-entropy per kind of ``OBJECT_KINDS``). Crops are
     flipped and turned by quarter turns at random (neither changes). ``held_out`` (another
     synthetic root) is scored after every epoch on its valUnseen rooms, per style. Writes
-    ``OUT/reader.pt`` (the weights) and ``OUT/summary.json``; returns it.
+    ``OUT/reader.pt`` (the weights) and ``OUT/summary.json``; returns it. ``init`` starts from
+    a reader's weights (a ``reader.pt``, or a checkpoint whose model has that reader); with
+    ``epochs`` 0 that reader is only scored on ``held_out`` (an "epoch 0" row).
     """
     if target not in TARGETS:
         raise ValueError(f'room reader target {target!r}: expected one of {", ".join(TARGETS)}')
+    styles = tuple(styles)
+    if not styles or any(s not in MAP_STYLES for s in styles):
+        raise ValueError(f'room reader styles {",".join(styles)}: expected some of '
+                         f'{", ".join(MAP_STYLES)}')
+    if epochs < 0 or (epochs == 0 and not (init and held_out)):
+        raise ValueError(f'room reader epochs {epochs}: expected 1 or more (0 only scores '
+                         'an --init reader on a --held-out root)')
     if threads:
         torch.set_num_threads(threads)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    styles = ('floorplan', 'occupancy')
     started = time.time()
-    x, y, _ = _labelled_crops(root, 'train', buildings, styles, target)
+    x, y, _ = _labelled_crops(root, 'train', buildings, styles, target) if epochs else \
+        (torch.zeros(0), torch.zeros(0), torch.zeros(0))
     test = _labelled_crops(held_out, 'valUnseen', None, styles, target) if held_out else None
     torch.manual_seed(seed)
     reader = RoomReader(classes=len(ROOM_CLASSES) if target == 'type' else len(OBJECT_KINDS))
+    if init:
+        reader.load_state_dict(_reader_state(init, target))
     loss_of = F.cross_entropy if target == 'type' else F.binary_cross_entropy_with_logits
     optimiser = torch.optim.AdamW(reader.parameters(), lr=lr, weight_decay=1e-4)
     steps = epochs * ((len(x) + batch_size - 1) // batch_size)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, lr, total_steps=steps,
-                                                   pct_start=0.1)
+                                                   pct_start=0.1) if steps else None
     rng = torch.Generator().manual_seed(seed)
     history = []
+    if epochs == 0:
+        history.append({'epoch': 0, **score_reader(reader, *test, styles)})
+        if progress:
+            print(json.dumps(history[-1]), flush=True)
     for epoch in range(epochs):
         reader.train()
         order = torch.randperm(len(x), generator=rng)
@@ -291,7 +328,7 @@ def train_room_reader(root: Path | str, out: Path | str, held_out: Path | str | 
     torch.save(reader.state_dict(), out / 'reader.pt')
     summary = {'root': str(root), 'held_out': str(held_out or ''), 'target': target,
                'rooms': len(x), 'held_out_rooms': len(test[0]) if test else 0,
-               'epochs': epochs, 'seed': seed,
+               'styles': list(styles), 'init': str(init or ''), 'epochs': epochs, 'seed': seed,
                'seconds': round(time.time() - started, 1), 'history': history}
     (out / 'summary.json').write_text(json.dumps(summary, indent=1), encoding='utf-8')
     return summary

@@ -104,7 +104,8 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     at zero (``DiaLoc.start_plain``), and one without ``model.room_facts``, ``model.room_pool``
     or ``model.room_types`` gets their writers at zero (and the room reader of
     ``model.room_reader``), so the run starts as the loaded model; so does one without
-    ``model.room_objects`` (with the object reader of ``model.room_object_reader``). The text
+    ``model.room_objects`` (with the object reader of ``model.room_object_reader``); a model
+    that has them takes the readers those two name, when they name one. The text
     features may come from another number of encoder layers (``model.text_layers``): the
     weights fit, and fine-tuning adapts them. Any other difference is refused. The file is read
     once. With ``model.vit_weights`` too, the ViT is those weights (``dialoc pretrain``'s
@@ -148,6 +149,12 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
                         ('room_type_writer', add_types), ('room_object_reader', add_objects),
                         ('room_object_writer', add_objects)):
         if added:
+            state.update({f'{name}.{k}': v for k, v in getattr(model, name).state_dict().items()})
+    # A reader named in the config replaces the file's: fine-tuning on readers trained anew.
+    for name, named, present in (('room_reader', config.model.room_reader, not add_types),
+                                 ('room_object_reader', config.model.room_object_reader,
+                                  not add_objects)):
+        if named and present and getattr(model, name) is not None:
             state.update({f'{name}.{k}': v for k, v in getattr(model, name).state_dict().items()})
     if grow:
         model.load_shallower(state, depth)
