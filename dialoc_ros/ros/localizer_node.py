@@ -738,29 +738,38 @@ class LocalizerNode(LifecycleNode):
         done.set()
 
     def _handle_turn(self, text: str) -> None:
-        if self.floors is not None:
-            self._handle_floor_turn(text)
-            return
+        """Apply one turn on the map, or on every floor's, and publish what it gives."""
+        started = time.perf_counter()
         try:
-            belief = self.session.add_turn(text)
+            result = (self.session if self.floors is None else self.floors).add_turn(text)
         except TurnError as e:
             self._turns_ignored += 1
             self._warn('empty', f'ignoring turn: {e}')
             return
-        for note in belief.warnings:
-            self._warn(f'turn: {note[:40]}', f'turn {belief.turn}: {note}')
-        dropped, given = self._waypoints_dropped
-        if dropped:
-            self._warn('waypoints_outside', f'{dropped} of {given} waypoints lie off the map '
-                       '(or are not finite) and are ignored')
-        self._waypoints_dropped = (0, 0)
-        self._waypoints_used = self._waypoints_msg is not None
+        if self.floors is None:
+            beliefs, picked, latency_s = {'': result}, result, result.latency_s
+            dropped, given = self._waypoints_dropped
+            if dropped:
+                self._warn('waypoints_outside', f'{dropped} of {given} waypoints lie off the '
+                           'map (or are not finite) and are ignored')
+            self._waypoints_dropped = (0, 0)
+            self._waypoints_used = self._waypoints_msg is not None
+        else:
+            beliefs, picked = result.beliefs, result.picked
+            latency_s = time.perf_counter() - started
+        for name, belief in beliefs.items():
+            where = f' (floor {name})' if name else ''
+            for note in belief.warnings:
+                self._warn(f'turn: {note[:40]}', f'turn {result.turn}{where}: {note}')
         self._turns_applied += 1
-        self._last_latency_s = belief.latency_s
-        self._last_confidence, self._last_free_mass = belief.confidence, belief.free_mass
+        self._last_latency_s = latency_s
+        self._last_confidence, self._last_free_mass = result.confidence, picked.free_mass
         self._questions.observe(text, None if self._suggestion is None
                                 else self._suggestion.question.qid)
-        self._publish_outputs(belief)
+        if self.floors is None:
+            self._publish_outputs(result)
+        else:
+            self._publish_floor_outputs(result)
 
     # -- outputs ------------------------------------------------------------------------------
 
@@ -985,25 +994,6 @@ class LocalizerNode(LifecycleNode):
             self._warn(f'waypoints_outside {name}', f'floor {name!r}: {dropped} of '
                        f'{len(msg.poses)} waypoints lie off its map (or are not finite) and '
                        'are ignored')
-
-    def _handle_floor_turn(self, text: str) -> None:
-        started = time.perf_counter()
-        try:
-            building = self.floors.add_turn(text)
-        except TurnError as e:
-            self._turns_ignored += 1
-            self._warn('empty', f'ignoring turn: {e}')
-            return
-        for name, belief in building.beliefs.items():
-            for note in belief.warnings:
-                self._warn(f'turn: {note[:40]}', f'turn {building.turn} (floor {name}): {note}')
-        self._turns_applied += 1
-        self._last_latency_s = time.perf_counter() - started
-        self._last_confidence = building.confidence
-        self._last_free_mass = building.picked.free_mass
-        self._questions.observe(text, None if self._suggestion is None
-                                else self._suggestion.question.qid)
-        self._publish_floor_outputs(building)
 
     def _publish_floor_outputs(self, building: BuildingBelief) -> None:
         # The building's outputs are the picked floor's, in its frame; then each floor's own,
