@@ -141,6 +141,24 @@ FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
   --set train.paraphrase_p=0 --set train.train_limit=4000 --set train.seed=9 \
   --set train.select_root=data/fam74 --set train.val_limit=60 --set train.select_decode=acc5 \
   --set train.threads=2 --set train.map_style=mixed:floorplan,occupancy,slam,grey,mono "$@"
+# And (the forty-eighth round) that checkpoint one epoch on 4000 dialogs of a second mixture
+# (seed 107), its turns worded by the template and two of the three phrase banks (bank3 held
+# out), a third of them rambled, shortened, misspelt or reordered, at lr 1e-4 (training seed 13).
+[ -f data/train107/summary.json ] || .venv/bin/dialoc synth --out data/train107 --seed 107 \
+  --train-buildings 240 --train-episodes 8000 --val-seen-episodes 100 --val-unseen-buildings 2 \
+  --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10 --families "$FAMILIES" \
+  --map-styles floorplan,occupancy,slam,grey,mono --wrong-answer-share 0.2 \
+  --wording template,bank1,bank2 --speech-share 0.3
+[ -f data/fam74w/summary.json ] || .venv/bin/dialoc synth --out data/fam74w --seed 74 \
+  --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
+  --map-styles floorplan,occupancy --wording template,bank1,bank2 --speech-share 0.3
+.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train107 --out runs/WL \
+  --set train.init=runs/MX/best.pt --set model.room_facts=true --set model.room_types=true \
+  --set model.room_objects=true --set train.encoder_lr_scale=0 --set train.epochs=1 \
+  --set train.lr=1.0e-4 --set train.warmup_steps=50 --set train.evidence_weight=1.0 \
+  --set train.paraphrase_p=0 --set train.train_limit=4000 --set train.seed=13 \
+  --set train.select_root=data/fam74w --set train.val_limit=60 --set train.select_decode=acc5 \
+  --set train.threads=2 --set train.map_style=mixed:floorplan,occupancy,slam,grey,mono "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/MX/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/WL/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

@@ -53,18 +53,18 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
         assert reader is not None and not reader.training
     assert replace(config.model, vit_weights='', room_facts=False, room_types=False,
                    room_reader='', room_objects=False, room_object_reader='') == recipe.model
-    # scripts/rebuild_checkpoint.sh's last stage (MX): stage 7 (the preset, fine-tunes with the
-    # map encoder trained on seeds 100, 101 and 102, one epoch on seed 104 with the rooms read
-    # from the map, two more with the rooms' furniture kinds too) fine-tuned one epoch on 4000
-    # dialogs of the seed-105 mixture (eight building families, five map styles, wrong answers),
-    # its ViT frozen (lr 2.5e-4, the evidence loss at 1, training seed 9); selection on seed 74.
+    # scripts/rebuild_checkpoint.sh's last stage (WL): stage 8 (stage 7, the preset's fine-tunes
+    # with the rooms and their furniture read from the map, one epoch on 4000 dialogs of the
+    # seed-105 mixture of eight building families, five map styles and wrong answers) one epoch
+    # on 4000 dialogs of the seed-107 mixture worded by the template and two phrase banks, its
+    # ViT frozen (lr 1e-4, the evidence loss at 1, training seed 13); selection on seed 74.
     assert config.train.target == 'posterior' and config.train.encoder_lr_scale == 0
-    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 9, 0.0)
+    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 13, 0.0)
     assert (config.train.train_skip, config.train.train_limit) == (0, 4000)
-    assert config.train.lr == 2.5e-4 and config.train.evidence_weight == 1.0
+    assert config.train.lr == 1.0e-4 and config.train.evidence_weight == 1.0
     assert config.train.map_style == 'mixed:floorplan,occupancy,slam,grey,mono'
-    assert config.train.init and meta['epoch'] == 1
-    assert config.train.select_root == 'data/fam74' and config.train.select_decode == 'acc5'
+    assert config.train.init and meta['epoch'] == 1 and config.train.floor_weight == 0
+    assert config.train.select_root == 'data/fam74w' and config.train.select_decode == 'acc5'
     assert not model.training and {'epoch', 'metrics', 'versions'} <= set(meta)
 
 
