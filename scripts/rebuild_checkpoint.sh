@@ -134,13 +134,19 @@ FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
 [ -f data/fam74/summary.json ] || .venv/bin/dialoc synth --out data/fam74 --seed 74 \
   --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
   --map-styles floorplan,occupancy,slam,mono
-.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train105 --out runs/MX \
-  --set train.init=runs/PO2/best.pt --set model.room_facts=true --set model.room_types=true \
-  --set model.room_objects=true --set train.encoder_lr_scale=0 --set train.epochs=1 \
-  --set train.lr=2.5e-4 --set train.warmup_steps=50 --set train.evidence_weight=1.0 \
-  --set train.paraphrase_p=0 --set train.train_limit=4000 --set train.seed=9 \
-  --set train.select_root=data/fam74 --set train.val_limit=60 --set train.select_decode=acc5 \
-  --set train.threads=2 --set train.map_style=mixed:floorplan,occupancy,slam,grey,mono "$@"
+# mixture_stage DATA OUT INIT LR SEED SELECT [--set ...]: one epoch on 4000 dialogs of a mixture.
+mixture_stage() {
+  local data=$1 out=$2 init=$3 lr=$4 seed=$5 select=$6
+  shift 6
+  .venv/bin/dialoc train --preset tiny-cpu-bayes --data "$data" --out "$out" \
+    --set train.init="$init" --set model.room_facts=true --set model.room_types=true \
+    --set model.room_objects=true --set train.encoder_lr_scale=0 --set train.epochs=1 \
+    --set train.lr="$lr" --set train.warmup_steps=50 --set train.evidence_weight=1.0 \
+    --set train.paraphrase_p=0 --set train.train_limit=4000 --set train.seed="$seed" \
+    --set train.select_root="$select" --set train.val_limit=60 --set train.select_decode=acc5 \
+    --set train.threads=2 --set train.map_style=mixed:floorplan,occupancy,slam,grey,mono "$@"
+}
+mixture_stage data/train105 runs/MX runs/PO2/best.pt 2.5e-4 9 data/fam74 "$@"
 # And (the forty-eighth round) that checkpoint one epoch on 4000 dialogs of a second mixture
 # (seed 107), its turns worded by the template and two of the three phrase banks (bank3 held
 # out), a third of them rambled, shortened, misspelt or reordered, at lr 1e-4 (training seed 13).
@@ -152,13 +158,7 @@ FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
 [ -f data/fam74w/summary.json ] || .venv/bin/dialoc synth --out data/fam74w --seed 74 \
   --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
   --map-styles floorplan,occupancy --wording template,bank1,bank2 --speech-share 0.3
-.venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train107 --out runs/WL \
-  --set train.init=runs/MX/best.pt --set model.room_facts=true --set model.room_types=true \
-  --set model.room_objects=true --set train.encoder_lr_scale=0 --set train.epochs=1 \
-  --set train.lr=1.0e-4 --set train.warmup_steps=50 --set train.evidence_weight=1.0 \
-  --set train.paraphrase_p=0 --set train.train_limit=4000 --set train.seed=13 \
-  --set train.select_root=data/fam74w --set train.val_limit=60 --set train.select_decode=acc5 \
-  --set train.threads=2 --set train.map_style=mixed:floorplan,occupancy,slam,grey,mono "$@"
+mixture_stage data/train107 runs/WL runs/MX/best.pt 1.0e-4 13 data/fam74w "$@"
 mkdir -p dialoc_ros/checkpoints
 cp runs/WL/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
