@@ -186,6 +186,13 @@ class FloorMass:
         return int(np.argmax(self.log_mass))
 
 
+def check_floor_pick(pick: str) -> str:
+    """Return ``pick`` if it is one of :data:`FLOOR_PICKS`; else a ValueError in one line."""
+    if pick not in FLOOR_PICKS:
+        raise ValueError(f'floor pick {pick!r}: expected one of {", ".join(FLOOR_PICKS)}')
+    return pick
+
+
 def pick_floor(shares: Sequence[float], scores: Sequence[float], pick: str) -> int:
     """
     Return the index of the floor to answer on, by ``pick`` (one of :data:`FLOOR_PICKS`).
@@ -194,9 +201,7 @@ def pick_floor(shares: Sequence[float], scores: Sequence[float], pick: str) -> i
     floor's score (for the acc5 decode, the belief within 5 m of its best waypoint, so that
     the product is the expected Acc@5 of answering there). Ties go to the lower index.
     """
-    if pick not in FLOOR_PICKS:
-        raise ValueError(f'floor pick {pick!r}: expected one of {", ".join(FLOOR_PICKS)}')
     p = np.asarray(shares, dtype=np.float64)
-    if pick == 'joint':
+    if check_floor_pick(pick) == 'joint':
         p = p * np.asarray(scores, dtype=np.float64)
     return int(np.argmax(p))

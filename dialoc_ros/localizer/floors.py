@@ -33,7 +33,8 @@ import copy
 from dataclasses import dataclass
 from typing import Sequence
 
-from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK, FloorMass, pick_floor
+from dialoc_ros.data.floors import (
+    check_floor_pick, DEFAULT_FLOOR_PICK, FloorMass, pick_floor)
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.localizer.session import Belief, LocalizerSession
 from dialoc_ros.model.floors import turn_log_evidence
@@ -94,8 +95,7 @@ class MultiFloorSession:
         floors' levels for the floor words (default 0, 1, ...: the first is the ground floor).
         ``pick`` says how the floor to answer on is picked (above).
         """
-        pick_floor([1.0], [1.0], pick)                  # a bad pick fails here, in one line
-        self.pick = pick
+        self.pick = check_floor_pick(pick)
         names = [str(f) for f in floors]
         if not names or len(set(names)) != len(names) or not all(names):
             raise ValueError(f'floors {names}: expected distinct, non-empty names')
