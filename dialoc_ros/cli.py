@@ -247,16 +247,13 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
 
 
 def cmd_room_reader(args: argparse.Namespace) -> int:
-    """Train the room reader (or the object reader) on a synthetic root's rooms, both styles."""
+    """Train the room reader (or the object reader) on a synthetic root's rooms in --styles."""
     from dialoc_ros.model.room_reader import train_room_reader
 
     try:
         styles = parse_map_styles(args.styles)
     except ValueError as e:
         raise CliError(f'--styles: {e}') from None
-    if args.epochs < 0 or (args.epochs == 0 and not (args.init and args.held_out)):
-        raise CliError(f'--epochs {args.epochs}: expected 1 or more (0 only scores an --init '
-                       'reader on a --held-out root)')
     summary = train_room_reader(args.data, args.out, held_out=args.held_out,
                                 buildings=args.buildings or None, epochs=args.epochs,
                                 seed=args.seed, threads=args.threads, progress=not args.quiet,

@@ -52,7 +52,6 @@ CROP = 96                   # pixels of a room's crop, each side
 MARGIN_M = 0.3              # the crop reaches this far past the room's walls
 OBJECT_KINDS = ITEM_CLASSES[1:]     # what the object reader tells, one yes or no each
 TARGETS = ('type', 'objects')
-READER_STYLES = DEFAULT_MAP_STYLES      # what a reader trains on unless told
 
 
 class RoomReader(nn.Module):
@@ -259,7 +258,8 @@ def train_room_reader(root: Path | str, out: Path | str, held_out: Path | str | 
                       buildings: int | None = None, epochs: int = 8, seed: int = 0,
                       lr: float = 2e-3, batch_size: int = 64, threads: int = 0,
                       progress: bool = True, target: str = 'type',
-                      styles: Sequence[str] = READER_STYLES, init: Path | str | None = None
+                      styles: Sequence[str] = DEFAULT_MAP_STYLES,
+                      init: Path | str | None = None
                       ) -> dict:
     """
     Train a :class:`RoomReader` on the rooms of ``root``'s training buildings in ``styles``.

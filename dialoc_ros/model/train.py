@@ -143,18 +143,16 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     if add_plain:     # the file has no A: it starts at zero
         model.start_plain()
     # What the file lacks comes from the model as built: the new paths at zero, the readers as
-    # model.room_reader and model.room_object_reader loaded them.
-    for name, added in (('plain', add_plain), ('room_writer', add_rooms),
-                        ('room_pool', add_pool), ('room_reader', add_types),
-                        ('room_type_writer', add_types), ('room_object_reader', add_objects),
+    # model.room_reader and model.room_object_reader loaded them. A reader the config names
+    # replaces the file's too (fine-tuning on readers trained anew).
+    for name, taken in (('plain', add_plain), ('room_writer', add_rooms),
+                        ('room_pool', add_pool),
+                        ('room_reader', add_types or bool(config.model.room_reader)),
+                        ('room_type_writer', add_types),
+                        ('room_object_reader',
+                         add_objects or bool(config.model.room_object_reader)),
                         ('room_object_writer', add_objects)):
-        if added:
-            state.update({f'{name}.{k}': v for k, v in getattr(model, name).state_dict().items()})
-    # A reader named in the config replaces the file's: fine-tuning on readers trained anew.
-    for name, named, present in (('room_reader', config.model.room_reader, not add_types),
-                                 ('room_object_reader', config.model.room_object_reader,
-                                  not add_objects)):
-        if named and present and getattr(model, name) is not None:
+        if taken:
             state.update({f'{name}.{k}': v for k, v in getattr(model, name).state_dict().items()})
     if grow:
         model.load_shallower(state, depth)
