@@ -46,23 +46,7 @@ VIT=${VIT:-runs/vit_from_bundled/vit.pt}
   --val-unseen-buildings 24 --val-unseen-episodes 1000
 # The pre-trained ViT as it was before any fine-tuning: the one inside the checkpoint bundled
 # at commit $VIT_FROM, which froze it (the checkpoint bundled now has trained it further).
-VIT_FROM=${VIT_FROM:-8a01682}
-if [ ! -f "$VIT" ]; then
-  mkdir -p "$(dirname "$VIT")"
-  frozen=$(mktemp)
-  git show "$VIT_FROM:dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt" > "$frozen"
-  .venv/bin/python - "$frozen" "$VIT" <<'PY'
-import sys
-
-import torch
-
-from dialoc_ros.model import checkpoint
-
-state = checkpoint.read(sys.argv[1])['model']
-torch.save({k[4:]: v for k, v in state.items() if k.startswith('vit.')}, sys.argv[2])
-PY
-  rm -f "$frozen"
-fi
+scripts/frozen_vit.sh "$VIT" "${VIT_FROM:-8a01682}"
 .venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train100 --out runs/bayes_post \
   --set model.vit_weights="$VIT" --set train.select_root=data/synth3 --set train.seed=0 \
   --set train.threads=1 --set train.paraphrase_p=0 --set train.epochs=3 "$@"

@@ -305,6 +305,19 @@ def test_room_reader_on_other_styles_scores_and_replaces_a_models_reader(tiny_sy
     model, _, _ = checkpoint.load(tmp_path / 'swapped' / 'best.pt')
     reader = torch.load(other / 'reader.pt', weights_only=True)
     assert all(torch.equal(v, model.room_reader.state_dict()[k]) for k, v in reader.items())
+    # A checkpoint names a reader too: a fresh model takes the swapped model's reader.
+    assert main(base + ['--out', str(tmp_path / 'from_ck'),
+                        '--set', f'model.room_reader={tmp_path / "swapped" / "best.pt"}']) == 0
+    taken, _, _ = checkpoint.load(tmp_path / 'from_ck' / 'best.pt')
+    assert all(torch.equal(v, taken.room_reader.state_dict()[k]) for k, v in reader.items())
+    from dialoc_ros.model.room_reader import load_reader_weights
+
+    torn = tmp_path / 'torn.pt'
+    torn.write_bytes(b'not a torch file')
+    with pytest.raises(ValueError, match=r"^model.room_object_reader: .*torn.pt is not a room "):
+        load_reader_weights(model.room_reader, torn, 'objects', 'model.room_object_reader')
+    with pytest.raises(ValueError, match=r'^model.room_reader: .*the checkpoint has no room_obj'):
+        load_reader_weights(model.room_reader, tmp_path / 'typed' / 'best.pt', 'objects')
 
 
 def _localize(path, root, text_encoder, turn: str) -> np.ndarray:

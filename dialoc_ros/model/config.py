@@ -84,13 +84,14 @@ class ModelConfig:
     # With room_facts: the room reader (room_reader.py, a CNN on each room's crop of the map at
     # its own resolution, trained apart and frozen) names every room's type, written into its
     # cells through a linear layer that starts at zero. room_reader: the reader's weights file
-    # (dialoc room-reader's reader.pt), read when the model is built; a checkpoint holds them.
+    # (dialoc room-reader's reader.pt, or a checkpoint, 'default' too, whose reader is taken),
+    # read when the model is built; a checkpoint holds them.
     room_types: bool = False
     room_reader: str = ''
     # With room_types: the object reader (the same CNN trained to tell the furniture kinds in a
     # room, frozen) writes one yes or no per kind into every cell of the room, through a linear
     # layer that starts at zero. room_object_reader: its weights file (dialoc room-reader
-    # --target objects), read when the model is built; a checkpoint holds them.
+    # --target objects, or a checkpoint's object reader), read when the model is built.
     room_objects: bool = False
     room_object_reader: str = ''
     # How turns add up. 'state': the heatmap is read from S_t alone (the paper). 'bayes': the

@@ -317,7 +317,8 @@ class DiaLoc(TurnByTurn):
 
             self.room_object_reader = RoomReader(classes=len(OBJECT_KINDS)).requires_grad_(False)
             if config.room_object_reader:
-                load_reader_weights(self.room_object_reader, config.room_object_reader)
+                load_reader_weights(self.room_object_reader, config.room_object_reader,
+                                    'objects', 'model.room_object_reader')
             self.room_object_writer = CellWriter(dim, (2,) * len(OBJECT_KINDS))
 
     def load_shallower(self, state: dict[str, torch.Tensor], depth: int) -> None:

@@ -185,32 +185,47 @@ def model_room_input(model: nn.Module, rgb: np.ndarray, px_per_m: float,
                       **readers_of(model))
 
 
-def load_reader_weights(reader: RoomReader, path: Path | str) -> None:
-    """Load :func:`train_room_reader`'s ``reader.pt`` into ``reader`` (one line if it fails)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f'model.room_reader: {path} not found')
+def load_reader_weights(reader: RoomReader, path: Path | str, target: str = 'type',
+                        setting: str = 'model.room_reader') -> None:
+    """
+    Load a reader's weights into ``reader``: a ``reader.pt``, or a checkpoint's reader.
+
+    ``path`` is :func:`train_room_reader`'s ``reader.pt`` or a DiaLoc checkpoint ('default' for
+    the bundled one), whose reader of ``target`` ('type' or 'objects') is taken. Any failure is
+    one line naming ``setting`` and the file.
+    """
+    state = _reader_state(path, target, setting)
     try:
-        reader.load_state_dict(torch.load(path, map_location='cpu', weights_only=True))
-    except (RuntimeError, ValueError, OSError) as e:
-        raise ValueError(f"model.room_reader: {path} is not a room reader's weights "
+        reader.load_state_dict(state)
+    except (RuntimeError, ValueError) as e:
+        raise ValueError(f"{setting}: {path} is not a room reader's weights "
                          f'({str(e).strip().splitlines()[0][:160]})') from None
 
 
-def _reader_state(path: Path | str, target: str) -> dict[str, torch.Tensor]:
+def _reader_state(path: Path | str, target: str, setting: str = 'room reader init'
+                  ) -> dict[str, torch.Tensor]:
     """Return the weights of a ``reader.pt``, or of a checkpoint's reader of ``target``."""
     from dialoc_ros.model import checkpoint
 
     source = checkpoint.resolve(path)
     if not source.is_file():
-        raise FileNotFoundError(f'room reader init {path}: not found')
-    state = torch.load(source, map_location='cpu', weights_only=False)
+        raise FileNotFoundError(f'{setting}: {path} not found')
+    try:       # tensors and plain data only, as checkpoint.read does
+        with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
+            state = torch.load(source, map_location='cpu', weights_only=True)
+    except Exception as e:       # a torn or foreign file: pickle, zip and torch errors alike
+        raise ValueError(f"{setting}: {path} is not a room reader's weights "
+                         f'({type(e).__name__}: {str(e).strip().splitlines()[0][:120]})'
+                         ) from None
     if isinstance(state, dict) and 'model' in state and isinstance(state['model'], dict):
         prefix = 'room_reader.' if target == 'type' else 'room_object_reader.'
         state = {k[len(prefix):]: v for k, v in state['model'].items() if k.startswith(prefix)}
         if not state:
-            raise ValueError(f'room reader init {path}: the checkpoint has no '
+            raise ValueError(f'{setting}: {path}: the checkpoint has no '
                              f'{prefix[:-1]} (model.room_types / model.room_objects)')
+    if not isinstance(state, dict):
+        raise ValueError(f"{setting}: {path} is not a room reader's weights (a "
+                         f'{type(state).__name__}, not a dict of tensors)')
     return state
 
 
