@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# The paper's main comparison at one matched budget (issue 40, item 7): DiaLoc-e, DiaLoc-i and
+# single-shot LingUNet trained from scratch on the same dialogs (the first 4000 of the seed-107
+# mixture: eight building families, five map styles, three wordings), for the same steps
+# (EPOCHS epochs of 250 batches of 16), with the same training seed, schedule and selection
+# set; then `dialoc tables` scores them on one fresh root, paired, under argmax and acc5.
+# The two DiaLoc models share the frozen pre-trained ViT and the bundled checkpoint's room and
+# object readers (model.room_reader=default); LingUNet reads the same map and dialog but its
+# architecture takes no room facts. This is a matched short budget (about 15 minutes a model on
+# 2 cores at EPOCHS=2), not the bundled model's ten stages.
+#   scripts/paper_comparison.sh [SEED [EPOCHS]]   (SEED: the fresh root's seed, default 114)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+SEED=${1:-114}
+EPOCHS=${2:-2}
+FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
+VIT=${VIT:-runs/vit_from_bundled/vit.pt}
+scripts/frozen_vit.sh "$VIT"
+[ -f data/train107/summary.json ] || .venv/bin/dialoc synth --out data/train107 --seed 107 \
+  --train-buildings 240 --train-episodes 8000 --val-seen-episodes 100 --val-unseen-buildings 2 \
+  --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10 --families "$FAMILIES" \
+  --map-styles floorplan,occupancy,slam,grey,mono --wrong-answer-share 0.2 \
+  --wording template,bank1,bank2 --speech-share 0.3
+[ -f data/fam74w/summary.json ] || .venv/bin/dialoc synth --out data/fam74w --seed 74 \
+  --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
+  --map-styles floorplan,occupancy --wording template,bank1,bank2 --speech-share 0.3
+[ -f "data/fam$SEED/summary.json" ] || .venv/bin/dialoc synth --out "data/fam$SEED" \
+  --seed "$SEED" --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 \
+  --families "$FAMILIES" --map-styles floorplan
+# train OUT [--set ...]: one model of the comparison.
+train() {
+  local out=$1
+  shift
+  .venv/bin/dialoc train --preset tiny-cpu-bayes --data data/train107 --out "$out" \
+    --set train.epochs="$EPOCHS" --set train.train_limit=4000 --set train.seed=20 \
+    --set train.paraphrase_p=0 --set train.select_root=data/fam74w --set train.val_limit=60 \
+    --set train.select_decode=acc5 --set train.threads=2 \
+    --set train.map_style=mixed:floorplan,occupancy,slam,grey,mono "$@"
+}
+rooms=(--set model.vit_weights="$VIT" --set model.room_facts=true --set model.room_types=true
+  --set model.room_objects=true --set model.room_reader=default
+  --set model.room_object_reader=default --set train.evidence_weight=1.0)
+train runs/paper/dialoc_e "${rooms[@]}"
+train runs/paper/dialoc_i "${rooms[@]}" --set model.mode=i
+train runs/paper/lingunet --set model.accumulate=state --set model.arch=lingunet \
+  --set model.mode=single
+for decode in argmax acc5; do
+  .venv/bin/dialoc tables --runs runs/paper/lingunet runs/paper/dialoc_e runs/paper/dialoc_i \
+    --data "data/fam$SEED" --decode "$decode" --out "runs/paper/tables_$decode"
+done
