@@ -314,7 +314,7 @@ def test_room_reader_on_other_styles_scores_and_replaces_a_models_reader(tiny_sy
 
     torn = tmp_path / 'torn.pt'
     torn.write_bytes(b'not a torch file')
-    with pytest.raises(ValueError, match=r"^model.room_object_reader: .*torn.pt is not a room "):
+    with pytest.raises(ValueError, match='^model.room_object_reader: .*torn.pt is not a room re'):
         load_reader_weights(model.room_reader, torn, 'objects', 'model.room_object_reader')
     with pytest.raises(ValueError, match=r'^model.room_reader: .*the checkpoint has no room_obj'):
         load_reader_weights(model.room_reader, tmp_path / 'typed' / 'best.pt', 'objects')
