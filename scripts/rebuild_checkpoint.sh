@@ -110,14 +110,7 @@ furniture_stage runs/PO2 runs/PO/best.pt 8 2.5e-4 "$@"
 # And (the forty-first round, issue 40) that checkpoint one epoch on 4000 dialogs of a mixture:
 # eight building families, five map styles, one wrong answer in a fifth of the dialogs (259
 # steps, about 21 minutes on 2 threads), selected on seed 74's mixed set.
-FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
-[ -f data/train105/summary.json ] || .venv/bin/dialoc synth --out data/train105 --seed 105 \
-  --train-buildings 240 --train-episodes 8000 --val-seen-episodes 100 --val-unseen-buildings 2 \
-  --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10 --families "$FAMILIES" \
-  --map-styles floorplan,occupancy,slam,grey,mono --wrong-answer-share 0.2
-[ -f data/fam74/summary.json ] || .venv/bin/dialoc synth --out data/fam74 --seed 74 \
-  --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
-  --map-styles floorplan,occupancy,slam,mono
+scripts/mixture_data.sh train105 fam74
 # mixture_stage DATA OUT INIT LR SEED SELECT [--set ...]: one epoch on 4000 dialogs of a mixture.
 mixture_stage() {
   local data=$1 out=$2 init=$3 lr=$4 seed=$5 select=$6
@@ -134,14 +127,7 @@ mixture_stage data/train105 runs/MX runs/PO2/best.pt 2.5e-4 9 data/fam74 "$@"
 # And (the forty-eighth round) that checkpoint one epoch on 4000 dialogs of a second mixture
 # (seed 107), its turns worded by the template and two of the three phrase banks (bank3 held
 # out), a third of them rambled, shortened, misspelt or reordered, at lr 1e-4 (training seed 13).
-[ -f data/train107/summary.json ] || .venv/bin/dialoc synth --out data/train107 --seed 107 \
-  --train-buildings 240 --train-episodes 8000 --val-seen-episodes 100 --val-unseen-buildings 2 \
-  --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10 --families "$FAMILIES" \
-  --map-styles floorplan,occupancy,slam,grey,mono --wrong-answer-share 0.2 \
-  --wording template,bank1,bank2 --speech-share 0.3
-[ -f data/fam74w/summary.json ] || .venv/bin/dialoc synth --out data/fam74w --seed 74 \
-  --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
-  --map-styles floorplan,occupancy --wording template,bank1,bank2 --speech-share 0.3
+scripts/mixture_data.sh train107 fam74w
 mixture_stage data/train107 runs/WL runs/MX/best.pt 1.0e-4 13 data/fam74w "$@"
 mkdir -p dialoc_ros/checkpoints
 cp runs/WL/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt

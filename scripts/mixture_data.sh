@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Write the building-family mixtures the later stages and comparisons train and select on, each
+# only when missing (data/NAME/summary.json):
+#   train105  8000 dialogs on 240 buildings of the eight families in five map styles, one answer
+#             in five with a wrong fact (stage 8's training data);
+#   train107  the same at seed 107, worded by the template and phrase banks 1 and 2 (bank3 held
+#             out), a third of the turns rambled, shortened, misspelt or reordered (stage 9's);
+#   fam74     seed 74's family mixture, 240 unseen episodes (stage 8's selection set);
+#   fam74w    the same worded as train107 (stage 9's);
+#   famN      any other seed N: 240 unseen episodes of the eight families, floor plans (a fresh
+#             scoring root).
+#   scripts/mixture_data.sh NAME...
+set -euo pipefail
+cd "$(dirname "$0")/.."
+FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
+STYLES=floorplan,occupancy,slam,grey,mono
+WORDED=(--wording template,bank1,bank2 --speech-share 0.3)
+training() {     # training SEED [dialoc synth arguments]
+  local seed=$1
+  shift
+  .venv/bin/dialoc synth --out "data/train$seed" --seed "$seed" --train-buildings 240 \
+    --train-episodes 8000 --val-seen-episodes 100 --val-unseen-buildings 2 \
+    --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10 --families "$FAMILIES" \
+    --map-styles "$STYLES" --wrong-answer-share 0.2 "$@"
+}
+selection() {    # selection SEED NAME [dialoc synth arguments]
+  local seed=$1 name=$2
+  shift 2
+  .venv/bin/dialoc synth --out "data/$name" --seed "$seed" --preset small \
+    --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" "$@"
+}
+for name in "$@"; do
+  [ -f "data/$name/summary.json" ] && continue
+  case $name in
+    train105) training 105 ;;
+    train107) training 107 "${WORDED[@]}" ;;
+    fam74) selection 74 fam74 --map-styles floorplan,occupancy,slam,mono ;;
+    fam74w) selection 74 fam74w --map-styles floorplan,occupancy "${WORDED[@]}" ;;
+    fam[0-9]*) selection "${name#fam}" "$name" --map-styles floorplan ;;
+    *) echo "scripts/mixture_data.sh: $name: expected train105, train107, fam74, fam74w or famN" >&2
+       exit 2 ;;
+  esac
+done
