@@ -13,20 +13,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 SEED=${1:-114}
 EPOCHS=${2:-2}
-FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
 VIT=${VIT:-runs/vit_from_bundled/vit.pt}
 scripts/frozen_vit.sh "$VIT"
-[ -f data/train107/summary.json ] || .venv/bin/dialoc synth --out data/train107 --seed 107 \
-  --train-buildings 240 --train-episodes 8000 --val-seen-episodes 100 --val-unseen-buildings 2 \
-  --val-unseen-episodes 40 --test-buildings 1 --test-episodes 10 --families "$FAMILIES" \
-  --map-styles floorplan,occupancy,slam,grey,mono --wrong-answer-share 0.2 \
-  --wording template,bank1,bank2 --speech-share 0.3
-[ -f data/fam74w/summary.json ] || .venv/bin/dialoc synth --out data/fam74w --seed 74 \
-  --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
-  --map-styles floorplan,occupancy --wording template,bank1,bank2 --speech-share 0.3
-[ -f "data/fam$SEED/summary.json" ] || .venv/bin/dialoc synth --out "data/fam$SEED" \
-  --seed "$SEED" --preset small --val-unseen-buildings 16 --val-unseen-episodes 240 \
-  --families "$FAMILIES" --map-styles floorplan
+scripts/mixture_data.sh train107 fam74w "fam$SEED"
 # train OUT [--set ...]: one model of the comparison.
 train() {
   local out=$1

@@ -460,8 +460,13 @@ def test_tables_from_runs(run_e, tiny_synth, tmp_path):
     assert (run_e / 'eval' / 'valUnseen_multi_floorplan' / 'metrics.json').is_file()
     paired = text.split('## Paired differences against LingUNet (lingunet)')[1].split('##')[0]
     assert '| DiaLoc-e (e) |' in paired and '| DiaLoc-i (i) |' in paired
+    against_e = text.split('## Paired differences against DiaLoc-e (e)')[1].split('##')[0]
+    assert '| DiaLoc-i (i) |' in against_e and '| DiaLoc-e (e) |' not in against_e
     entries = {Path(e['run']).name: e for e in json.loads((out / 'tables.json').read_text())}
-    assert 'paired' not in entries['lingunet']
+    assert 'paired' not in entries['lingunet'] and 'paired_dialoc' not in entries['e']
+    assert entries['i']['paired_dialoc']['valUnseen']['acc_pct']['5']['mean'] == pytest.approx(
+        entries['i']['valUnseen']['acc_pct']['5'] - entries['e']['valUnseen']['acc_pct']['5'],
+        abs=1e-3)
     for split in ('valSeen', 'valUnseen'):
         diff = entries['e']['paired'][split]
         assert diff['le_m']['mean'] == pytest.approx(

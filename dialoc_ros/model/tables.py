@@ -18,7 +18,9 @@ The paper's tables from trained runs: the comparison table and the ablations, as
 Each run folder holds ``config.json`` and ``best.pt``. Its evaluation on valSeen and valUnseen
 is read from ``RUN/eval/<split>_<mode>_<style>/metrics.json`` when present and made otherwise
 (by :func:`dialoc_ros.model.evaluate.evaluate`). Multi-shot models are scored after the last
-turn of the iterative run, single-shot models on the whole dialog. Each row gives the budget the
+turn of the iterative run, single-shot models on the whole dialog; every run is paired against
+the first single-shot one, and the other DiaLoc runs against the first DiaLoc run (LE and Acc5
+differences on the same episodes, 95 % bootstrap intervals). Each row gives the budget the
 run was trained with: its epochs and the training minutes its ``log.jsonl`` records (validation
 excluded; wall-clock, so they depend on the machine and its load). Ablation tables compare runs
 that differ from the first DiaLoc run in exactly one of the ablated settings.
@@ -262,9 +264,15 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
         paired_text, paired = paired_section(
             singles[0], [e for e in entries if e is not singles[0]], dataset, decode)
         parts += ['', paired_text]
-
     dialoc_runs = [e for e in entries if e[1].model.arch == 'dialoc'
                    and e[1].model.mode != 'single']
+    # The other DiaLoc runs against the first (DiaLoc-i against DiaLoc-e, an ablation), paired.
+    paired_dialoc: dict[str, dict[str, Any]] = {}
+    if len(dialoc_runs) > 1:
+        paired_text, paired_dialoc = paired_section(dialoc_runs[0], dialoc_runs[1:], dataset,
+                                                    decode)
+        parts += ['', paired_text]
+
     if dialoc_runs:
         ref = dialoc_runs[0]
         ref_flat = _flat(ref[1])
@@ -288,6 +296,7 @@ def make_tables(runs: Sequence[Path], data: Path, out: Path, device: str = 'cpu'
         [{'run': str(r), 'name': run_name(c), 'config': c.to_dict(),
           'train_seconds': seconds, 'pretraining': pretraining(c),
           **{s: m[s]['final'] for s in SPLITS},
-          **({'paired': paired[str(r)]} if str(r) in paired else {})}
+          **({'paired': paired[str(r)]} if str(r) in paired else {}),
+          **({'paired_dialoc': paired_dialoc[str(r)]} if str(r) in paired_dialoc else {})}
          for r, c, m, seconds in entries], indent=1) + '\n')
     return text
