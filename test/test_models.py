@@ -310,10 +310,29 @@ def test_text_encoder_and_cache(text_encoder, tmp_path):
     cache.fill(['a blue bed', 'a green plant'], 100, progress=False)
     again = TextCache(text_encoder, tmp_path / 'c.pt')
     assert torch.equal(again.get('a blue bed', 100), cache.get('a blue bed', 100))
-    assert not (tmp_path / 'c.pt.tmp').exists()
+    assert not list(tmp_path.glob('*.tmp'))
     padded, m = pad_features([cache.get('a blue bed', 100), cache.get('a green plant', 100)])
     lengths = [len(cache.get('a blue bed', 100)), len(cache.get('a green plant', 100))]
     assert padded.shape[0] == 2 and m.sum(1).tolist() == lengths
+
+
+def test_two_writers_of_one_file_both_finish(tmp_path, monkeypatch):
+    """Check a file written by a second writer while the first is mid-write: both end, no tmp."""
+    from dialoc_ros.model import saving
+
+    save = torch.save
+    nested = []
+
+    def save_and_interleave(payload, where):
+        save(payload, where)
+        if not nested:                   # the other writer writes and renames meanwhile
+            nested.append(True)
+            saving.write_atomic(tmp_path / 'c.pt', {'writer': 2})
+
+    monkeypatch.setattr(saving.torch, 'save', save_and_interleave)
+    saving.write_atomic(tmp_path / 'c.pt', {'writer': 1})
+    assert torch.load(tmp_path / 'c.pt') == {'writer': 1}
+    assert not list(tmp_path.glob('*.tmp'))
 
 
 def test_a_broken_text_cache_is_said_and_made_again(text_encoder, tmp_path, capsys):

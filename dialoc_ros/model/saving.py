@@ -16,14 +16,27 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+import tempfile
 from typing import Any
 
 import torch
 
 
 def write_atomic(path: Path, payload: Any) -> None:
-    """``torch.save`` ``payload`` to ``path`` through a temporary file, never half-written."""
-    tmp = path.with_suffix(path.suffix + '.tmp')
-    torch.save(payload, tmp)
-    tmp.replace(path)
+    """
+    ``torch.save`` ``payload`` to ``path`` through a temporary file, never half-written.
+
+    The temporary file is this writer's own, so two processes writing the same file at once
+    (two evaluations filling one text-feature cache) each finish, the last rename winning.
+    """
+    path = Path(path)
+    handle, name = tempfile.mkstemp(dir=path.parent, prefix=f'{path.name}.', suffix='.tmp')
+    os.close(handle)
+    tmp = Path(name)
+    try:
+        torch.save(payload, tmp)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
