@@ -5,6 +5,8 @@
 #             in five with a wrong fact (stage 8's training data);
 #   train107  the same at seed 107, worded by the template and phrase banks 1 and 2 (bank3 held
 #             out), a third of the turns rambled, shortened, misspelt or reordered (stage 9's);
+#   train110  train107's command at seed 110 with four in eleven buildings of the hallway family
+#             (stage 10's readers and dialogs);
 #   fam74     seed 74's family mixture, 240 unseen episodes (stage 8's selection set);
 #   fam74w    the same worded as train107 (stage 9's);
 #   famN      any other seed N: 240 unseen episodes of the eight families, floor plans (a fresh
@@ -34,10 +36,11 @@ for name in "$@"; do
   case $name in
     train105) training 105 ;;
     train107) training 107 "${WORDED[@]}" ;;
+    train110) training 110 "${WORDED[@]}" --families "hallway,hallway,hallway,$FAMILIES" ;;
     fam74) selection 74 fam74 --map-styles floorplan,occupancy,slam,mono ;;
     fam74w) selection 74 fam74w --map-styles floorplan,occupancy "${WORDED[@]}" ;;
     fam[0-9]*) selection "${name#fam}" "$name" --map-styles floorplan ;;
-    *) echo "scripts/mixture_data.sh: $name: expected train105, train107, fam74, fam74w or famN" >&2
+    *) echo "scripts/mixture_data.sh: $name: expected train105, train107, train110, fam74, fam74w or famN" >&2
        exit 2 ;;
   esac
 done

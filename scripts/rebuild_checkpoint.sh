@@ -28,7 +28,9 @@
 #      on seed 104 with the rooms read from the map (model.room_facts, model.room_types), then
 #      the object reader and two epochs with the rooms' furniture kinds too (stages 6 and 7);
 #   9. that checkpoint one epoch on a mixture of building families, map styles and wrong
-#      answers (seed 105; MX, stage 8), the result into the package.
+#      answers (seed 105; MX, stage 8), one on a second mixture in other words (seed 107; WL,
+#      stage 9), then, with room and object readers trained on all five map styles, two on a
+#      third mixture (seed 110; RX3, RX5, stage 10), the result into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -129,6 +131,21 @@ mixture_stage data/train105 runs/MX runs/PO2/best.pt 2.5e-4 9 data/fam74 "$@"
 # out), a third of them rambled, shortened, misspelt or reordered, at lr 1e-4 (training seed 13).
 scripts/mixture_data.sh train107 fam74w
 mixture_stage data/train107 runs/WL runs/MX/best.pt 1.0e-4 13 data/fam74w "$@"
+# Last (rounds 51 and 53), the room and object readers trained anew on the rooms of a third
+# mixture (seed 110, four in eleven buildings of the hallway family) in all five map styles
+# (8 epochs each, about 20 minutes), and that checkpoint two epochs with them: one on seed 110's
+# first 4000 dialogs (training seed 17), one on its other 4000 (training seed 19).
+scripts/mixture_data.sh train110
+STYLES=floorplan,occupancy,slam,grey,mono
+.venv/bin/dialoc room-reader --data data/train110 --held-out data/fam74 --target type \
+  --styles "$STYLES" --out runs/readers/RT2 --threads 1
+.venv/bin/dialoc room-reader --data data/train110 --held-out data/fam74 --target objects \
+  --styles "$STYLES" --out runs/readers/RO2 --threads 1
+readers=(--set model.room_reader=runs/readers/RT2/reader.pt
+  --set model.room_object_reader=runs/readers/RO2/reader.pt)
+mixture_stage data/train110 runs/RX3 runs/WL/best.pt 1.0e-4 17 data/fam74w "${readers[@]}" "$@"
+mixture_stage data/train110 runs/RX5 runs/RX3/best.pt 1.0e-4 19 data/fam74w "${readers[@]}" \
+  --set train.train_skip=4000 "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/WL/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/RX5/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"
