@@ -243,6 +243,20 @@ class LocalizerNode(LifecycleNode):
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **kwargs)
+        try:
+            self._start()
+        except BaseException:
+            # A node that fails to start (a bad value, a signal while the checkpoint loads) is
+            # destroyed here: left to the interpreter's exit, after the context has shut down,
+            # rclpy can crash destroying its handles (a segfault instead of exit 1).
+            with contextlib.suppress(Exception):
+                self._teardown()
+            with contextlib.suppress(Exception):
+                LifecycleNode.destroy_node(self)
+            raise
+
+    def _start(self) -> None:
+        """Declare the parameters and state; configure and activate unless ``lifecycle``."""
         for name, (default, description, read_only, ranges) in PARAMETERS.items():
             try:
                 value = self.declare_parameter(
