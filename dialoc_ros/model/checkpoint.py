@@ -98,7 +98,7 @@ def save_state(path: Path, state: dict[str, torch.Tensor], config: Config,
                         'model': state, **extra})
 
 
-def _load_file(path: Path) -> Any:
+def load_file(path: Path) -> Any:
     """Load a torch file (tensors and plain data only), or raise a CheckpointError."""
     if not path.is_file():
         hint = ' (the bundled checkpoint is missing: reinstall the package)' \
@@ -115,7 +115,7 @@ def _load_file(path: Path) -> Any:
 def read(path: str | Path) -> dict[str, Any]:
     """Read a checkpoint file and check its format; returns the raw payload."""
     path = resolve(path)
-    payload = _load_file(path)
+    payload = load_file(path)
     if not isinstance(payload, dict) or payload.get('format') != FORMAT:
         raise CheckpointError(f'checkpoint {path}: not a dialoc_ros checkpoint (expected '
                               f'format {FORMAT!r})')
@@ -215,7 +215,7 @@ def load_resume(path: str | Path, expected: ModelConfig) -> dict[str, Any]:
     architecture, or a file that is not a resume file, is a CheckpointError.
     """
     path = Path(path)
-    payload = _load_file(path)
+    payload = load_file(path)
     legacy = isinstance(payload, dict) and 'format' not in payload and 'optimizer' in payload
     if not legacy:
         payload = read(path)

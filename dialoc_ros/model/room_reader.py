@@ -210,13 +210,12 @@ def _reader_state(path: Path | str, target: str, setting: str = 'room reader ini
     source = checkpoint.resolve(path)
     if not source.is_file():
         raise FileNotFoundError(f'{setting}: {path} not found')
-    try:       # tensors and plain data only, as checkpoint.read does
-        with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
-            state = torch.load(source, map_location='cpu', weights_only=True)
-    except Exception as e:       # a torn or foreign file: pickle, zip and torch errors alike
+    try:
+        state = checkpoint.load_file(source)
+    except checkpoint.CheckpointError as e:      # a torn or foreign file
+        reason = str(e).split(f'{source}: ', 1)[-1].strip().splitlines()[0]
         raise ValueError(f"{setting}: {path} is not a room reader's weights "
-                         f'({type(e).__name__}: {str(e).strip().splitlines()[0][:120]})'
-                         ) from None
+                         f'({reason[:160]})') from None
     if isinstance(state, dict) and 'model' in state and isinstance(state['model'], dict):
         prefix = 'room_reader.' if target == 'type' else 'room_object_reader.'
         state = {k[len(prefix):]: v for k, v in state['model'].items() if k.startswith(prefix)}
