@@ -7,7 +7,9 @@
 #             out), a third of the turns rambled, shortened, misspelt or reordered (stage 9's);
 #   train110  train107's command at seed 110 with four in eleven buildings of the hallway family
 #             (stage 10's readers and dialogs);
-#   fam74     seed 74's family mixture, 240 unseen episodes (stage 8's selection set);
+#   train120  train110's command at seed 120 with 4000 dialogs (stage 11's readers and dialogs);
+#   fam74     seed 74's family mixture, 240 unseen episodes (stage 8's selection set; its grey
+#             maps added later, episodes untouched);
 #   fam74w    the same worded as train107 (stage 9's);
 #   famN      any other seed N: 240 unseen episodes of the eight families, floor plans (a fresh
 #             scoring root).
@@ -37,10 +39,13 @@ for name in "$@"; do
     train105) training 105 ;;
     train107) training 107 "${WORDED[@]}" ;;
     train110) training 110 "${WORDED[@]}" --families "hallway,hallway,hallway,$FAMILIES" ;;
-    fam74) selection 74 fam74 --map-styles floorplan,occupancy,slam,mono ;;
+    train120) training 120 "${WORDED[@]}" --families "hallway,hallway,hallway,$FAMILIES" \
+      --train-episodes 4000 ;;
+    fam74) selection 74 fam74 --map-styles floorplan,occupancy,slam,mono
+      .venv/bin/dialoc synth --out data/fam74 --only-maps --map-styles grey ;;
     fam74w) selection 74 fam74w --map-styles floorplan,occupancy "${WORDED[@]}" ;;
     fam[0-9]*) selection "${name#fam}" "$name" --map-styles floorplan ;;
-    *) echo "scripts/mixture_data.sh: $name: expected train105, train107, train110, fam74, fam74w or famN" >&2
+    *) echo "scripts/mixture_data.sh: $name: expected train105, train107, train110, train120, fam74, fam74w or famN" >&2
        exit 2 ;;
   esac
 done

@@ -146,6 +146,17 @@ readers=(--set model.room_reader=runs/readers/RT2/reader.pt
 mixture_stage data/train110 runs/RX3 runs/WL/best.pt 1.0e-4 17 data/fam74w "${readers[@]}" "$@"
 mixture_stage data/train110 runs/RX5 runs/RX3/best.pt 1.0e-4 19 data/fam74w "${readers[@]}" \
   --set train.train_skip=4000 "$@"
+# Last (round 57), the readers 8 more epochs each on the rooms of a fourth mixture (train110's
+# command at seed 120, 4000 dialogs; about 12 minutes each), and stage 10 one epoch on that
+# mixture's dialogs with them (training seed 21).
+scripts/mixture_data.sh train120
+.venv/bin/dialoc room-reader --data data/train120 --held-out data/fam74 --target type \
+  --styles "$STYLES" --init runs/readers/RT2/reader.pt --out runs/readers/RT3 --threads 1
+.venv/bin/dialoc room-reader --data data/train120 --held-out data/fam74 --target objects \
+  --styles "$STYLES" --init runs/readers/RO2/reader.pt --out runs/readers/RO3 --threads 1
+readers=(--set model.room_reader=runs/readers/RT3/reader.pt
+  --set model.room_object_reader=runs/readers/RO3/reader.pt)
+mixture_stage data/train120 runs/RX8 runs/RX5/best.pt 1.0e-4 21 data/fam74w "${readers[@]}" "$@"
 mkdir -p dialoc_ros/checkpoints
-cp runs/RX5/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/RX8/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

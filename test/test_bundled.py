@@ -53,14 +53,14 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
         assert reader is not None and not reader.training
     assert replace(config.model, vit_weights='', room_facts=False, room_types=False,
                    room_reader='', room_objects=False, room_object_reader='') == recipe.model
-    # scripts/rebuild_checkpoint.sh's last stage (RX5, stage 10): stage 9 (stage 8, the
+    # scripts/rebuild_checkpoint.sh's last stage (RX8, stage 11): stage 10 (stage 9, the
     # preset's fine-tunes with the rooms and their furniture read from the map and one epoch on
-    # each of two mixtures of building families, map styles and wordings) with readers trained
-    # on five map styles, one epoch on the seed-110 mixture's first 4000 dialogs and this one on
-    # its other 4000, its ViT frozen (lr 1e-4, the evidence loss at 1, training seed 19).
+    # each of three mixtures of building families, map styles and wordings) one epoch on the
+    # seed-120 mixture's 4000 dialogs with readers trained longer on five map styles, its ViT
+    # frozen (lr 1e-4, the evidence loss at 1, training seed 21).
     assert config.train.target == 'posterior' and config.train.encoder_lr_scale == 0
-    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 19, 0.0)
-    assert (config.train.train_skip, config.train.train_limit) == (4000, 4000)
+    assert (config.train.epochs, config.train.seed, config.train.paraphrase_p) == (1, 21, 0.0)
+    assert (config.train.train_skip, config.train.train_limit) == (0, 4000)
     assert config.train.lr == 1.0e-4 and config.train.evidence_weight == 1.0
     assert config.train.map_style == 'mixed:floorplan,occupancy,slam,grey,mono'
     assert config.train.init and meta['epoch'] == 1 and config.train.floor_weight == 0
