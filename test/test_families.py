@@ -16,6 +16,8 @@
 
 from dataclasses import replace
 import json
+from pathlib import Path
+import re
 
 from dialoc_ros.data.ceiling import oracle_predictions
 from dialoc_ros.data.facts import BenchmarkFacts
@@ -25,7 +27,7 @@ from dialoc_ros.data.scoring import write_predictions
 from dialoc_ros.data.synth.buildings import is_corridor
 from dialoc_ros.data.synth.dialogs import room_words
 from dialoc_ros.data.synth.families import (
-    ALL_FURNITURE, check_families, FAMILIES, FAMILY_NAMES, family_of)
+    ALL_FURNITURE, check_families, FAMILIES, FAMILY_NAMES, family_of, HELD_OUT_FAMILIES)
 from dialoc_ros.data.synth.generate import generate, make_synth_building, PRESETS, SynthConfig
 from dialoc_ros.data.synth.observer import load_scenes
 from dialoc_ros.data.synth.render import render_floorplan, render_occupancy
@@ -126,6 +128,17 @@ def test_family_names_are_checked_and_cycle_within_splits():
     sizes = (3, 2, 1)
     got = [family_of(('a', 'b'), i, sizes) for i in range(6)]
     assert got == ['a', 'b', 'a', 'a', 'b', 'a']
+
+
+def test_held_out_families_are_in_no_training_mixture():
+    """The mixtures' script draws only registered families, and never a held-out one."""
+    script = (Path(__file__).resolve().parents[1] / 'scripts' / 'mixture_data.sh').read_text()
+    mixture = re.search(r'^FAMILIES=(\S+)$', script, re.M).group(1).split(',')
+    assert set(mixture) <= set(FAMILY_NAMES) and len(mixture) == 8
+    assert set(HELD_OUT_FAMILIES) <= set(FAMILY_NAMES)
+    assert not set(HELD_OUT_FAMILIES) & set(mixture)
+    for line in re.findall(r'--families \S+', script):
+        assert not set(HELD_OUT_FAMILIES) & set(line.split()[1].strip('"').split(','))
 
 
 @pytest.fixture(scope='module')

@@ -25,7 +25,11 @@ written before families existed. The others (:data:`FAMILIES`) lay out their pla
 - ``office``: an open-plan office with cubicle desks, meeting rooms along one side, no corridor;
 - ``school``: classrooms, a gym and a canteen along a corridor;
 - ``ward``: many near-identical ward rooms on both sides of a corridor (a clinic or hotel);
-- ``warehouse``: a storage hall of racks, a loading dock along one side, a few small rooms.
+- ``warehouse``: a storage hall of racks, a loading dock along one side, a few small rooms;
+- ``ring`` (held out): a corridor loop round a core of rooms, rooms on all four outer sides;
+- ``comb`` (held out): a spine corridor with two or three wing corridors down from it.
+
+The two held out (:data:`HELD_OUT_FAMILIES`) are in no training mixture.
 
 Every family keeps the generator's conventions: rooms are rectangles that tile the floor's part
 of the plate, corridors have type :data:`~dialoc_ros.data.synth.buildings.CORRIDOR_TYPE`, every
@@ -417,6 +421,66 @@ def _warehouse(rng: np.random.Generator, plate: Rect, num_floors: int):
     return _levels(num_floors, floor), stairs
 
 
+def _ring(rng: np.random.Generator, plate: Rect, num_floors: int):
+    """Lay out a corridor loop round a core of rooms, rooms on the plate's four sides."""
+    d = float(rng.uniform(3.6, 5.0))                 # the outer rooms' depth
+    c = float(rng.uniform(1.8, 2.4))                 # the corridors' width
+    top = Rect(plate.x0 + d, plate.y0 + d, plate.x1 - d, plate.y0 + d + c)
+    bottom = Rect(plate.x0 + d, plate.y1 - d - c, plate.x1 - d, plate.y1 - d)
+    left = Rect(top.x0, top.y1, top.x0 + c, bottom.y0)
+    right = Rect(top.x1 - c, top.y1, top.x1, bottom.y0)
+    core = Rect(left.x1, top.y1, right.x0, bottom.y0)
+    stairs = _corridor_stairs(right, 'bottom') if num_floors > 1 else None
+    avoid = (stairs,) if stairs else ()
+
+    def floor(level: int) -> tuple[_Plan, int]:
+        plan = _Plan(plate)
+        ct, cb = plan.room(top, CORRIDOR_TYPE), plan.room(bottom, CORRIDOR_TYPE)
+        cl, cr = plan.room(left, CORRIDOR_TYPE), plan.room(right, CORRIDOR_TYPE)
+        for a, b in ((cl, ct), (cl, cb), (cr, ct), (cr, cb)):
+            plan.connect(rng, a, b, avoid)
+        _band(rng, plan, (plate.x0, plate.x1), plate.y0, top.y0, ct, avoid, split_p=0.0)
+        _band(rng, plan, (plate.x0, plate.x1), plate.y1, bottom.y1, cb, avoid, split_p=0.0)
+        _column(rng, plan, plate.x0, left.x0, (top.y0, bottom.y1), cl, avoid, split_p=0.0)
+        _column(rng, plan, plate.x1, right.x1, (top.y0, bottom.y1), cr, avoid, split_p=0.0)
+        if core.h > 6.0:                                # two rows back to back, or one
+            mid = core.y0 + core.h * float(rng.uniform(0.42, 0.58))
+            _band(rng, plan, (core.x0, core.x1), mid, core.y0, ct, avoid, split_p=0.0)
+            _band(rng, plan, (core.x0, core.x1), mid, core.y1, cb, avoid, split_p=0.0)
+        else:
+            _band(rng, plan, (core.x0, core.x1), core.y1, core.y0, ct, avoid, split_p=0.0)
+        return plan, cr.index
+    return _levels(num_floors, floor), stairs
+
+
+def _comb(rng: np.random.Generator, plate: Rect, num_floors: int):
+    """Lay out a spine corridor along the top, wing corridors down from it, rooms either side."""
+    ds = float(rng.uniform(3.4, 4.6))
+    c = float(rng.uniform(1.8, 2.4))
+    spine = Rect(plate.x0, plate.y0 + ds, plate.x1, plate.y0 + ds + c)
+    wings = 2 if plate.w < 31.0 else 3
+    edges = [plate.x0 + plate.w * i / wings for i in range(wings + 1)]
+    arms = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        x = (a + b) / 2 + float(rng.uniform(-0.1, 0.1)) * (b - a) - c / 2
+        arms.append(Rect(x, spine.y1, x + c, plate.y1))
+    stairs = _corridor_stairs(arms[0], 'bottom') if num_floors > 1 else None
+    avoid = (stairs,) if stairs else ()
+
+    def floor(level: int) -> tuple[_Plan, int]:
+        plan = _Plan(plate)
+        cs = plan.room(spine, CORRIDOR_TYPE)
+        corridors = [plan.room(r, CORRIDOR_TYPE) for r in arms]
+        for wing in corridors:
+            plan.connect(rng, wing, cs, avoid)
+        _band(rng, plan, (plate.x0, plate.x1), plate.y0, spine.y0, cs, avoid)
+        for (a, b), wing in zip(zip(edges[:-1], edges[1:]), corridors):
+            _column(rng, plan, a, wing.rect.x0, (spine.y1, plate.y1), wing, avoid)
+            _column(rng, plan, b, wing.rect.x1, (spine.y1, plate.y1), wing, avoid)
+        return plan, corridors[0].index
+    return _levels(num_floors, floor), stairs
+
+
 _HOUSE = (('bedroom', 3.0), ('bathroom', 2.0), ('office', 1.0), ('closet', 1.0),
           ('dining room', 0.6), ('laundry room', 0.6))
 FAMILIES = {f.name: f for f in (
@@ -441,8 +505,20 @@ FAMILIES = {f.name: f for f in (
     Family('warehouse', (24.0, 34.0), (15.0, 20.0), _warehouse,
            (('office', 'bathroom', 'kitchen'), ('office', 'bathroom')),
            (('storage hall', 1.5), ('office', 1.0), ('closet', 0.8))),
+    # Held out of every training mixture (HELD_OUT_FAMILIES).
+    Family('ring', (28.0, 36.0), (19.0, 24.0), _ring,
+           (('meeting room', 'kitchen', 'bathroom'), ('meeting room', 'bathroom')),
+           (('office', 3.0), ('meeting room', 1.0), ('bathroom', 0.6), ('closet', 0.6),
+            ('dining room', 0.3))),
+    Family('comb', (26.0, 36.0), (17.0, 22.0), _comb,
+           (('office', 'bathroom', 'kitchen'), ('office', 'bathroom')),
+           (('ward room', 3.0), ('bedroom', 1.0), ('office', 1.0), ('bathroom', 0.8),
+            ('closet', 0.5))),
 )}
 FAMILY_NAMES = (DEFAULT_FAMILY,) + tuple(FAMILIES)
+# The families drawn after the bundled model's last stage was trained: no training mixture
+# (scripts/mixture_data.sh) has them, so their scores are those of a layout nobody trained on.
+HELD_OUT_FAMILIES = ('ring', 'comb')
 
 
 def check_families(names: tuple[str, ...] | list[str]) -> tuple[str, ...]:
