@@ -55,7 +55,15 @@ LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
 class CheckpointError(ValueError):
-    """A checkpoint is missing, unreadable, or does not fit; the message names the file."""
+    """
+    A checkpoint is missing, unreadable, or does not fit; the message names the file.
+
+    ``reason`` is what is wrong without the file's name, for a caller that words its own line.
+    """
+
+    def __init__(self, message: str, reason: str | None = None):
+        super().__init__(message)
+        self.reason = message if reason is None else reason
 
 
 def resolve(path: str | Path) -> Path:
@@ -103,13 +111,14 @@ def load_file(path: Path) -> Any:
     if not path.is_file():
         hint = ' (the bundled checkpoint is missing: reinstall the package)' \
             if path == BUNDLED else ''
-        raise CheckpointError(f'checkpoint {path}: file not found{hint}')
+        raise CheckpointError(f'checkpoint {path}: file not found{hint}', 'file not found')
     try:
         # TorchVersion is a str subclass; early checkpoints stored it as is.
         with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
             return torch.load(path, map_location='cpu', weights_only=True)
     except Exception as e:  # torch raises several types for corrupt files
-        raise CheckpointError(f'checkpoint {path}: not a readable torch file ({e})') from None
+        reason = f'not a readable torch file ({e})'
+        raise CheckpointError(f'checkpoint {path}: {reason}', reason) from None
 
 
 def read(path: str | Path) -> dict[str, Any]:

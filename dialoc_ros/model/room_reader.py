@@ -213,7 +213,7 @@ def _reader_state(path: Path | str, target: str, setting: str = 'room reader ini
     try:
         state = checkpoint.load_file(source)
     except checkpoint.CheckpointError as e:      # a torn or foreign file
-        reason = str(e).split(f'{source}: ', 1)[-1].strip().splitlines()[0]
+        reason = e.reason.strip().splitlines()[0]
         raise ValueError(f"{setting}: {path} is not a room reader's weights "
                          f'({reason[:160]})') from None
     if isinstance(state, dict) and 'model' in state and isinstance(state['model'], dict):
