@@ -314,7 +314,7 @@ def test_room_reader_on_other_styles_scores_and_replaces_a_models_reader(tiny_sy
 
     torn = tmp_path / 'torn.pt'
     torn.write_bytes(b'not a torch file')
-    with pytest.raises(ValueError, match=r"^model.room_object_reader: .*torn.pt is not a room "
+    with pytest.raises(ValueError, match=r'^model.room_object_reader: .*torn.pt is not a room '
                        r"reader's weights \(not a readable torch file") as torn_error:
         load_reader_weights(model.room_reader, torn, 'objects', 'model.room_object_reader')
     assert str(torn_error.value).count('torn.pt') == 1
