@@ -11,10 +11,12 @@ cd "$(dirname "$0")/.."
 CHECKPOINT=${CHECKPOINT:-default}
 OUT=${OUT:-runs/held}
 STYLES=(floorplan occupancy slam)
+FAMILIES=$(.venv/bin/python -c 'from dialoc_ros.data.synth.families import HELD_OUT_FAMILIES as f
+print(",".join(f))')
 for seed in "$@"; do
   root=data/held$seed
   [ -f "$root/summary.json" ] || .venv/bin/dialoc synth --out "$root" --seed "$seed" --preset small \
-    --val-unseen-buildings 16 --val-unseen-episodes 240 --families ring,comb \
+    --val-unseen-buildings 16 --val-unseen-episodes 240 --families "$FAMILIES" \
     --map-styles "$(IFS=,; echo "${STYLES[*]}")" --quiet > /dev/null
   runs=()
   for style in "${STYLES[@]}"; do
