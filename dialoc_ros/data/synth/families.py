@@ -26,6 +26,7 @@ written before families existed. The others (:data:`FAMILIES`) lay out their pla
 - ``school``: classrooms, a gym and a canteen along a corridor;
 - ``ward``: many near-identical ward rooms on both sides of a corridor (a clinic or hotel);
 - ``warehouse``: a storage hall of racks, a loading dock along one side, a few small rooms;
+- ``branch``: a corridor tree cut at random, any number of corridors, rooms along each;
 - ``ring`` (held out): a corridor loop round a core of rooms, rooms on all four outer sides;
 - ``comb`` (held out): a spine corridor with two or three wing corridors down from it.
 
@@ -481,6 +482,106 @@ def _comb(rng: np.random.Generator, plate: Rect, num_floors: int):
     return _levels(num_floors, floor), stairs
 
 
+def _branch(rng: np.random.Generator, plate: Rect, num_floors: int):
+    """
+    Lay out a corridor tree cut into the plate at random, rooms along every corridor.
+
+    The plate is split recursively: each cut puts a corridor across the region (across the
+    other axis from its parent's, so that it opens onto the parent's corridor), until a
+    region is too small or the draw stops. Each leaf region becomes a band of rooms facing the
+    corridor it shares the longest wall with, two bands back to back where a deep leaf has a
+    corridor on each side. So the number, lengths and places of the corridors vary from one
+    building to the next, where every other family fixes them.
+    """
+    corridors: list[tuple[Rect, int]] = []            # (rect, the index of its parent or -1)
+    leaves: list[Rect] = []
+    max_depth = int(rng.integers(2, 5))
+
+    def cut(region: Rect, across_x: bool, depth: int, parent: int) -> None:
+        # across_x: the corridor runs top to bottom, cutting the region's x range
+        lo, hi = (region.x0, region.x1) if across_x else (region.y0, region.y1)
+        c = float(rng.uniform(1.8, 2.4))
+        if depth > 0 and (hi - lo < 2 * 3.4 + c or depth >= max_depth
+                          or rng.random() < 0.2 + 0.15 * depth):
+            leaves.append(region)
+            return
+        if hi - lo < 2 * 3.4 + c:
+            leaves.append(region)
+            return
+        at = lo + 3.4 + (hi - lo - 2 * 3.4 - c) * float(rng.uniform(0.15, 0.85))
+        if across_x:
+            rect = Rect(at, region.y0, at + c, region.y1)
+            halves = (Rect(region.x0, region.y0, at, region.y1),
+                      Rect(at + c, region.y0, region.x1, region.y1))
+        else:
+            rect = Rect(region.x0, at, region.x1, at + c)
+            halves = (Rect(region.x0, region.y0, region.x1, at),
+                      Rect(region.x0, at + c, region.x1, region.y1))
+        corridors.append((rect, parent))
+        index = len(corridors) - 1
+        for half in halves:
+            cut(half, not across_x, depth + 1, index)
+
+    first_across_x = rng.random() < (0.25 if plate.w > plate.h else 0.75)
+    cut(plate, first_across_x, 0, -1)
+    first = corridors[0][0]
+    end = (('top', 'bottom') if first_across_x else ('left', 'right'))[int(rng.integers(2))]
+    stairs = _corridor_stairs(first, end) if num_floors > 1 else None
+    avoid = (stairs,) if stairs else ()
+
+    def shared(a: Rect, b: Rect) -> tuple[str, float]:
+        """Return the side of ``a`` that ``b`` lies against and the length they share."""
+        if abs(a.y0 - b.y1) < 1e-6 or abs(a.y1 - b.y0) < 1e-6:
+            side = 'top' if abs(a.y0 - b.y1) < 1e-6 else 'bottom'
+            return side, min(a.x1, b.x1) - max(a.x0, b.x0)
+        if abs(a.x0 - b.x1) < 1e-6 or abs(a.x1 - b.x0) < 1e-6:
+            side = 'left' if abs(a.x0 - b.x1) < 1e-6 else 'right'
+            return side, min(a.y1, b.y1) - max(a.y0, b.y0)
+        return '', 0.0
+
+    def fill(plan: _Plan, leaf: Rect, halls: list[Room]) -> None:
+        touching = {}
+        for hall in halls:
+            side, length = shared(leaf, hall.rect)
+            if length >= 1.6 and length > touching.get(side, (None, 0.0))[1]:
+                touching[side] = (hall, length)
+        side = max(touching, key=lambda s: touching[s][1])
+        hall = touching[side][0]
+        opposite = {'top': 'bottom', 'bottom': 'top', 'left': 'right', 'right': 'left'}[side]
+        vertical = side in ('top', 'bottom')          # the rooms' depth runs along y
+        near = leaf.y0 if side == 'top' else leaf.y1 if side == 'bottom' else \
+            leaf.x0 if side == 'left' else leaf.x1
+        far = leaf.y1 if side == 'top' else leaf.y0 if side == 'bottom' else \
+            leaf.x1 if side == 'left' else leaf.x0
+        depth = abs(far - near)
+        strips = [(far, near, hall)]
+        if opposite in touching and depth > 7.0 and rng.random() < 0.7:
+            mid = (far + near) / 2 + float(rng.uniform(-0.1, 0.1)) * depth
+            strips = [(mid, near, hall), (mid, far, touching[opposite][0])]
+        span = (leaf.x0, leaf.x1) if vertical else (leaf.y0, leaf.y1)
+        for f, n, h in strips:
+            if vertical:
+                rooms = _band(rng, plan, span, f, n, h, avoid, split_p=0.6)
+            else:
+                rooms = _column(rng, plan, f, n, span, h, avoid, split_p=0.6)
+            for room in rooms:                        # a second door onto a side corridor
+                for other in halls:
+                    if other is not h and shared(room.rect, other.rect)[1] >= 1.6 \
+                            and rng.random() < 0.3:
+                        plan.connect(rng, room, other, avoid)
+
+    def floor(level: int) -> tuple[_Plan, int]:
+        plan = _Plan(plate)
+        halls = [plan.room(rect, CORRIDOR_TYPE) for rect, _ in corridors]
+        for (rect, parent), hall in zip(corridors, halls):
+            if parent >= 0:
+                plan.connect(rng, hall, halls[parent], avoid)
+        for leaf in leaves:
+            fill(plan, leaf, halls)
+        return plan, halls[0].index
+    return _levels(num_floors, floor), stairs
+
+
 _HOUSE = (('bedroom', 3.0), ('bathroom', 2.0), ('office', 1.0), ('closet', 1.0),
           ('dining room', 0.6), ('laundry room', 0.6))
 FAMILIES = {f.name: f for f in (
@@ -505,6 +606,11 @@ FAMILIES = {f.name: f for f in (
     Family('warehouse', (24.0, 34.0), (15.0, 20.0), _warehouse,
            (('office', 'bathroom', 'kitchen'), ('office', 'bathroom')),
            (('storage hall', 1.5), ('office', 1.0), ('closet', 0.8))),
+    Family('branch', (22.0, 36.0), (14.0, 24.0), _branch,
+           (('kitchen', 'bathroom', 'office'), ('office', 'bathroom')),
+           (('office', 2.0), ('meeting room', 1.0), ('bedroom', 1.0), ('bathroom', 0.8),
+            ('classroom', 0.6), ('ward room', 0.6), ('closet', 0.6), ('living room', 0.3),
+            ('dining room', 0.3))),
     # Held out of every training mixture (HELD_OUT_FAMILIES).
     Family('ring', (28.0, 36.0), (19.0, 24.0), _ring,
            (('meeting room', 'kitchen', 'bathroom'), ('meeting room', 'bathroom')),
