@@ -14,6 +14,7 @@
 
 """The localizer session: one map encoding, one state update per turn, the belief's outputs."""
 
+import cv2
 from dialoc_ros.localizer.maps import from_occupancy
 from dialoc_ros.localizer.session import clean_turn, LocalizerSession, MAX_TURN_CHARS, TurnError
 from dialoc_ros.model.data import normalise, resize_map
@@ -142,6 +143,22 @@ def test_belief_is_restricted_to_free_space(tiny_checkpoint):
     unrestricted = s.add_turn('Observer: a sofa')
     assert unrestricted.heatmap[:, 50:].max() > 0.0
     assert unrestricted.free_mass == pytest.approx(belief.free_mass)
+
+
+def test_the_map_sized_heatmap_is_built_on_first_use(tiny_checkpoint):
+    """Check acc5 gives the pose without the heatmap, then builds it once, as upsampled."""
+    s = LocalizerSession(str(tiny_checkpoint), waypoint_spacing_m=1.0)
+    s.set_map(_grid_with_unknown())
+    belief = s.add_turn('Observer: a sofa')
+    assert belief._heatmap is None and belief.pose_xy
+    heat = belief.heatmap
+    assert belief.heatmap is heat                       # built once
+    restricted = belief.probabilities * s._free_cells
+    up = cv2.resize(restricted, (100, 60), interpolation=cv2.INTER_LINEAR) * s.map.free
+    assert np.allclose(heat, up / up.max(), atol=1e-6)
+    s.decode = 'argmax'                                 # argmax decodes on the heatmap itself
+    s.reset()
+    assert s.add_turn('Observer: a sofa')._heatmap is not None
 
 
 def test_confidence_is_the_belief_mass_near_the_pose(tiny_checkpoint):

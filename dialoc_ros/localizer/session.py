@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import math
 import re
 import time
+from typing import Callable
 
 import cv2
 from dialoc_ros.data.rooms import parse_rooms, Rooms
@@ -85,10 +86,15 @@ def clean_turn(text: str) -> tuple[str, list[str]]:
 
 @dataclass
 class Belief:
-    """What the session believes after a turn. Positions are map-frame metres."""
+    """
+    What the session believes after a turn. Positions are map-frame metres.
+
+    ``heatmap`` (float32 [rows, cols] on the map's pixel grid, peak 1) is built on first use:
+    on a large map it is the costliest part of a turn, and the pose does not need it.
+    """
 
     turn: int                                 # turns applied so far
-    heatmap: np.ndarray                       # float32 [rows, cols] on the map, peak 1
+    make_heatmap: Callable[[], np.ndarray] = field(repr=False, compare=False)
     probabilities: np.ndarray                 # float32 [h, w] the model's softmax, unrestricted
     pose_xy: tuple[float, float]              # the waypoint the belief decodes to
     covariance_xy: np.ndarray                 # [2, 2] metres^2, never NaN
@@ -97,6 +103,14 @@ class Belief:
     confidence: float = 0.0                   # belief mass within confidence_radius_m of pose
     free_mass: float = 1.0                    # share of the model's belief on free space
     warnings: list[str] = field(default_factory=list)
+    _heatmap: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def heatmap(self) -> np.ndarray:
+        """Return the belief on the map's pixel grid, float32, zero off free space, peak 1."""
+        if self._heatmap is None:
+            self._heatmap = self.make_heatmap()
+        return self._heatmap
 
 
 class LocalizerSession:
@@ -283,19 +297,23 @@ class LocalizerSession:
                 else:
                     warnings.append('no belief on free space: the belief is not restricted')
         weights = restricted.ravel() / restricted.sum()
-        # The belief on the map's pixel grid (cv2's bilinear resize has torch's half-pixel
-        # centres), zero off free space when restricted, peak-normalised.
-        up = cv2.resize(restricted.astype(np.float32), (grid.cols, grid.rows),
-                        interpolation=cv2.INTER_LINEAR)
-        if restricted is not p and grid.free is not None:
-            up *= grid.free
-        peak = int(np.argmax(up))
-        top = float(up.flat[peak])
-        heat = np.multiply(up, np.float32(1.0 / top), out=up) if top > 0 else up
-        row, col = divmod(peak, grid.cols)
-        px = np.clip(self._waypoint_px.round().astype(int), 0,
-                     [grid.cols - 1, grid.rows - 1])
-        if self.decode == 'argmax':
+        masked = restricted is not p and grid.free is not None
+
+        def heatmap() -> np.ndarray:
+            # The belief on the map's pixel grid (cv2's bilinear resize has torch's
+            # half-pixel centres), zero off free space when restricted, peak-normalised.
+            up = cv2.resize(restricted.astype(np.float32), (grid.cols, grid.rows),
+                            interpolation=cv2.INTER_LINEAR)
+            if masked:
+                up *= grid.free
+            top = float(up.max())
+            return np.multiply(up, np.float32(1.0 / top), out=up) if top > 0 else up
+        heat = None
+        if self.decode == 'argmax':           # the only decode that reads the map-sized belief
+            heat = heatmap()
+            row, col = divmod(int(np.argmax(heat)), grid.cols)
+            px = np.clip(self._waypoint_px.round().astype(int), 0,
+                         [grid.cols - 1, grid.rows - 1])
             peak_xy = grid.pixels_to_metres(np.array([col + 0.5]), np.array([row + 0.5]))[0]
             nearest = int(np.argmin(((self.waypoints_xy - peak_xy) ** 2).sum(1)))
             scores = heat[px[:, 1], px[:, 0]].astype(np.float64)
@@ -325,5 +343,5 @@ class LocalizerSession:
                 hypotheses.append((float(x), float(y), sign * float(scores[i])))
                 if len(hypotheses) == self.top_k:
                     break
-        return Belief(self.turns, heat, probs.astype(np.float32), pose, cov, hypotheses, 0.0,
-                      confidence, free_mass, warnings)
+        return Belief(self.turns, heatmap, probs.astype(np.float32), pose, cov, hypotheses, 0.0,
+                      confidence, free_mass, warnings, heat)

@@ -792,9 +792,8 @@ class LocalizerNode(LifecycleNode):
         # out (a late subscriber gets them); the two images, volatile and the costliest to
         # build on a large map, only when someone listens.
         header = Header(frame_id=self.map_frame, stamp=self.get_clock().now().to_msg())
-        with_covariance = self._publish_belief(header, belief, self.session.map,
-                                               belief.confidence, '', self._map_digest)
-        self._hand_off(belief, with_covariance)
+        self._hand_off(belief, self._publish_pose(header, belief, belief.confidence))
+        self._publish_maps(header, belief, self.session.map, '', self._map_digest)
         # Only for a listener: the first turn on a map reads every bank answer (seconds).
         if self.pub_question.get_subscription_count():
             key = (self._map_digest, id(self.session.waypoints_xy))
@@ -803,13 +802,13 @@ class LocalizerNode(LifecycleNode):
                 self._chooser_for = key
             self._publish_suggestion(belief.probabilities)
 
-    def _publish_belief(self, header: Header, belief, grid: GridMap, confidence: float,
-                        slot: str, digest: str) -> PoseWithCovarianceStamped:
+    def _publish_pose(self, header: Header, belief, confidence: float
+                      ) -> PoseWithCovarianceStamped:
         """
-        Publish a belief's pose, covariance, confidence, hypotheses and map-sized outputs.
+        Publish a belief's pose, covariance, confidence and hypotheses: the small outputs.
 
-        ``slot`` and ``digest`` name the map the overlay is drawn on (:meth:`_overlay_map`).
-        Returns the pose with covariance, for the AMCL hand-off.
+        Returns the pose with covariance, for the AMCL hand-off, which goes out before the
+        map-sized outputs (:meth:`_publish_maps`) are built.
         """
         self.pub_pose.publish(conversions.pose_stamped(header, belief.pose_xy))
         with_covariance = conversions.pose_with_covariance(header, belief.pose_xy,
@@ -817,6 +816,15 @@ class LocalizerNode(LifecycleNode):
         self.pub_pose_cov.publish(with_covariance)
         self.pub_confidence.publish(Float32(data=float(confidence)))
         self.pub_hypotheses.publish(conversions.pose_array(header, belief.hypotheses))
+        return with_covariance
+
+    def _publish_maps(self, header: Header, belief, grid: GridMap, slot: str,
+                      digest: str) -> None:
+        """
+        Publish a belief's map-sized outputs: the belief grid, heatmap and overlay.
+
+        ``slot`` and ``digest`` name the map the overlay is drawn on (:meth:`_overlay_map`).
+        """
         # The map-sized outputs go out as CDR bytes built with one copy of their array.
         self.pub_grid.publish(conversions.serialized(
             conversions.belief_grid_parts(header, belief.heatmap, grid)))
@@ -826,7 +834,6 @@ class LocalizerNode(LifecycleNode):
         if self.pub_overlay.get_subscription_count():
             self.pub_overlay.publish(conversions.serialized(conversions.overlay_parts(
                 header, self._overlay_map(grid, slot, digest), belief.heatmap)))
-        return with_covariance
 
     def _publish_suggestion(self, probabilities: np.ndarray) -> None:
         """Publish ``self.chooser``'s question for the belief; none asked or answered again."""
@@ -1017,9 +1024,10 @@ class LocalizerNode(LifecycleNode):
                    for n in self.floors.names}
         name, picked = building.floor, building.picked
         self.pub_floor.publish(String(data=name))
-        with_covariance = self._publish_belief(headers[name], picked, self.floors[name].map,
-                                               building.confidence, name,
-                                               self._floor_digest[name])
+        self._hand_off_floor(building, self._publish_pose(headers[name], picked,
+                                                          building.confidence))
+        self._publish_maps(headers[name], picked, self.floors[name].map, name,
+                           self._floor_digest[name])
         top = max(building.shares.values())
         for floor, belief in building.beliefs.items():
             pubs, scale = self.floor_pubs[floor], building.shares[floor] / top
@@ -1031,7 +1039,6 @@ class LocalizerNode(LifecycleNode):
             if pubs['heatmap'].get_subscription_count():
                 pubs['heatmap'].publish(conversions.serialized(
                     conversions.heatmap_parts(headers[floor], heat)))
-        self._hand_off_floor(building, with_covariance)
         if self.pub_question.get_subscription_count():
             session = self.floors[name]
             key = (self._floor_digest[name], id(session.waypoints_xy))
