@@ -403,6 +403,52 @@ def test_room_objects_reader_and_model(tiny_synth, tmp_path, text_encoder):
                                  'There is a piano next to me.')).all()
 
 
+def test_room_head_follows_the_rooms_and_trains(tiny_synth, tmp_path, text_encoder):
+    """model.room_head: starts as the model without it, then its term follows the cells."""
+    from dialoc_ros.cli import main
+    from dialoc_ros.model.room_reader import OBJECT_KINDS, train_room_reader
+
+    config = preset('test')
+    with pytest.raises(ValueError, match='model.room_head=true needs model.room_types=true'):
+        replace(config.model, room_facts=True, room_head=True, accumulate='bayes')
+    with pytest.raises(ValueError, match="model.accumulate='bayes'"):
+        replace(config.model, room_facts=True, room_types=True, room_head=True)
+    base = replace(config.model, room_facts=True, room_types=True, room_objects=True,
+                   accumulate='bayes')
+    torch.manual_seed(0)
+    plain, gated = build_model(base).eval(), build_model(replace(base, room_head=True)).eval()
+    gated.load_state_dict({**gated.state_dict(), **plain.state_dict()})
+    maps = torch.randn(1, 3, *gated.input_hw)
+    texts, masks = torch.randn(1, 2, 5, base.text_dim), torch.ones(1, 2, 5, dtype=bool)
+    rooms = torch.cat([torch.randint(0, 3, (1, 5, *base.cell_hw)),
+                       torch.randint(0, 2, (1, len(OBJECT_KINDS), *base.cell_hw))], 1)
+    with torch.no_grad():
+        before = plain(maps, texts, masks, rooms=rooms)
+        assert torch.allclose(gated(maps, texts, masks, rooms=rooms), before)
+        gated.room_gate.embed.weight.normal_()
+        after = gated(maps, texts, masks, rooms=rooms)
+        assert not torch.allclose(after, before)
+        # An all-zero room input: type 0 ('outside') in each of a token's 16 cells, no more.
+        assert torch.equal(gated.room_gate.cells(torch.zeros_like(rooms)).sum(-1)[0, 0],
+                           torch.tensor(16.0))       # the one-hot of type 0 in 16 cells
+    # Grown from a room-objects checkpoint, it trains its gate and localizes in a session.
+    train_room_reader(tiny_synth, tmp_path / 'types', epochs=1, progress=False)
+    reader = tmp_path / 'types' / 'reader.pt'
+    saved = tmp_path / 'objects.pt'
+    objects = replace(base, room_reader=str(reader))
+    checkpoint.save(saved, build_model(objects), replace(config, model=objects))
+    out = tmp_path / 'gated'
+    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(out),
+                 '--set', 'train.max_turns=2', '--set', 'model.accumulate=bayes',
+                 '--set', 'model.room_facts=true', '--set', 'model.room_types=true',
+                 '--set', 'model.room_objects=true', '--set', 'model.room_head=true',
+                 '--set', f'model.room_reader={reader}', '--set', f'train.init={saved}']) == 0
+    model, trained, _ = checkpoint.load(out / 'best.pt')
+    assert trained.model.room_head and model.room_gate.embed.weight.abs().sum() > 0
+    assert np.isfinite(_localize(out / 'best.pt', tiny_synth, text_encoder,
+                                 'I am in a kitchen.')).all()
+
+
 def test_square_opening_is_scipys():
     """Check the separable opening gives ndimage.binary_opening's mask, odd and even squares."""
     from scipy import ndimage

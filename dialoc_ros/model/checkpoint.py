@@ -44,13 +44,13 @@ ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'map_
                'map_detail', 'text_dim', 'text_layers', 'fusion_depth', 'fusion_heads',
                'fusion_mlp_ratio', 'heatmap_size', 'head_channels', 'accumulate', 'motion_kernel',
                'plain_map', 'room_facts', 'room_pool', 'room_types', 'room_objects',
-               'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
+               'room_head', 'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
 DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'map_detail',
                'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels',
                'accumulate', 'motion_kernel', 'plain_map', 'room_facts', 'room_pool',
-               'room_types', 'room_objects')
+               'room_types', 'room_objects', 'room_head')
 LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 

@@ -94,6 +94,12 @@ class ModelConfig:
     # --target objects, or a checkpoint's object reader), read when the model is built.
     room_objects: bool = False
     room_object_reader: str = ''
+    # With room_types and accumulate='bayes': the head's room-aligned term (dialoc.RoomGate).
+    # Each heatmap cell's evidence gains the product of the head's last features there with an
+    # embedding, zero at the start, of that cell's room: its type as the reader names it, its
+    # furniture (with room_objects) and whether it is inside a room. The tokens are 4 x 4
+    # cells wide, so without it a turn's evidence is blurred across small rooms.
+    room_head: bool = False
     # How turns add up. 'state': the heatmap is read from S_t alone (the paper). 'bayes': the
     # head reads each S_t as that turn's evidence, and the belief is a Bayes filter over turns
     # in log space, B_t = motion_t(B_{t-1}) + E_t, whose motion step (a learnt, text-gated
@@ -168,6 +174,9 @@ class ModelConfig:
             raise ValueError('model.room_reader needs model.room_types=true')
         if self.room_objects and not self.room_types:
             raise ValueError('model.room_objects=true needs model.room_types=true')
+        if self.room_head and (not self.room_types or self.accumulate != 'bayes'):
+            raise ValueError('model.room_head=true needs model.room_types=true and '
+                             "model.accumulate='bayes'")
         if self.room_object_reader and not self.room_objects:
             raise ValueError('model.room_object_reader needs model.room_objects=true')
         if self.room_facts and self.arch != 'dialoc':

@@ -273,10 +273,59 @@ class HeatmapHead(nn.Module):
             nn.GELU(),
             nn.Conv2d(max(channels // 2, 4), 1, 1))
 
-    def forward(self, state: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
-        """Map state tokens [B, M, C] to logits [B, 4G, 4G'] (M = G * G', ``grid`` (G, G'))."""
+    def forward(self, state: torch.Tensor, grid: tuple[int, int],
+                gate: RoomGate | None = None, cells: torch.Tensor | None = None
+                ) -> torch.Tensor:
+        """
+        Map state tokens [B, M, C] to logits [B, 4G, 4G'] (M = G * G', ``grid`` (G, G')).
+
+        With a ``gate`` (``model.room_head``), its room-aligned term on the last features is
+        added, from the map's ``cells`` (:meth:`RoomGate.cells`).
+        """
         b, _, c = state.shape
-        return self.net(state.transpose(1, 2).reshape(b, c, *grid)).squeeze(1)
+        x = state.transpose(1, 2).reshape(b, c, *grid)
+        if gate is None:
+            return self.net(x).squeeze(1)
+        features = self.net[:-1](x)
+        return self.net[-1](features).squeeze(1) + gate(features, cells, grid)
+
+
+class RoomGate(nn.Module):
+    """
+    The head's room-aligned term (``model.room_head``): evidence that follows room walls.
+
+    Each cell of the 4G x 4G' heatmap gains sum_k f_k * r_k, f the head's last features there
+    (the turn's, read from the state) and r a 1 x 1 embedding of the cell's room: its type as
+    the room reader names it, its furniture as the object reader does (when the model has it)
+    and whether the cell is in a room at all. The embedding starts at zero, so the model starts
+    as it was. The cells travel with the map tokens (:meth:`cells`), 4 x 4 of them per token.
+    """
+
+    def __init__(self, channels: int, classes: int, kinds: int):
+        super().__init__()
+        self.classes, self.kinds = classes, kinds
+        self.embed = nn.Conv2d(classes + kinds + 1, channels, 1)
+        nn.init.zeros_(self.embed.weight)
+        nn.init.zeros_(self.embed.bias)
+
+    @property
+    def width(self) -> int:
+        """Channels :meth:`cells` adds to each map token."""
+        return 16 * (self.classes + self.kinds + 1)
+
+    def cells(self, rooms: torch.Tensor) -> torch.Tensor:
+        """Room facts int64 [B, K, 4G, 4G'] (``room_input``) to token extras [B, M, width]."""
+        hot = F.one_hot(rooms[:, 4].clamp(min=0), self.classes).permute(0, 3, 1, 2)
+        parts = [hot, rooms[:, 5:5 + self.kinds].clamp(min=0), (rooms[:, 3:4] > 0)]
+        x = torch.cat([part.float() for part in parts], 1)
+        return F.pixel_unshuffle(x, 4).flatten(2).transpose(1, 2)
+
+    def forward(self, features: torch.Tensor, cells: torch.Tensor, grid: tuple[int, int]
+                ) -> torch.Tensor:
+        """Return the term [B, 4G, 4G'] for the head's ``features`` [B, F, 4G, 4G'], ``cells``."""
+        b = features.shape[0]
+        x = F.pixel_shuffle(cells.transpose(1, 2).reshape(b, -1, *grid), 4)
+        return (features * self.embed(x.to(features.dtype))).sum(1)
 
 
 class DiaLoc(TurnByTurn):
@@ -320,6 +369,12 @@ class DiaLoc(TurnByTurn):
                 load_reader_weights(self.room_object_reader, config.room_object_reader,
                                     'objects', 'model.room_object_reader')
             self.room_object_writer = CellWriter(dim, (2,) * len(OBJECT_KINDS))
+        self.room_gate = None
+        if config.room_head:
+            from dialoc_ros.model.room_reader import OBJECT_KINDS
+
+            self.room_gate = RoomGate(max(config.head_channels // 2, 4), len(ROOM_CLASSES),
+                                      len(OBJECT_KINDS) if config.room_objects else 0)
 
     def load_shallower(self, state: dict[str, torch.Tensor], depth: int) -> None:
         """
@@ -374,7 +429,16 @@ class DiaLoc(TurnByTurn):
                 raise ValueError("model.room_objects: the room facts lack the rooms' furniture "
                                  "(room_reader.model_room_input with the model's readers)")
             out = out + self.room_object_writer(rooms[:, 5:5 + kinds]).to(tokens.dtype)
+        if self.room_gate is not None:     # the cells ride after the tokens' channels
+            out = torch.cat([out, self.room_gate.cells(rooms).to(out.dtype)], -1)
         return out
+
+    def _split(self, v: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Split encoded map tokens into the tokens V and the room gate's cells (or None)."""
+        if self.room_gate is None:
+            return v, None
+        dim = self.vit.embed_dim
+        return v[..., :dim], v[..., dim:]
 
     def map_encoder(self) -> nn.Module:
         """Return the ViT."""
@@ -382,6 +446,7 @@ class DiaLoc(TurnByTurn):
 
     def initial_state(self, v: torch.Tensor):
         """Return S_0 (ones for DiaLoc-e, V for DiaLoc-i and single-shot), with B_0 if Bayes."""
+        v = self._split(v)[0]
         s0 = self.explicit_start(v)
         if self.config.accumulate != 'bayes':
             return s0
@@ -395,6 +460,7 @@ class DiaLoc(TurnByTurn):
     def step_evidence(self, v: torch.Tensor, state, text: torch.Tensor, text_mask: torch.Tensor):
         """:meth:`step`, with the Bayes filter's evidence E_t of the turn (logits [B, H, W])."""
         s, belief = state if self.config.accumulate == 'bayes' else (state, None)
+        v, cells = self._split(v)
         x = self.explicit_input(v, s) if self.config.state_input else v
         if self.plain is not None:
             x = x + self.plain(v)
@@ -404,8 +470,8 @@ class DiaLoc(TurnByTurn):
         s = self.fusion_norm(x)
         if belief is None:
             return s, None
-        evidence = floor_evidence(self.head(s, self.vit.patch_embed.grid_size),
-                                  self.config.evidence_floor)
+        evidence = floor_evidence(self.head(s, self.vit.patch_embed.grid_size, self.room_gate,
+                                            cells), self.config.evidence_floor)
         return (s, self.motion(belief, t, text_mask) + evidence), evidence
 
     def heatmap(self, state) -> torch.Tensor:

@@ -104,7 +104,8 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     at zero (``DiaLoc.start_plain``), and one without ``model.room_facts``, ``model.room_pool``
     or ``model.room_types`` gets their writers at zero (and the room reader of
     ``model.room_reader``), so the run starts as the loaded model; so does one without
-    ``model.room_objects`` (with the object reader of ``model.room_object_reader``); a model
+    ``model.room_objects`` (with the object reader of ``model.room_object_reader``), and one
+    without ``model.room_head`` gets its room gate at zero; a model
     that has them takes the readers those two name, when they name one. The text
     features may come from another number of encoder layers (``model.text_layers``): the
     weights fit, and fine-tuning adapts them. Any other difference is refused. The file is read
@@ -126,6 +127,9 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     add_pool = config.model.room_pool and not saved.model.room_pool
     add_types = config.model.room_types and not saved.model.room_types
     add_objects = config.model.room_objects and not saved.model.room_objects
+    add_head = config.model.room_head and not saved.model.room_head
+    if add_head:
+        expected = replace(expected, room_head=False)
     if add_rooms or add_pool or add_types or add_objects:
         expected = replace(expected, room_facts=not add_rooms and config.model.room_facts,
                            room_pool=not add_pool and config.model.room_pool,
@@ -151,7 +155,7 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
                         ('room_type_writer', add_types),
                         ('room_object_reader',
                          add_objects or bool(config.model.room_object_reader)),
-                        ('room_object_writer', add_objects)):
+                        ('room_object_writer', add_objects), ('room_gate', add_head)):
         if taken:
             state.update({f'{name}.{k}': v for k, v in getattr(model, name).state_dict().items()})
     if grow:
