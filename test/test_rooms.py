@@ -444,9 +444,22 @@ def test_room_head_follows_the_rooms_and_trains(tiny_synth, tmp_path, text_encod
                  '--set', 'model.room_objects=true', '--set', 'model.room_head=true',
                  '--set', f'model.room_reader={reader}', '--set', f'train.init={saved}']) == 0
     model, trained, _ = checkpoint.load(out / 'best.pt')
-    assert trained.model.room_head and model.room_gate.embed.weight.abs().sum() > 0
+    moved = model.room_gate.embed.weight.abs().sum()
+    assert trained.model.room_head and moved > 0
     assert np.isfinite(_localize(out / 'best.pt', tiny_synth, text_encoder,
                                  'I am in a kitchen.')).all()
+    # train.room_head_lr_scale gives the gate its own, higher rate.
+    with pytest.raises(ValueError, match='train.room_head_lr_scale must be above 0'):
+        replace(config.train, room_head_lr_scale=0.0)
+    faster = tmp_path / 'faster'
+    assert main(['train', '--preset', 'test', '--data', str(tiny_synth), '--out', str(faster),
+                 '--set', 'train.max_turns=2', '--set', 'model.accumulate=bayes',
+                 '--set', 'model.room_facts=true', '--set', 'model.room_types=true',
+                 '--set', 'model.room_objects=true', '--set', 'model.room_head=true',
+                 '--set', f'model.room_reader={reader}', '--set', f'train.init={saved}',
+                 '--set', 'train.room_head_lr_scale=20']) == 0
+    model, _, _ = checkpoint.load(faster / 'best.pt')
+    assert model.room_gate.embed.weight.abs().sum() > 5 * moved
 
 
 def test_square_opening_is_scipys():

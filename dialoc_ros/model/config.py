@@ -263,6 +263,9 @@ class TrainConfig:
     # The turn-fact writer's learning rate as a multiple of train.lr: its rows for a slot learn
     # only on the turns that say it, so at the model's rate it hardly opens in an epoch.
     turn_facts_lr_scale: float = 1.0
+    # With model.room_head: the room gate's learning rate is lr times this (its embedding
+    # starts at zero, and at lr alone it hardly moves in an epoch of fine-tuning).
+    room_head_lr_scale: float = 1.0
     beta: float = 1.0                    # auxiliary loss weight
     map_style: str = 'floorplan'         # a map style, 'mixed' or 'mixed:floorplan,slam,...'
     paraphrase_p: float = 0.0            # chance to train on the paraphrased dialog
@@ -319,6 +322,9 @@ class TrainConfig:
         if self.map_aux_weight < 0:
             raise ValueError(f'train.map_aux_weight must be at least 0, '
                              f'got {self.map_aux_weight}')
+        if self.room_head_lr_scale <= 0:
+            raise ValueError('train.room_head_lr_scale must be above 0, '
+                             f'got {self.room_head_lr_scale}')
         if self.turn_facts_lr_scale <= 0:
             raise ValueError('train.turn_facts_lr_scale must be above 0, '
                              f'got {self.turn_facts_lr_scale}')

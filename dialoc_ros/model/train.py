@@ -433,6 +433,13 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
     # -- model, optimiser, schedule --------------------------------------------------------
     model.to(dev)
     groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale)   # before DDP sees the weights
+    gate = getattr(model, 'room_gate', None)
+    if gate is not None and cfg.room_head_lr_scale != 1.0:     # the room gate its own rate
+        own = {id(p) for p in gate.parameters()}
+        for group in groups:
+            group['params'] = [p for p in group['params'] if id(p) not in own]
+        groups.append({'params': list(gate.parameters()),
+                       'lr': cfg.lr * cfg.room_head_lr_scale})
     for extra in (readout, writer, text_writer):
         if extra is not None:
             extra.to(dev)
