@@ -308,11 +308,6 @@ class RoomGate(nn.Module):
         nn.init.zeros_(self.embed.weight)
         nn.init.zeros_(self.embed.bias)
 
-    @property
-    def width(self) -> int:
-        """Channels :meth:`cells` adds to each map token."""
-        return 16 * (self.classes + self.kinds + 1)
-
     def cells(self, rooms: torch.Tensor) -> torch.Tensor:
         """Room facts int64 [B, K, 4G, 4G'] (``room_input``) to token extras [B, M, width]."""
         hot = F.one_hot(rooms[:, 4].clamp(min=0), self.classes).permute(0, 3, 1, 2)

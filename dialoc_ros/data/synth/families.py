@@ -501,12 +501,9 @@ def _branch(rng: np.random.Generator, plate: Rect, num_floors: int):
         # across_x: the corridor runs top to bottom, cutting the region's x range
         lo, hi = (region.x0, region.x1) if across_x else (region.y0, region.y1)
         c = float(rng.uniform(1.8, 2.4))
-        if depth > 0 and (hi - lo < 2 * 3.4 + c or depth >= max_depth
-                          or rng.random() < 0.2 + 0.15 * depth):
-            leaves.append(region)
-            return
-        if hi - lo < 2 * 3.4 + c:
-            leaves.append(region)
+        if hi - lo < 2 * 3.4 + c or depth > 0 and (depth >= max_depth
+                                                   or rng.random() < 0.2 + 0.15 * depth):
+            leaves.append(region)       # never the plate: every plate is wider than 9 m
             return
         at = lo + 3.4 + (hi - lo - 2 * 3.4 - c) * float(rng.uniform(0.15, 0.85))
         if across_x:
