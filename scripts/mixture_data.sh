@@ -44,10 +44,8 @@ for name in "$@"; do
     train110) training 110 "${WORDED[@]}" --families "hallway,hallway,hallway,$FAMILIES" ;;
     train120) training 120 "${WORDED[@]}" --families "hallway,hallway,hallway,$FAMILIES" \
       --train-episodes 4000 ;;
-    train140) training 140 "${WORDED[@]}" --families "hallway,$FAMILIES,branch,branch,branch,branch" \
-      --train-episodes 4000 ;;
-    train146) training 146 "${WORDED[@]}" --families "hallway,$FAMILIES,branch,branch,branch,branch" \
-      --train-episodes 4000 ;;
+    train140|train146) training "${name#train}" "${WORDED[@]}" \
+      --families "hallway,$FAMILIES,branch,branch,branch,branch" --train-episodes 4000 ;;
     fam74) selection 74 fam74 --map-styles floorplan,occupancy,slam,mono
       .venv/bin/dialoc synth --out data/fam74 --only-maps --map-styles grey ;;
     fam74w) selection 74 fam74w --map-styles floorplan,occupancy "${WORDED[@]}" ;;

@@ -76,23 +76,32 @@ def warmup_cosine(warmup: int, total: int):
     return f
 
 
-def param_groups(model: TurnByTurn, lr: float, encoder_lr_scale: float
-                 ) -> list[dict[str, Any]]:
+def param_groups(model: TurnByTurn, lr: float, encoder_lr_scale: float,
+                 room_head_lr_scale: float = 1.0) -> list[dict[str, Any]]:
     """
     Split the trainable weights into optimiser groups by ``train.encoder_lr_scale``.
 
     At 1 there is one group. Between 0 and 1 the map encoder gets its own group at
     ``lr * encoder_lr_scale``. At 0 the encoder is frozen: its weights stop requiring
-    gradients, so the backward pass skips it and gradient clipping leaves it out.
+    gradients, so the backward pass skips it and gradient clipping leaves it out. A
+    ``model.room_head`` model's room gate gets a group of its own at ``lr *
+    room_head_lr_scale`` when that is not 1 (``train.room_head_lr_scale``).
     """
     if encoder_lr_scale == 0.0:
         model.map_encoder().requires_grad_(False)
     params = [p for p in model.parameters() if p.requires_grad]
+    gate = getattr(model, 'room_gate', None)
+    own: list[dict[str, Any]] = []
+    if gate is not None and room_head_lr_scale != 1.0:
+        ids = {id(p) for p in gate.parameters()}
+        params = [p for p in params if id(p) not in ids]
+        own = [{'params': list(gate.parameters()), 'lr': lr * room_head_lr_scale}]
     if not 0.0 < encoder_lr_scale < 1.0:
-        return [{'params': params}]
+        return [{'params': params}] + own
     encoder = {id(p) for p in model.map_encoder().parameters()}
     return [{'params': [p for p in params if id(p) not in encoder]},
-            {'params': [p for p in params if id(p) in encoder], 'lr': lr * encoder_lr_scale}]
+            {'params': [p for p in params if id(p) in encoder], 'lr': lr * encoder_lr_scale}
+            ] + own
 
 
 def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
@@ -432,14 +441,8 @@ def train(config: Config, data_root: Path | str, out: Path | str, resume: bool =
 
     # -- model, optimiser, schedule --------------------------------------------------------
     model.to(dev)
-    groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale)   # before DDP sees the weights
-    gate = getattr(model, 'room_gate', None)
-    if gate is not None and cfg.room_head_lr_scale != 1.0:     # the room gate its own rate
-        own = {id(p) for p in gate.parameters()}
-        for group in groups:
-            group['params'] = [p for p in group['params'] if id(p) not in own]
-        groups.append({'params': list(gate.parameters()),
-                       'lr': cfg.lr * cfg.room_head_lr_scale})
+    # before DDP sees the weights
+    groups = param_groups(model, cfg.lr, cfg.encoder_lr_scale, cfg.room_head_lr_scale)
     for extra in (readout, writer, text_writer):
         if extra is not None:
             extra.to(dev)
