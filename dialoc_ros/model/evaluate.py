@@ -110,60 +110,18 @@ def handed(tokens: torch.Tensor, batch: Batch,
     return tokens, texts
 
 
-HALF_TURN_RULES = ('mean', 'geometric')
-
-
-def _turned(x: torch.Tensor | None) -> torch.Tensor | None:
-    """Turn [..., h, w] by half a turn (rows and columns reversed); None and empty stay."""
-    return x if x is None or x.numel() == 0 else x.flip((-2, -1))
-
-
-def half_turn_logits(model: TurnByTurn, maps: torch.Tensor, batch: Batch) -> torch.Tensor:
-    """
-    Read the batch's dialogs on its maps turned half a turn, the heatmaps turned back.
-
-    The room input is turned with the maps; the logits [B, T, h, w] are then in the frame of
-    the maps as given, so they pair cell for cell with the plain reading's.
-    """
-    return _turned(model(_turned(maps), batch.texts, batch.text_masks,
-                         rooms=_turned(batch.rooms)))
-
-
-def combine_readings(plain: torch.Tensor, turned: torch.Tensor, rule: str) -> torch.Tensor:
-    """
-    Return one belief [B, T, h, w] from two readings' logits of the same cells.
-
-    ``mean``: the mean of the two softmaxes; ``geometric``: the softmax of the mean log-belief
-    (the normalised geometric mean).
-    """
-    p = torch.log_softmax(plain.float().flatten(-2), -1)
-    q = torch.log_softmax(turned.float().flatten(-2), -1)
-    if rule == 'mean':
-        out = (p.exp() + q.exp()) / 2
-    elif rule == 'geometric':
-        out = torch.softmax((p + q) / 2, -1)
-    else:
-        raise ValueError(f'half turn {rule!r}: expected one of {", ".join(HALF_TURN_RULES)}')
-    return out.view_as(plain)
-
-
 @torch.no_grad()
 def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
             batch_size: int = 16, progress: bool = True, bf16: bool = False,
             decode: str = 'argmax', map_extra: Callable[[Batch], torch.Tensor] | None = None,
-            text_extra: Callable[[Batch], torch.Tensor] | None = None,
-            half_turn: str = '') -> list[EpisodeBelief]:
+            text_extra: Callable[[Batch], torch.Tensor] | None = None) -> list[EpisodeBelief]:
     """
     Run ``model`` over ``data`` and decode each turn's belief to a waypoint (``decode``).
 
     ``map_extra`` (the ``train.oracle_map_facts`` diagnostic only) adds its output for a batch
     to the map tokens before the dialog is read; ``text_extra`` (``train.oracle_turn_facts``)
-    adds its output to the turns' text features. ``half_turn`` (a rule of
-    :func:`combine_readings`) reads every dialog a second time on its map turned half a turn
-    (:func:`half_turn_logits`) and takes the two readings' combined belief.
+    adds its output to the turns' text features.
     """
-    if half_turn and (data.text_form == 'prefixes' or map_extra or text_extra):
-        raise ValueError('half turn: only a multi-turn reading without oracle inputs has one')
     from tqdm import tqdm
 
     model.eval()
@@ -187,11 +145,7 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                 logits = model.run(tokens, texts, batch.text_masks)
             else:
                 logits = model(maps, batch.texts, batch.text_masks, rooms=batch.rooms)
-            turned = half_turn_logits(model, maps, batch) if half_turn else None
-        if turned is not None:
-            probs = combine_readings(logits, turned, half_turn)
-        else:
-            probs = torch.softmax(logits.float().flatten(-2), -1).view_as(logits)
+        probs = torch.softmax(logits.float().flatten(-2), -1).view_as(logits)
         samples = [data[int(i)] for i in batch.index]
         episodes = [data.episodes[int(i)] for i in batch.index]
         floors = [s.floors for s in samples]
