@@ -19,9 +19,10 @@ from pathlib import Path
 import shutil
 
 from dialoc_ros.cli import main
-from dialoc_ros.data.ceiling import ceiling_report, found_then_lost, medoid, oracle_predictions
+from dialoc_ros.data.ceiling import (
+    ceiling_report, format_ceiling, found_then_lost, medoid, oracle_predictions)
 from dialoc_ros.data.facts import BenchmarkFacts, FactsMissing
-from dialoc_ros.data.scoring import EpisodeScore
+from dialoc_ros.data.scoring import EpisodeScore, score_episodes
 from dialoc_ros.data.way import WayDataset
 import numpy as np
 import pytest
@@ -143,3 +144,36 @@ def test_several_decodes_share_one_pass(tiny_synth, tiny_checkpoint, tmp_path):
     assert (tmp_path / 'all' / 'acc5' / 'predictions.json').read_text() == \
         (tmp_path / 'one' / 'predictions.json').read_text()
     assert both['acc5']['final'] == alone['final']
+
+
+def test_the_ceiling_with_the_floor_unknown(tiny_synth, tiny_checkpoint, tmp_path):
+    """Check the all-floors oracle answers the whole set's medoid and eval --floors all uses it."""
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.evaluate import evaluate
+
+    dataset = WayDataset(tiny_synth)
+    facts = BenchmarkFacts(tiny_synth, 'valUnseen')
+    episodes = dataset.episodes('valUnseen')
+    given = oracle_predictions(dataset, episodes, facts)
+    every = oracle_predictions(dataset, episodes, facts, 'all')
+    spans = 0
+    for e in episodes:
+        nodes = dataset.scan_nodes(e.scan)
+        for t, turn in enumerate(facts.turns[e.episode_id]):
+            levels = {facts.rooms[e.scan][vp].floor for vp in turn.consistent}
+            spans += len(levels) > 1
+            answer = every[e.episode_id].turns[t]
+            assert answer == medoid(nodes, [v for v in turn.consistent if v in nodes.index])
+            if levels == {e.turn_location(t).floor}:
+                assert answer == given[e.episode_id].turns[t]
+    assert spans, 'the tiny benchmark has a turn whose consistent set spans two floors'
+    with pytest.raises(ValueError, match="floors 'some': expected given or all"):
+        oracle_predictions(dataset, episodes, facts, 'some')
+    model, config, _ = checkpoint.load(tiny_checkpoint)
+    metrics = evaluate(model, config, tiny_synth, 'valUnseen', tmp_path / 'all', figures=False,
+                       cache_dir=tmp_path, progress=False, decode='acc5', floors='all')
+    oracle = score_episodes(dataset, episodes, every, 'oracle')
+    acc = round(100.0 * float(np.mean([s.error_m <= 5.0 for s in oracle])), 2)
+    assert metrics['ceiling']['floors'] == 'all'
+    assert metrics['ceiling']['ceiling_acc5_pct'] == acc
+    assert 'floor unknown' in format_ceiling(metrics['ceiling'])

@@ -48,16 +48,24 @@ def medoid(nodes: ScanNodes, viewpoints: Sequence[str]) -> str:
     return viewpoints[int(np.argmin(np.where(finite, geo, penalty).sum(1)))]
 
 
-def oracle_predictions(dataset: WayDataset, episodes: Sequence[Episode],
-                       facts: BenchmarkFacts) -> dict[str, Prediction]:
-    """
-    Per-turn medoids of the consistent sets (floor given), in the submission format.
+FLOOR_SETTINGS = ('given', 'all')
 
-    A turn whose set is empty on the given floor (it cannot be, for a benchmark written by the
-    generator, but a hand-edited file may) answers the medoid of the whole floor. Raises
+
+def oracle_predictions(dataset: WayDataset, episodes: Sequence[Episode],
+                       facts: BenchmarkFacts, floors: str = 'given') -> dict[str, Prediction]:
+    """
+    Per-turn medoids of the consistent sets, in the submission format.
+
+    ``floors`` 'given': the set on the observer's floor; 'all': the set on every floor of the
+    building, its medoid by geodesic distance across floors (by the stairs), the ceiling of a
+    locator that is not told the floor. A turn whose set is empty (it cannot be, for a
+    benchmark written by the generator, but a hand-edited file may) answers the medoid of the
+    whole floor (of the building, with 'all'). Raises
     :class:`~dialoc_ros.data.facts.FactsMismatch` when the facts do not fit the episodes'
     dialogs (an episode missing, another number of turns).
     """
+    if floors not in FLOOR_SETTINGS:
+        raise ValueError(f'floors {floors!r}: expected given or all')
     facts.check(episodes)
     out = {}
     for e in episodes:
@@ -65,10 +73,12 @@ def oracle_predictions(dataset: WayDataset, episodes: Sequence[Episode],
         turns = []
         for t in range(e.num_turns):
             floor = e.turn_location(t).floor
-            vps = [vp for vp in facts.consistent_on_floor(e.episode_id, t, floor)
-                   if vp in nodes.index]
+            said = facts.turns[e.episode_id][t].consistent if floors == 'all' else \
+                facts.consistent_on_floor(e.episode_id, t, floor)
+            vps = [vp for vp in said if vp in nodes.index]
             if not vps:
-                vps = [nodes.viewpoints[i] for i in nodes.on_floor(floor)]
+                vps = list(nodes.viewpoints) if floors == 'all' else \
+                    [nodes.viewpoints[i] for i in nodes.on_floor(floor)]
             turns.append(medoid(nodes, vps))
         out[e.episode_id] = Prediction(turns[-1], turns)
     return out
@@ -86,21 +96,22 @@ def per_turn_acc5(scores: Sequence[EpisodeScore]) -> list[float | None]:
 
 
 def ceiling_report(dataset: WayDataset, episodes: Sequence[Episode],
-                   predictions: Mapping[str, Prediction], facts: BenchmarkFacts
-                   ) -> dict[str, Any]:
+                   predictions: Mapping[str, Prediction], facts: BenchmarkFacts,
+                   floors: str = 'given') -> dict[str, Any]:
     """
     Read ``predictions`` (one viewpoint per turn) against the ceiling; plain data for JSON.
 
-    Acc figures are percentages within 5 m, after the last turn unless named per turn.
+    Acc figures are percentages within 5 m, after the last turn unless named per turn. The
+    ceiling is told the floor as the predictions were (``floors``, :func:`oracle_predictions`).
     """
     scores = score_episodes(dataset, episodes, predictions, 'ceiling')
-    oracle = score_episodes(dataset, episodes, oracle_predictions(dataset, episodes, facts),
-                            'oracle')
+    oracle = score_episodes(dataset, episodes,
+                            oracle_predictions(dataset, episodes, facts, floors), 'oracle')
     by_id = {e.episode_id: e for e in episodes}
     model_acc = _acc([s.error_m for s in scores])
     ceiling_acc = _acc([s.error_m for s in oracle])
     report: dict[str, Any] = {
-        'episodes': len(scores),
+        'episodes': len(scores), 'floors': floors,
         'acc5_pct': model_acc, 'ceiling_acc5_pct': ceiling_acc,
         'share_of_ceiling': round(model_acc / ceiling_acc, 4) if ceiling_acc else None,
         'ceiling_le_m': round(float(np.mean([s.error_m for s in oracle])), 4),
@@ -173,7 +184,8 @@ def change_by_fact(scores: Sequence[EpisodeScore], facts: BenchmarkFacts
 def format_ceiling(report: Mapping[str, Any]) -> str:
     """Format the report as a few terminal lines."""
     share = report['share_of_ceiling']
-    lines = [f'ceiling (consistent-set medoid): Acc@5 {report["ceiling_acc5_pct"]:.1f} %, '
+    told = ', floor unknown' if report.get('floors') == 'all' else ''
+    lines = [f'ceiling (consistent-set medoid{told}): Acc@5 {report["ceiling_acc5_pct"]:.1f} %, '
              f'LE {report["ceiling_le_m"]:.2f} m; this model: Acc@5 {report["acc5_pct"]:.1f} % '
              f'= {100 * share:.0f} % of the ceiling' if share is not None else
              'ceiling: no episode reaches it']

@@ -190,9 +190,12 @@ def score_beliefs(dataset: WayDataset, beliefs: list[EpisodeBelief], per_turn: b
 
 
 def against_ceiling(dataset: WayDataset, split: str, beliefs: list[EpisodeBelief],
-                    warn: bool = True) -> dict[str, Any] | None:
+                    warn: bool = True, floors: str = 'given') -> dict[str, Any] | None:
     """
     Read beliefs against the ceiling (:mod:`dialoc_ros.data.ceiling`), with the centre per turn.
+
+    ``floors`` 'all': beliefs made with the floor unknown, read against the ceiling that is not
+    told it either.
 
     Only scoring reads the facts; the beliefs were made from the map and the dialog alone.
     None, with one warning line saying why, when the facts do not fit the dialogs: an episode
@@ -206,7 +209,8 @@ def against_ceiling(dataset: WayDataset, split: str, beliefs: list[EpisodeBelief
         if warn:
             warnings.warn(f'no ceiling report: {reason}', WayWarning)
         return None
-    report = ceiling_report(dataset, episodes, to_predictions(beliefs, per_turn=True), facts)
+    report = ceiling_report(dataset, episodes, to_predictions(beliefs, per_turn=True), facts,
+                            floors)
     centre = score_episodes(dataset, episodes, baseline_predictions(dataset, episodes, 'center'),
                             'centre')
     report['per_turn']['centre_acc5_pct'] = per_turn_acc5(centre)
@@ -298,19 +302,19 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
         where = Path(out) if len(decodes) == 1 else Path(out) / rule
         results[rule] = _write_evaluation(decoded, dataset, config, split, where, mode, style,
                                           rule, seconds, figures, progress, data_root,
-                                          floor_extra, warn=rule == decodes[0])
+                                          floor_extra, warn=rule == decodes[0], floors=floors)
     return results[decodes[0]] if len(decodes) == 1 else results
 
 
 def _write_evaluation(beliefs: list[EpisodeBelief], dataset: WayDataset, config: Config,
                       split: str, out: Path, mode: str, style: str, decode: str,
                       seconds: float, figures: bool, progress: bool, data_root: Path | str,
-                      extra: dict[str, Any] | None = None, warn: bool = True
-                      ) -> dict[str, Any]:
+                      extra: dict[str, Any] | None = None, warn: bool = True,
+                      floors: str = 'given') -> dict[str, Any]:
     """Score decoded beliefs and write predictions, metrics and figures to ``out``."""
     per_turn = mode == 'multi'
     metrics = score_beliefs(dataset, beliefs, per_turn)
-    report = against_ceiling(dataset, split, beliefs, warn) if per_turn and \
+    report = against_ceiling(dataset, split, beliefs, warn, floors) if per_turn and \
         has_facts(data_root, split) else None
     if report is not None:
         metrics['ceiling'] = report
