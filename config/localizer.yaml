@@ -15,7 +15,7 @@
     frame_id: map                 # the outputs' frame when the map's header has none
     top_k: 5                      # distinct waypoint hypotheses on ~/hypotheses (1..100)
     waypoint_spacing: 2.0         # m between grid waypoints when no waypoints come (0.1..50)
-    hypothesis_separation: 2.0    # m between two hypotheses (0..50)
+    hypothesis_separation: 5.0    # m between two hypotheses (0..50; the acc5 radius)
     map_image.resolution: 0.05    # m per pixel of map_image (1e-4..100)
     map_image.origin: [0.0, 0.0, 0.0]   # [x, y, yaw] of map_image's bottom-left pixel
     max_pending_turns: 1000       # turns kept waiting; past it the oldest is dropped, counted

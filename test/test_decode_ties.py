@@ -97,6 +97,18 @@ def test_hypotheses_are_ranked_by_the_value_they_show(tiny_checkpoint, monkeypat
     assert decode in HYPOTHESIS_VALUES
 
 
+def test_hypotheses_are_distinct_places_by_default(tiny_checkpoint, monkeypatch):
+    """Check the default hypotheses are at least the acc5 radius apart: one broad mode is one."""
+    session = LocalizerSession(str(tiny_checkpoint), top_k=5, waypoint_spacing_m=1.0)
+    session.set_map(_corridor())
+    logits = _peaked(session, [(8.0, 2.5, 3.0, 1.0), (24.0, 2.5, 1.0, 0.3)])
+    belief = _with_logits(session, monkeypatch, logits)
+    xy = np.array([h[:2] for h in belief.hypotheses])
+    gaps = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))[np.triu_indices(len(xy), 1)]
+    assert len(xy) >= 3 and gaps.min() >= 5.0
+    assert abs(xy[0, 0] - 8.0) < 2.5 and (np.abs(xy[1:, 0] - 24.0) < 2.5).any()
+
+
 def test_localize_says_what_the_hypothesis_values_are(tiny_checkpoint, tmp_path):
     """Check dialoc localize names the value its hypotheses are ranked by."""
     from PIL import Image

@@ -47,6 +47,9 @@ import torch
 
 MAX_TURN_CHARS = 4000                     # far beyond any token limit; cut before tokenising
 DEFAULT_CONFIDENCE_RADIUS_M = 5.0
+# Hypotheses nearer each other than the acc5 radius share most of the mass it counts: to a user
+# or a planner they are one place, so the distinct ones are at least that far apart.
+DEFAULT_SEPARATION_M = 5.0
 _CONTROL = re.compile(r'[\x00-\x08\x0b-\x1f\x7f-\x9f\u200b-\u200f\u2028\u2029\ufeff]')
 _SPEAKER = re.compile(r'^\s*(locator|observer)\s*:', re.IGNORECASE)
 # What a hypothesis's value is under each decode: the score that ranks the hypotheses (the
@@ -117,7 +120,8 @@ class LocalizerSession:
     """DiaLoc on one map and one dialog at a time."""
 
     def __init__(self, checkpoint_path: str = 'default', device: str = 'cpu', top_k: int = 5,
-                 waypoint_spacing_m: float = 2.0, separation_m: float = 2.0,
+                 waypoint_spacing_m: float = 2.0,
+                 separation_m: float = DEFAULT_SEPARATION_M,
                  text_encoder: TextEncoder | None = None, decode: str = DEFAULT_DECODE,
                  free_space_only: bool = True,
                  confidence_radius_m: float = DEFAULT_CONFIDENCE_RADIUS_M,

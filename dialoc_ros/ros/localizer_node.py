@@ -65,7 +65,7 @@ from dialoc_ros.localizer.choose import QuestionChooser
 from dialoc_ros.localizer.floors import BuildingBelief, MultiFloorSession
 from dialoc_ros.localizer.maps import GridMap, load_map_file, MapError
 from dialoc_ros.localizer.session import (
-    DEFAULT_CONFIDENCE_RADIUS_M, LocalizerSession, TurnError)
+    DEFAULT_CONFIDENCE_RADIUS_M, DEFAULT_SEPARATION_M, LocalizerSession, TurnError)
 from dialoc_ros.model.checkpoint import CheckpointError
 from dialoc_ros.ros import conversions, memory, transport
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
@@ -137,7 +137,8 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'top_k': (5, 'number of distinct waypoint hypotheses', False, {'int_range': (1, 100)}),
     'waypoint_spacing': (2.0, 'metres between grid waypoints when no waypoints topic is given',
                          False, {'float_range': (0.1, 50.0)}),
-    'hypothesis_separation': (2.0, 'minimum distance (m) between two hypotheses', False,
+    'hypothesis_separation': (DEFAULT_SEPARATION_M, 'minimum distance (m) between two '
+                              'hypotheses (default the acc5 radius)', False,
                               {'float_range': (0.0, 50.0)}),
     'map_source': ('auto', 'which map input to use: auto, grid or image', True, {}),
     'map_transient_local': (True, 'subscribe to map and map_image as transient_local (else '
