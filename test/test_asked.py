@@ -15,8 +15,10 @@
 
 """Questions asked or answered are not suggested again; none is when none would help."""
 
+from types import SimpleNamespace
+
 from diagnostic_msgs.msg import DiagnosticArray
-from dialoc_ros.localizer.asked import DialogQuestions, question_of
+from dialoc_ros.localizer.asked import DialogQuestions, MIN_GAIN, next_question, question_of
 from dialoc_ros.localizer.questions import bank
 import numpy as np
 from std_msgs.msg import String
@@ -48,6 +50,22 @@ def test_a_dialog_records_what_it_asked_and_answered():
     assert d.done == ['type', 'window', 'open', 'doors']
     d.reset()
     assert d.done == []
+
+
+def test_a_question_gaining_under_a_hundredth_is_not_suggested():
+    """Check next_question says none for a gain of 0.005 (printed 0.00 before) and one at 0.02."""
+    questions = bank()
+
+    def chooser(gain):
+        best = SimpleNamespace(question=questions[1], gain=gain)
+        return SimpleNamespace(questions=questions, suggest=lambda probabilities, done: best)
+
+    assert MIN_GAIN == 0.01
+    none, why = next_question(chooser(0.005), None, [])
+    assert none is None and why.startswith('no question is expected to help')
+    assert f'gains 0.0050, under {MIN_GAIN:g}' in why
+    some, why = next_question(chooser(0.02), None, [])
+    assert some.gain == 0.02 and why == ''
 
 
 def test_the_node_suggests_each_question_once_and_none_when_none_helps(tiny_checkpoint):

@@ -36,9 +36,9 @@ from dialoc_ros.localizer.questions import bank, match_question, Question
 if TYPE_CHECKING:
     from dialoc_ros.localizer.choose import QuestionChooser, Suggestion
 
-# A question expected to gain less than this (nats, or belief mass within 5 m) is not worth a
-# turn: none is suggested.
-MIN_GAIN = 1e-3
+# A question expected to gain less than this (a hundredth of a nat, or of the belief mass
+# within 5 m) is not worth a caller's turn: none is suggested.
+MIN_GAIN = 0.01
 OPEN = 'open'
 _SENTENCE = re.compile(r'(?<=[.?!])\s+')
 _SPEAKER = re.compile(r'^\s*(locator|observer)\s*:\s*', re.IGNORECASE)

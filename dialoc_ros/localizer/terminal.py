@@ -128,7 +128,7 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
         if s is None:
             print(f'  next question: none ({why})', file=echo, flush=True)
             continue
-        print(f'  next question: {s.wording} (expected gain {s.gain:.2f} '
+        print(f'  next question: {s.wording} (expected gain {s.gain:.3f} '
               f'{GAIN_UNITS[chooser.criterion]}, '
               f'{s.seconds * 1000:.0f} ms)', file=echo, flush=True)
     return applied
