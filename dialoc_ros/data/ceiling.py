@@ -32,6 +32,7 @@ from __future__ import annotations
 from typing import Any, Mapping, Sequence
 
 from dialoc_ros.data.facts import BenchmarkFacts, FACT_GROUPS
+from dialoc_ros.data.floors import FLOOR_SELECTIONS
 from dialoc_ros.data.scoring import EpisodeScore, Prediction, score_episodes
 from dialoc_ros.data.way import Episode, ScanNodes, WayDataset
 import numpy as np
@@ -48,9 +49,6 @@ def medoid(nodes: ScanNodes, viewpoints: Sequence[str]) -> str:
     return viewpoints[int(np.argmin(np.where(finite, geo, penalty).sum(1)))]
 
 
-FLOOR_SETTINGS = ('given', 'all')
-
-
 def oracle_predictions(dataset: WayDataset, episodes: Sequence[Episode],
                        facts: BenchmarkFacts, floors: str = 'given') -> dict[str, Prediction]:
     """
@@ -64,8 +62,8 @@ def oracle_predictions(dataset: WayDataset, episodes: Sequence[Episode],
     :class:`~dialoc_ros.data.facts.FactsMismatch` when the facts do not fit the episodes'
     dialogs (an episode missing, another number of turns).
     """
-    if floors not in FLOOR_SETTINGS:
-        raise ValueError(f'floors {floors!r}: expected given or all')
+    if floors not in FLOOR_SELECTIONS:
+        raise ValueError(f'floors {floors!r}: expected {" or ".join(FLOOR_SELECTIONS)}')
     facts.check(episodes)
     out = {}
     for e in episodes:
