@@ -196,7 +196,20 @@ def test_report_groups_by_family_and_style(family_root, tmp_path, capsys):
     assert rows['all']['episodes'] == len(episodes)
     assert all(r['share_of_ceiling'] == 1.0 for r in rows.values() if r['ceiling_acc5_pct'])
     text = format_report(report)
-    assert 'occupancy   ward' in text and 'floorplan   all' in text
+    assert 'occupancy   ward' in text and 'floorplan   all' in text and '*' not in text
+    # A run made with the floor unknown is read against the all-floors ceiling, and marked.
+    unknown = tmp_path / 'unknown'
+    unknown.mkdir()
+    write_predictions(unknown / 'predictions.json',
+                      oracle_predictions(dataset, episodes, facts, 'all'))
+    (unknown / 'metrics.json').write_text(json.dumps({
+        'split': 'valUnseen', 'map_style': 'slam', 'floors': {'pick': 'likeliest'}}))
+    report = generalization_report(family_root, [runs[0], unknown])
+    assert [r['floors'] for r in report['runs']] == ['given', 'all']
+    rows = report['runs'][1]['families']
+    assert all(r['share_of_ceiling'] == 1.0 for r in rows.values() if r['ceiling_acc5_pct'])
+    text = format_report(report)
+    assert 'slam*       all' in text and text.endswith('ceiling not told it')
     missing = tmp_path / 'nothing'
     missing.mkdir()
     with pytest.raises(ValueError, match='no metrics.json'):

@@ -46,8 +46,10 @@ def run_report(dataset: WayDataset, run: Path | str) -> dict[str, Any]:
     """
     Group one evaluation run's final errors, and the ceiling's, by the scans' families.
 
-    Returns ``{'split', 'map_style', 'families': {family: row}}`` where a row has episodes,
-    acc5_pct, ceiling_acc5_pct and share_of_ceiling, and family ``all`` pools them.
+    Returns ``{'split', 'map_style', 'floors', 'families': {family: row}}`` where a row has
+    episodes, acc5_pct, ceiling_acc5_pct and share_of_ceiling, and family ``all`` pools them. A
+    run made with the floor unknown (``dialoc eval --floors all``, its metrics hold a floor
+    report) is read against the ceiling that is not told the floor either.
     """
     run = Path(run)
     metrics_path, predictions_path = run / 'metrics.json', run / 'predictions.json'
@@ -65,8 +67,9 @@ def run_report(dataset: WayDataset, run: Path | str) -> dict[str, Any]:
         raise WayFormatError(f'{predictions_path}: {len(predictions) - len(episodes)} '
                              f'predictions for episodes not in {split} of {dataset.root}')
     scores = score_episodes(dataset, episodes, predictions, str(predictions_path))
-    oracle = score_episodes(dataset, episodes, oracle_predictions(dataset, episodes, facts),
-                            'ceiling')
+    floors = 'all' if 'floors' in metrics else 'given'
+    oracle = score_episodes(dataset, episodes,
+                            oracle_predictions(dataset, episodes, facts, floors), 'ceiling')
     groups: dict[str, tuple[list[float], list[float]]] = {}
     for e, s, o in zip(episodes, scores, oracle):
         for family in (facts.family.get(e.scan, 'hallway'), ALL):
@@ -74,7 +77,7 @@ def run_report(dataset: WayDataset, run: Path | str) -> dict[str, Any]:
             model.append(s.error_m)
             ceiling.append(o.error_m)
     order = sorted(k for k in groups if k != ALL) + [ALL]
-    return {'run': str(run), 'split': split, 'map_style': style,
+    return {'run': str(run), 'split': split, 'map_style': style, 'floors': floors,
             'families': {k: _row(*groups[k]) for k in order}}
 
 
@@ -99,9 +102,14 @@ def format_report(report: Mapping[str, Any]) -> str:
     def cell(v: float | None, pct: bool = True) -> str:
         return '-' if v is None else (f'{v:.1f}' if pct else f'{100 * v:.0f}%')
 
+    unknown = False
     for run in report['runs']:
+        style = run['map_style'] + ('*' if run.get('floors') == 'all' else '')
+        unknown = unknown or style.endswith('*')
         for family, row in run['families'].items():
-            lines.append(f'{run["map_style"]:<12}{family:<12}{row["episodes"]:>9}'
+            lines.append(f'{style:<12}{family:<12}{row["episodes"]:>9}'
                          f'{cell(row["acc5_pct"]):>8}{cell(row["ceiling_acc5_pct"]):>9}'
                          f'{cell(row["share_of_ceiling"], False):>8}')
+    if unknown:
+        lines.append('* the floor unknown (--floors all): read against the ceiling not told it')
     return '\n'.join(lines)
