@@ -11,6 +11,7 @@
 #   train140  train120's command at seed 140 with two in thirteen buildings of the hallway family
 #             and four of `branch`, the corridor tree (round 62's);
 #   train146  train140's command at seed 146 (round 63's);
+#   train147  train140's command at seed 147 on 1,000 buildings, four dialogs each (round 70's);
 #   fam74     seed 74's family mixture, 240 unseen episodes (stage 8's selection set; its grey
 #             maps added later, episodes untouched);
 #   fam74w    the same worded as train107 (stage 9's);
@@ -46,11 +47,14 @@ for name in "$@"; do
       --train-episodes 4000 ;;
     train140|train146) training "${name#train}" "${WORDED[@]}" \
       --families "hallway,$FAMILIES,branch,branch,branch,branch" --train-episodes 4000 ;;
+    train147) training 147 "${WORDED[@]}" \
+      --families "hallway,$FAMILIES,branch,branch,branch,branch" --train-episodes 4000 \
+      --train-buildings 1000 ;;
     fam74) selection 74 fam74 --map-styles floorplan,occupancy,slam,mono
       .venv/bin/dialoc synth --out data/fam74 --only-maps --map-styles grey ;;
     fam74w) selection 74 fam74w --map-styles floorplan,occupancy "${WORDED[@]}" ;;
     fam[0-9]*) selection "${name#fam}" "$name" --map-styles floorplan ;;
-    *) echo "scripts/mixture_data.sh: $name: expected train105, train107, train110, train120, train140, train146, fam74, fam74w or famN" >&2
+    *) echo "scripts/mixture_data.sh: $name: expected train105, train107, train110, train120, train140, train146, train147, fam74, fam74w or famN" >&2
        exit 2 ;;
   esac
 done
