@@ -22,6 +22,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 FAMILIES=hallway,apartment,double,lplate,office,school,ward,warehouse
 STYLES=floorplan,occupancy,slam,grey,mono
+BRANCHED=hallway,$FAMILIES,branch,branch,branch,branch   # two in thirteen hallway, four branch
 WORDED=(--wording template,bank1,bank2 --speech-share 0.3)
 training() {     # training SEED [dialoc synth arguments]
   local seed=$1
@@ -45,10 +46,9 @@ for name in "$@"; do
     train110) training 110 "${WORDED[@]}" --families "hallway,hallway,hallway,$FAMILIES" ;;
     train120) training 120 "${WORDED[@]}" --families "hallway,hallway,hallway,$FAMILIES" \
       --train-episodes 4000 ;;
-    train140|train146) training "${name#train}" "${WORDED[@]}" \
-      --families "hallway,$FAMILIES,branch,branch,branch,branch" --train-episodes 4000 ;;
-    train147) training 147 "${WORDED[@]}" \
-      --families "hallway,$FAMILIES,branch,branch,branch,branch" --train-episodes 4000 \
+    train140|train146) training "${name#train}" "${WORDED[@]}" --families "$BRANCHED" \
+      --train-episodes 4000 ;;
+    train147) training 147 "${WORDED[@]}" --families "$BRANCHED" --train-episodes 4000 \
       --train-buildings 1000 ;;
     fam74) selection 74 fam74 --map-styles floorplan,occupancy,slam,mono
       .venv/bin/dialoc synth --out data/fam74 --only-maps --map-styles grey ;;

@@ -137,8 +137,11 @@ def test_held_out_families_are_in_no_training_mixture():
     assert set(mixture) <= set(FAMILY_NAMES) and len(mixture) == 8
     assert set(HELD_OUT_FAMILIES) <= set(FAMILY_NAMES)
     assert not set(HELD_OUT_FAMILIES) & set(mixture)
-    for line in re.findall(r'--families \S+', script):
-        assert not set(HELD_OUT_FAMILIES) & set(line.split()[1].strip('"').split(','))
+    lists = [line.split()[1].strip('"') for line in re.findall(r'--families \S+', script)]
+    lists += re.findall(r'^BRANCHED=(\S+)', script, re.M)       # a list the cases share
+    assert len(lists) > 5 and any('branch' in names for names in lists)
+    for names in lists:
+        assert not set(HELD_OUT_FAMILIES) & set(names.split(','))
 
 
 @pytest.fixture(scope='module')

@@ -102,14 +102,12 @@ def format_report(report: Mapping[str, Any]) -> str:
     def cell(v: float | None, pct: bool = True) -> str:
         return '-' if v is None else (f'{v:.1f}' if pct else f'{100 * v:.0f}%')
 
-    unknown = False
     for run in report['runs']:
         style = run['map_style'] + ('*' if run.get('floors') == 'all' else '')
-        unknown = unknown or style.endswith('*')
         for family, row in run['families'].items():
             lines.append(f'{style:<12}{family:<12}{row["episodes"]:>9}'
                          f'{cell(row["acc5_pct"]):>8}{cell(row["ceiling_acc5_pct"]):>9}'
                          f'{cell(row["share_of_ceiling"], False):>8}')
-    if unknown:
+    if any(run.get('floors') == 'all' for run in report['runs']):
         lines.append('* the floor unknown (--floors all): read against the ceiling not told it')
     return '\n'.join(lines)
