@@ -266,7 +266,8 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
     resident memory (``VmHWM``) is read from ``/proc``. ``params`` are node parameters (e.g.
     ``{'overlay_max_side': 0}`` for a full-size overlay). First ``maps`` new maps (the map with
     one corner cell changed, then the map itself) are each timed from their publication to the
-    node's log line that it encoded them: a new map taken in.
+    node's log line that it encoded them: a new map taken in. ``first_turn_ms`` is the first
+    turn the node answers after it started (what a caller waits for first).
     """
     import tempfile
 
@@ -313,12 +314,15 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
                         raise RuntimeError(f'no answer to benchmark turn {t + 1} ({name})')
                     latencies.append(time.perf_counter() - sent)
                 passes[name] = stats_ms(latencies)
+                if name == 'pose_only':        # the node's first answer since it started
+                    first_ms = round(latencies[0] * 1000, 2)
             peak = vm_rss_mb(proc.pid, 'VmHWM')
             rss = vm_rss_mb(proc.pid)
         finally:
             driver.close()
             stop_node(proc)
-    return {'turns': turns, **passes['pose_only'], 'all_outputs': passes['all_outputs'],
+    return {'turns': turns, **passes['pose_only'], 'first_turn_ms': first_ms,
+            'all_outputs': passes['all_outputs'],
             'map_intake': stats_ms(intake), 'node_peak_rss_mb': peak,
             'map': str(map_path) if map_path else 'synthetic 600 x 400 at 0.05 m',
             'map_cells': [int(values.shape[1]), int(values.shape[0])],
@@ -621,6 +625,8 @@ def format_bench(figures: dict[str, Any]) -> str:
     lines.append(f'node end to end over {n["turns"]} turns on {n.get("map", "?")}: median '
                  f'{n["median_ms"]} ms, p95 {n["p95_ms"]} ms; node peak RSS '
                  f'{n["node_peak_rss_mb"]} MB')
+    if 'first_turn_ms' in n:
+        lines.append(f'  its first turn since it started (to the pose): {n["first_turn_ms"]} ms')
     if 'all_outputs' in n:
         lines.append(f'  with every output subscribed (turn to its last output): median '
                      f'{n["all_outputs"]["median_ms"]} ms, p95 {n["all_outputs"]["p95_ms"]} ms')

@@ -22,9 +22,9 @@ from typing import Any
 
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.scoring import (
-    BeliefDecoder, cmc_curve, format_metrics, heatmap_argmax, paired_difference, Prediction,
-    probability_at_pixel, read_predictions, score_predictions, snap_heatmap, snap_to_node,
-    summarize_errors, upsample_heatmap, write_metrics, write_predictions)
+    BeliefDecoder, cmc_curve, format_metrics, heatmap_argmax, nearest_on_grid,
+    paired_difference, Prediction, probability_at_pixel, read_predictions, score_predictions,
+    snap_heatmap, snap_to_node, summarize_errors, upsample_heatmap, write_metrics, write_predictions)
 from dialoc_ros.data.way import ScanNodes, WayDataset, WayFormatError
 import numpy as np
 import pytest
@@ -605,3 +605,18 @@ def test_confidences_must_have_one_value_per_turn(ds: WayDataset) -> None:
     bad[episodes[0].episode_id] = [0.5] * (episodes[0].num_turns + 1)
     with pytest.raises(WayFormatError, match='confidences'):
         score_predictions(ds, episodes, predictions, confidences=bad)
+
+
+@pytest.mark.parametrize('grid,shape,count', [((200, 300), (400, 600), 150),
+                                              ((7, 9), (30, 41), 5), ((130, 61), (853, 401), 40)])
+def test_nearest_on_grid_is_the_nearest_point_first_on_ties(grid, shape, count) -> None:
+    """Check each cell's nearest point against the distance per cell and point, ties included."""
+    rng = np.random.default_rng(count)
+    points = rng.integers(0, min(shape), size=(count, 2)).astype(float)
+    points = np.concatenate([points, points[:3]])        # exact twins: the first one wins
+    rows, cols = grid
+    y, x = np.mgrid[0:rows, 0:cols]
+    centres = np.stack([(x.ravel() + 0.5) * shape[1] / cols,
+                        (y.ravel() + 0.5) * shape[0] / rows], 1)
+    expected = ((centres[:, None] - points[None]) ** 2).sum(-1).argmin(1)
+    assert np.array_equal(nearest_on_grid(points, grid, shape), expected)

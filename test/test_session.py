@@ -50,6 +50,26 @@ def test_the_map_is_encoded_once(session, monkeypatch):
     assert calls == [1] and session.turns == 0
 
 
+def test_the_first_map_warms_the_model_once_and_forgets_it(tiny_checkpoint, monkeypatch):
+    """Check one warm-up turn on the first map only, the waypoints' table built, no turn kept."""
+    calls = []
+    original = LocalizerSession._warm_up
+    monkeypatch.setattr(LocalizerSession, '_warm_up',
+                        lambda self: calls.append(1) or original(self))
+    warmed = LocalizerSession(str(tiny_checkpoint), waypoint_spacing_m=1.0)
+    warmed.set_map(_grid())
+    warmed.set_map(_grid())
+    assert calls == [1] and warmed.turns == 0
+    decoder, nodes = warmed._decoder
+    assert decoder._floors                      # each cell's nearest waypoint, before a turn
+    monkeypatch.setattr(LocalizerSession, '_warm_up', lambda self: None)
+    cold = LocalizerSession(str(tiny_checkpoint), waypoint_spacing_m=1.0)
+    cold.set_map(_grid())
+    for text in ('Observer: a bed by the window', 'Observer: a red sofa'):
+        a, b = warmed.add_turn(text), cold.add_turn(text)
+        assert np.array_equal(a.probabilities, b.probabilities) and a.pose_xy == b.pose_xy
+
+
 def test_iterative_belief_equals_the_model_over_the_dialog(session):
     """Check three session turns give the model's heatmap after turn 3."""
     turns = ['Locator: hi\nObserver: a bed', 'Observer: a red sofa', 'Observer: by the door']

@@ -95,6 +95,30 @@ def snap_heatmap(nodes: ScanNodes, floor: int, heatmap: np.ndarray,
     return snap_to_node(nodes, floor, (col, row))
 
 
+def nearest_on_grid(points_xy: np.ndarray, grid: tuple[int, int], shape: tuple[int, int]
+                    ) -> np.ndarray:
+    """
+    Return, per cell of a ``grid`` (rows, cols) laid over a map of ``shape``, its nearest point.
+
+    ``points_xy`` [N, 2] are map pixels (x, y); the result [rows * cols] holds indices into
+    them, row-major, the first of equally near points winning. The squared distance is the
+    column's term plus the row's, computed once per column and once per row, so a grid of
+    60,000 cells takes a few milliseconds per hundred points where a distance per cell and
+    point did in tens.
+    """
+    (rows, cols), (h, w) = grid, shape
+    points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    dx2 = ((np.arange(cols) + 0.5) * w / cols)[:, None] - points[None, :, 0]
+    dy2 = ((np.arange(rows) + 0.5) * h / rows)[:, None] - points[None, :, 1]
+    dx2, dy2 = dx2 * dx2, dy2 * dy2
+    nearest = np.empty(rows * cols, dtype=np.int64)
+    step = max(1, 8192 // max(1, cols))              # bounded memory on big floors
+    for r0 in range(0, rows, step):
+        d2 = dx2[None] + dy2[r0:r0 + step, None]     # [rows part, cols, N]
+        nearest[r0 * cols:(r0 + len(d2)) * cols] = d2.reshape(-1, len(points)).argmin(1)
+    return nearest
+
+
 DECODERS = ('argmax', 'acc5', 'le', 'capped')
 # The cap of the ``capped`` rule, metres: picked on the seed-3 benchmark (the thirty-third round
 # of docs/selection-2026-12-16.md), between acc5 (which only counts 5 m) and le (every metre).
@@ -135,15 +159,9 @@ class BeliefDecoder:
         key = (nodes.scan, floor)
         if key not in self._floors or self._floors[key][0] is not nodes:
             candidates = scored_nodes_on(nodes, floor)
-            (rows, cols), (h, w) = self.grid, self.shape
-            y, x = np.mgrid[0:rows, 0:cols]
-            centres = np.stack([(x.ravel() + 0.5) * w / cols, (y.ravel() + 0.5) * h / rows], 1)
-            nearest = np.empty(len(centres), dtype=np.int64)
-            for start in range(0, len(centres), 8192):      # bounded memory on big floors
-                d2 = ((centres[start:start + 8192, None, :]
-                       - nodes.pixels_xy[candidates][None]) ** 2).sum(-1)
-                nearest[start:start + 8192] = d2.argmin(1)
-            self._floors[key] = (nodes, candidates, nearest)
+            self._floors[key] = (nodes, candidates,
+                                 nearest_on_grid(nodes.pixels_xy[candidates], self.grid,
+                                                 self.shape))
         return self._floors[key][1], self._floors[key][2]
 
     def node_belief(self, nodes: ScanNodes, floor: int, heatmap: np.ndarray

@@ -50,6 +50,7 @@ DEFAULT_CONFIDENCE_RADIUS_M = 5.0
 # Hypotheses nearer each other than the acc5 radius share most of the mass it counts: to a user
 # or a planner they are one place, so the distinct ones are at least that far apart.
 DEFAULT_SEPARATION_M = 5.0
+WARM_UP_TURN = 'I am in a room with a door.'    # read once on a session's first map, forgotten
 _CONTROL = re.compile(r'[\x00-\x08\x0b-\x1f\x7f-\x9f\u200b-\u200f\u2028\u2029\ufeff]')
 _SPEAKER = re.compile(r'^\s*(locator|observer)\s*:', re.IGNORECASE)
 # What a hypothesis's value is under each decode: the score that ranks the hypotheses (the
@@ -156,6 +157,7 @@ class LocalizerSession:
         self._cells_hw = (0, 0)                       # (h, w) the two above are for
         self._turns: list[str] = []
         self._warned_truncation = False
+        self._warmed = False
         self.map_encode_s = 0.0
 
     @property
@@ -191,9 +193,27 @@ class LocalizerSession:
         self._encoded = self.model.encode(normalise(image), rooms)
         self.map = grid
         self._cells_hw = (0, 0)
-        self.map_encode_s = time.perf_counter() - started
         self.set_waypoints(None)
         self.reset()
+        if not self._warmed:
+            self._warm_up()
+        self.map_encode_s = time.perf_counter() - started
+
+    def _warm_up(self) -> None:
+        """
+        Run one turn on the map and forget it, once per session.
+
+        The first pass through the model pays costs no later turn does (torch imports its
+        shape checks on the first attention call, about half a second, and sets up its int8
+        kernels): here they fall on the first map, not on the caller's first answer.
+        """
+        m = self.config.model
+        limit = m.max_dialog_tokens if m.mode == 'single' else m.max_turn_tokens
+        features, mask = self.text([WARM_UP_TURN], limit)
+        state = self.model.step(self._encoded, self.model.initial_state(self._encoded),
+                                features, mask)
+        self._belief(self.model.heatmap(state)[0].float())
+        self._warmed = True
 
     def set_waypoints(self, xy_m: np.ndarray | None) -> int:
         """
@@ -218,7 +238,10 @@ class LocalizerSession:
             xy = self.map.grid_waypoints(self.waypoint_spacing_m)
             px = self.map.metres_to_pixels(xy)
         self.waypoints_xy, self._waypoint_px = xy, px
-        self._decoder = None                     # built on the first turn that needs it
+        self._decoder = None
+        if self.decode != 'argmax':     # each cell's nearest waypoint, before the first turn
+            decoder, nodes = self._waypoint_decoder()
+            decoder.node_belief(nodes, 0, np.ones((1, 1)))
         return dropped
 
     def _waypoint_decoder(self) -> tuple[BeliefDecoder, ScanNodes]:
