@@ -23,8 +23,9 @@ from typing import Any
 from dialoc_ros.data.baselines import baseline_predictions
 from dialoc_ros.data.scoring import (
     BeliefDecoder, cmc_curve, format_metrics, heatmap_argmax, nearest_on_grid,
-    paired_difference, Prediction, probability_at_pixel, read_predictions, score_predictions,
-    snap_heatmap, snap_to_node, summarize_errors, upsample_heatmap, write_metrics, write_predictions)
+    paired_difference, Prediction, probability_at_pixel, read_predictions,
+    score_predictions, snap_heatmap, snap_to_node, summarize_errors, upsample_heatmap,
+    write_metrics, write_predictions)
 from dialoc_ros.data.way import ScanNodes, WayDataset, WayFormatError
 import numpy as np
 import pytest
