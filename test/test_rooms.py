@@ -104,29 +104,6 @@ def test_room_cells_agree_with_a_benchmark_root(tiny_synth):
     assert count[1, 0] == 0 and (share[1, 1:] > 0.9).all(), share   # occupancy: no windows
 
 
-def _two_rooms(px_per_m: float = 20.0) -> np.ndarray:
-    """Draw an occupancy map of two 5 x 6 m rooms, a wall between them with one doorway."""
-    grey = np.full((140, 220), 205, np.uint8)
-    grey[10:130, 10:210] = 0                                  # walls 0.15 m thick
-    grey[13:127, 13:108] = grey[13:127, 111:207] = 254
-    grey[60:80, 108:111] = 254                                # a doorway 1 m wide
-    return np.repeat(grey[..., None], 3, axis=2)
-
-
-def test_lidar_specks_split_no_room():
-    """Check table legs and speckle (occupied dots a metre apart) are not taken for walls."""
-    clean = parse_rooms(_two_rooms(), 20.0)
-    specked = _two_rooms()
-    specked[40, 20:101:20] = 0                                # dots 1 m apart, wall to wall
-    specked[90:92, 30:32] = specked[90:92, 50:52] = specked[100, 140:200:18] = 0
-    rooms = parse_rooms(specked, 20.0)
-    assert clean.count == rooms.count == 2
-    assert sorted(rooms.doors[1:]) == sorted(clean.doors[1:]) == [1, 1]
-    stub = _two_rooms()
-    stub[60:63, 108:111] = 0                                  # a jamb on the wall: still a wall
-    assert parse_rooms(stub, 20.0).count == 2
-
-
 def test_bad_maps_are_refused_in_one_line():
     """Check a map that is not RGB uint8, or a scale that is not positive, is named and refused."""
     with pytest.raises(RoomParseError, match=r'^m\.png: expected an RGB uint8 image'):

@@ -58,7 +58,6 @@ MIN_DOOR_M2 = 0.04          # closed gaps smaller than this are not doorways
 FURNITURE_M = 0.35          # thicker than any wall: an occupied square this wide is furniture
 CORRIDOR_MAX_M = 3.2        # a corridor is at most this wide (the generator's are 1.8 to 2.6 m)
 CORRIDOR_ASPECT = 3.5       # and at least this many times as long as it is wide
-CLUTTER_M = 0.2             # occupied specks within a square this wide are no wall (legs, noise)
 CORRIDOR_DOORS = 2          # with at least this many doorways
 
 
@@ -146,25 +145,6 @@ def _opened(mask: np.ndarray, size: int) -> np.ndarray:
     return out.astype(bool)
 
 
-def _without_clutter(walls: np.ndarray, px_per_m: float) -> np.ndarray:
-    """
-    Drop the occupied specks no wall is made of: pieces that fit in a :data:`CLUTTER_M` square.
-
-    A lidar map shows a table by its legs and scatters single occupied cells (speckle) over
-    free space; taken for walls, they split rooms (the door closing joins specks a metre apart)
-    and put every spot beside a "wall". A wall is a long run, so nothing it is made of is this
-    small; a short stub stays if it touches the rest of the wall.
-    """
-    pieces, n = ndimage.label(walls, structure=np.ones((3, 3), bool))
-    if not n:
-        return walls
-    limit = CLUTTER_M * px_per_m
-    small = np.zeros(n + 1, bool)
-    for i, sl in enumerate(ndimage.find_objects(pieces), start=1):
-        small[i] = sl[0].stop - sl[0].start <= limit and sl[1].stop - sl[1].start <= limit
-    return walls & ~small[pieces]
-
-
 def _wall_centres(walls: np.ndarray, box: tuple[slice, slice], px_per_m: float
                   ) -> tuple[float, float, float, float]:
     """
@@ -208,7 +188,7 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
         # Walls are thin; what a square wider than a wall fits into is furniture (or the wall
         # it stands against), which bounds the free space but does not split rooms.
         obstacles = _opened(occupied, square)
-        walls = _without_clutter(occupied & ~obstacles, px_per_m)
+        walls = occupied & ~obstacles
         window = np.zeros(grey.shape, bool)
     else:
         white = _colour(rgb, (255, 255, 255))
