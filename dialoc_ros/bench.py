@@ -252,6 +252,37 @@ def benchmark_grid(map_path: Path | str | None = None) -> tuple[np.ndarray, floa
     return occupancy_values(grid.rgb[..., 0]), grid.resolution_m, grid.origin
 
 
+def first_turn(checkpoint: str) -> dict[str, float]:
+    """
+    Time a fresh process's first map and first turn: what a caller waits for after a start.
+
+    The session is built and handed :func:`benchmark_grid`'s map in a new Python process (in
+    this one torch's lazily loaded parts are loaded already), then one turn is applied: the
+    first map's intake (it reads one turn to warm the model) and that first turn, in ms.
+    """
+    import subprocess
+    import sys
+
+    code = ('import json, time\n'
+            'from dialoc_ros.bench import benchmark_grid\n'
+            'from dialoc_ros.localizer.maps import from_occupancy\n'
+            'from dialoc_ros.localizer.session import LocalizerSession\n'
+            f'session = LocalizerSession({checkpoint!r})\n'
+            'values, resolution, origin = benchmark_grid()\n'
+            'grid = from_occupancy(values[::-1].ravel(), values.shape[1], values.shape[0], '
+            'resolution, origin)\n'
+            'started = time.perf_counter()\n'
+            'session.set_map(grid)\n'
+            'mapped = time.perf_counter()\n'
+            f'session.add_turn({TURN!r})\n'
+            'done = time.perf_counter()\n'
+            'print(json.dumps({"first_map_ms": round(1000 * (mapped - started), 1), '
+            '"first_turn_ms": round(1000 * (done - mapped), 2)}))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
                map_path: Path | str | None = None,
                params: dict[str, Any] | None = None, maps: int = 3) -> dict[str, Any]:
@@ -266,8 +297,7 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
     resident memory (``VmHWM``) is read from ``/proc``. ``params`` are node parameters (e.g.
     ``{'overlay_max_side': 0}`` for a full-size overlay). First ``maps`` new maps (the map with
     one corner cell changed, then the map itself) are each timed from their publication to the
-    node's log line that it encoded them: a new map taken in. ``first_turn_ms`` is the first
-    turn the node answers after it started (what a caller waits for first).
+    node's log line that it encoded them: a new map taken in.
     """
     import tempfile
 
@@ -314,15 +344,12 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
                         raise RuntimeError(f'no answer to benchmark turn {t + 1} ({name})')
                     latencies.append(time.perf_counter() - sent)
                 passes[name] = stats_ms(latencies)
-                if name == 'pose_only':        # the node's first answer since it started
-                    first_ms = round(latencies[0] * 1000, 2)
             peak = vm_rss_mb(proc.pid, 'VmHWM')
             rss = vm_rss_mb(proc.pid)
         finally:
             driver.close()
             stop_node(proc)
-    return {'turns': turns, **passes['pose_only'], 'first_turn_ms': first_ms,
-            'all_outputs': passes['all_outputs'],
+    return {'turns': turns, **passes['pose_only'], 'all_outputs': passes['all_outputs'],
             'map_intake': stats_ms(intake), 'node_peak_rss_mb': peak,
             'map': str(map_path) if map_path else 'synthetic 600 x 400 at 0.05 m',
             'map_cells': [int(values.shape[1]), int(values.shape[0])],
@@ -519,6 +546,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     figures['paper_architecture'] = bench_model(paper_model, text, max_turns=6, repeats=2)
     figures['training_step'] = bench_training(config.model)
     figures['node'] = bench_node(str(ckpt.resolve(checkpoint)), node_turns, map_path=map_path)
+    figures['first_turn'] = first_turn(str(ckpt.resolve(checkpoint)))
     if data is not None:
         plot = Path(out).with_name(Path(out).stem + '_calibration.png') if out else None
         figures['session'] = bench_session(str(ckpt.resolve(checkpoint)), data, out=plot)
@@ -625,8 +653,6 @@ def format_bench(figures: dict[str, Any]) -> str:
     lines.append(f'node end to end over {n["turns"]} turns on {n.get("map", "?")}: median '
                  f'{n["median_ms"]} ms, p95 {n["p95_ms"]} ms; node peak RSS '
                  f'{n["node_peak_rss_mb"]} MB')
-    if 'first_turn_ms' in n:
-        lines.append(f'  its first turn since it started (to the pose): {n["first_turn_ms"]} ms')
     if 'all_outputs' in n:
         lines.append(f'  with every output subscribed (turn to its last output): median '
                      f'{n["all_outputs"]["median_ms"]} ms, p95 {n["all_outputs"]["p95_ms"]} ms')
@@ -634,6 +660,10 @@ def format_bench(figures: dict[str, Any]) -> str:
         lines.append(f'  a new map published to the node taking it in: median '
                      f'{n["map_intake"]["median_ms"]} ms, p95 {n["map_intake"]["p95_ms"]} ms; '
                      f'{n.get("text_precision", "?")} text')
+    if 'first_turn' in figures:
+        f = figures['first_turn']
+        lines.append(f'a fresh process: its first map taken in {f["first_map_ms"]} ms, its first '
+                     f'turn {f["first_turn_ms"]} ms')
     if 'session' in figures:
         f = figures['session']
         lines.append(f'localizer session on {f["split"]} ({f["episodes"]} episodes, decode '

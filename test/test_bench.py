@@ -47,7 +47,7 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
                  '--repeats', '1', '--json', str(out)]) == 0
     figures = json.loads(out.read_text())
     assert figures['node']['turns'] == 5 and figures['node']['node_peak_rss_mb'] > 50
-    assert 0 < figures['node']['first_turn_ms'] < 60000
+    assert figures['first_turn']['first_map_ms'] > 0 and figures['first_turn']['first_turn_ms'] > 0
     steps = figures['training_step']['steps']
     precisions = ['fp32', 'bf16'] if figures['machine']['native_bf16'] else ['fp32']
     assert [(r['encoder'], r['precision']) for r in steps] == [
@@ -56,7 +56,7 @@ def test_bench_command(tiny_checkpoint, tmp_path, capsys, monkeypatch):
     assert figures['training_step']['padding']['ratio'] > 1.0
     printed = capsys.readouterr().out
     assert 'node end to end' in printed and 'map encoder frozen' in printed
-    assert 'its first turn since it started' in printed
+    assert 'a fresh process: its first map taken in' in printed
     assert 'a turn: text encoding (6 layers)' in printed
     assert 'incremental' in format_bench(figures)
 

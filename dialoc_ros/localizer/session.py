@@ -132,6 +132,9 @@ class LocalizerSession:
         check_text_precision(text_precision)       # fp32 or int8 (ValueError)
         self.device = pick_device(device)          # 'auto', 'cpu', 'cuda[:N]' (ValueError)
         self.model, self.config, self.meta = checkpoint.load(checkpoint_path, device=self.device)
+        # torch loads its shape checks (sympy, about half a second) on the first attention
+        # call; load them here, with the model, not on the first map or the first turn.
+        torch._check(True)
         self.checkpoint = str(checkpoint.resolve(checkpoint_path))
         name, layers = self.config.model.text_encoder, self.config.model.text_layers
         if text_encoder is None or not text_encoder.gives(name, layers, text_precision):
@@ -203,9 +206,8 @@ class LocalizerSession:
         """
         Run one turn on the map and forget it, once per session.
 
-        The first pass through the model pays costs no later turn does (torch imports its
-        shape checks on the first attention call, about half a second, and sets up its int8
-        kernels): here they fall on the first map, not on the caller's first answer.
+        The first pass through the model pays costs no later turn does (its kernels' set-up):
+        here they fall on the first map, not on the caller's first answer.
         """
         m = self.config.model
         limit = m.max_dialog_tokens if m.mode == 'single' else m.max_turn_tokens
