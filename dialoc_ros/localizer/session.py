@@ -132,9 +132,6 @@ class LocalizerSession:
         check_text_precision(text_precision)       # fp32 or int8 (ValueError)
         self.device = pick_device(device)          # 'auto', 'cpu', 'cuda[:N]' (ValueError)
         self.model, self.config, self.meta = checkpoint.load(checkpoint_path, device=self.device)
-        # torch loads its shape checks (sympy, about half a second) on the first attention
-        # call; load them here, with the model, not on the first map or the first turn.
-        torch._check(True)
         self.checkpoint = str(checkpoint.resolve(checkpoint_path))
         name, layers = self.config.model.text_encoder, self.config.model.text_layers
         if text_encoder is None or not text_encoder.gives(name, layers, text_precision):
@@ -206,8 +203,10 @@ class LocalizerSession:
         """
         Run one turn on the map and forget it, once per session.
 
-        The first pass through the model pays costs no later turn does (its kernels' set-up):
-        here they fall on the first map, not on the caller's first answer.
+        The first pass through the model pays costs no later turn does (torch loads its shape
+        checks, sympy, on the first attention call, about half a second; the kernels' set-up):
+        here they fall on the first map, after its parse and encoding (loaded earlier, they
+        would raise the peak memory by 20 MB), not on the caller's first answer.
         """
         m = self.config.model
         limit = m.max_dialog_tokens if m.mode == 'single' else m.max_turn_tokens
