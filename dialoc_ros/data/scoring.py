@@ -164,6 +164,10 @@ class BeliefDecoder:
                                                  self.shape))
         return self._floors[key][1], self._floors[key][2]
 
+    def prepare(self, nodes: ScanNodes, floor: int) -> None:
+        """Build the floor's table of each cell's nearest node now, not on the first decode."""
+        self._floor(nodes, floor)
+
     def node_belief(self, nodes: ScanNodes, floor: int, heatmap: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
         """Return the floor's node indices and the share of ``heatmap``'s mass of each."""

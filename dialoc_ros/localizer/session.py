@@ -242,7 +242,7 @@ class LocalizerSession:
         self._decoder = None
         if self.decode != 'argmax':     # each cell's nearest waypoint, before the first turn
             decoder, nodes = self._waypoint_decoder()
-            decoder.node_belief(nodes, 0, np.ones((1, 1)))
+            decoder.prepare(nodes, 0)
         return dropped
 
     def _waypoint_decoder(self) -> tuple[BeliefDecoder, ScanNodes]:
