@@ -527,6 +527,8 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     from dialoc_ros.model.config import preset
     from dialoc_ros.model.text import TextEncoder
 
+    # First, while nothing of this process's runs: a fresh process's first map and turn.
+    first = first_turn(str(ckpt.resolve(checkpoint)))
     model, config, _ = ckpt.load(checkpoint)
     encoders = {p: TextEncoder.shared(config.model.text_encoder, layers=config.model.text_layers,
                                       precision=p) for p in TEXT_PRECISIONS}
@@ -536,7 +538,8 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     figures: dict[str, Any] = {
         'machine': machine(),
         'checkpoint': str(ckpt.resolve(checkpoint)),
-        'bundled': bench_model(model, encoders[DEFAULT_TEXT_PRECISION], repeats=repeats)}
+        'bundled': bench_model(model, encoders[DEFAULT_TEXT_PRECISION], repeats=repeats),
+        'first_turn': first}
     figures['bundled']['text_precision'] = DEFAULT_TEXT_PRECISION
     figures['text_precisions'] = bench_text_precisions(model, encoders, rounds=2 * repeats)
     paper = preset('paper').model
@@ -546,7 +549,6 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     figures['paper_architecture'] = bench_model(paper_model, text, max_turns=6, repeats=2)
     figures['training_step'] = bench_training(config.model)
     figures['node'] = bench_node(str(ckpt.resolve(checkpoint)), node_turns, map_path=map_path)
-    figures['first_turn'] = first_turn(str(ckpt.resolve(checkpoint)))
     if data is not None:
         plot = Path(out).with_name(Path(out).stem + '_calibration.png') if out else None
         figures['session'] = bench_session(str(ckpt.resolve(checkpoint)), data, out=plot)
