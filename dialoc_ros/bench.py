@@ -256,31 +256,36 @@ def first_turn(checkpoint: str) -> dict[str, float]:
     """
     Time a fresh process's first map and first turn: what a caller waits for after a start.
 
-    The session is built and handed :func:`benchmark_grid`'s map in a new Python process (in
-    this one torch's lazily loaded parts are loaded already), then one turn is applied: the
-    first map's intake (it reads one turn to warm the model) and that first turn, in ms.
+    :func:`first_turn_here` runs in a new Python process (in this one torch's lazily loaded
+    parts are loaded already): the first map's intake (it reads one turn to warm the model) and
+    the first turn after it, in ms.
     """
     import subprocess
     import sys
 
-    code = ('import json, time\n'
-            'from dialoc_ros.bench import benchmark_grid\n'
-            'from dialoc_ros.localizer.maps import from_occupancy\n'
-            'from dialoc_ros.localizer.session import LocalizerSession\n'
-            f'session = LocalizerSession({checkpoint!r})\n'
-            'values, resolution, origin = benchmark_grid()\n'
-            'grid = from_occupancy(values[::-1].ravel(), values.shape[1], values.shape[0], '
-            'resolution, origin)\n'
-            'started = time.perf_counter()\n'
-            'session.set_map(grid)\n'
-            'mapped = time.perf_counter()\n'
-            f'session.add_turn({TURN!r})\n'
-            'done = time.perf_counter()\n'
-            'print(json.dumps({"first_map_ms": round(1000 * (mapped - started), 1), '
-            '"first_turn_ms": round(1000 * (done - mapped), 2)}))\n')
+    code = ('import json\nfrom dialoc_ros.bench import first_turn_here\n'
+            f'print(json.dumps(first_turn_here({checkpoint!r})))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def first_turn_here(checkpoint: str) -> dict[str, float]:
+    """Build a session, time its first map (:func:`benchmark_grid`'s) and its first turn."""
+    from dialoc_ros.localizer.maps import from_occupancy
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    session = LocalizerSession(checkpoint)
+    values, resolution, origin = benchmark_grid()
+    grid = from_occupancy(values[::-1].ravel(), values.shape[1], values.shape[0], resolution,
+                          origin)
+    started = time.perf_counter()
+    session.set_map(grid)
+    mapped = time.perf_counter()
+    session.add_turn(TURN)
+    done = time.perf_counter()
+    return {'first_map_ms': round(1000 * (mapped - started), 1),
+            'first_turn_ms': round(1000 * (done - mapped), 2)}
 
 
 def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,

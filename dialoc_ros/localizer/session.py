@@ -208,12 +208,8 @@ class LocalizerSession:
         here they fall on the first map, after its parse and encoding (loaded earlier, they
         would raise the peak memory by 20 MB), not on the caller's first answer.
         """
-        m = self.config.model
-        limit = m.max_dialog_tokens if m.mode == 'single' else m.max_turn_tokens
-        features, mask = self.text([WARM_UP_TURN], limit)
-        state = self.model.step(self._encoded, self.model.initial_state(self._encoded),
-                                features, mask)
-        self._belief(self.model.heatmap(state)[0].float())
+        self.add_turn(WARM_UP_TURN)
+        self.reset()
         self._warmed = True
 
     def set_waypoints(self, xy_m: np.ndarray | None) -> int:
