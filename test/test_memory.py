@@ -23,13 +23,17 @@ import pytest
 
 
 class FakeLibc:
-    """Records mallopt calls; answers as glibc does (1 when accepted)."""
+    """Records mallopt and malloc_trim calls; answers as glibc does (1 when accepted)."""
 
     def __init__(self):
         self.calls = []
 
     def mallopt(self, param, value):
         self.calls.append((param, value))
+        return 1
+
+    def malloc_trim(self, pad):
+        self.calls.append(('trim', pad))
         return 1
 
 
@@ -81,3 +85,41 @@ def test_a_freed_map_sized_array_stays_in_the_heap():
     size = 1504 * 1536 * 4
     assert free_bytes('on') >= size
     assert free_bytes('off') < size
+
+
+def test_freed_pages_are_given_back_when_asked():
+    """Check give_back_freed_memory trims every free page, and says so only on glibc."""
+    libc = FakeLibc()
+    assert memory.give_back_freed_memory(libc) and libc.calls == [('trim', 0)]
+    assert not memory.give_back_freed_memory(object())      # a C library without it
+
+
+# Frees a 24 MB array (under the 32 MB mmap threshold) with the node's setting, then asks for
+# its pages back; prints the resident MB at each step.
+GIVE_BACK = """
+import numpy as np
+from dialoc_ros.ros import memory
+def rss():
+    for line in open('/proc/self/status'):
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) // 1024
+assert memory.keep_freed_memory({})
+a = np.ones((24, 1 << 18), np.float32)
+high = rss()
+del a
+kept = rss()
+assert memory.give_back_freed_memory()
+print(high, kept, rss())
+"""
+
+
+@pytest.mark.skipif(memory._glibc() is None or not sys.platform.startswith('linux'),
+                    reason='glibc only')
+def test_kept_memory_leaves_the_process_when_given_back():
+    """Check a freed 24 MB block stays resident under the setting until it is given back."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in memory.USER_SETTINGS and k != 'GLIBC_TUNABLES'}
+    out = subprocess.run([sys.executable, '-c', GIVE_BACK], env=env, check=True,
+                         capture_output=True, text=True, timeout=120)
+    high, kept, after = (int(v) for v in out.stdout.split()[-3:])
+    assert kept > high - 4 and after < kept - 16

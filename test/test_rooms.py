@@ -241,6 +241,32 @@ def test_room_reader_trains_reads_and_refuses_bad_weights(tiny_synth, tmp_path):
         load_reader_weights(reader, tmp_path / 'none.pt')
 
 
+def test_a_maps_rooms_are_read_a_few_at_a_time_each_as_if_alone():
+    """Check the readers see batches of READ_BATCH crops, and a room's logits ignore the rest."""
+    from dialoc_ros.model import room_reader
+
+    values = np.full((300, 500), 255, np.uint8)      # a grid of 5 x 4 rooms: 20 rooms
+    values[::60, :] = 0
+    values[:, ::100] = 0
+    values[-1, :] = 0
+    values[:, -1] = 0
+    rgb = np.repeat(values[..., None], 3, 2)
+    rooms = parse_rooms(rgb, 20.0)
+    assert rooms.count > room_reader.READ_BATCH
+    torch.manual_seed(0)
+    reader = room_reader.RoomReader(width=8)
+    seen = []
+    reader.register_forward_pre_hook(lambda _, args: seen.append(args[0].shape[0]))
+    logits = room_reader._reader_logits(reader, rgb, rooms, 20.0)
+    assert logits.shape == (rooms.count, len(ROOM_CLASSES))
+    assert set(seen) == {room_reader.READ_BATCH}         # the last batch padded
+    crops = room_reader.room_crops(rgb, rooms, 20.0)
+    with torch.no_grad():
+        alone = torch.cat([reader(torch.cat([c[None], c.new_zeros(
+            room_reader.READ_BATCH - 1, *c.shape)]))[:1] for c in crops])
+    assert torch.allclose(logits, alone, atol=1e-5)
+
+
 def test_room_types_model_trains_and_localizes(tiny_synth, tmp_path, text_encoder):
     """model.room_types: starts as the room-facts model, needs the types, runs in a session."""
     from dialoc_ros.cli import main

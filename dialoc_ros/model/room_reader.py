@@ -50,6 +50,7 @@ import torch.nn.functional as F
 
 CROP = 96                   # pixels of a room's crop, each side
 MARGIN_M = 0.3              # the crop reaches this far past the room's walls
+READ_BATCH = 8              # crops read at once: a map's eighty rooms at once held 100 MB
 OBJECT_KINDS = ITEM_CLASSES[1:]     # what the object reader tells, one yes or no each
 TARGETS = ('type', 'objects')
 
@@ -81,18 +82,18 @@ class RoomReader(nn.Module):
 def room_crops(rgb: np.ndarray, rooms: Rooms, px_per_m: float) -> torch.Tensor:
     """Cut every room of ``rooms`` out of ``rgb`` [rows, cols, 3]: uint8 [count, 3, CROP, CROP]."""
     h, w = rgb.shape[:2]
-    image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float()
+    image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)   # uint8, no copy
     margin = MARGIN_M * px_per_m
     crops = []
     for r0, c0, r1, c1 in rooms.boxes[1:]:
         r0, c0 = max(int(r0 - margin), 0), max(int(c0 - margin), 0)
         r1, c1 = min(int(np.ceil(r1 + margin)), h), min(int(np.ceil(c1 + margin)), w)
-        piece = image[:, r0:max(r1, r0 + 1), c0:max(c1, c0 + 1)][None]
+        piece = image[:, r0:max(r1, r0 + 1), c0:max(c1, c0 + 1)][None].float()
         crops.append(F.interpolate(piece, size=(CROP, CROP), mode='area'
                                    if min(piece.shape[-2:]) >= CROP else 'bilinear')[0])
     if not crops:
         return torch.zeros(0, 3, CROP, CROP, dtype=torch.uint8)
-    return torch.stack(crops).round().clamp(0, 255).to(torch.uint8)
+    return torch.stack([c.round_().clamp_(0, 255).to(torch.uint8) for c in crops])
 
 
 @torch.no_grad()
@@ -101,9 +102,17 @@ def _reader_logits(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: 
     """Run ``reader`` in eval mode on every room's crop: float logits [count, classes] (CPU)."""
     was = reader.training
     reader.eval()
-    logits = reader(room_crops(rgb, rooms, px_per_m).to(next(reader.parameters()).device))
+    crops = room_crops(rgb, rooms, px_per_m).to(next(reader.parameters()).device)
+    # READ_BATCH crops at a time, the last batch padded: the activations of a whole map's
+    # rooms at once would stay in the node's memory (it keeps what it frees), and with one
+    # batch shape a room's logits no longer depend on how many rooms its map has.
+    count = len(crops)
+    padded = torch.cat([crops, crops.new_zeros(-count % READ_BATCH, *crops.shape[1:])])
+    logits = torch.cat([reader(padded[i:i + READ_BATCH]).float().cpu()
+                        for i in range(0, len(padded), READ_BATCH)]) if count else \
+        reader(crops).float().cpu()
     reader.train(was)
-    return logits.float().cpu()
+    return logits[:count]
 
 
 def room_type_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,

@@ -662,10 +662,12 @@ class LocalizerNode(LifecycleNode):
 
     def _work(self, built: Future, settings: dict[str, Any]) -> None:
         try:
-            built.set_result(LocalizerSession(**settings))
+            session = LocalizerSession(**settings)
         except BaseException as e:                 # noqa: B902 handed to _configure
             built.set_exception(e)
             return
+        memory.give_back_freed_memory()             # what the load made and dropped
+        built.set_result(session)
         while True:
             with self._cv:
                 while True:
@@ -702,6 +704,7 @@ class LocalizerNode(LifecycleNode):
         if self._map_digest and s.turns:
             self.get_logger().info('new map mid-dialog: the dialog state is reset')
         s.set_map(grid)
+        memory.give_back_freed_memory()             # the parse's and readers' arrays
         self.map_frame, self._map_digest, self._suggestion = frame, digest, None
         self._questions.reset()
         self._no_question = ''
@@ -989,6 +992,7 @@ class LocalizerNode(LifecycleNode):
             self.get_logger().info(f'new map of floor {name!r} mid-dialog: the dialog state '
                                    'is reset on every floor')
         self.floors.set_map(name, grid)
+        memory.give_back_freed_memory()
         self._floor_digest[name] = digest
         self._floor_frames[name] = (frame, header.frame_id or frame)
         self._suggestion, self._no_question, self._handoff_xy = None, '', None
