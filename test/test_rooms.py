@@ -241,6 +241,16 @@ def test_room_reader_trains_reads_and_refuses_bad_weights(tiny_synth, tmp_path):
         load_reader_weights(reader, tmp_path / 'none.pt')
 
 
+def test_label_counts_by_blocks_of_rows_are_bincounts():
+    """Check the parse's blockwise label counts equal np.bincount on wide and tall arrays."""
+    from dialoc_ros.data.rooms import _counts
+
+    rng = np.random.default_rng(0)
+    for shape in ((3000, 700), (5, 300000), (1, 1)):
+        labels = rng.integers(0, 9, shape).astype(np.int32)
+        assert np.array_equal(_counts(labels, 11), np.bincount(labels.ravel(), minlength=12))
+
+
 def test_a_maps_rooms_are_read_a_few_at_a_time_each_as_if_alone():
     """Check the readers see batches of READ_BATCH crops, and a room's logits ignore the rest."""
     from dialoc_ros.model import room_reader

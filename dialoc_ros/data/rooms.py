@@ -127,6 +127,15 @@ def _closed(barrier: np.ndarray, length: int) -> np.ndarray:
     return out[pad:-pad, pad:-pad]
 
 
+def _counts(labels: np.ndarray, n: int) -> np.ndarray:
+    """``np.bincount`` of labels 0..n [rows, cols], a block of rows at a time (no int64 copy)."""
+    out = np.zeros(n + 1, np.int64)
+    step = max(1, (1 << 20) // max(1, labels.shape[1]))
+    for row in range(0, labels.shape[0], step):
+        out += np.bincount(labels[row:row + step].ravel(), minlength=n + 1)
+    return out
+
+
 def _opened(mask: np.ndarray, size: int) -> np.ndarray:
     """
     Open ``mask`` by a ``size`` x ``size`` square: ``ndimage.binary_opening``'s result, faster.
@@ -203,7 +212,7 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
     closed = _closed(barrier, max(2, int(round(DOOR_CLOSING_M * px_per_m))))
     area = px_per_m ** 2
     label, n = ndimage.label(~(closed | obstacles))
-    sizes = np.bincount(label.ravel(), minlength=n + 1)
+    sizes = _counts(label, n)
     keep = sizes >= MIN_ROOM_M2 * area
     keep[0] = False
     # int32 labels (ndimage's own) throughout: a large map's parse is a few full-size arrays.
@@ -215,22 +224,27 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
     ir, ic = ndimage.distance_transform_edt(label == 0, return_distances=False,
                                             return_indices=True)
     member = label[ir, ic] if n else np.zeros_like(label)
+    del ir, ic                  # full-size index arrays: a large map's peak memory is these
     member[outside] = 0
     boxes = np.zeros((n + 1, 4))
     body = np.where(closed & ~obstacles, 0, member)   # free space and furniture
     for i, sl in enumerate(ndimage.find_objects(body, max_label=n), start=1):
         if sl is not None:
             boxes[i] = _wall_centres(walls, sl, px_per_m)
+    del body
     # Doorways: the pixels the closing filled, in pieces large enough to walk through, that
     # join two rooms (a gap between furniture and a wall touches one).
     gaps, g = ndimage.label(closed & ~barrier & ~obstacles)
-    gap_sizes = np.bincount(gaps.ravel(), minlength=g + 1)
-    grown = ndimage.grey_dilation(label, size=(3, 3))
-    shrunk = -ndimage.grey_dilation(-np.where(label > 0, label, n + 1), size=(3, 3))
+    gap_sizes = _counts(gaps, g)
+    at = gaps > 0
+    # Each gap pixel's largest and smallest neighbouring label (outside counting as above every
+    # room), kept only where the gaps are: a large map holds few full-size arrays at once.
+    grown = ndimage.grey_dilation(label, size=(3, 3))[at]
+    shrunk = np.where(label > 0, label, n + 1)
+    shrunk = ndimage.grey_dilation(np.negative(shrunk, out=shrunk), size=(3, 3))[at]
     doors = np.zeros(n + 1, np.int64)
     sides: dict[int, set[int]] = {}
-    at = gaps > 0
-    for gap, hi, lo in zip(gaps[at], grown[at], shrunk[at]):
+    for gap, hi, lo in zip(gaps[at], grown, -shrunk):
         if gap_sizes[gap] >= MIN_DOOR_M2 * area:
             sides.setdefault(int(gap), set()).update(x for x in (int(hi), int(lo))
                                                      if 0 < x <= n)
