@@ -409,6 +409,13 @@ def test_config_overrides_and_presets():
         override(TEST, ['epochs=1'])
     with pytest.raises(ValueError, match='model.mode'):
         override(TEST, ['model.mode=x'])
+    # Settings checked together are set together; either alone is refused.
+    size = TEST.model.map_size + 64
+    c = override(TEST, [f'model.map_size={size}', f'model.heatmap_size={size // 4}'])
+    assert c.model.input_hw == (size, size) and c.model.cell_hw == (size // 4, size // 4)
+    with pytest.raises(ValueError, match='heatmap_size must be 4x'):
+        override(TEST, [f'model.map_size={size}'])
+    assert override(TEST, ['train.epochs=2', 'train.epochs=5']).train.epochs == 5
     paper = preset('paper')
     assert paper.model.vit == 'vit_base_patch16_224' and paper.model.fusion_depth == 3
     assert paper.train.batch_size == 16 and paper.train.epochs == 30 and paper.train.lr == 2e-5

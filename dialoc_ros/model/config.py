@@ -405,7 +405,14 @@ def _build(cls, data: dict[str, Any], where: str):
 
 
 def override(config: Config, assignments: list[str]) -> Config:
-    """Apply ``section.name=value`` strings (``train.epochs=3``, ``model.mode=i``)."""
+    """
+    Apply ``section.name=value`` strings (``train.epochs=3``, ``model.mode=i``).
+
+    Each section is checked once, with all of its assignments made, so settings that must change
+    together can (``model.map_size=288`` with ``model.heatmap_size=72``); a later assignment of
+    the same name wins.
+    """
+    changes: dict[str, dict[str, Any]] = {'model': {}, 'train': {}}
     for text in assignments:
         key, sep, raw = text.partition('=')
         section, _, name = key.strip().partition('.')
@@ -423,7 +430,10 @@ def override(config: Config, assignments: list[str]) -> Config:
         except ValueError:
             raise ValueError(f'override {text!r}: cannot read {raw!r} as '
                              f'{type(current).__name__}') from None
-        config = replace(config, **{section: replace(part, **{name: value})})
+        changes[section][name] = value
+    for section, values in changes.items():
+        if values:
+            config = replace(config, **{section: replace(getattr(config, section), **values)})
     return config
 
 
