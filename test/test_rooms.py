@@ -267,10 +267,10 @@ def test_a_maps_rooms_are_read_a_few_at_a_time_each_as_if_alone():
     reader = room_reader.RoomReader(width=8)
     seen = []
     reader.register_forward_pre_hook(lambda _, args: seen.append(args[0].shape[0]))
-    logits = room_reader._reader_logits(reader, rgb, rooms, 20.0)
+    crops = room_reader.room_crops(rgb, rooms, 20.0)
+    logits = room_reader._reader_logits(reader, crops)
     assert logits.shape == (rooms.count, len(ROOM_CLASSES))
     assert set(seen) == {room_reader.READ_BATCH}         # the last batch padded
-    crops = room_reader.room_crops(rgb, rooms, 20.0)
     with torch.no_grad():
         alone = torch.cat([reader(torch.cat([c[None], c.new_zeros(
             room_reader.READ_BATCH - 1, *c.shape)]))[:1] for c in crops])

@@ -377,12 +377,15 @@ class QuestionChooser:
         readers = room_reader.readers_of(session.model)
         px_per_m = 1.0 / grid.resolution_m
         types = objects = None
+        read_objects = readers['object_reader'] is not None and self.answers == 'objects'
+        crops = room_reader.room_crops(grid.rgb, rooms, px_per_m) if rooms.count and (
+            readers['reader'] is not None or read_objects) else None
         if readers['reader'] is not None:
             types = room_reader.room_type_probabilities(readers['reader'], grid.rgb, rooms,
-                                                        px_per_m)
-        if readers['object_reader'] is not None and self.answers == 'objects':
+                                                        px_per_m, crops)
+        if read_objects:
             objects = room_reader.room_object_probabilities(readers['object_reader'], grid.rgb,
-                                                            rooms, px_per_m)
+                                                            rooms, px_per_m, crops)
         return waypoint_rooms(rooms, grid.metres_to_pixels(session.waypoints_xy), px_per_m,
                               types, objects)
 

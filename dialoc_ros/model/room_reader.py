@@ -97,12 +97,11 @@ def room_crops(rgb: np.ndarray, rooms: Rooms, px_per_m: float) -> torch.Tensor:
 
 
 @torch.no_grad()
-def _reader_logits(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float
-                   ) -> torch.Tensor:
-    """Run ``reader`` in eval mode on every room's crop: float logits [count, classes] (CPU)."""
+def _reader_logits(reader: RoomReader, crops: torch.Tensor) -> torch.Tensor:
+    """Run ``reader`` in eval mode on the rooms' :func:`room_crops`: logits [count, classes]."""
     was = reader.training
     reader.eval()
-    crops = room_crops(rgb, rooms, px_per_m).to(next(reader.parameters()).device)
+    crops = crops.to(next(reader.parameters()).device)
     # READ_BATCH crops at a time, the last batch padded: the activations of a whole map's
     # rooms at once would stay in the node's memory (it keeps what it frees), and with one
     # batch shape a room's logits no longer depend on how many rooms its map has.
@@ -115,39 +114,52 @@ def _reader_logits(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: 
     return logits[:count]
 
 
+def _crops(rgb: np.ndarray, rooms: Rooms, px_per_m: float, crops: torch.Tensor | None
+           ) -> torch.Tensor:
+    """Return the rooms' crops as given (cut once for two readers), or cut them."""
+    return room_crops(rgb, rooms, px_per_m) if crops is None else crops
+
+
 def room_type_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
-                            px_per_m: float) -> np.ndarray:
-    """Return the reader's belief in each room's type: float [count + 1, ROOM_CLASSES]."""
+                            px_per_m: float, crops: torch.Tensor | None = None) -> np.ndarray:
+    """
+    Return the reader's belief in each room's type: float [count + 1, ROOM_CLASSES].
+
+    ``crops``: :func:`room_crops` of these rooms where the caller has them already (so do the
+    three functions below).
+    """
     out = np.zeros((rooms.count + 1, len(ROOM_CLASSES)))
     out[0, 0] = 1.0                              # no room: outside
     if rooms.count:
-        logits = _reader_logits(reader, rgb, rooms, px_per_m)
+        logits = _reader_logits(reader, _crops(rgb, rooms, px_per_m, crops))
         logits[:, 0] = -torch.inf               # every parsed room is a room, not 'outside'
         out[1:] = torch.softmax(logits, 1).numpy()
     return out
 
 
 def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
-                    px_per_m: float) -> np.ndarray:
+                    px_per_m: float, crops: torch.Tensor | None = None) -> np.ndarray:
     """Name each room's type: int64 [count + 1] indices into ``ROOM_CLASSES`` (0: no room)."""
-    return room_type_probabilities(reader, rgb, rooms, px_per_m).argmax(1).astype(np.int64)
+    return room_type_probabilities(reader, rgb, rooms, px_per_m, crops).argmax(1).astype(
+        np.int64)
 
 
 def room_object_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
-                              px_per_m: float) -> np.ndarray:
+                              px_per_m: float, crops: torch.Tensor | None = None) -> np.ndarray:
     """Return the object reader's belief that each room holds each kind: [count + 1, KINDS]."""
     out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)))
     if rooms.count:
-        out[1:] = torch.sigmoid(_reader_logits(reader, rgb, rooms, px_per_m)).numpy()
+        out[1:] = torch.sigmoid(_reader_logits(reader, _crops(rgb, rooms, px_per_m,
+                                                              crops))).numpy()
     return out
 
 
-def read_room_objects(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float
-                      ) -> np.ndarray:
+def read_room_objects(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float,
+                      crops: torch.Tensor | None = None) -> np.ndarray:
     """Tell the furniture kinds of each room: int64 [count + 1, OBJECT_KINDS], 1 where seen."""
     out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)), np.int64)
     if rooms.count:
-        out[1:] = (_reader_logits(reader, rgb, rooms, px_per_m) > 0).numpy()
+        out[1:] = (_reader_logits(reader, _crops(rgb, rooms, px_per_m, crops)) > 0).numpy()
     return out
 
 
@@ -172,11 +184,12 @@ def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
         raise ValueError('room_input: the object reader comes after the room reader; give both')
     rooms = parse_rooms(rgb, px_per_m, source) if rooms is None else rooms
     cells = room_cells(rooms, cell_hw, px_per_m)
+    crops = room_crops(rgb, rooms, px_per_m) if reader is not None and rooms.count else None
     if reader is not None:
-        types = read_room_types(reader, rgb, rooms, px_per_m)
+        types = read_room_types(reader, rgb, rooms, px_per_m, crops)
         cells = np.concatenate([cells, types[cells[3]][None]])
     if object_reader is not None:
-        objects = read_room_objects(object_reader, rgb, rooms, px_per_m)
+        objects = read_room_objects(object_reader, rgb, rooms, px_per_m, crops)
         cells = np.concatenate([cells, objects[cells[3]].transpose(2, 0, 1)])
     return torch.from_numpy(cells)
 
