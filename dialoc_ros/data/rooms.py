@@ -224,7 +224,7 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
     ir, ic = ndimage.distance_transform_edt(label == 0, return_distances=False,
                                             return_indices=True)
     member = label[ir, ic] if n else np.zeros_like(label)
-    del ir, ic                  # full-size index arrays: a large map's peak memory is these
+    del ir, ic                  # two full-size index arrays, not needed past here
     member[outside] = 0
     boxes = np.zeros((n + 1, 4))
     body = np.where(closed & ~obstacles, 0, member)   # free space and furniture

@@ -79,9 +79,10 @@ def give_back_freed_memory(libc: Any | None = None) -> bool:
     Return the heap's wholly free pages to the kernel now (glibc's ``malloc_trim``).
 
     For the node's one-off work, whose freed memory no turn reuses: the model's and text
-    encoder's load (the fp32 weights the int8 text encoder is made from, about 90 MB) and a new
-    map's intake (its room crops and readers). Freed blocks a turn will ask for again are
-    kept as :func:`keep_freed_memory` says: trimming touches only pages free at the call.
+    encoder's load (the fp32 weights the int8 projections are made from, about 40 MB kept)
+    and a new map's intake (its parse, room crops and readers). Freed blocks a turn will ask
+    for again are kept as :func:`keep_freed_memory` says: trimming touches only pages free at
+    the call.
     Returns whether glibc did it (False on another C library).
     """
     libc = _glibc() if libc is None else libc
