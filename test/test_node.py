@@ -247,15 +247,14 @@ def test_waypoints_off_the_map_or_in_another_frame(graph):
         pose.position.x, pose.position.y = x, y
         waypoints.poses.append(pose)
     graph.waypoint_pub.publish(waypoints)
-    graph.spin(0.5)
-    assert graph.node.session.waypoints_xy.tolist() == [[2.0, -1.0]]
+    assert graph.wait(lambda: graph.node.session.waypoints_xy.tolist() == [[2.0, -1.0]])
     assert 'waypoints_outside' not in graph.node._warned, 'said at the next turn'
     graph.say('Observer: a sofa')
     assert 'waypoints_outside' in graph.node._warned
     waypoints.header.frame_id = 'odom'
     graph.waypoint_pub.publish(waypoints)
-    graph.spin(0.5)
-    assert len(graph.node.session.waypoints_xy) > 1, 'grid waypoints, not the odom ones'
+    assert graph.wait(lambda: len(graph.node.session.waypoints_xy) > 1), \
+        'grid waypoints, not the odom ones'
 
 
 def test_waypoints_ahead_of_their_map_give_no_warning(graph):
@@ -272,8 +271,10 @@ def test_waypoints_ahead_of_their_map_give_no_warning(graph):
     assert graph.wait(lambda: graph.node.waypoints_received == 1)
     graph.map_pub.publish(occupancy_grid(width=240))
     assert graph.wait(lambda: graph.node.session.map.cols == 240)
-    assert graph.node.session.waypoints_xy.tolist() == [[2.0, -1.0], [9.0, -1.0]]
+    # The worker sets the map, then the waypoints that came ahead of it; a turn is answered
+    # only after both, so the state is read after one.
     graph.say('Observer: a desk')
+    assert graph.node.session.waypoints_xy.tolist() == [[2.0, -1.0], [9.0, -1.0]]
     assert 'waypoints_outside' not in graph.node._warned
 
 
