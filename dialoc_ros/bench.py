@@ -21,7 +21,8 @@ Measured on the machine it runs on, with the threads torch uses; prints a table 
   1 to 12 turns, against recomputing single-shot over the whole dialog so far at every turn (map
   encoding, the dialog as one text, one fusion pass, head), which a non-iterative model must do;
 - the same for the ``paper`` preset's architecture with random weights (timing only);
-- the incremental turn and its text encoding at each text precision (fp32, int8), interleaved;
+- the incremental turn and its text encoding at each text precision (fp32, int8), interleaved,
+  and int8 in torch beside ONNX Runtime's when the node runs that;
 - the node end to end: a turn published to the pose received, over a real rclpy graph, and a
   new map published to the node's word that it took it in;
 - a training step of the same architecture (forward, loss, backward, AdamW) at batch 16, with
@@ -43,7 +44,7 @@ import time
 from typing import Any, Callable
 
 from dialoc_ros.data.timing import stats_ms
-from dialoc_ros.localizer import DEFAULT_TEXT_PRECISION, TEXT_PRECISIONS
+from dialoc_ros.localizer import DEFAULT_TEXT_PRECISION, DEFAULT_TEXT_RUNTIME, TEXT_PRECISIONS
 import numpy as np
 
 TURN = ('Locator: what do you see around you?\nObserver: i am in a bedroom, there is a red bed '
@@ -155,7 +156,8 @@ def bench_text_precisions(model, encoders: dict[str, Any], max_turns: int = 12,
                     times[precision]['turn'] += _timed(
                         lambda e=encoder, s=states[precision][length]: turn(e, s), 1)
     return {p: {'incremental': stats_ms(t['turn']), 'text_encoding': stats_ms(t['text']),
-                'timings': len(t['turn'])} for p, t in times.items()}
+                'timings': len(t['turn']), 'runtime': getattr(encoders[p], 'runtime', 'torch')}
+            for p, t in times.items()}
 
 
 def bench_training(model_config, batch: int = 16, turns: int = 4, tokens: int = 24,
@@ -359,7 +361,8 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
             'map': str(map_path) if map_path else 'synthetic 600 x 400 at 0.05 m',
             'map_cells': [int(values.shape[1]), int(values.shape[0])],
             'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)',
-            'text_precision': (params or {}).get('text_precision', DEFAULT_TEXT_PRECISION)}
+            'text_precision': (params or {}).get('text_precision', DEFAULT_TEXT_PRECISION),
+            'text_runtime': (params or {}).get('text_runtime', DEFAULT_TEXT_RUNTIME)}
 
 
 def _episode_map(dataset, scan: str, floor: int, style: str):
@@ -537,6 +540,11 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     model, config, _ = ckpt.load(checkpoint)
     encoders = {p: TextEncoder.shared(config.model.text_encoder, layers=config.model.text_layers,
                                       precision=p) for p in TEXT_PRECISIONS}
+    if encoders['int8'].runtime != 'torch':
+        # The same int8 recipe in torch, timed beside the runtime the node uses.
+        encoders['int8, torch'] = TextEncoder.shared(
+            config.model.text_encoder, layers=config.model.text_layers, precision='int8',
+            runtime='torch')
     # The bundled model's table at the node's text precision; the rest (the paper's
     # architecture, evaluation) in fp32, as dialoc eval and training encode.
     text = encoders['fp32']
@@ -546,6 +554,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
         'bundled': bench_model(model, encoders[DEFAULT_TEXT_PRECISION], repeats=repeats),
         'first_turn': first}
     figures['bundled']['text_precision'] = DEFAULT_TEXT_PRECISION
+    figures['bundled']['text_runtime'] = encoders[DEFAULT_TEXT_PRECISION].runtime
     figures['text_precisions'] = bench_text_precisions(model, encoders, rounds=2 * repeats)
     paper = preset('paper').model
     # BERT-base is not on this machine: MiniLM stands in for the text encoder, with a
@@ -628,6 +637,7 @@ def format_bench(figures: dict[str, Any]) -> str:
     for name in ('bundled', 'paper_architecture'):
         f = figures[name]
         text = f', {f["text_precision"]} text' if 'text_precision' in f else ''
+        text += f' ({f["text_runtime"]})' if 'text_runtime' in f else ''
         lines.append(f'{name}{text}: map encoding median {f["map_encoding"]["median_ms"]} ms')
         lines.append(f'  {"turns":>5} {"incremental ms (p95)":>22} {"recompute ms (p95)":>20} '
                      f'{"ratio":>6}')
@@ -641,8 +651,9 @@ def format_bench(figures: dict[str, Any]) -> str:
                          f'{parts["text_encoding"]["median_ms"]} ms, state update median '
                          f'{parts["state_update"]["median_ms"]} ms')
     for precision, f in figures.get('text_precisions', {}).items():
-        lines.append(f'incremental turn, {precision} text ({f["timings"]} interleaved, every '
-                     f'length): median {f["incremental"]["median_ms"]} ms (p95 '
+        runtime = f' in {f["runtime"]}' if 'runtime' in f else ''
+        lines.append(f'incremental turn, {precision} text{runtime} ({f["timings"]} '
+                     f'interleaved, every length): median {f["incremental"]["median_ms"]} ms (p95 '
                      f'{f["incremental"]["p95_ms"]}), text encoding median '
                      f'{f["text_encoding"]["median_ms"]} ms')
     t = figures.get('training_step')

@@ -35,7 +35,8 @@ from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_STYLES, parse_map_styles, SPLITS
 from dialoc_ros.localizer import (
     DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_START, DEFAULT_TEXT_PRECISION,
-    DEFAULT_UPDATE, HORIZONS, STARTS, TEXT_PRECISIONS, UPDATES)
+    DEFAULT_TEXT_RUNTIME, DEFAULT_UPDATE, HORIZONS, STARTS, TEXT_PRECISIONS, TEXT_RUNTIMES,
+    UPDATES)
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -304,7 +305,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
              cache_dir=text_cache_dir(args.cache), progress=not args.quiet,
              decode=decodes[0] if len(decodes) == 1 else decodes, episodes=episodes,
              episode_ids=args.episodes or (), floors=args.floors,
-             text_precision=args.text_precision, floor_pick=args.floor_pick)
+             text_precision=args.text_precision, floor_pick=args.floor_pick,
+             text_runtime=args.text_runtime)
     where = args.out if len(decodes) == 1 else f'{args.out}/{{{",".join(decodes)}}}'
     print(f'wrote {where}/predictions.json, metrics.json and figures')
     return 0
@@ -358,7 +360,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
                        resolution_m=args.resolution,
                        waypoints=Path(args.waypoints) if args.waypoints else None,
                        top_k=args.top_k, device=_device(args.device), decode=args.decode,
-                       text_precision=args.text_precision)
+                       text_precision=args.text_precision, text_runtime=args.text_runtime)
     print(f'{applied} turns applied')
     return 0
 
@@ -726,6 +728,9 @@ def add_eval(sub: Subparsers) -> None:
                    'first feed-forward projection quantised, one turn at a time as a session '
                    f"encodes; the node's default is {DEFAULT_TEXT_PRECISION}; "
                    'docs/performance.md)')
+    p.add_argument('--text-runtime', choices=TEXT_RUNTIMES, default=DEFAULT_TEXT_RUNTIME,
+                   help='what runs the one-turn text pass: auto (ONNX Runtime for int8 where '
+                   'installed, as the node), onnxruntime or torch')
 
 
 def add_tables(sub: Subparsers) -> None:
@@ -749,6 +754,9 @@ def add_localize(sub: Subparsers) -> None:
     p.add_argument('--text-precision', choices=TEXT_PRECISIONS, default=DEFAULT_TEXT_PRECISION,
                    help=f'the text encoder: fp32 or int8 (default {DEFAULT_TEXT_PRECISION}, as '
                    'the node; docs/performance.md)')
+    p.add_argument('--text-runtime', choices=TEXT_RUNTIMES, default=DEFAULT_TEXT_RUNTIME,
+                   help='what runs the text encoder: auto (default: ONNX Runtime for int8 '
+                   'where installed, as the node), onnxruntime or torch')
     p.add_argument('--out', default='runs/localize', help='folder for the overlay PNGs')
 
 

@@ -60,12 +60,15 @@ def test_int8_encoder_is_its_own(text_encoder, int8_encoder):
     from dialoc_ros.model.text import TextEncoder
 
     assert int8_encoder.precision == 'int8' and text_encoder.precision == 'fp32'
-    assert int8_encoder.fingerprint == text_encoder.fingerprint + '_int8_sq0.5'
+    assert int8_encoder.runtime == 'onnxruntime' and text_encoder.runtime == 'torch'
+    assert int8_encoder.fingerprint == text_encoder.fingerprint + '_int8_sq0.5_ort'
+    torch_int8 = TextEncoder.shared(precision='int8', runtime='torch')
+    assert torch_int8.fingerprint == text_encoder.fingerprint + '_int8_sq0.5'
     assert int8_encoder.gives('', 0) and int8_encoder.gives('', 0, 'int8')
     assert not int8_encoder.gives('', 0, 'fp32') and not text_encoder.gives('', 0, 'int8')
     shared = TextEncoder.shared(precision='int8')
     assert shared.precision == 'int8' and TextEncoder.shared(precision='int8') is shared
-    assert TextEncoder.shared() is not shared
+    assert TextEncoder.shared() is not shared and torch_int8 is not shared
 
 
 def test_a_bad_precision_is_one_line(tiny_checkpoint, capsys):
@@ -173,7 +176,7 @@ def test_bench_holds_figures_against_the_targets():
 
 
 def test_node_parameter_picks_the_precision(tiny_checkpoint):
-    """Check the node's text_precision reaches its session; a bad one is one start-up line."""
+    """Check text_precision and text_runtime reach the session; a bad one is one start-up line."""
     import os
 
     import rclpy
@@ -189,6 +192,14 @@ def test_node_parameter_picks_the_precision(tiny_checkpoint):
             Parameter('text_precision', value='int8')])
         try:
             assert node.session.text.precision == 'int8'
+            assert node.session.text.runtime == 'onnxruntime'        # text_runtime auto
+        finally:
+            node.destroy_node()
+        node = LocalizerNode(context=context, parameter_overrides=[
+            Parameter('checkpoint', value=str(tiny_checkpoint)),
+            Parameter('text_runtime', value='torch')])
+        try:
+            assert (node.session.text.precision, node.session.text.runtime) == ('int8', 'torch')
         finally:
             node.destroy_node()
         with pytest.raises(StartupError) as error:
@@ -200,17 +211,23 @@ def test_node_parameter_picks_the_precision(tiny_checkpoint):
         context.try_shutdown()
 
 
-def test_int8_pass_is_built_without_transformers(text_encoder, int8_encoder):
+@pytest.mark.parametrize('runtime', ['torch', 'onnxruntime'])
+def test_int8_pass_is_built_without_transformers(text_encoder, runtime):
     """Check the int8 pass read from the weights file is the one made from transformers' model."""
     import torch
 
-    from dialoc_ros.model.text import _LeanBert, CALIBRATION_TURNS
+    from dialoc_ros.model.text import _LeanBert, CALIBRATION_TURNS, TextEncoder
 
+    int8_encoder = TextEncoder.shared(precision='int8', runtime=runtime)
     assert int8_encoder.model is None and int8_encoder.dim == 384
     assert (int8_encoder.layers, int8_encoder.full_layers) == (6, 6)
     reference = _LeanBert.of(text_encoder.model)        # from the fp32 BertModel
-    reference.quantise([text_encoder.tokenizer([t], return_tensors='pt')['input_ids']
-                        for t in CALIBRATION_TURNS])
+    calibration = [text_encoder.tokenizer([t], return_tensors='pt')['input_ids']
+                   for t in CALIBRATION_TURNS]
+    if runtime == 'torch':
+        reference.quantise(calibration)
+    else:                                               # exported again, not read back
+        reference.run_on_onnxruntime(calibration, cache_key='', cache_dir=None)
     for text in TURNS + ['Observer: ' + 'word ' * 300, 'Café NAÏVE, über-tidy; room #3!']:
         ids = text_encoder.tokenizer([text], truncation=True, max_length=60,
                                      return_tensors='pt')['input_ids']

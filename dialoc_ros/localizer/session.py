@@ -35,7 +35,7 @@ import cv2
 from dialoc_ros.data.rooms import parse_rooms, Rooms
 from dialoc_ros.data.scoring import BeliefDecoder, DECODERS
 from dialoc_ros.data.way import ScanNodes
-from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION
+from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, DEFAULT_TEXT_RUNTIME
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
@@ -126,7 +126,8 @@ class LocalizerSession:
                  text_encoder: TextEncoder | None = None, decode: str = DEFAULT_DECODE,
                  free_space_only: bool = True,
                  confidence_radius_m: float = DEFAULT_CONFIDENCE_RADIUS_M,
-                 text_precision: str = DEFAULT_TEXT_PRECISION):
+                 text_precision: str = DEFAULT_TEXT_PRECISION,
+                 text_runtime: str = DEFAULT_TEXT_RUNTIME):
         if decode not in DECODERS:
             raise ValueError(f'decode {decode!r}: expected one of {", ".join(DECODERS)}')
         check_text_precision(text_precision)       # fp32 or int8 (ValueError)
@@ -137,7 +138,8 @@ class LocalizerSession:
         if text_encoder is None or not text_encoder.gives(name, layers, text_precision):
             # A given encoder is used only if it gives the features this checkpoint read, at
             # the precision asked for (int8 stays fp32 off the CPU: TextEncoder.precision).
-            text_encoder = TextEncoder.shared(name, self.device, layers, text_precision)
+            text_encoder = TextEncoder.shared(name, self.device, layers, text_precision,
+                                              text_runtime)
         self.text = text_encoder
         self.top_k = top_k
         self.waypoint_spacing_m = waypoint_spacing_m

@@ -76,11 +76,13 @@ def read_waypoints(path: Path) -> np.ndarray:
 def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'default',
              resolution_m: float | None = None, waypoints: Path | None = None,
              top_k: int = 3, device: str = 'cpu', echo: TextIO = sys.stdout,
-             decode: str | None = None, text_precision: str | None = None) -> int:
+             decode: str | None = None, text_precision: str | None = None,
+             text_runtime: str | None = None) -> int:
     """Run the session over the turns read from ``turns``; return the number applied."""
     from PIL import Image
 
-    from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION
+    from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, \
+        DEFAULT_TEXT_RUNTIME
     from dialoc_ros.localizer.asked import DialogQuestions, next_question
     from dialoc_ros.localizer.choose import GAIN_UNITS, QuestionChooser
     from dialoc_ros.localizer.session import HYPOTHESIS_VALUES, LocalizerSession, TurnError
@@ -88,7 +90,8 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
     grid, way_waypoints = load_any_map(map_path, resolution_m)
     session = LocalizerSession(checkpoint, device, top_k=top_k,
                                decode=decode or DEFAULT_DECODE,
-                               text_precision=text_precision or DEFAULT_TEXT_PRECISION)
+                               text_precision=text_precision or DEFAULT_TEXT_PRECISION,
+                               text_runtime=text_runtime or DEFAULT_TEXT_RUNTIME)
     session.set_map(grid)
     points = read_waypoints(waypoints) if waypoints else way_waypoints
     dropped = session.set_waypoints(points)

@@ -252,7 +252,8 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
              map_extra: Callable[[Batch], torch.Tensor] | None = None,
              text_extra_for: Callable[[list[Episode]], Callable[[Batch], torch.Tensor]]
              | None = None, floors: str = 'given', text_precision: str = 'fp32',
-             floor_pick: str = DEFAULT_FLOOR_PICK) -> dict[str, Any]:
+             floor_pick: str = DEFAULT_FLOOR_PICK, text_runtime: str = 'auto'
+             ) -> dict[str, Any]:
     """
     Evaluate ``model`` on ``split`` and write predictions, metrics and figures to ``out``.
 
@@ -267,12 +268,12 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     one (:mod:`dialoc_ros.model.floors`, by ``floor_pick``), and the metrics get a ``floors``
     report.
     ``text_precision`` 'int8' encodes the turns as the localizer session does with it
-    (:class:`~dialoc_ros.model.text.TextEncoder`), one turn at a time.
+    (:class:`~dialoc_ros.model.text.TextEncoder`), one turn at a time, in ``text_runtime``.
     """
     dev = torch.device(device)
     dataset = WayDataset(data_root)
     encoder = TextEncoder(config.model.text_encoder, dev, config.model.text_layers,
-                          text_precision)
+                          text_precision, text_runtime)
     # Keyed by the encoder too: features of another encoder (or of more layers) do not fit.
     cache = cache_dir / f'text_{encoder.fingerprint}_{split}.pt' if cache_dir else None
     data = build_eval_data(dataset, split, config, encoder, style, mode == 'multi', limit,
@@ -283,6 +284,7 @@ def evaluate(model: TurnByTurn, config: Config, data_root: Path | str, split: st
     floor_extra: dict[str, Any] = {}
     if encoder.precision != 'fp32':                 # fp32 metrics stay as they were
         floor_extra['text_precision'] = encoder.precision
+        floor_extra['text_runtime'] = encoder.runtime
     if floors == 'all':
         from dialoc_ros.model.floors import floor_report, predict_all_floors
 

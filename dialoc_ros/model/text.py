@@ -26,6 +26,10 @@ first feed-forward projection (torch's dynamic quantisation, per output channel,
 outlier channels first moved into the weights as SmoothQuant does); the second feed-forward
 projection, whose post-GELU inputs have outliers that an int8 activation scale loses, stays
 fp32. Training always encodes in fp32.
+
+``runtime`` says what runs the one-turn pass's layers on the CPU: ONNX Runtime
+(:mod:`dialoc_ros.model.text_onnx`, the same recipe exported; the default where it can be
+imported) or torch.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ import os
 from pathlib import Path
 from typing import Callable, Sequence, TYPE_CHECKING
 
-from dialoc_ros.localizer import TEXT_PRECISIONS
+from dialoc_ros.localizer import TEXT_PRECISIONS, TEXT_RUNTIMES
 from dialoc_ros.model.saving import write_atomic
 import torch
 from torch import nn
@@ -114,7 +118,7 @@ def text_cache_dir(path: str | Path | None = None) -> Path:
     return Path(base).expanduser() / 'dialoc_ros'
 
 
-_SHARED: dict[tuple[str, str, int, str], 'TextEncoder'] = {}
+_SHARED: dict[tuple[str, str, int, str, str, str], 'TextEncoder'] = {}
 # The int8 pass's smoothing (SmoothQuant's alpha, its paper's default) and the turns its input
 # peaks are read from once at load: written for this, in the benchmark's manner, from no
 # benchmark root.
@@ -137,6 +141,28 @@ def check_text_precision(precision: str) -> str:
     return precision
 
 
+def resolve_text_runtime(runtime: str, device: str | torch.device = 'cpu') -> str:
+    """
+    Return what runs the one-turn pass for ``runtime`` (one of :data:`TEXT_RUNTIMES`).
+
+    'auto' is 'onnxruntime' on the CPU where it can be imported, else 'torch'; 'onnxruntime'
+    off the CPU is 'torch' (the CUDA pass stays torch's). ValueError for an unknown name or
+    'onnxruntime' asked where it is not installed.
+    """
+    from dialoc_ros.model import text_onnx
+
+    if runtime not in TEXT_RUNTIMES:
+        raise ValueError(f'text runtime {runtime!r}: expected one of {", ".join(TEXT_RUNTIMES)}')
+    if runtime == 'torch' or torch.device(device).type != 'cpu':
+        return 'torch'
+    if text_onnx.available():
+        return 'onnxruntime'
+    if runtime == 'onnxruntime':
+        raise ValueError('text runtime onnxruntime: onnxruntime (and onnx) are not installed; '
+                         'pip install -r requirements.txt, or use the torch runtime')
+    return 'torch'
+
+
 class TextEncoder(nn.Module):
     """
     Tokenise and encode turns with a frozen transformers encoder.
@@ -145,12 +171,18 @@ class TextEncoder(nn.Module):
     ``precision`` 'int8' quantises the one-turn pass (CPU only: on another device the encoder
     stays fp32, and :attr:`precision` says so); every text is then encoded on its own, so a
     batch's features are those a session computes turn by turn.
+
+    ``runtime`` (:data:`TEXT_RUNTIMES`) runs the one-turn pass's layers in ONNX Runtime or in
+    torch; 'auto' takes ONNX Runtime for the int8 pass where it can be imported, and torch for
+    fp32, the precision training and evaluation batch through transformers (ask for
+    'onnxruntime' to run fp32's one-turn pass there). :attr:`runtime` says what runs.
     """
 
     def __init__(self, name: str = '', device: str | torch.device = 'cpu', layers: int = 0,
-                 precision: str = 'fp32'):
+                 precision: str = 'fp32', runtime: str = 'auto'):
         super().__init__()
         check_text_precision(precision)
+        wanted = resolve_text_runtime(runtime, device)
         self.path = resolve_text_encoder(name)
         self.precision = precision if torch.device(device).type == 'cpu' else 'fp32'
         lean_only = self.precision == 'int8' and _LeanBert.describes(self.path)
@@ -181,26 +213,37 @@ class TextEncoder(nn.Module):
                 p.requires_grad_(False)
             self.dim = int(self.model.config.hidden_size)
             self._lean = _LeanBert.of(self.model)
-        if self.precision == 'int8':
+        self.runtime = 'torch'
+        if self._lean is not None and wanted == 'onnxruntime' and \
+                (self.precision == 'int8' or runtime == 'onnxruntime'):
+            self.runtime = 'onnxruntime'
+        calibration = [self.tokenizer([t], return_tensors='pt')['input_ids']
+                       for t in CALIBRATION_TURNS]
+        if self.runtime == 'onnxruntime':
+            own = fingerprint(self.path)
+            self._lean.run_on_onnxruntime(calibration if self.precision == 'int8' else None,
+                                          cache_key=f'{own}_l{self.layers}_sq{SMOOTHING:g}_'
+                                          f'{_calibration_digest()}',
+                                          cache_dir=text_cache_dir())
+        elif self.precision == 'int8':
             if self._lean is not None:
-                self._lean.quantise([self.tokenizer([t], return_tensors='pt')['input_ids']
-                                     for t in CALIBRATION_TURNS])
+                self._lean.quantise(calibration)
             else:       # another model than a plain BERT: every Linear, transformers' pass
                 self.model = _quantised(self.model)
 
     @classmethod
     def shared(cls, name: str = '', device: str | torch.device = 'cpu', layers: int = 0,
-               precision: str = 'fp32') -> 'TextEncoder':
+               precision: str = 'fp32', runtime: str = 'auto') -> 'TextEncoder':
         """
-        Return one encoder per (folder, device, layers, precision) for the whole process.
+        Return one encoder per (folder, device, layers, precision, runtime) for the process.
 
         It is frozen, so sharing is safe, and sessions created again (tests, resets) skip the
         reload.
         """
         key = (str(resolve_text_encoder(name)), str(torch.device(device)), int(layers),
-               check_text_precision(precision))
+               check_text_precision(precision), resolve_text_runtime(runtime, device), runtime)
         if key not in _SHARED:
-            _SHARED[key] = cls(name, device, layers, precision)
+            _SHARED[key] = cls(name, device, layers, precision, runtime)
         return _SHARED[key]
 
     @property
@@ -208,13 +251,15 @@ class TextEncoder(nn.Module):
         """
         Identify what the features depend on: the folder's model, the layers, the precision.
 
-        int8 names its smoothing too (``_int8_sq0.5``): features cached by another int8 pass
-        do not fit.
+        int8 names its smoothing too (``_int8_sq0.5``), and ONNX Runtime's (``_ort``: its
+        quantiser rounds the inputs to unsigned 8 bits, torch's to signed): features cached by
+        another int8 pass do not fit. fp32 is fp32 in either runtime (within 1e-5 relative).
         """
         own = fingerprint(self.path)
         own = own if self.layers == self.full_layers else f'{own}_l{self.layers}'
         if self.precision == 'int8' and self._lean is not None:
-            return f'{own}_int8_sq{SMOOTHING:g}'
+            ort = '_ort' if self.runtime == 'onnxruntime' else ''
+            return f'{own}_int8_sq{SMOOTHING:g}{ort}'
         return own if self.precision == 'fp32' else f'{own}_{self.precision}'
 
     def gives(self, name: str, layers: int, precision: str | None = None) -> bool:
@@ -329,6 +374,8 @@ class _LeanBert:
         # Per layer, once quantised: (1 / smoothing of the query/key/value input, 1 /
         # smoothing of the intermediate input, the three int8 linears).
         self.int8: list[tuple] | None = None
+        # The layers in ONNX Runtime, once :meth:`run_on_onnxruntime` made them (text_onnx).
+        self.onnx = None
 
     @staticmethod
     def _plain(config) -> bool:
@@ -396,6 +443,36 @@ class _LeanBert:
         return len(self.layers)
 
     @torch.no_grad()
+    def smoothing(self, calibration: Sequence[torch.Tensor], alpha: float = SMOOTHING
+                  ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """
+        Return each layer's SmoothQuant factors (query/key/value input, intermediate input).
+
+        The peaks are read in the fp32 pass over ``calibration`` (token ids [1, N] each).
+        """
+        d = self.dim
+        peaks = [[torch.zeros(d), torch.zeros(d)] for _ in self.layers]
+        for ids in calibration:
+            self(ids, peaks)
+        return [(_smoothing(qkv_peak, qkv[0], alpha), _smoothing(inter_peak, inter[0], alpha))
+                for (qkv, _, inter, _), (qkv_peak, inter_peak) in zip(self.layers, peaks)]
+
+    def run_on_onnxruntime(self, calibration: Sequence[torch.Tensor] | None, cache_key: str,
+                           cache_dir: Path | None) -> None:
+        """
+        Run the layers in ONNX Runtime from now on, int8 with ``calibration`` or fp32 without.
+
+        The torch copies of the layers' weights are freed; the word embeddings stay here.
+        """
+        from dialoc_ros.model.text_onnx import OnnxLayers
+
+        factors = None if calibration is None else self.smoothing(calibration)
+        self.onnx = OnnxLayers(self.layers, self.norms, self.heads, self.dim, self.eps,
+                               factors, cache_key=cache_key, cache_dir=cache_dir)
+        self.layers = [(None, None, None, None) for _ in self.layers]
+        self.norms = [(None, None) for _ in self.norms]
+
+    @torch.no_grad()
     def quantise(self, calibration: Sequence[torch.Tensor], alpha: float = SMOOTHING) -> None:
         """
         Make the first three projections of every layer int8, smoothed; free their fp32 weights.
@@ -408,14 +485,9 @@ class _LeanBert:
         per-channel weight scales. max|x_j| is the largest over ``calibration`` (token ids
         [1, N] of a few turns) in the fp32 pass.
         """
-        d = self.dim
-        peaks = [[torch.zeros(d), torch.zeros(d)] for _ in self.layers]
-        for ids in calibration:
-            self(ids, peaks)
         self.int8 = []
-        for (qkv, attn_out, inter, _), (qkv_peak, inter_peak) in zip(self.layers, peaks):
-            s_qkv, s_inter = _smoothing(qkv_peak, qkv[0], alpha), _smoothing(inter_peak,
-                                                                             inter[0], alpha)
+        for (qkv, attn_out, inter, _), (s_qkv, s_inter) in zip(
+                self.layers, self.smoothing(calibration, alpha)):
             linears = _int8_linears([(qkv[0] * s_qkv[:, None], qkv[1]), attn_out,
                                      (inter[0] * s_inter[:, None], inter[1])])
             self.int8.append((1.0 / s_qkv, 1.0 / s_inter, *linears))
@@ -433,6 +505,8 @@ class _LeanBert:
         (word, position, type0, ln_w, ln_b), n, d = self.embeddings, ids.shape[1], self.dim
         x = F.embedding(ids[0], word) + position[:n] + type0
         x = F.layer_norm(x, (d,), ln_w, ln_b, self.eps)
+        if self.onnx is not None:
+            return self.onnx(x).unsqueeze(0)
         int8 = self.int8 or [None] * len(self.layers)
         for i, ((qkv, attn_out, inter, out), (norm1, norm2), q8) in enumerate(zip(
                 self.layers, self.norms, int8)):
@@ -494,6 +568,11 @@ class _FastTokenizer:
             ids[i, :len(r)] = torch.tensor(r)
             mask[i, :len(r)] = 1
         return _Batch(input_ids=ids, attention_mask=mask)
+
+
+def _calibration_digest() -> str:
+    """Name the calibration turns (a cached int8 graph's factors come from them)."""
+    return hashlib.sha256('\n'.join(CALIBRATION_TURNS).encode()).hexdigest()[:8]
 
 
 def _smoothing(peak: torch.Tensor, weight: torch.Tensor, alpha: float) -> torch.Tensor:

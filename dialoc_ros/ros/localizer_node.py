@@ -59,7 +59,8 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK, FLOOR_PICKS
 from dialoc_ros.data.scoring import DECODERS
-from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, TEXT_PRECISIONS
+from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, \
+    DEFAULT_TEXT_RUNTIME, TEXT_PRECISIONS, TEXT_RUNTIMES
 from dialoc_ros.localizer.asked import DialogQuestions, next_question
 from dialoc_ros.localizer.choose import QuestionChooser
 from dialoc_ros.localizer.floors import BuildingBelief, MultiFloorSession
@@ -133,6 +134,8 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'device': ('cpu', f'torch device: {DEVICES}', True, {}),
     'text_precision': (DEFAULT_TEXT_PRECISION, 'text encoder: fp32 or int8 (its attention and '
                        'first feed-forward projection quantised; CPU only)', True, {}),
+    'text_runtime': (DEFAULT_TEXT_RUNTIME, 'what runs the text encoder: auto (ONNX Runtime '
+                     'for int8 where installed), onnxruntime or torch', True, {}),
     'frame_id': ('map', "frame of the outputs when the map's header has none", False, {}),
     'top_k': (5, 'number of distinct waypoint hypotheses', False, {'int_range': (1, 100)}),
     'waypoint_spacing': (2.0, 'metres between grid waypoints when no waypoints topic is given',
@@ -169,7 +172,8 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'initialpose.min_move': (2.0, 'metres the pose must move before it is handed over again',
                              False, {'float_range': (0.0, 1000.0)}),
 }
-CHOICES = {'map_source': MAP_SOURCES, 'decode': DECODERS, 'text_precision': TEXT_PRECISIONS}
+CHOICES = {'map_source': MAP_SOURCES, 'decode': DECODERS, 'text_precision': TEXT_PRECISIONS,
+           'text_runtime': TEXT_RUNTIMES}
 _TYPE_NAMES = {bool: 'true or false', int: 'an integer', float: 'a number', str: 'a string',
                list: 'a list of 3 numbers'}
 
@@ -430,7 +434,8 @@ class LocalizerNode(LifecycleNode):
                     'separation_m': g('hypothesis_separation').value,
                     'decode': g('decode').value, 'free_space_only': g('free_space_only').value,
                     'confidence_radius_m': g('confidence_radius').value,
-                    'text_precision': g('text_precision').value}
+                    'text_precision': g('text_precision').value,
+                    'text_runtime': g('text_runtime').value}
         # The session is built on the worker thread that runs every turn: torch's OpenMP
         # threads belong to the thread that first ran parallel work, and a model built on one
         # thread and run on another took 1.5x as long per turn.
