@@ -9,7 +9,7 @@
     checkpoint: default           # a DiaLoc checkpoint file; "default" is the bundled one
     device: cpu                   # cpu, cuda, cuda:N or auto
     text_precision: int8          # text encoder: int8 or fp32 (DEFAULT_TEXT_PRECISION)
-    text_runtime: auto            # auto (ONNX Runtime for int8), onnxruntime or torch
+    runtime: auto                 # auto (ONNX Runtime where installed), onnxruntime or torch
     map_source: auto              # auto, grid (map) or image (map_image)
     map_transient_local: true     # subscribe to map and map_image as transient_local
     # May be changed while running (ros2 param set).

@@ -44,7 +44,7 @@ import time
 from typing import Any, Callable
 
 from dialoc_ros.data.timing import stats_ms
-from dialoc_ros.localizer import DEFAULT_TEXT_PRECISION, DEFAULT_TEXT_RUNTIME, TEXT_PRECISIONS
+from dialoc_ros.localizer import DEFAULT_RUNTIME, DEFAULT_TEXT_PRECISION, TEXT_PRECISIONS
 import numpy as np
 
 TURN = ('Locator: what do you see around you?\nObserver: i am in a bedroom, there is a red bed '
@@ -362,7 +362,7 @@ def bench_node(checkpoint: str, turns: int = 200, domain_id: int = 73,
             'map_cells': [int(values.shape[1]), int(values.shape[0])],
             'node_rss_mb': rss, 'process': 'separate (python -m dialoc_ros.ros.localizer_node)',
             'text_precision': (params or {}).get('text_precision', DEFAULT_TEXT_PRECISION),
-            'text_runtime': (params or {}).get('text_runtime', DEFAULT_TEXT_RUNTIME)}
+            'runtime': (params or {}).get('runtime', DEFAULT_RUNTIME)}
 
 
 def _episode_map(dataset, scan: str, floor: int, style: str):

@@ -34,9 +34,8 @@ from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK, FLOOR_PICKS, FLOOR_SELECT
 from dialoc_ros.data.scoring import DECODERS
 from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_STYLES, parse_map_styles, SPLITS
 from dialoc_ros.localizer import (
-    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_START, DEFAULT_TEXT_PRECISION,
-    DEFAULT_TEXT_RUNTIME, DEFAULT_UPDATE, HORIZONS, STARTS, TEXT_PRECISIONS, TEXT_RUNTIMES,
-    UPDATES)
+    DEFAULT_ANSWERS, DEFAULT_CRITERION, DEFAULT_DECODE, DEFAULT_RUNTIME, DEFAULT_START,
+    DEFAULT_TEXT_PRECISION, DEFAULT_UPDATE, HORIZONS, RUNTIMES, STARTS, TEXT_PRECISIONS, UPDATES)
 
 # The demo bags live beside the package in a checkout (bags/), else in the working folder.
 DEFAULT_BAGS = Path(__file__).resolve().parents[1] / 'bags' \
@@ -360,7 +359,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
                        resolution_m=args.resolution,
                        waypoints=Path(args.waypoints) if args.waypoints else None,
                        top_k=args.top_k, device=_device(args.device), decode=args.decode,
-                       text_precision=args.text_precision, text_runtime=args.text_runtime)
+                       text_precision=args.text_precision, runtime=args.runtime)
     print(f'{applied} turns applied')
     return 0
 
@@ -728,7 +727,7 @@ def add_eval(sub: Subparsers) -> None:
                    'first feed-forward projection quantised, one turn at a time as a session '
                    f"encodes; the node's default is {DEFAULT_TEXT_PRECISION}; "
                    'docs/performance.md)')
-    p.add_argument('--text-runtime', choices=TEXT_RUNTIMES, default=DEFAULT_TEXT_RUNTIME,
+    p.add_argument('--text-runtime', choices=RUNTIMES, default=DEFAULT_RUNTIME,
                    help='what runs the one-turn text pass: auto (ONNX Runtime for int8 where '
                    'installed, as the node), onnxruntime or torch')
 
@@ -754,9 +753,10 @@ def add_localize(sub: Subparsers) -> None:
     p.add_argument('--text-precision', choices=TEXT_PRECISIONS, default=DEFAULT_TEXT_PRECISION,
                    help=f'the text encoder: fp32 or int8 (default {DEFAULT_TEXT_PRECISION}, as '
                    'the node; docs/performance.md)')
-    p.add_argument('--text-runtime', choices=TEXT_RUNTIMES, default=DEFAULT_TEXT_RUNTIME,
-                   help='what runs the text encoder: auto (default: ONNX Runtime for int8 '
-                   'where installed, as the node), onnxruntime or torch')
+    p.add_argument('--runtime', choices=RUNTIMES, default=DEFAULT_RUNTIME,
+                   help='what runs a turn: auto (default, as the node: ONNX Runtime where it '
+                   "is installed, for the model's step and the int8 text pass), onnxruntime or "
+                   'torch')
     p.add_argument('--out', default='runs/localize', help='folder for the overlay PNGs')
 
 

@@ -91,20 +91,20 @@ def test_the_graph_is_cached_and_a_damaged_one_rebuilt(encoders, tmp_path):
 
 def test_the_runtime_is_resolved_and_a_bad_one_is_one_line(monkeypatch):
     """Check auto takes ONNX Runtime where it imports; unknown or missing is a clear error."""
-    from dialoc_ros.model import text_onnx
-    from dialoc_ros.model.text import resolve_text_runtime
+    from dialoc_ros.model import ort_graphs
+    from dialoc_ros.model.ort_graphs import resolve_runtime
 
-    assert text_onnx.available()
-    assert resolve_text_runtime('auto') == 'onnxruntime'
-    assert resolve_text_runtime('torch') == 'torch'
-    assert resolve_text_runtime('onnxruntime', 'cuda') == 'torch'
-    with pytest.raises(ValueError, match=r"^text runtime 'tvm': expected one of auto, "
+    assert ort_graphs.available()
+    assert resolve_runtime('auto') == 'onnxruntime'
+    assert resolve_runtime('torch') == 'torch'
+    assert resolve_runtime('onnxruntime', 'cuda') == 'torch'
+    with pytest.raises(ValueError, match=r"^runtime 'tvm': expected one of auto, "
                                          r'onnxruntime, torch$'):
-        resolve_text_runtime('tvm')
-    monkeypatch.setattr(text_onnx, 'available', lambda: False)
-    assert resolve_text_runtime('auto') == 'torch'
+        resolve_runtime('tvm')
+    monkeypatch.setattr(ort_graphs, 'available', lambda: False)
+    assert resolve_runtime('auto') == 'torch'
     with pytest.raises(ValueError, match='onnxruntime .* not installed'):
-        resolve_text_runtime('onnxruntime')
+        resolve_runtime('onnxruntime')
 
 
 def test_the_session_runs_int8_in_onnxruntime_by_default(tiny_checkpoint):

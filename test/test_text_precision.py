@@ -176,7 +176,7 @@ def test_bench_holds_figures_against_the_targets():
 
 
 def test_node_parameter_picks_the_precision(tiny_checkpoint):
-    """Check text_precision and text_runtime reach the session; a bad one is one start-up line."""
+    """Check text_precision and runtime reach the session; a bad one is one start-up line."""
     import os
 
     import rclpy
@@ -192,12 +192,12 @@ def test_node_parameter_picks_the_precision(tiny_checkpoint):
             Parameter('text_precision', value='int8')])
         try:
             assert node.session.text.precision == 'int8'
-            assert node.session.text.runtime == 'onnxruntime'        # text_runtime auto
+            assert node.session.text.runtime == 'onnxruntime'        # runtime auto
         finally:
             node.destroy_node()
         node = LocalizerNode(context=context, parameter_overrides=[
             Parameter('checkpoint', value=str(tiny_checkpoint)),
-            Parameter('text_runtime', value='torch')])
+            Parameter('runtime', value='torch')])
         try:
             assert (node.session.text.precision, node.session.text.runtime) == ('int8', 'torch')
         finally:

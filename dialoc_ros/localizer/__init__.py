@@ -25,11 +25,12 @@ DEFAULT_DECODE = 'acc5'
 # unless told (--text-precision). Listed here for the CLI, as the others.
 TEXT_PRECISIONS = ('fp32', 'int8')
 DEFAULT_TEXT_PRECISION = 'int8'
-# What runs the one-turn pass's layers: 'onnxruntime' (the graph exported from the lean pass,
-# dialoc_ros.model.text_onnx), 'torch' (the lean pass itself), or 'auto', ONNX Runtime where it
-# can be imported (it is a pinned dependency) and torch otherwise.
-TEXT_RUNTIMES = ('auto', 'onnxruntime', 'torch')
-DEFAULT_TEXT_RUNTIME = 'auto'
+# What runs a turn in the session and the node: 'onnxruntime' (graphs exported from the model's
+# step and the int8 text pass: dialoc_ros.model.step_onnx, text_onnx), 'torch', or 'auto', ONNX
+# Runtime where it can be imported (a pinned dependency) and torch otherwise. dialoc eval's
+# --text-runtime picks it for the text pass alone.
+RUNTIMES = ('auto', 'onnxruntime', 'torch')
+DEFAULT_RUNTIME = 'auto'
 # What the question chooser scores by (dialoc_ros.localizer.choose.CRITERIA), picked on the
 # seed-5 benchmark (docs/coop.md); here for the same reason.
 DEFAULT_CRITERION = 'acc5'

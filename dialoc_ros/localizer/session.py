@@ -35,12 +35,13 @@ import cv2
 from dialoc_ros.data.rooms import parse_rooms, Rooms
 from dialoc_ros.data.scoring import BeliefDecoder, DECODERS
 from dialoc_ros.data.way import ScanNodes
-from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, DEFAULT_TEXT_RUNTIME
+from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_RUNTIME, DEFAULT_TEXT_PRECISION
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
+from dialoc_ros.model.ort_graphs import resolve_runtime
 from dialoc_ros.model.room_reader import model_room_input
-from dialoc_ros.model.text import check_text_precision, TextEncoder
+from dialoc_ros.model.text import check_text_precision, text_cache_dir, TextEncoder
 from dialoc_ros.model.train import pick_device
 import numpy as np
 import torch
@@ -127,7 +128,7 @@ class LocalizerSession:
                  free_space_only: bool = True,
                  confidence_radius_m: float = DEFAULT_CONFIDENCE_RADIUS_M,
                  text_precision: str = DEFAULT_TEXT_PRECISION,
-                 text_runtime: str = DEFAULT_TEXT_RUNTIME):
+                 runtime: str = DEFAULT_RUNTIME):
         if decode not in DECODERS:
             raise ValueError(f'decode {decode!r}: expected one of {", ".join(DECODERS)}')
         check_text_precision(text_precision)       # fp32 or int8 (ValueError)
@@ -139,8 +140,16 @@ class LocalizerSession:
             # A given encoder is used only if it gives the features this checkpoint read, at
             # the precision asked for (int8 stays fp32 off the CPU: TextEncoder.precision).
             text_encoder = TextEncoder.shared(name, self.device, layers, text_precision,
-                                              text_runtime)
+                                              runtime)
         self.text = text_encoder
+        self.runtime = resolve_runtime(runtime, self.device)
+        if self.runtime == 'onnxruntime':
+            # The model's step in ONNX Runtime graphs, shaped by a blank map's encoding (every
+            # map's has the model's input size); dialoc_ros.model.step_onnx.
+            from dialoc_ros.model.step_onnx import onnx_stepped
+
+            self.model = onnx_stepped(self.model, self._blank_encoding(), self.text.dim,
+                                      text_cache_dir())
         self.top_k = top_k
         self.waypoint_spacing_m = waypoint_spacing_m
         self.separation_m = separation_m
@@ -161,6 +170,24 @@ class LocalizerSession:
         self._warned_truncation = False
         self._warmed = False
         self.map_encode_s = 0.0
+
+    @torch.no_grad()
+    def _blank_encoding(self) -> torch.Tensor:
+        """Encode a blank map (zeros, no rooms) for the shapes of the model's inputs."""
+        h, w = self.model.input_hw
+        image = torch.zeros(1, 3, h, w, device=self.device)
+        rooms = None
+        if self.config.model.room_facts:
+            rooms = torch.zeros(1, self.model.config.room_channels, *self.model.config.cell_hw,
+                                dtype=torch.long, device=self.device)
+        return self.model.encode(image, rooms)
+
+    @property
+    def step_runtime(self) -> str:
+        """Say what runs the model's step: 'onnxruntime' or 'torch'."""
+        from dialoc_ros.model.step_onnx import OnnxStepped
+
+        return 'onnxruntime' if isinstance(self.model, OnnxStepped) else 'torch'
 
     @property
     def turns(self) -> int:

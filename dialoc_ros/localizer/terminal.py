@@ -77,12 +77,12 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
              resolution_m: float | None = None, waypoints: Path | None = None,
              top_k: int = 3, device: str = 'cpu', echo: TextIO = sys.stdout,
              decode: str | None = None, text_precision: str | None = None,
-             text_runtime: str | None = None) -> int:
+             runtime: str | None = None) -> int:
     """Run the session over the turns read from ``turns``; return the number applied."""
     from PIL import Image
 
     from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, \
-        DEFAULT_TEXT_RUNTIME
+        DEFAULT_RUNTIME
     from dialoc_ros.localizer.asked import DialogQuestions, next_question
     from dialoc_ros.localizer.choose import GAIN_UNITS, QuestionChooser
     from dialoc_ros.localizer.session import HYPOTHESIS_VALUES, LocalizerSession, TurnError
@@ -91,7 +91,7 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
     session = LocalizerSession(checkpoint, device, top_k=top_k,
                                decode=decode or DEFAULT_DECODE,
                                text_precision=text_precision or DEFAULT_TEXT_PRECISION,
-                               text_runtime=text_runtime or DEFAULT_TEXT_RUNTIME)
+                               runtime=runtime or DEFAULT_RUNTIME)
     session.set_map(grid)
     points = read_waypoints(waypoints) if waypoints else way_waypoints
     dropped = session.set_waypoints(points)

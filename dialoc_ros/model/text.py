@@ -39,7 +39,8 @@ import os
 from pathlib import Path
 from typing import Callable, Sequence, TYPE_CHECKING
 
-from dialoc_ros.localizer import TEXT_PRECISIONS, TEXT_RUNTIMES
+from dialoc_ros.localizer import TEXT_PRECISIONS
+from dialoc_ros.model.ort_graphs import resolve_runtime
 from dialoc_ros.model.saving import write_atomic
 import torch
 from torch import nn
@@ -141,28 +142,6 @@ def check_text_precision(precision: str) -> str:
     return precision
 
 
-def resolve_text_runtime(runtime: str, device: str | torch.device = 'cpu') -> str:
-    """
-    Return what runs the one-turn pass for ``runtime`` (one of :data:`TEXT_RUNTIMES`).
-
-    'auto' is 'onnxruntime' on the CPU where it can be imported, else 'torch'; 'onnxruntime'
-    off the CPU is 'torch' (the CUDA pass stays torch's). ValueError for an unknown name or
-    'onnxruntime' asked where it is not installed.
-    """
-    from dialoc_ros.model import text_onnx
-
-    if runtime not in TEXT_RUNTIMES:
-        raise ValueError(f'text runtime {runtime!r}: expected one of {", ".join(TEXT_RUNTIMES)}')
-    if runtime == 'torch' or torch.device(device).type != 'cpu':
-        return 'torch'
-    if text_onnx.available():
-        return 'onnxruntime'
-    if runtime == 'onnxruntime':
-        raise ValueError('text runtime onnxruntime: onnxruntime (and onnx) are not installed; '
-                         'pip install -r requirements.txt, or use the torch runtime')
-    return 'torch'
-
-
 class TextEncoder(nn.Module):
     """
     Tokenise and encode turns with a frozen transformers encoder.
@@ -172,17 +151,17 @@ class TextEncoder(nn.Module):
     stays fp32, and :attr:`precision` says so); every text is then encoded on its own, so a
     batch's features are those a session computes turn by turn.
 
-    ``runtime`` (:data:`TEXT_RUNTIMES`) runs the one-turn pass's layers in ONNX Runtime or in
-    torch; 'auto' takes ONNX Runtime for the int8 pass where it can be imported, and torch for
-    fp32, the precision training and evaluation batch through transformers (ask for
-    'onnxruntime' to run fp32's one-turn pass there). :attr:`runtime` says what runs.
+    ``runtime`` (``dialoc_ros.localizer.RUNTIMES``) runs the one-turn pass's layers in ONNX
+    Runtime or in torch; 'auto' takes ONNX Runtime for the int8 pass where it can be imported,
+    and torch for fp32, the precision training and evaluation batch through transformers (ask
+    for 'onnxruntime' to run fp32's one-turn pass there). :attr:`runtime` says what runs.
     """
 
     def __init__(self, name: str = '', device: str | torch.device = 'cpu', layers: int = 0,
                  precision: str = 'fp32', runtime: str = 'auto'):
         super().__init__()
         check_text_precision(precision)
-        wanted = resolve_text_runtime(runtime, device)
+        wanted = resolve_runtime(runtime, device)
         self.path = resolve_text_encoder(name)
         self.precision = precision if torch.device(device).type == 'cpu' else 'fp32'
         lean_only = self.precision == 'int8' and _LeanBert.describes(self.path)
@@ -241,7 +220,7 @@ class TextEncoder(nn.Module):
         reload.
         """
         key = (str(resolve_text_encoder(name)), str(torch.device(device)), int(layers),
-               check_text_precision(precision), resolve_text_runtime(runtime, device), runtime)
+               check_text_precision(precision), resolve_runtime(runtime, device), runtime)
         if key not in _SHARED:
             _SHARED[key] = cls(name, device, layers, precision, runtime)
         return _SHARED[key]

@@ -17,42 +17,27 @@ The text encoder's one-turn layers run by ONNX Runtime, in fp32 or in smoothed i
 
 The lean pass (:class:`dialoc_ros.model.text._LeanBert`) keeps its word embeddings in torch, a
 memory-mapped file of which only the looked-up rows are resident; its transformer layers are
-exported here once to an ONNX graph (torch's TorchScript exporter, the torch the project pins)
-and run by ONNX Runtime's CPU provider. fp32 computes the lean pass's sums (features within
-1e-5 relative); int8 is the recipe of the torch int8 pass (SmoothQuant factors from the same
-calibration turns, the query/key/value, attention output and first feed-forward projections
-int8 with per-channel weights, the second feed-forward projection fp32), quantised by ONNX
-Runtime's dynamic quantiser, which scales each call's input to unsigned 8 bits.
-
-The graph is built at load (about a second) and kept in the text cache folder, named by all it
-depends on (the encoder's fingerprint, the layers, the precision, the smoothing, the versions
-of torch, ONNX Runtime and this file), so that a later start reads it; a folder that cannot be
-written only costs the rebuild.
+exported here once to an ONNX graph and run by ONNX Runtime's CPU provider
+(:mod:`dialoc_ros.model.ort_graphs`: the export, the cache folder, the session's threads). fp32
+computes the lean pass's sums (features within 1e-5 relative); int8 is the recipe of the torch
+int8 pass (SmoothQuant factors from the same calibration turns, the query/key/value, attention
+output and first feed-forward projections int8 with per-channel weights, the second
+feed-forward projection fp32), quantised by ONNX Runtime's dynamic quantiser, which scales each
+call's input to unsigned 8 bits. The graph is built at load (about a second) and kept in the
+text cache folder, so that a later start reads it.
 """
 
 from __future__ import annotations
 
-import hashlib
 import logging
-import os
 from pathlib import Path
 import tempfile
 from typing import Sequence
-import warnings
 
+from dialoc_ros.model import ort_graphs
 import torch
 from torch import nn
 import torch.nn.functional as F
-
-
-def available() -> bool:
-    """Tell whether ONNX Runtime (and onnx, for the int8 quantiser) can be imported."""
-    try:
-        import onnx  # noqa: F401
-        import onnxruntime  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 class _Layers(nn.Module):
@@ -94,22 +79,6 @@ class _Layers(nn.Module):
         return x
 
 
-def _export(module: _Layers) -> bytes:
-    """Export ``module`` to ONNX bytes, the token axis dynamic."""
-    import io
-
-    buffer = io.BytesIO()
-    example = torch.zeros(5, module.dim)
-    with torch.no_grad(), warnings.catch_warnings():
-        # The TorchScript exporter is deprecated in favour of torch.export's, which needs
-        # onnxscript; the pinned torch still ships it, and it traces this graph exactly.
-        warnings.simplefilter('ignore')
-        torch.onnx.export(module, (example,), buffer, input_names=['x'], output_names=['h'],
-                          dynamic_axes={'x': {0: 'tokens'}, 'h': {0: 'tokens'}},
-                          opset_version=17, dynamo=False)
-    return buffer.getvalue()
-
-
 def _quantise(graph: bytes, inter_shape: tuple[int, int]) -> bytes:
     """Make the graph's constant-weight MatMuls int8 but the second feed-forward ones."""
     import onnx
@@ -135,14 +104,6 @@ def _quantise(graph: bytes, inter_shape: tuple[int, int]) -> bytes:
         return out.read_bytes()
 
 
-def _cache_name(key: str) -> str:
-    import onnxruntime
-
-    own = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]
-    versions = f'{key}|torch{torch.__version__}|ort{onnxruntime.__version__}|{own}'
-    return f'{key.split("|")[0]}_{hashlib.sha256(versions.encode()).hexdigest()[:16]}.onnx'
-
-
 class OnnxLayers:
     """
     A lean pass's layers in an ONNX Runtime session: call with x [N, D], get [N, D].
@@ -150,65 +111,24 @@ class OnnxLayers:
     ``smoothing`` (per layer, the query/key/value and intermediate inputs' SmoothQuant
     factors) makes the graph int8; None keeps it fp32. ``cache_key`` names what the weights
     are (the encoder's fingerprint and layers); with ``cache_dir`` the graph is read from and
-    written to that folder (:attr:`read_from` says when it was read). ``threads`` is ONNX
-    Runtime's intra-op thread count (default: torch's). Its threads sleep between calls (no
-    spinning): a turn comes every few seconds, and a spinning pool takes the cores from the
-    rest of a robot's stack.
+    written to that folder (:attr:`read_from` says when it was read).
     """
 
     def __init__(self, layers: Sequence[tuple], norms: Sequence[tuple], heads: int, dim: int,
                  eps: float, smoothing: Sequence[tuple] | None = None, cache_key: str = '',
-                 cache_dir: Path | None = None, threads: int | None = None):
-        import onnxruntime as ort
-
+                 cache_dir: Path | None = None):
         self.precision = 'fp32' if smoothing is None else 'int8'
-        path = None
-        if cache_key and cache_dir is not None:
-            path = Path(cache_dir) / 'onnx' / _cache_name(f'{cache_key}_{self.precision}')
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = int(threads or torch.get_num_threads())
-        options.inter_op_num_threads = 1
-        options.add_session_config_entry('session.intra_op.allow_spinning', '0')
-        options.log_severity_level = 3
-        self.session, self.read_from = None, None
-        graph = self._read(path)
-        if graph is not None:
-            try:
-                self.session = ort.InferenceSession(graph, options,
-                                                    providers=['CPUExecutionProvider'])
-                self.read_from = path
-            except Exception:                 # noqa: B902 a damaged file: built again below
-                self.session = None
-        if self.session is None:
-            graph = _export(_Layers(layers, norms, heads, dim, eps, smoothing))
-            if smoothing is not None:
-                graph = _quantise(graph, tuple(layers[0][3][0].shape))
-            self.session = ort.InferenceSession(graph, options,
-                                                providers=['CPUExecutionProvider'])
-            self._write(path, graph)
 
-    @staticmethod
-    def _read(path: Path | None) -> bytes | None:
-        try:
-            return path.read_bytes() if path is not None and path.is_file() else None
-        except OSError:
-            return None
-
-    @staticmethod
-    def _write(path: Path | None, graph: bytes) -> None:
-        if path is None:
-            return
-        part = None
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.NamedTemporaryFile(dir=path.parent, suffix='.part', delete=False) as f:
-                part = f.name
-                f.write(graph)
-            os.replace(part, path)          # whole or absent: never half a graph
-        except OSError:                     # an unwritable cache costs the rebuild only
-            if part is not None:
-                Path(part).unlink(missing_ok=True)
+        def build() -> bytes:
+            graph = ort_graphs.export(_Layers(layers, norms, heads, dim, eps, smoothing),
+                                      [torch.zeros(5, dim)], ['x'], ['h'],
+                                      {'x': {0: 'tokens'}, 'h': {0: 'tokens'}})
+            return graph if smoothing is None else \
+                _quantise(graph, tuple(layers[0][3][0].shape))
+        key = f'text_{cache_key}_{self.precision}' if cache_key else ''
+        self.graph = ort_graphs.Graph(build, ort_graphs.cache_path(cache_dir, key, __file__))
+        self.read_from = self.graph.read_from
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        out = self.session.run(None, {'x': x.detach().float().contiguous().numpy()})[0]
+        out = self.graph.run({'x': x.detach().float().contiguous().numpy()})[0]
         return torch.from_numpy(out)

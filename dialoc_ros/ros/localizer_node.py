@@ -59,8 +59,8 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK, FLOOR_PICKS
 from dialoc_ros.data.scoring import DECODERS
-from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_TEXT_PRECISION, \
-    DEFAULT_TEXT_RUNTIME, TEXT_PRECISIONS, TEXT_RUNTIMES
+from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_RUNTIME, \
+    DEFAULT_TEXT_PRECISION, RUNTIMES, TEXT_PRECISIONS
 from dialoc_ros.localizer.asked import DialogQuestions, next_question
 from dialoc_ros.localizer.choose import QuestionChooser
 from dialoc_ros.localizer.floors import BuildingBelief, MultiFloorSession
@@ -134,8 +134,8 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
     'device': ('cpu', f'torch device: {DEVICES}', True, {}),
     'text_precision': (DEFAULT_TEXT_PRECISION, 'text encoder: fp32 or int8 (its attention and '
                        'first feed-forward projection quantised; CPU only)', True, {}),
-    'text_runtime': (DEFAULT_TEXT_RUNTIME, 'what runs the text encoder: auto (ONNX Runtime '
-                     'for int8 where installed), onnxruntime or torch', True, {}),
+    'runtime': (DEFAULT_RUNTIME, 'what runs a turn: auto (ONNX Runtime where installed, for '
+                "the model's step and the int8 text pass), onnxruntime or torch", True, {}),
     'frame_id': ('map', "frame of the outputs when the map's header has none", False, {}),
     'top_k': (5, 'number of distinct waypoint hypotheses', False, {'int_range': (1, 100)}),
     'waypoint_spacing': (2.0, 'metres between grid waypoints when no waypoints topic is given',
@@ -173,7 +173,7 @@ PARAMETERS: dict[str, tuple[Any, str, bool, dict[str, Any]]] = {
                              False, {'float_range': (0.0, 1000.0)}),
 }
 CHOICES = {'map_source': MAP_SOURCES, 'decode': DECODERS, 'text_precision': TEXT_PRECISIONS,
-           'text_runtime': TEXT_RUNTIMES}
+           'runtime': RUNTIMES}
 _TYPE_NAMES = {bool: 'true or false', int: 'an integer', float: 'a number', str: 'a string',
                list: 'a list of 3 numbers'}
 
@@ -435,7 +435,7 @@ class LocalizerNode(LifecycleNode):
                     'decode': g('decode').value, 'free_space_only': g('free_space_only').value,
                     'confidence_radius_m': g('confidence_radius').value,
                     'text_precision': g('text_precision').value,
-                    'text_runtime': g('text_runtime').value}
+                    'runtime': g('runtime').value}
         # The session is built on the worker thread that runs every turn: torch's OpenMP
         # threads belong to the thread that first ran parallel work, and a model built on one
         # thread and run on another took 1.5x as long per turn.
@@ -459,7 +459,8 @@ class LocalizerNode(LifecycleNode):
         self._overlay_bases: dict[str, tuple] = {}     # slot: (map digest and size, image)
         self.get_logger().info(f'loaded {s.checkpoint} ({s.config.model.arch}-'
                                f'{s.config.model.mode}) on {s.device}; decode {s.decode}; '
-                               f'text {s.text.precision}')
+                               f'text {s.text.precision} in {s.text.runtime}; the step in '
+                               f'{s.step_runtime}')
         self._clear_counters()
         source = g('map_source').value
         map_qos = latched_qos(g('map_transient_local').value)
