@@ -115,11 +115,14 @@ def bench_model(model, text_encoder, max_turns: int = 12, repeats: int = 5) -> d
 
 
 def bench_text_precisions(model, encoders: dict[str, Any], max_turns: int = 12,
-                          rounds: int = 10) -> dict[str, Any]:
+                          rounds: int = 10, steps: dict[str, str] | None = None
+                          ) -> dict[str, Any]:
     """
     Time the incremental turn and its text encoding with each text encoder, interleaved.
 
-    ``encoders`` maps a precision to its :class:`~dialoc_ros.model.text.TextEncoder`. Each
+    ``encoders`` maps a precision to its :class:`~dialoc_ros.model.text.TextEncoder`;
+    ``steps`` maps it to what runs the model's step, 'onnxruntime' (the session's graphs,
+    :mod:`~dialoc_ros.model.step_onnx`) or 'torch' (the default). Each
     round times, for every dialog length 1 to ``max_turns`` and every precision in turn, the
     text encoding alone and one whole incremental turn (text, fusion, head), so that a machine
     whose speed drifts slows every precision alike. Each precision's state is built from its own
@@ -135,8 +138,17 @@ def bench_text_precisions(model, encoders: dict[str, Any], max_turns: int = 12,
     rooms = torch.zeros(1, model.config.room_channels, *model.config.cell_hw, dtype=torch.long)
     limit = model.config.max_turn_tokens
     times: dict[str, dict[str, list[float]]] = {p: {'turn': [], 'text': []} for p in encoders}
+    steps = steps or {}
     with torch.no_grad():
         encoded = model.encode(image, rooms)
+        stepped = model
+        if 'onnxruntime' in steps.values():
+            from dialoc_ros.model.step_onnx import onnx_stepped
+            from dialoc_ros.model.text import text_cache_dir
+
+            stepped = onnx_stepped(model, encoded, next(iter(encoders.values())).dim,
+                                   text_cache_dir())
+        models = {p: stepped if steps.get(p) == 'onnxruntime' else model for p in encoders}
         states = {}
         for precision, encoder in encoders.items():
             chain = [model.initial_state(encoded)]
@@ -146,7 +158,7 @@ def bench_text_precisions(model, encoders: dict[str, Any], max_turns: int = 12,
             states[precision] = chain
             encoder([TURN], limit)                         # warm-up
 
-        def turn(encoder, state) -> None:
+        def turn(encoder, state, model) -> None:
             f, m = encoder([TURN], limit)
             model.heatmap(model.step(encoded, state, f, m))
         for _ in range(rounds):
@@ -154,9 +166,12 @@ def bench_text_precisions(model, encoders: dict[str, Any], max_turns: int = 12,
                 for precision, encoder in encoders.items():
                     times[precision]['text'] += _timed(lambda e=encoder: e([TURN], limit), 1)
                     times[precision]['turn'] += _timed(
-                        lambda e=encoder, s=states[precision][length]: turn(e, s), 1)
+                        lambda e=encoder, s=states[precision][length], m=models[precision]:
+                        turn(e, s, m), 1)
+    step_runtime = 'onnxruntime' if stepped is not model else 'torch'
     return {p: {'incremental': stats_ms(t['turn']), 'text_encoding': stats_ms(t['text']),
-                'timings': len(t['turn']), 'runtime': getattr(encoders[p], 'runtime', 'torch')}
+                'timings': len(t['turn']), 'runtime': getattr(encoders[p], 'runtime', 'torch'),
+                'step_runtime': step_runtime if steps.get(p) == 'onnxruntime' else 'torch'}
             for p, t in times.items()}
 
 
@@ -533,6 +548,7 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
     from dialoc_ros.model import checkpoint as ckpt
     from dialoc_ros.model.factory import build_model
     from dialoc_ros.model.config import preset
+    from dialoc_ros.model.ort_graphs import resolve_runtime
     from dialoc_ros.model.text import TextEncoder
 
     # First, while nothing of this process's runs: a fresh process's first map and turn.
@@ -555,7 +571,12 @@ def bench(checkpoint: str = 'default', data: Path | None = None, node_turns: int
         'first_turn': first}
     figures['bundled']['text_precision'] = DEFAULT_TEXT_PRECISION
     figures['bundled']['text_runtime'] = encoders[DEFAULT_TEXT_PRECISION].runtime
-    figures['text_precisions'] = bench_text_precisions(model, encoders, rounds=2 * repeats)
+    # Each row as a session with that setting runs a turn: the default runtime steps the model
+    # in ONNX Runtime (where it can), the torch one in torch.
+    step = resolve_runtime(DEFAULT_RUNTIME)
+    figures['text_precisions'] = bench_text_precisions(
+        model, encoders, rounds=2 * repeats,
+        steps={p: 'torch' if p == 'int8, torch' else step for p in encoders})
     paper = preset('paper').model
     # BERT-base is not on this machine: MiniLM stands in for the text encoder, with a
     # projection to the paper's width, so the fusion, head and ViT-B/16 are the paper's.
@@ -652,6 +673,7 @@ def format_bench(figures: dict[str, Any]) -> str:
                          f'{parts["state_update"]["median_ms"]} ms')
     for precision, f in figures.get('text_precisions', {}).items():
         runtime = f' in {f["runtime"]}' if 'runtime' in f else ''
+        runtime += f', step in {f["step_runtime"]}' if 'step_runtime' in f else ''
         lines.append(f'incremental turn, {precision} text{runtime} ({f["timings"]} '
                      f'interleaved, every length): median {f["incremental"]["median_ms"]} ms (p95 '
                      f'{f["incremental"]["p95_ms"]}), text encoding median '
