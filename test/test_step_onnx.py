@@ -57,7 +57,7 @@ def test_the_graphs_step_as_the_model_does(bayes, tmp_path):
     g = torch.Generator().manual_seed(2)
     want = got = model.initial_state(v)
     with torch.no_grad():
-        for n in (1, 15, 16, 17, 40, config.model.max_turn_tokens):
+        for n in (1, 15, 47, 48, 49, 60, config.model.max_turn_tokens):
             text = torch.randn(1, n, dim, generator=g)
             mask = torch.ones(1, n, dtype=torch.bool)
             want, evidence = model.step_evidence(v, want, text, mask)
@@ -95,7 +95,7 @@ def test_the_graphs_are_cached(bayes, tmp_path):
     second = onnx_stepped(model, v, config.model.text_dim, tmp_path)
     assert all(g.read_from is None for g in first._graphs.values())
     assert all(g.read_from is not None for g in second._graphs.values())
-    assert sorted(second._graphs) == [16, 32, 64, config.model.max_turn_tokens]
+    assert sorted(second._graphs) == [48, config.model.max_turn_tokens]
 
 
 def test_a_model_the_graphs_do_not_serve_keeps_its_step(bayes, tmp_path, monkeypatch):

@@ -42,13 +42,15 @@ import torch
 
 
 def available() -> bool:
-    """Tell whether ONNX Runtime (and onnx, for the int8 quantiser) can be imported."""
-    try:
-        import onnx  # noqa: F401
-        import onnxruntime  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """
+    Tell whether ONNX Runtime (and onnx, for the int8 quantiser) are installed.
+
+    Found, not imported: onnx (and protobuf) are needed only to build a graph, and a session
+    whose graphs are cached never loads them (about 20 MB of the node's memory).
+    """
+    from importlib.util import find_spec
+
+    return all(find_spec(name) is not None for name in ('onnx', 'onnxruntime'))
 
 
 def resolve_runtime(runtime: str, device: str | torch.device = 'cpu') -> str:
@@ -122,6 +124,9 @@ class Graph:
         self._options.inter_op_num_threads = 1
         self._options.add_session_config_entry('session.intra_op.allow_spinning', '0')
         self._options.log_severity_level = 3
+        # No memory arena: it kept 2 to 3 MB a graph more than a turn's activations need (a
+        # turn's are small), and the session holds several graphs.
+        self._options.enable_cpu_mem_arena = False
         self.read_from: Path | None = None
         self.session = None
         cached = _read(path)

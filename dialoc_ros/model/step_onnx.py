@@ -17,7 +17,7 @@ A Bayes DiaLoc model's turn step (fusion, head, evidence, motion) run by ONNX Ru
 
 The localizer session runs one step per turn on one map: :func:`onnx_stepped` exports the
 model's ``step_evidence`` for a batch of one, with the turn's tokens padded (mask off) to one
-of a few lengths, since the exporter keeps the attention's key count fixed, and returns the
+of two lengths, since the exporter keeps the attention's key count fixed, and returns the
 model with that step in place of its own (everything else is the model's). fp32, the same sums:
 at build the graphs and the model step probe turns and must agree, else the torch step stays.
 A batch of several (the question chooser's) or a
@@ -33,8 +33,9 @@ from dialoc_ros.model import ort_graphs
 import torch
 from torch import nn
 
-# The padded lengths of a turn's tokens, one graph each; the model's limit is the last.
-TOKEN_LENGTHS = (16, 32, 64)
+# The padded lengths of a turn's tokens, one graph each (about 6 MB of memory each); the
+# model's limit is the last. 95 % of the benchmark's turns have 48 tokens or fewer (median 29).
+TOKEN_LENGTHS = (48,)
 # How far the graph's state and belief may be from the torch step's on the probe turn
 # (largest difference over the largest magnitude).
 AGREEMENT = 1e-4
