@@ -139,3 +139,38 @@ def test_the_session_steps_in_onnxruntime_unless_told(tmp_path):
         a, b = (s.add_turn(text) for s in sessions)
         assert np.allclose(a.probabilities, b.probabilities, atol=1e-6)
         assert a.pose_xy == b.pose_xy
+
+
+def test_every_floor_steps_in_the_graphs_alike(tmp_path):
+    """Check a two-floor session on the graphs keeps each turn's evidence as torch's does."""
+    import numpy as np
+
+    from dialoc_ros.localizer.floors import MultiFloorSession
+    from dialoc_ros.localizer.maps import GridMap
+    from dialoc_ros.localizer.session import LocalizerSession
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.factory import build_model
+    from dialoc_ros.model.step_onnx import OnnxStepped
+
+    torch.manual_seed(1)
+    config = _bayes_config()
+    path = tmp_path / 'bayes.pt'
+    checkpoint.save(path, build_model(config.model), config)
+    ground = np.full((80, 120, 3), 255, np.uint8)
+    ground[:, 58:62] = 0
+    first = ground.copy()
+    first[38:42, :] = 0
+    beliefs = []
+    for runtime in ('auto', 'torch'):
+        building = MultiFloorSession(LocalizerSession(str(path), text_precision='fp32',
+                                                      runtime=runtime), ['ground', 'first'])
+        building.set_map('ground', GridMap(rgb=ground, resolution_m=0.1))
+        building.set_map('first', GridMap(rgb=first, resolution_m=0.1))
+        inner = building.sessions['first'].model._model
+        assert isinstance(inner, OnnxStepped) == (runtime == 'auto')
+        beliefs.append([building.add_turn(text) for text in (
+            'Observer: a kitchen', 'Observer: upstairs, by a bed', 'Observer: a window')])
+    for a, b in zip(*beliefs):
+        assert a.floor == b.floor
+        assert all(abs(a.shares[k] - b.shares[k]) < 1e-5 for k in a.shares)
+        assert a.picked.pose_xy == b.picked.pose_xy
