@@ -196,13 +196,13 @@ class TextEncoder(nn.Module):
         if self._lean is not None and wanted == 'onnxruntime' and \
                 (self.precision == 'int8' or runtime == 'onnxruntime'):
             self.runtime = 'onnxruntime'
-        calibration = [self.tokenizer([t], return_tensors='pt')['input_ids']
-                       for t in CALIBRATION_TURNS]
+        calibration = [] if self.precision == 'fp32' else \
+            [self.tokenizer([t], return_tensors='pt')['input_ids'] for t in CALIBRATION_TURNS]
         if self.runtime == 'onnxruntime':
-            own = fingerprint(self.path)
-            self._lean.run_on_onnxruntime(calibration if self.precision == 'int8' else None,
-                                          cache_key=f'{own}_l{self.layers}_sq{SMOOTHING:g}_'
-                                          f'{_calibration_digest()}',
+            key = f'{fingerprint(self.path)}_l{self.layers}'
+            if self.precision == 'int8':        # its factors come from the calibration turns
+                key += f'_sq{SMOOTHING:g}_{_calibration_digest()}'
+            self._lean.run_on_onnxruntime(calibration or None, cache_key=key,
                                           cache_dir=text_cache_dir())
         elif self.precision == 'int8':
             if self._lean is not None:
@@ -441,11 +441,13 @@ class _LeanBert:
         """
         Run the layers in ONNX Runtime from now on, int8 with ``calibration`` or fp32 without.
 
-        The torch copies of the layers' weights are freed; the word embeddings stay here.
+        The smoothing factors are read from ``calibration`` only if the graph is built (not
+        when the cache holds it). The torch copies of the layers' weights are freed; the word
+        embeddings stay here.
         """
         from dialoc_ros.model.text_onnx import OnnxLayers
 
-        factors = None if calibration is None else self.smoothing(calibration)
+        factors = None if calibration is None else (lambda: self.smoothing(calibration))
         self.onnx = OnnxLayers(self.layers, self.norms, self.heads, self.dim, self.eps,
                                factors, cache_key=cache_key, cache_dir=cache_dir)
         self.layers = [(None, None, None, None) for _ in self.layers]

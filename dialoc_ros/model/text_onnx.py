@@ -32,7 +32,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 import tempfile
-from typing import Sequence
+from typing import Callable, Sequence
 
 from dialoc_ros.model import ort_graphs
 import torch
@@ -108,22 +108,24 @@ class OnnxLayers:
     """
     A lean pass's layers in an ONNX Runtime session: call with x [N, D], get [N, D].
 
-    ``smoothing`` (per layer, the query/key/value and intermediate inputs' SmoothQuant
-    factors) makes the graph int8; None keeps it fp32. ``cache_key`` names what the weights
-    are (the encoder's fingerprint and layers); with ``cache_dir`` the graph is read from and
-    written to that folder (:attr:`read_from` says when it was read).
+    ``smoothing`` (a call that gives, per layer, the query/key/value and intermediate inputs'
+    SmoothQuant factors; made only if the graph is built) makes the graph int8; None keeps it
+    fp32. ``cache_key`` names what the weights are (the encoder's fingerprint and layers);
+    with ``cache_dir`` the graph is read from and written to that folder (:attr:`read_from`
+    says when it was read).
     """
 
     def __init__(self, layers: Sequence[tuple], norms: Sequence[tuple], heads: int, dim: int,
-                 eps: float, smoothing: Sequence[tuple] | None = None, cache_key: str = '',
-                 cache_dir: Path | None = None):
+                 eps: float, smoothing: Callable[[], Sequence[tuple]] | None = None,
+                 cache_key: str = '', cache_dir: Path | None = None):
         self.precision = 'fp32' if smoothing is None else 'int8'
 
         def build() -> bytes:
-            graph = ort_graphs.export(_Layers(layers, norms, heads, dim, eps, smoothing),
+            factors = None if smoothing is None else smoothing()
+            graph = ort_graphs.export(_Layers(layers, norms, heads, dim, eps, factors),
                                       [torch.zeros(5, dim)], ['x'], ['h'],
                                       {'x': {0: 'tokens'}, 'h': {0: 'tokens'}})
-            return graph if smoothing is None else \
+            return graph if factors is None else \
                 _quantise(graph, tuple(layers[0][3][0].shape))
         key = f'text_{cache_key}_{self.precision}' if cache_key else ''
         self.graph = ort_graphs.Graph(build, ort_graphs.cache_path(cache_dir, key, __file__))
