@@ -143,13 +143,13 @@ class LocalizerSession:
                                               runtime)
         self.text = text_encoder
         self.runtime = resolve_runtime(runtime, self.device)
-        if self.runtime == 'onnxruntime':
-            # The model's step in ONNX Runtime graphs, shaped by a blank map's encoding (every
-            # map's has the model's input size); dialoc_ros.model.step_onnx.
-            from dialoc_ros.model.step_onnx import onnx_stepped
+        from dialoc_ros.model import step_onnx
 
-            self.model = onnx_stepped(self.model, self._blank_encoding(), self.text.dim,
-                                      text_cache_dir())
+        if self.runtime == 'onnxruntime' and step_onnx.serves(self.model):
+            # The model's step in ONNX Runtime graphs, shaped by a blank map's encoding (every
+            # map's has the model's input size).
+            self.model = step_onnx.onnx_stepped(self.model, self._blank_encoding(),
+                                                self.text.dim, text_cache_dir())
         self.top_k = top_k
         self.waypoint_spacing_m = waypoint_spacing_m
         self.separation_m = separation_m

@@ -102,6 +102,13 @@ class OnnxStepped:
         return (s, belief), evidence
 
 
+def serves(model) -> bool:
+    """Tell whether :func:`onnx_stepped` can step ``model``: a turn-by-turn Bayes model."""
+    config = model.config
+    return config.accumulate == 'bayes' and config.mode != 'single' and \
+        hasattr(model, 'step_evidence')
+
+
 def onnx_stepped(model, v: torch.Tensor, text_dim: int, cache_dir: Path | None = None):
     """
     Return ``model`` with its step in ONNX Runtime, or ``model`` itself where it cannot be.
@@ -112,8 +119,7 @@ def onnx_stepped(model, v: torch.Tensor, text_dim: int, cache_dir: Path | None =
     holds them.
     """
     config = model.config
-    if config.accumulate != 'bayes' or config.mode == 'single' or v.device.type != 'cpu' or \
-            not hasattr(model, 'step_evidence'):
+    if not serves(model) or v.device.type != 'cpu':
         return model
     lengths = sorted({k for k in TOKEN_LENGTHS if k < config.max_turn_tokens} |
                      {config.max_turn_tokens})
