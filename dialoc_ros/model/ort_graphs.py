@@ -37,7 +37,6 @@ from typing import Callable, Sequence
 import warnings
 
 from dialoc_ros.localizer import RUNTIMES
-import numpy as np
 import torch
 
 
@@ -108,7 +107,7 @@ def cache_path(cache_dir: Path | None, key: str, source: str) -> Path | None:
 
 class Graph:
     """
-    One exported graph in an ONNX Runtime session: ``run(feeds)`` gives its outputs.
+    One exported graph in an ONNX Runtime session: ``run(name=tensor, ...)`` gives its outputs.
 
     ``build`` makes the graph's bytes when ``path`` (from :func:`cache_path`) holds none, or
     holds a file ONNX Runtime cannot load; the new graph is then written there (whole or not at
@@ -146,9 +145,11 @@ class Graph:
 
         return ort.InferenceSession(graph, self._options, providers=['CPUExecutionProvider'])
 
-    def run(self, feeds: dict[str, np.ndarray]) -> list[np.ndarray]:
-        """Run the graph on ``feeds`` (input name: array)."""
-        return self.session.run(None, feeds)
+    def run(self, **inputs: torch.Tensor) -> list[torch.Tensor]:
+        """Run the graph on its inputs by name (CPU tensors, float ones as fp32)."""
+        feeds = {name: (t.detach().float() if t.is_floating_point() else t.detach())
+                 .contiguous().numpy() for name, t in inputs.items()}
+        return [torch.from_numpy(out) for out in self.session.run(None, feeds)]
 
 
 def _read(path: Path | None) -> bytes | None:

@@ -20,8 +20,8 @@ model's ``step_evidence`` for a batch of one, with the turn's tokens padded (mas
 of two lengths, since the exporter keeps the attention's key count fixed, and returns the
 model with that step in place of its own (everything else is the model's). fp32, the same sums:
 at build the graphs and the model step probe turns and must agree, else the torch step stays.
-A batch of several (the question chooser's) or a
-turn longer than the longest length runs in torch.
+A batch of several (the question chooser's) or a turn longer than the longest length runs in
+torch.
 """
 
 from __future__ import annotations
@@ -93,12 +93,8 @@ class OnnxStepped:
         mask = text_mask.new_zeros(1, length)
         mask[:, :n] = text_mask
         s, belief = state
-        out = self._graphs[length].run({
-            'v': v.detach().float().contiguous().numpy(),
-            's': s.detach().float().contiguous().numpy(),
-            'belief': belief.detach().float().contiguous().numpy(),
-            'text': padded.detach().float().numpy(), 'mask': mask.numpy()})
-        s, belief, evidence = (torch.from_numpy(x) for x in out)
+        s, belief, evidence = self._graphs[length].run(v=v, s=s, belief=belief, text=padded,
+                                                       mask=mask)
         return (s, belief), evidence
 
 

@@ -132,5 +132,4 @@ class OnnxLayers:
         self.read_from = self.graph.read_from
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
-        out = self.graph.run({'x': x.detach().float().contiguous().numpy()})[0]
-        return torch.from_numpy(out)
+        return self.graph.run(x=x)[0]
