@@ -91,13 +91,15 @@ def export(module: torch.nn.Module, example: Sequence[torch.Tensor], inputs: Seq
     return buffer.getvalue()
 
 
-def cache_path(cache_dir: Path | None, key: str, source: str) -> Path | None:
-    """Name the cached graph for ``key`` made by the module in file ``source``; None: none."""
+def cache_path(cache_dir: Path | None, key: str, *sources: str) -> Path | None:
+    """Name the cached graph for ``key`` made by the code in files ``sources``; None: none."""
     if cache_dir is None or not key:
         return None
     import onnxruntime
 
-    own = hashlib.sha256(Path(source).read_bytes() + Path(__file__).read_bytes())
+    own = hashlib.sha256(Path(__file__).read_bytes())
+    for source in sorted(set(sources)):
+        own.update(Path(source).read_bytes())
     own = own.hexdigest()[:12]
     text = f'{key}|torch{torch.__version__}|ort{onnxruntime.__version__}|{own}'
     stem = ''.join(c if c.isalnum() or c in '._-' else '_' for c in key)[:60]

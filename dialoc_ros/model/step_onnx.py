@@ -27,6 +27,7 @@ torch.
 from __future__ import annotations
 
 import hashlib
+import inspect
 from pathlib import Path
 
 from dialoc_ros.model import ort_graphs
@@ -125,6 +126,9 @@ def onnx_stepped(model, v: torch.Tensor, text_dim: int, cache_dir: Path | None =
     s = state[0] + 0.1 * torch.randn(state[0].shape, generator=generator)
     belief = torch.randn(state[1].shape, generator=generator)
     key = _weights_key(model)
+    # The model's code is part of the graphs' name too: every file its modules come from.
+    sources = {inspect.getfile(type(m)) for m in model.modules()
+               if type(m).__module__.startswith('dialoc_ros.')}
     graphs = {}
     step = _Step(model).eval()
     for length in lengths:
@@ -138,7 +142,7 @@ def onnx_stepped(model, v: torch.Tensor, text_dim: int, cache_dir: Path | None =
                                      ['s_next', 'belief_next', 'evidence'])
         try:
             graphs[length] = ort_graphs.Graph(build, ort_graphs.cache_path(
-                cache_dir, f'step_{key}_n{length}', __file__))
+                cache_dir, f'step_{key}_n{length}', __file__, *sources))
         except Exception:                    # noqa: B902 not exportable: the model's own step
             return model
     stepped = OnnxStepped(model, graphs)

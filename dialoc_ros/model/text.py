@@ -447,9 +447,12 @@ class _LeanBert:
         """
         from dialoc_ros.model.text_onnx import OnnxLayers
 
-        factors = None if calibration is None else (lambda: self.smoothing(calibration))
-        self.onnx = OnnxLayers(self.layers, self.norms, self.heads, self.dim, self.eps,
-                               factors, cache_key=cache_key, cache_dir=cache_dir)
+        def module() -> nn.Module:
+            factors = None if calibration is None else self.smoothing(calibration)
+            return _LeanLayers(self.layers, self.norms, self.dim, self.heads, self.eps, factors)
+        self.onnx = OnnxLayers(module, self.dim, tuple(self.layers[0][3][0].shape),
+                               int8=calibration is not None, cache_key=cache_key,
+                               cache_dir=cache_dir, source=__file__)
         self.layers = [(None, None, None, None) for _ in self.layers]
         self.norms = [(None, None) for _ in self.norms]
 
@@ -489,21 +492,80 @@ class _LeanBert:
         if self.onnx is not None:
             return self.onnx(x).unsqueeze(0)
         int8 = self.int8 or [None] * len(self.layers)
-        for i, ((qkv, attn_out, inter, out), (norm1, norm2), q8) in enumerate(zip(
-                self.layers, self.norms, int8)):
-            if peaks is not None:
-                peaks[i][0] = torch.maximum(peaks[i][0], x.abs().amax(0))
-            y = torch.addmm(qkv[1], x, qkv[0]) if q8 is None else q8[2](x * q8[0])
-            q, k, v = y.view(n, 3, self.heads, d // self.heads).permute(1, 2, 0, 3)
-            a = F.scaled_dot_product_attention(q, k, v).transpose(0, 1).reshape(n, d)
-            a = torch.addmm(attn_out[1], a, attn_out[0]) if q8 is None else q8[3](a)
-            x = F.layer_norm(a + x, (d,), norm1[0], norm1[1], self.eps)
-            if peaks is not None:
-                peaks[i][1] = torch.maximum(peaks[i][1], x.abs().amax(0))
-            y = torch.addmm(inter[1], x, inter[0]) if q8 is None else q8[4](x * q8[1])
-            h = torch.addmm(out[1], F.gelu(y), out[0])
-            x = F.layer_norm(h + x, (d,), norm2[0], norm2[1], self.eps)
+        for i, (projections, norms, q8) in enumerate(zip(self.layers, self.norms, int8)):
+            def linear(j: int, slot: int | None = None, i=i, projections=projections, q8=q8
+                       ) -> Callable[[torch.Tensor], torch.Tensor]:
+                def run(t: torch.Tensor) -> torch.Tensor:
+                    if peaks is not None and slot is not None:     # this projection's input
+                        peaks[i][slot] = torch.maximum(peaks[i][slot], t.abs().amax(0))
+                    if q8 is not None and j < 3:    # int8, the smoothed ones' input scaled
+                        return q8[2 + j](t if j == 1 else t * q8[j // 2])
+                    w, b = projections[j]           # fp32 (the second feed-forward one always)
+                    return torch.addmm(b, t, w)
+                return run
+            x = bert_layer(x, d, self.heads, self.eps, norms, linear(0, 0), linear(1),
+                           linear(2, 1), linear(3))
         return x.unsqueeze(0)
+
+
+def bert_layer(x: torch.Tensor, dim: int, heads: int, eps: float, norms: tuple,
+               qkv: Callable, attn_out: Callable, inter: Callable, out: Callable
+               ) -> torch.Tensor:
+    """
+    Run one post-norm BERT layer on x [N, dim] (exact GELU); its four projections are calls.
+
+    The lean pass (fp32 or torch int8) and the module exported for ONNX Runtime share it; the
+    token count is read from no shape, so that the exported graph keeps it free.
+    """
+    import torch.nn.functional as F
+
+    d = dim
+    y = qkv(x).view(-1, 3, heads, d // heads).permute(1, 2, 0, 3)
+    a = F.scaled_dot_product_attention(y[0], y[1], y[2]).transpose(0, 1).reshape(-1, d)
+    x = F.layer_norm(attn_out(a) + x, (d,), norms[0][0], norms[0][1], eps)
+    h = out(F.gelu(inter(x)))
+    return F.layer_norm(h + x, (d,), norms[1][0], norms[1][1], eps)
+
+
+class _LeanLayers(nn.Module):
+    """
+    A lean pass's layers as a module to export: x [N, D] after the embeddings' norm.
+
+    The weights are buffers (the exporter makes them the graph's constants, which the int8
+    quantiser needs); ``smoothing`` (per layer, SmoothQuant's factors of the query/key/value
+    and intermediate inputs) moves each input's scale into its weight, as the torch int8 pass.
+    """
+
+    def __init__(self, layers: Sequence[tuple], norms: Sequence[tuple], dim: int, heads: int,
+                 eps: float, smoothing: Sequence[tuple] | None):
+        super().__init__()
+        self.dim, self.heads, self.eps, self.count = dim, heads, eps, len(layers)
+        self.smoothed = smoothing is not None
+        for i, (projections, (norm1, norm2)) in enumerate(zip(layers, norms)):
+            projections = list(projections)
+            if smoothing is not None:
+                for j, factor in ((0, smoothing[i][0]), (2, smoothing[i][1])):
+                    w, b = projections[j]
+                    projections[j] = (w * factor[:, None], b)
+                    self.register_buffer(f'inv{j}_{i}', 1.0 / factor)
+            for j, (w, b) in enumerate(projections):
+                self.register_buffer(f'w{j}_{i}', w.detach().clone().contiguous())
+                self.register_buffer(f'b{j}_{i}', b.detach().clone().contiguous())
+            for j, (weight, bias) in enumerate((norm1, norm2)):
+                self.register_buffer(f'ln{j}_w{i}', weight.detach().clone())
+                self.register_buffer(f'ln{j}_b{i}', bias.detach().clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for i in range(self.count):
+            def linear(j: int, i=i) -> Callable[[torch.Tensor], torch.Tensor]:
+                w, b = getattr(self, f'w{j}_{i}'), getattr(self, f'b{j}_{i}')
+                inv = getattr(self, f'inv{j}_{i}') if self.smoothed and j in (0, 2) else None
+                return lambda t: torch.matmul(t if inv is None else t * inv, w) + b
+            norms = tuple((getattr(self, f'ln{j}_w{i}'), getattr(self, f'ln{j}_b{i}'))
+                          for j in (0, 1))
+            x = bert_layer(x, self.dim, self.heads, self.eps, norms,
+                           *(linear(j) for j in range(4)))
+        return x
 
 
 class _Batch(dict):
