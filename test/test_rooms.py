@@ -251,6 +251,23 @@ def test_label_counts_by_blocks_of_rows_are_bincounts():
         assert np.array_equal(_counts(labels, 11), np.bincount(labels.ravel(), minlength=12))
 
 
+def test_neighbour_labels_at_some_pixels_are_the_full_dilations_there():
+    """Check the doorways' neighbour labels equal 3 x 3 grey dilations, at the edges too."""
+    from dialoc_ros.data.rooms import _neighbour_labels
+    from scipy import ndimage
+
+    rng = np.random.default_rng(1)
+    for shape in ((40, 31), (1, 9), (7, 1), (300, 200)):
+        label = rng.integers(0, 6, shape).astype(np.int32)
+        rows, cols = np.nonzero(rng.random(shape) < 0.3)
+        rows, cols = np.r_[rows, 0, shape[0] - 1], np.r_[cols, shape[1] - 1, 0]   # corners
+        grown, lowest = _neighbour_labels(label, rows, cols, 6)
+        assert np.array_equal(grown, ndimage.grey_dilation(label, size=(3, 3))[rows, cols])
+        shrunk = -ndimage.grey_dilation(-np.where(label > 0, label, 6), size=(3, 3))
+        assert np.array_equal(lowest, shrunk[rows, cols])
+        assert grown.dtype == lowest.dtype == np.int32
+
+
 def test_a_maps_rooms_are_read_a_few_at_a_time_each_as_if_alone():
     """Check the readers see batches of READ_BATCH crops, and a room's logits ignore the rest."""
     from dialoc_ros.model import room_reader

@@ -136,6 +136,26 @@ def _counts(labels: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def _neighbour_labels(label: np.ndarray, rows: np.ndarray, cols: np.ndarray, outside: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the largest and smallest label in each pixel's 3 x 3 neighbourhood (0 as ``outside``).
+
+    For the pixels (``rows``, ``cols``) only: what a 3 x 3 grey dilation of ``label`` (and of
+    its negation) gives there, past the map's edge reading the edge pixel as the dilation's
+    reflection does, without the two full-size arrays.
+    """
+    grown = np.zeros(len(rows), label.dtype)
+    lowest = np.full(len(rows), outside, label.dtype)
+    for dr in (-1, 0, 1):
+        r = np.clip(rows + dr, 0, label.shape[0] - 1)
+        for dc in (-1, 0, 1):
+            near = label[r, np.clip(cols + dc, 0, label.shape[1] - 1)]
+            np.maximum(grown, near, out=grown)
+            np.minimum(lowest, np.where(near > 0, near, outside), out=lowest)
+    return grown, lowest
+
+
 def _opened(mask: np.ndarray, size: int) -> np.ndarray:
     """
     Open ``mask`` by a ``size`` x ``size`` square: ``ndimage.binary_opening``'s result, faster.
@@ -198,6 +218,7 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
         # it stands against), which bounds the free space but does not split rooms.
         obstacles = _opened(occupied, square)
         walls = occupied & ~obstacles
+        del occupied
         window = np.zeros(grey.shape, bool)
     else:
         white = _colour(rgb, (255, 255, 255))
@@ -205,6 +226,7 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
         edge = np.unique(np.concatenate([regions[0], regions[-1], regions[:, 0],
                                          regions[:, -1]]))
         outside = np.isin(regions, edge[edge > 0])
+        del white, regions          # a full-size label image, not needed past here
         window = _colour(rgb, WINDOW_RGB)
         walls = _colour(rgb, WALL_RGB) | window
         obstacles = np.zeros(walls.shape, bool)
@@ -236,15 +258,11 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
     # join two rooms (a gap between furniture and a wall touches one).
     gaps, g = ndimage.label(closed & ~barrier & ~obstacles)
     gap_sizes = _counts(gaps, g)
-    at = gaps > 0
-    # Each gap pixel's largest and smallest neighbouring label (outside counting as above every
-    # room), kept only where the gaps are: a large map holds few full-size arrays at once.
-    grown = ndimage.grey_dilation(label, size=(3, 3))[at]
-    shrunk = np.where(label > 0, label, n + 1)
-    shrunk = ndimage.grey_dilation(np.negative(shrunk, out=shrunk), size=(3, 3))[at]
+    rows, cols = np.nonzero(gaps)
+    grown, lowest = _neighbour_labels(label, rows, cols, n + 1)
     doors = np.zeros(n + 1, np.int64)
     sides: dict[int, set[int]] = {}
-    for gap, hi, lo in zip(gaps[at], grown, -shrunk):
+    for gap, hi, lo in zip(gaps[rows, cols], grown, lowest):
         if gap_sizes[gap] >= MIN_DOOR_M2 * area:
             sides.setdefault(int(gap), set()).update(x for x in (int(hi), int(lo))
                                                      if 0 < x <= n)
