@@ -50,6 +50,43 @@ def test_the_map_is_encoded_once(session, monkeypatch):
     assert calls == [1] and session.turns == 0
 
 
+def test_a_new_map_releases_the_old_ones_arrays_before_its_own_are_made(session,
+                                                                        monkeypatch):
+    """Check no old map is held while a new one is resized, parsed and encoded."""
+    import gc
+    import weakref
+
+    from dialoc_ros.localizer import session as module
+
+    session.add_turn('Observer: a bed by the window')
+    old = weakref.ref(session.map)
+    held = []
+
+    def resize(rgb, size):
+        gc.collect()
+        held.append(old() is not None)
+        return resize_map(rgb, size)
+    monkeypatch.setattr(module, 'resize_map', resize)
+    session.set_map(_grid())
+    assert held == [False] and session.map is not None
+
+
+def test_a_map_is_resized_as_one_image(session):
+    """Check the channel-by-channel resize equals one area (or bilinear) resize of the image."""
+    import torch.nn.functional as F
+
+    rng = np.random.default_rng(2)
+    for shape, size in (((1504, 1536, 3), (224, 224)), ((61, 97, 3), (288, 288)),
+                        ((400, 600, 3), (160, 240))):
+        rgb = rng.integers(0, 256, shape, dtype=np.uint8)
+        whole = torch.from_numpy(rgb).permute(2, 0, 1)[None].float()
+        mode = 'area' if shape[1] >= size[1] else 'bilinear'
+        whole = F.interpolate(whole, size=size, mode=mode)[0].round().clamp(0, 255)
+        assert torch.equal(resize_map(rgb, size), whole.to(torch.uint8))
+        assert torch.equal(resize_map(rgb[::3, ::2], size)[0],
+                           resize_map(np.ascontiguousarray(rgb[::3, ::2]), size)[0])
+
+
 def test_the_first_map_warms_the_model_once_and_forgets_it(tiny_checkpoint, monkeypatch):
     """Check one warm-up turn on the first map only, the waypoints' table built, no turn kept."""
     calls = []

@@ -212,9 +212,14 @@ class LocalizerSession:
     def set_map(self, grid: GridMap) -> None:
         """Use ``grid``: encode it once, derive grid waypoints, and start a new dialog."""
         started = time.perf_counter()
+        # The old map's arrays go first: on a large map they are tens of MB beside the new
+        # one's parse at its peak.
+        self.map, self.room_parse, self._encoded, self._state = None, None, None, None
+        self._decoder, self._free_cells, self._cell_xy = None, None, np.zeros((0, 2))
+        self._cells_hw = (0, 0)
         size = self.model.input_hw
         image = resize_map(grid.rgb, size)[None].to(self.device)
-        rooms, self.room_parse = None, None
+        rooms = None
         if self.config.model.room_facts:     # read from the map at its own resolution
             self.room_parse = parse_rooms(grid.rgb, 1.0 / grid.resolution_m, grid.source)
             rooms = model_room_input(self.model, grid.rgb, 1.0 / grid.resolution_m, grid.source,
