@@ -52,6 +52,45 @@ def test_forward_shapes_and_turn_by_turn_equivalence(arch, mode, accumulate):
             assert torch.allclose(model.heatmap(state), out[:, t], atol=1e-5)
 
 
+def test_cross_attention_masks_padding_as_key_padding_mask_does():
+    """Check the fusion's padding mask gives key_padding_mask's outputs and gradients."""
+    from dialoc_ros.model.dialoc import FusionBlock
+
+    torch.manual_seed(0)
+    block = FusionBlock(32, 4, 2.0, 0.0)
+    for batch in (1, 5):
+        state, text = torch.randn(batch, 12, 32), torch.randn(batch, 9, 32)
+        mask = torch.arange(9)[None] < torch.randint(1, 10, (batch, 1))
+        x = block.norm_cross(state)
+        ours = block.cross_attn(x, text, text, attn_mask=block.padding_mask(x, mask),
+                                need_weights=False)[0]
+        theirs = block.cross_attn(x, text, text, key_padding_mask=~mask, need_weights=False)[0]
+        assert torch.equal(ours, theirs)
+        grads = [torch.autograd.grad(out.sum(), block.cross_attn.in_proj_weight,
+                                     retain_graph=True)[0] for out in (ours, theirs)]
+        assert torch.equal(*grads)
+
+
+def test_a_turn_does_not_load_symbolic_shapes():
+    """Check a model's turn leaves sympy unimported (torch's shape checks load it, 30 MB)."""
+    import subprocess
+    import sys
+
+    code = ('import sys, torch\n'
+            'from dialoc_ros.model.config import preset\n'
+            'from dialoc_ros.model.factory import build_model\n'
+            'model = build_model(preset("test").model).eval()\n'
+            'with torch.no_grad():\n'
+            '    v = model.encode(torch.zeros(2, 3, *model.input_hw))\n'
+            '    mask = torch.arange(7)[None] < torch.tensor([[7], [3]])\n'
+            '    model.step(v, model.initial_state(v), torch.randn(2, 7, 384), mask)\n'
+            'print("sympy" in sys.modules)\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-1] == 'False'
+
+
 def test_dialoc_state_updates_follow_the_paper():
     """Check S_0 = 1 and Phi(V * S) for DiaLoc-e, S_0 = V and Phi(S) for DiaLoc-i."""
     e = build_model(replace(TEST.model, mode='e')).eval()

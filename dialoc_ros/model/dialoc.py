@@ -250,9 +250,22 @@ class FusionBlock(nn.Module):
         x = self.norm_self(state)
         state = state + self.self_attn(x, x, x, need_weights=False)[0]
         x = self.norm_cross(state)
-        state = state + self.cross_attn(x, text, text, key_padding_mask=~text_mask,
+        state = state + self.cross_attn(x, text, text, attn_mask=self.padding_mask(x, text_mask),
                                         need_weights=False)[0]
         return state + self.ff(self.norm_ff(state))
+
+    def padding_mask(self, x: torch.Tensor, text_mask: torch.Tensor) -> torch.Tensor:
+        """
+        Return the cross-attention's additive mask [B * heads, M, N]: -inf on padded tokens.
+
+        The same sums as ``key_padding_mask=~text_mask`` (outputs and gradients bit-identical),
+        but torch checks a key_padding_mask's shape with its symbolic-shape machinery, whose
+        first use imports sympy: 30 MB more in every process that runs a turn.
+        """
+        heads, m, n = self.cross_attn.num_heads, x.shape[1], text_mask.shape[1]
+        blocked = torch.zeros(text_mask.shape, dtype=x.dtype, device=x.device)
+        blocked = blocked.masked_fill(~text_mask, float('-inf'))
+        return blocked[:, None, None, :].expand(-1, heads, m, -1).reshape(-1, m, n)
 
     def make_identity(self) -> None:
         """Zero the three residual branches' last layers, so the block passes its state on."""
