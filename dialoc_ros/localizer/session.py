@@ -237,10 +237,9 @@ class LocalizerSession:
         """
         Run one turn on the map and forget it, once per session.
 
-        The first pass through the model pays costs no later turn does (torch loads its shape
-        checks, sympy, on the first attention call, about half a second; the kernels' set-up):
-        here they fall on the first map, after its parse and encoding (loaded earlier, they
-        would raise the peak memory by 20 MB), not on the caller's first answer.
+        The first pass through the model pays costs no later turn does (the kernels' and the
+        runtimes' set-up): here they fall on the first map, after its parse and encoding, not
+        on the caller's first answer.
         """
         self.add_turn(WARM_UP_TURN)
         self.reset()
