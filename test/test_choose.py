@@ -60,6 +60,22 @@ def test_answer_model_is_a_distribution_over_answers(chooser):
         assert np.allclose(r[s:t].sum(0), 1.0) and (r[s:t] > 0).all()
 
 
+def test_the_bank_read_in_slices_is_the_bank_read_at_once(chooser):
+    """Check preparing() slice by slice gives prepare()'s answer model, ready only at the end."""
+    sliced = QuestionChooser(chooser.session, chooser.questions, answers='evidence',
+                             batch_size=3)
+    slices = sliced.preparing()
+    count = 0
+    for _ in slices:
+        assert not sliced.ready
+        count += 1
+    texts = len(sliced._texts()[0])
+    assert sliced.ready and count >= -(-texts // 3)          # one slice per batch at least
+    assert np.allclose(sliced.answer_model, chooser.answer_model, atol=1e-6)
+    assert np.allclose(sliced.evidence_maps, chooser.evidence_maps, atol=1e-6)
+    assert sliced.prepare_s > 0
+
+
 def test_evidence_is_the_turn_read_alone_from_the_start(chooser):
     """Check the batched precompute equals the session's belief after that one turn."""
     session = chooser.session

@@ -297,12 +297,17 @@ def test_suggested_question_on_the_picked_floor(building):
     asked = []
     b.probe.create_subscription(String, '/dialoc_localizer/suggested_question', asked.append,
                                 reliable(latched=True))
-    b.publish_maps()
     assert b.wait(lambda: b.node.pub_question.get_subscription_count() > 0)
+    b.publish_maps()
     b.say(UP)
     assert b.wait(lambda: len(asked) == 1, 60.0)
     picked = b.node.floors.last.floor
     assert b.node.chooser.session is b.node.floors[picked]
+    # Every floor's bank is read in the node's idle time, the picked floor's first.
+    assert b.wait(lambda: all(b.node._prepared(n) is not None for n in b.node.floors.names),
+                  60.0)
+    assert {b.node._prepared(n).session for n in b.node.floors.names} == \
+        {b.node.floors[n] for n in b.node.floors.names}
 
 
 def test_a_params_file_gives_the_floors(tiny_checkpoint, tmp_path):

@@ -15,6 +15,8 @@
 """The suggested question in the node (topic, diagnostics) and in ``dialoc localize``."""
 
 import io
+import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from dialoc_ros.data.way import WayDataset
@@ -65,6 +67,55 @@ def test_a_suggested_question_after_every_turn(tiny_checkpoint):
         values = next(v for v in latest() if 'suggested_question_gain' in v)
         assert float(values['suggested_question_gain']) >= 0.0
         assert values['suggested_question_criterion'] == 'acc5'
+    finally:
+        graph.close()
+
+
+def test_the_bank_is_read_between_turns_and_before_the_first(tiny_checkpoint):
+    """Check a new map's bank is read in idle time, turns answered while it is being read."""
+    graph = Graph(tiny_checkpoint)
+    try:
+        questions = _listen(graph, '/dialoc_localizer/suggested_question', String)
+        assert graph.wait(lambda: graph.node.pub_question.get_subscription_count() > 0)
+        graph.map_pub.publish(occupancy_grid(400, 200, 0.1))
+        # Read before any turn, unasked:
+        assert graph.wait(lambda: graph.node._prepared('') is not None, 60.0)
+        assert questions == []
+        # Another map, whose reading goes on (slices of 10 ms) until the test lets it end.
+        real, gate, slices = graph.node.chooser.preparing, threading.Event(), []
+
+        def held():
+            while not gate.is_set():
+                slices.append(1)
+                time.sleep(0.01)
+                yield
+            yield from real()
+        graph.node.chooser.preparing = held
+        graph.map_pub.publish(occupancy_grid(300, 200, 0.1))
+        assert graph.wait(lambda: len(slices) > 0)
+        graph.say('Observer: a kitchen')             # answered while the bank is read
+        graph.say('Observer: a red sofa')
+        assert graph.node._prepared('') is None and questions == []
+        before = len(slices)
+        gate.set()
+        assert graph.wait(lambda: len(questions) == 1, 60.0)   # for the latest belief
+        assert len(slices) >= before and graph.node._waiting is None
+        assert graph.node._prepared('') is not None
+        graph.say('Observer: a bed')
+        assert graph.wait(lambda: len(questions) == 2)    # no reading again for this map
+    finally:
+        graph.close()
+
+
+def test_the_bank_is_read_once_the_wait_for_waypoints_is_over(tiny_checkpoint):
+    """Check a map whose waypoints never come has its bank read when the wait ends, unasked."""
+    graph = Graph(tiny_checkpoint, waypoints_wait_s=0.5)      # the probe offers waypoints
+    try:
+        _listen(graph, '/dialoc_localizer/suggested_question', String)
+        assert graph.wait(lambda: graph.node.pub_question.get_subscription_count() > 0)
+        graph.map_pub.publish(occupancy_grid(400, 200, 0.1))
+        assert graph.wait(lambda: graph.node._prepared('') is not None, 60.0)
+        assert graph.node._hold_until is None and graph.node.session.turns == 0
     finally:
         graph.close()
 

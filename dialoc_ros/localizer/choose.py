@@ -71,7 +71,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import functools
 import time
-from typing import Mapping, Sequence
+from typing import Iterator, Mapping, Sequence
 
 from dialoc_ros.data.rooms import parse_rooms, Rooms, spots
 from dialoc_ros.data.synth.observer import (
@@ -316,26 +316,41 @@ class QuestionChooser:
 
     def _features(self, texts: list[str]) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Return the text features of each text, encoded once per process (frozen encoder)."""
+        for _ in self._encoding(texts):
+            pass
+        key = (id(self.session.text), self.session.config.model.max_turn_tokens)
+        return [_FEATURES[(*key, t)] for t in texts]
+
+    def _encoding(self, texts: list[str]) -> Iterator[None]:
+        """Encode the texts not encoded yet, yielding after each batch."""
         limit = self.session.config.model.max_turn_tokens
         key = (id(self.session.text), limit)
         todo = [t for t in dict.fromkeys(texts) if (*key, t) not in _FEATURES]
         for i in range(0, len(todo), self.batch_size):
             chunk = todo[i:i + self.batch_size]
-            features, mask = self.session.text(chunk, limit)
+            with torch.no_grad():
+                features, mask = self.session.text(chunk, limit)
             for text, f, m in zip(chunk, features, mask):
                 _FEATURES[(*key, text)] = (f[m].cpu(), m[m].cpu())
-        return [_FEATURES[(*key, t)] for t in texts]
+            yield
 
-    @torch.no_grad()
     def evidence(self, texts: list[str], state=None) -> np.ndarray:
         """
         Each text read alone as one step, as belief per waypoint [texts, N].
 
         From ``state`` (the model's, batch 1), or from the initial state for None.
         """
+        rows: list[torch.Tensor] = []
+        for _ in self._evidence_rows(texts, rows, state):
+            pass
+        return self.node_belief(torch.cat(rows))
+
+    def _evidence_rows(self, texts: list[str], rows: list[torch.Tensor], state=None
+                       ) -> Iterator[None]:
+        """Append each batch of texts' heatmap probabilities to ``rows``, yielding after each."""
         model, encoded = self.session.model, self.session.encoded
-        state0 = model.initial_state(encoded) if state is None else state
-        rows = []
+        with torch.no_grad():
+            state0 = model.initial_state(encoded) if state is None else state
         items = self._features(texts)
         for i in range(0, len(items), self.batch_size):
             chunk = items[i:i + self.batch_size]
@@ -348,10 +363,11 @@ class QuestionChooser:
             b = len(chunk)
             expand = (lambda s: s.expand(b, *s.shape[1:])) if torch.is_tensor(state0) else \
                 (lambda s: type(s)(x.expand(b, *x.shape[1:]) for x in s))
-            state = model.step(encoded.expand(b, -1, -1), expand(state0), feats, mask)
-            logits = model.heatmap(state).float()
-            rows.append(torch.softmax(logits.flatten(1), 1).view_as(logits))
-        return self.node_belief(torch.cat(rows))
+            with torch.no_grad():
+                stepped = model.step(encoded.expand(b, -1, -1), expand(state0), feats, mask)
+                logits = model.heatmap(stepped).float()
+                rows.append(torch.softmax(logits.flatten(1), 1).view_as(logits))
+            yield
 
     def _texts(self) -> tuple[list[str], list[int]]:
         texts, starts = [], []
@@ -397,11 +413,34 @@ class QuestionChooser:
 
     def prepare(self) -> None:
         """Compute the answer model for the session's current map and waypoints."""
+        for _ in self.preparing():
+            pass
+
+    def preparing(self) -> Iterator[None]:
+        """
+        :meth:`prepare` in slices: yield after each batch of the bank's answers read.
+
+        A caller with other work (the node's turns) runs a slice at a time (tens of ms on a
+        large map, where the whole takes a second or more) and does that work in between.
+        Until the last slice the chooser has no answer model (:attr:`ready` is False); the
+        session's map and waypoints must not change meanwhile (start again if they do).
+        """
+        self.answer_model = None
+        spent = 0.0
         started = time.perf_counter()
+        texts, starts = self._texts()
+        for _ in self._encoding(texts):
+            spent += time.perf_counter() - started
+            yield
+            started = time.perf_counter()
         first = self._initial_probabilities()
         self._cells(tuple(first.shape[-2:]))
-        texts, starts = self._texts()
-        e = self.evidence(texts)
+        rows: list[torch.Tensor] = []
+        for _ in self._evidence_rows(texts, rows):
+            spent += time.perf_counter() - started
+            yield
+            started = time.perf_counter()
+        e = self.node_belief(torch.cat(rows))
         e = e.reshape(-1, self.variants, e.shape[1]).mean(1)
         self.starts = np.array(starts, dtype=np.int64)
         self._row_texts = texts[::self.variants]
@@ -419,7 +458,12 @@ class QuestionChooser:
         self.initial = self.node_belief(first)               # E_0, where people start
         self.likelihood = self._likelihood(e) if self.update == 'model' else None
         self.evidence_maps, self.answer_model = e, model
-        self.prepare_s = time.perf_counter() - started
+        self.prepare_s = spent + time.perf_counter() - started
+
+    @property
+    def ready(self) -> bool:
+        """Whether the chooser has its answer model (:meth:`prepare` has finished)."""
+        return self.answer_model is not None
 
     # -- per turn -----------------------------------------------------------------------
 

@@ -441,6 +441,11 @@ class LocalizerNode(LifecycleNode):
         # thread and run on another took 1.5x as long per turn.
         built: Future = Future()
         self._stopping = False
+        # The choosers reading the bank's answers for a map, a slice at a time while no event
+        # waits (slot: '' or a floor's name -> its key, chooser and slices), and the last turn's
+        # suggestion waiting for its chooser (slot, probabilities).
+        self._preparations: dict[str, tuple] = {}
+        self._waiting: tuple | None = None
         self._worker = threading.Thread(target=self._work, args=(built, settings),
                                         name='dialoc_localizer_worker', daemon=True)
         self._worker.start()
@@ -652,10 +657,13 @@ class LocalizerNode(LifecycleNode):
         wait = self.get_parameter('waypoints_wait_s').value
         self.get_logger().warning(f'no waypoints for the new map within {wait:.1f} s '
                                   '(waypoints_wait_s): grid waypoints are used')
+        self._prepare_soon('')
         return False
 
     def _next_event(self) -> tuple | None:
         """Pop the next event to handle (under the lock): turns wait while they must."""
+        if self._hold_until is not None and time.monotonic() >= self._hold_until:
+            self._holding()             # no waypoints came: say so now, not at the next turn
         if not self._events:
             return None
         if self._events[0][0] != 'turn' or not self._holding():
@@ -680,12 +688,12 @@ class LocalizerNode(LifecycleNode):
                     if self._stopping:
                         return
                     event = self._next_event()
-                    if event is not None:
+                    if event is not None or self._preparations:
                         break
                     left = None if self._hold_until is None else \
                         max(0.0, self._hold_until - time.monotonic()) + 0.001
                     self._cv.wait(timeout=left)
-            if not self._handle(event) and not self.context.ok():
+            if not self._handle(event or ('preparation',)) and not self.context.ok():
                 return
 
     def _handle(self, event: tuple) -> bool:
@@ -713,7 +721,7 @@ class LocalizerNode(LifecycleNode):
         memory.give_back_freed_memory()             # the parse's and readers' arrays
         self.map_frame, self._map_digest, self._suggestion = frame, digest, None
         self._questions.reset()
-        self._no_question = ''
+        self._no_question, self._waiting = '', None
         self._handoff_xy = None
         self.get_logger().info(f'map {grid.cols} x {grid.rows} cells at '
                                f'{grid.resolution_m:.3f} m in frame {frame!r} from {source}; '
@@ -727,6 +735,8 @@ class LocalizerNode(LifecycleNode):
         wait = self.get_parameter('waypoints_wait_s').value
         if wait > 0 and self.count_publishers(self._sub_waypoints.topic_name) > 0:
             self._hold_until = time.monotonic() + wait
+        else:
+            self._prepare_soon('')
 
     def _handle_waypoints(self, msg: PoseArray) -> None:
         self._waypoints_msg, self._waypoints_used = msg, False
@@ -745,6 +755,7 @@ class LocalizerNode(LifecycleNode):
         # Said at the next answered turn, not now: a new map and its waypoints often arrive
         # together, and waypoints applied to the old map for a moment are re-applied.
         self._waypoints_dropped = (dropped, len(msg.poses))
+        self._prepare_soon('')
 
     def _handle_reset(self, done: threading.Event) -> None:
         with self._cv:
@@ -756,7 +767,7 @@ class LocalizerNode(LifecycleNode):
         if stale:
             self.get_logger().warning(f'reset: {len(stale)} turns still waiting were dropped')
         (self.session if self.floors is None else self.floors).reset()
-        self._handoff_xy, self._suggestion = None, None
+        self._handoff_xy, self._suggestion, self._waiting = None, None, None
         self._questions.reset()
         self._no_question = ''
         done.set()
@@ -804,13 +815,13 @@ class LocalizerNode(LifecycleNode):
         header = Header(frame_id=self.map_frame, stamp=self.get_clock().now().to_msg())
         self._hand_off(belief, self._publish_pose(header, belief, belief.confidence))
         self._publish_maps(header, belief, self.session.map, '', self._map_digest)
-        # Only for a listener: the first turn on a map reads every bank answer (seconds).
+        # Only for a listener: reading the bank's answers on a new map takes a second or more,
+        # in slices between turns; the suggestion waits for it.
         if self.pub_question.get_subscription_count():
-            key = (self._map_digest, id(self.session.waypoints_xy))
-            if key != self._chooser_for:        # a new map or new waypoints: read the bank
-                self.chooser.prepare()
-                self._chooser_for = key
-            self._publish_suggestion(belief.probabilities)
+            if self._prepared('') is not None:
+                self._publish_suggestion(belief.probabilities)
+            else:
+                self._wait_for_chooser('', belief.probabilities)
 
     def _publish_pose(self, header: Header, belief, confidence: float
                       ) -> PoseWithCovarianceStamped:
@@ -852,6 +863,63 @@ class LocalizerNode(LifecycleNode):
             self.chooser, probabilities, self._questions.done)
         self.pub_question.publish(String(data='' if self._suggestion is None
                                          else self._suggestion.wording))
+
+    # -- the question bank, read for each map in the worker's idle time ----------------------
+
+    def _chooser_key(self, slot: str) -> tuple:
+        """Return what a chooser is prepared for: the slot's map and waypoints."""
+        if not slot:
+            return (self._map_digest, id(self.session.waypoints_xy))
+        return (self._floor_digest[slot], id(self.floors[slot].waypoints_xy))
+
+    def _prepared(self, slot: str) -> QuestionChooser | None:
+        """Return the slot's chooser if it is prepared for its map and waypoints, else None."""
+        key = self._chooser_key(slot)
+        if not slot:
+            return self.chooser if self._chooser_for == key and self.chooser.ready else None
+        entry = self._floor_choosers.get(slot)
+        return entry[1] if entry is not None and entry[0] == key else None
+
+    def _prepare_soon(self, slot: str) -> None:
+        """Start reading the bank's answers for the slot's map, if someone listens."""
+        if not self.pub_question.get_subscription_count() or self._prepared(slot) is not None:
+            return
+        key = self._chooser_key(slot)
+        if self._preparations.get(slot, ((),))[0] == key:
+            return
+        chooser = self.chooser if not slot else QuestionChooser(self.floors[slot])
+        self._preparations[slot] = (key, chooser, chooser.preparing())
+
+    def _wait_for_chooser(self, slot: str, probabilities: np.ndarray) -> None:
+        """Suggest for this belief once the slot's chooser is ready (a newer turn replaces it)."""
+        self._prepare_soon(slot)
+        self._waiting = (slot, probabilities)
+        self._suggestion, self._no_question = None, 'the question bank is being read for the map'
+
+    def _handle_preparation(self) -> None:
+        """Run one slice of a chooser's preparation: the waiting turn's first."""
+        slot = self._waiting[0] if self._waiting is not None and \
+            self._waiting[0] in self._preparations else next(iter(self._preparations))
+        key, chooser, slices = self._preparations[slot]
+        if key != self._chooser_key(slot):            # its map or waypoints changed since
+            del self._preparations[slot]
+            return
+        try:
+            next(slices)
+            return
+        except StopIteration:
+            del self._preparations[slot]
+        except Exception:
+            del self._preparations[slot]              # said by _handle; not tried again
+            raise
+        if not slot:
+            self._chooser_for = key
+        else:
+            self._floor_choosers[slot] = (key, chooser)
+        if self._waiting is not None and self._waiting[0] == slot:
+            probabilities, self._waiting = self._waiting[1], None
+            self.chooser = chooser
+            self._publish_suggestion(probabilities)
 
     def _overlay_map(self, grid: GridMap, slot: str, digest: str) -> np.ndarray:
         """Return the map image the overlay is drawn on, scaled once per map and size."""
@@ -1002,12 +1070,15 @@ class LocalizerNode(LifecycleNode):
         self._floor_digest[name] = digest
         self._floor_frames[name] = (frame, header.frame_id or frame)
         self._suggestion, self._no_question, self._handoff_xy = None, '', None
+        self._waiting = None
         self._questions.reset()
         self.get_logger().info(f'floor {name!r}: map {grid.cols} x {grid.rows} cells at '
                                f'{grid.resolution_m:.3f} m in frame {frame!r} from {source}; '
                                f'encoded in {self.floors[name].map_encode_s * 1000:.0f} ms')
         if name in self._floor_waypoints:             # they came ahead of their map
             self._apply_floor_waypoints(name, self._floor_waypoints[name])
+        else:
+            self._prepare_soon(name)
 
     def _handle_floor_waypoints(self, name: str, msg: PoseArray) -> None:
         self._floor_waypoints[name] = msg
@@ -1026,6 +1097,7 @@ class LocalizerNode(LifecycleNode):
             self._warn(f'waypoints_outside {name}', f'floor {name!r}: {dropped} of '
                        f'{len(msg.poses)} waypoints lie off its map (or are not finite) and '
                        'are ignored')
+        self._prepare_soon(name)
 
     def _publish_floor_outputs(self, building: BuildingBelief) -> None:
         # The building's outputs are the picked floor's, in its frame; then each floor's own,
@@ -1051,14 +1123,12 @@ class LocalizerNode(LifecycleNode):
                 pubs['heatmap'].publish(conversions.serialized(
                     conversions.heatmap_parts(headers[floor], heat)))
         if self.pub_question.get_subscription_count():
-            session = self.floors[name]
-            key = (self._floor_digest[name], id(session.waypoints_xy))
-            if self._floor_choosers.get(name, ((),))[0] != key:
-                chooser = QuestionChooser(session)
-                chooser.prepare()
-                self._floor_choosers[name] = (key, chooser)
-            self.chooser = self._floor_choosers[name][1]
-            self._publish_suggestion(picked.probabilities)
+            chooser = self._prepared(name)
+            if chooser is not None:
+                self.chooser = chooser
+                self._publish_suggestion(picked.probabilities)
+            else:
+                self._wait_for_chooser(name, picked.probabilities)
 
     def _hand_off_floor(self, building: BuildingBelief, msg: PoseWithCovarianceStamped) -> None:
         """Hand the pose to AMCL only while the belief picks the floor AMCL runs on."""
