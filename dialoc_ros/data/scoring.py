@@ -246,6 +246,17 @@ def probability_at_pixel(probabilities: np.ndarray, pixel_xy: tuple[float, float
 # -- predictions --------------------------------------------------------------------------
 
 @dataclass
+class EpisodeBelief:
+    """What a model believed after each turn of one episode."""
+
+    episode: Episode
+    probabilities: np.ndarray          # [T, rows, cols] softmax of each turn's heatmap
+    viewpoints: list[str]              # snapped prediction after each turn
+    confidences: list[float]           # probability at the ground-truth cell, per turn
+    floors: list[int] | None = None    # the floor given at each turn
+
+
+@dataclass
 class Prediction:
     """A submission entry: the final viewpoint and optionally one per turn."""
 

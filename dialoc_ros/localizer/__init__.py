@@ -14,6 +14,9 @@
 
 """The localizer: a DiaLoc session over one map and one dialog, and map inputs; no ROS."""
 
+# The model's choices, beside the defaults below (the model's package imports no torch).
+from dialoc_ros.model import RUNTIMES, TEXT_PRECISIONS  # noqa: F401
+
 # The rule that turns the belief into the pose, for the node, dialoc localize, bag replay and
 # demo alike (one of dialoc_ros.data.scoring.DECODERS): change it here. Kept in this light module
 # so that the CLI can show it without importing torch.
@@ -22,14 +25,12 @@ DEFAULT_DECODE = 'acc5'
 # the node and dialoc localize: change it here. 'int8' quantises the one-turn pass's attention
 # and first feed-forward projection (smoothed); its Acc@5 was fp32's within a point, paired, on
 # the fresh seeds 68 and 168 (docs/performance.md). Training always encodes in fp32, dialoc eval
-# unless told (--text-precision). Listed here for the CLI, as the others.
-TEXT_PRECISIONS = ('fp32', 'int8')
+# unless told (--text-precision). The choices (TEXT_PRECISIONS) are the model's.
 DEFAULT_TEXT_PRECISION = 'int8'
-# What runs a turn in the session and the node: 'onnxruntime' (graphs exported from the model's
-# step and the int8 text pass: dialoc_ros.model.step_onnx, text_onnx), 'torch', or 'auto', ONNX
-# Runtime where it can be imported (a pinned dependency) and torch otherwise. dialoc eval's
-# --text-runtime picks it for the text pass alone.
-RUNTIMES = ('auto', 'onnxruntime', 'torch')
+# What runs a turn in the session and the node (one of the model's RUNTIMES): 'onnxruntime'
+# (graphs exported from the model's step and the int8 text pass: dialoc_ros.model.step_onnx,
+# text_onnx), 'torch', or 'auto', ONNX Runtime where it can be imported (a pinned dependency)
+# and torch otherwise. dialoc eval's --text-runtime picks it for the text pass alone.
 DEFAULT_RUNTIME = 'auto'
 # What the question chooser scores by (dialoc_ros.localizer.choose.CRITERIA), picked on the
 # seed-5 benchmark (docs/coop.md); here for the same reason.

@@ -13,3 +13,9 @@
 # limitations under the License.
 
 """The model layer: DiaLoc, LingUNet baselines, losses, training, evaluation; torch, no rclpy."""
+
+# The text encoder's precisions (dialoc_ros.model.text.TextEncoder) and what can run a turn's
+# text pass and step (dialoc_ros.model.ort_graphs.resolve_runtime): here, in a module without
+# torch, for the localizer's defaults and the CLI.
+TEXT_PRECISIONS = ('fp32', 'int8')
+RUNTIMES = ('auto', 'onnxruntime', 'torch')

@@ -33,11 +33,11 @@ from typing import Any
 from dialoc_ros.model.base import TurnByTurn
 from dialoc_ros.model.config import Config, ModelConfig
 from dialoc_ros.model.factory import build_model
-from dialoc_ros.model.saving import write_atomic
+from dialoc_ros.model.saving import (  # noqa: F401 (this module's names too)
+    BUNDLED, CheckpointError, load_file, resolve, write_atomic)
 import torch
 
 FORMAT = 'dialoc_ros.checkpoint/1'
-BUNDLED = Path(__file__).resolve().parents[1] / 'checkpoints' / 'dialoc_e_tiny_cpu.pt'
 # Fields that make weights incompatible (or, for text_layers, the features they read); the
 # rest (weights file, dropout) may differ.
 ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width',
@@ -52,23 +52,6 @@ DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'map_det
                'accumulate', 'motion_kernel', 'plain_map', 'room_facts', 'room_pool',
                'room_types', 'room_objects', 'room_head')
 LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
-
-
-class CheckpointError(ValueError):
-    """
-    A checkpoint is missing, unreadable, or does not fit; the message names the file.
-
-    ``reason`` is what is wrong without the file's name, for a caller that words its own line.
-    """
-
-    def __init__(self, message: str, reason: str | None = None):
-        super().__init__(message)
-        self.reason = message if reason is None else reason
-
-
-def resolve(path: str | Path) -> Path:
-    """Turn ``'default'`` into the bundled checkpoint; other paths are kept."""
-    return BUNDLED if str(path) == 'default' else Path(path)
 
 
 def versions() -> dict[str, str]:
@@ -104,21 +87,6 @@ def save_state(path: Path, state: dict[str, torch.Tensor], config: Config,
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomic(path, {'format': FORMAT, 'config': config.to_dict(), 'versions': versions(),
                         'model': state, **extra})
-
-
-def load_file(path: Path) -> Any:
-    """Load a torch file (tensors and plain data only), or raise a CheckpointError."""
-    if not path.is_file():
-        hint = ' (the bundled checkpoint is missing: reinstall the package)' \
-            if path == BUNDLED else ''
-        raise CheckpointError(f'checkpoint {path}: file not found{hint}', 'file not found')
-    try:
-        # TorchVersion is a str subclass; early checkpoints stored it as is.
-        with torch.serialization.safe_globals([torch.torch_version.TorchVersion]):
-            return torch.load(path, map_location='cpu', weights_only=True)
-    except Exception as e:  # torch raises several types for corrupt files
-        reason = f'not a readable torch file ({e})'
-        raise CheckpointError(f'checkpoint {path}: {reason}', reason) from None
 
 
 def read(path: str | Path) -> dict[str, Any]:

@@ -23,7 +23,7 @@ viewpoints), ``metrics.json`` (as ``dialoc score``, plus per-turn confidence) an
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 import json
 from pathlib import Path
 import time
@@ -35,28 +35,16 @@ from dialoc_ros.data.ceiling import ceiling_report, format_ceiling, per_turn_acc
 from dialoc_ros.data.facts import BenchmarkFacts, has_facts
 from dialoc_ros.data.floors import DEFAULT_FLOOR_PICK
 from dialoc_ros.data.scoring import (
-    BeliefDecoder, format_metrics, Prediction, probability_at_pixel, score_episodes,
-    score_predictions, snap_to_node, write_metrics, write_predictions)
+    BeliefDecoder, EpisodeBelief, format_metrics, Prediction, probability_at_pixel,
+    score_episodes, score_predictions, snap_to_node, write_metrics, write_predictions)
 from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset, WayWarning
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.data import (
     Batch, collate, EpisodeDataset, MapStore, normalise, text_form_for)
 from dialoc_ros.model.text import TextCache, TextEncoder
-import numpy as np
 import torch
 import torch.nn.functional as F
-
-
-@dataclass
-class EpisodeBelief:
-    """What the model believed after each turn of one episode."""
-
-    episode: Episode
-    probabilities: np.ndarray          # [T, rows, cols] softmax of each turn's heatmap
-    viewpoints: list[str]              # snapped prediction after each turn
-    confidences: list[float]           # probability at the ground-truth cell, per turn
-    floors: list[int] | None = None    # the floor given at each turn
 
 
 def redecode(beliefs: list[EpisodeBelief], dataset: WayDataset, decode: str

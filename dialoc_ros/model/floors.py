@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from dialoc_ros.data.floors import FloorMass, pick_floor
-from dialoc_ros.data.scoring import BeliefDecoder, probability_at_pixel
+from dialoc_ros.data.scoring import BeliefDecoder, EpisodeBelief, probability_at_pixel
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.data import collate, EpisodeDataset, normalise, turn_texts
 import numpy as np
@@ -77,8 +77,6 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
     :func:`floor_report`.
     """
     from tqdm import tqdm
-
-    from dialoc_ros.model.evaluate import EpisodeBelief
 
     if data.text_form != 'turns':
         raise ValueError('--floors all needs a multi-shot model read turn by turn')

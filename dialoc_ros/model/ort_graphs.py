@@ -36,7 +36,7 @@ import tempfile
 from typing import Callable, Sequence
 import warnings
 
-from dialoc_ros.localizer import RUNTIMES
+from dialoc_ros.model import RUNTIMES
 import torch
 
 

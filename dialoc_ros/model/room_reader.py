@@ -227,14 +227,14 @@ def load_reader_weights(reader: RoomReader, path: Path | str, target: str = 'typ
 def _reader_state(path: Path | str, target: str, setting: str = 'room reader init'
                   ) -> dict[str, torch.Tensor]:
     """Return the weights of a ``reader.pt``, or of a checkpoint's reader of ``target``."""
-    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.saving import CheckpointError, load_file, resolve
 
-    source = checkpoint.resolve(path)
+    source = resolve(path)
     if not source.is_file():
         raise FileNotFoundError(f'{setting}: {path} not found')
     try:
-        state = checkpoint.load_file(source)
-    except checkpoint.CheckpointError as e:      # a torn or foreign file
+        state = load_file(source)
+    except CheckpointError as e:                  # a torn or foreign file
         reason = e.reason.strip().splitlines()[0]
         raise ValueError(f"{setting}: {path} is not a room reader's weights "
                          f'({reason[:160]})') from None

@@ -39,7 +39,7 @@ import os
 from pathlib import Path
 from typing import Callable, Sequence, TYPE_CHECKING
 
-from dialoc_ros.localizer import TEXT_PRECISIONS
+from dialoc_ros.model import TEXT_PRECISIONS
 from dialoc_ros.model.ort_graphs import resolve_runtime
 from dialoc_ros.model.saving import write_atomic
 import torch
