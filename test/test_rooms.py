@@ -83,6 +83,42 @@ def test_room_cells_agree_with_the_generator_labels_by_hand():
     assert POSITION_CLASSES[want[2, 5, 40]] == 'between'
 
 
+def test_grey_and_black_on_white_floor_plans_are_read_as_drawings():
+    """Check grey and mono plans give the colour plan's rooms; occupancy maps are no drawings."""
+    from dialoc_ros.data.rooms import is_line_drawing
+    from dialoc_ros.data.synth.styles import render_style
+
+    building, floor = _floor()
+    want = room_fact_labels(building, floor, (28, 56))
+    inside = want[2] > 0
+    colour = parse_rooms(map_to_rgb(render_floorplan(building, floor)), PX_PER_M)
+    for style in ('grey', 'mono'):
+        rgb = map_to_rgb(render_style(style, building, floor, None))
+        assert is_line_drawing(rgb), style
+        rooms = parse_rooms(rgb, PX_PER_M)
+        assert rooms.count == colour.count == 3 and rooms.occupancy, style
+        assert list(rooms.doors) == list(colour.doors), style
+        got = room_cells(rooms, (28, 56), PX_PER_M)
+        for k in (1, 2):                                    # doorways and place
+            assert (got[k][inside] == want[k][inside]).mean() > 0.97, (style, k)
+        assert (got[0][inside] == -1).all()                 # a window is not told in greys
+        assert rooms.member[int(0.1 * PX_PER_M), int(0.1 * PX_PER_M)] == 0      # outside
+    occupancy = map_to_rgb(render_occupancy(building, floor))
+    assert not is_line_drawing(occupancy)
+    assert not is_line_drawing(map_to_rgb(render_floorplan(building, floor)))
+    # An occupancy image saved with white free space (unknown around it) is none either; nor
+    # is one whose free space reaches the map's edge but whose walls are thin lidar lines.
+    white = np.where(occupancy == 254, 255, occupancy).astype(np.uint8)
+    assert not is_line_drawing(white)
+    a, b = parse_rooms(occupancy, PX_PER_M), parse_rooms(white, PX_PER_M)
+    assert np.array_equal(a.member, b.member) and np.array_equal(a.doors, b.doors)
+    thin = np.full((300, 500), 255, np.uint8)
+    thin[::60, :] = thin[:, ::100] = 0                  # 1-pixel walls, free space at the edge
+    thin = np.repeat(thin[..., None], 3, 2)
+    as_254 = parse_rooms(np.where(thin == 255, 254, thin).astype(np.uint8), 20.0)
+    assert is_line_drawing(thin) and parse_rooms(thin, 20.0).count == as_254.count == 25
+
+
 def test_room_cells_agree_with_a_benchmark_root(tiny_synth):
     """Check the parse against the generator's labels on every map of a generated root."""
     dataset = WayDataset(tiny_synth)

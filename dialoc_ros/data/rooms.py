@@ -22,7 +22,9 @@ pixel wide there and it cannot tell whose wall it is on). This module reads them
 its own resolution, as a robot's room segmentation does:
 
 1. Barriers: walls (and windows) on a floor plan drawn in this benchmark's convention, occupied
-   and unknown cells on an occupancy map, and the white outside of a floor plan.
+   and unknown cells on an occupancy map, and the white outside of a floor plan. A floor plan in
+   grey levels or black on white (:func:`is_line_drawing`) has its walls told from thinner
+   lines by their thickness, and its outside from what the walls enclose.
 2. Door gaps are closed by a morphological closing along each axis, a little longer than a
    door (:data:`DOOR_CLOSING_M`); the free space left falls into connected rooms, and the pixels
    the closing added are the doorways.
@@ -59,6 +61,9 @@ FURNITURE_M = 0.35          # thicker than any wall: an occupied square this wid
 CORRIDOR_MAX_M = 3.2        # a corridor is at most this wide (the generator's are 1.8 to 2.6 m)
 CORRIDOR_ASPECT = 3.5       # and at least this many times as long as it is wide
 CORRIDOR_DOORS = 2          # with at least this many doorways
+WALL_LINE_M = 0.09          # on a grey line drawing, a dark line this thick or more is a wall
+WALL_LINE_PX = 3            # and at least this many pixels (furniture is outlined thinner)
+DRAWN_WALLS = 0.5           # a drawing's dark lines are mostly that thick (a lidar map's are not)
 
 
 class RoomParseError(ValueError):
@@ -109,6 +114,20 @@ def corridors(boxes: np.ndarray, doors: np.ndarray, px_per_m: float) -> np.ndarr
 def is_occupancy(rgb: np.ndarray) -> bool:
     """Whether an RGB map is an occupancy map: grey everywhere (a floor plan has colour)."""
     return bool(((rgb[..., 0] == rgb[..., 1]) & (rgb[..., 1] == rgb[..., 2])).all())
+
+
+def is_line_drawing(rgb: np.ndarray) -> bool:
+    """
+    Whether a grey map may be a floor plan drawn in grey levels (or black on white).
+
+    An occupancy map in map_server's greys is never pure white (free space is 254), and a grey
+    or monochrome floor plan's paper is, out to the map's edge (where an occupancy image saved
+    with white free space has unknown cells). :func:`parse_rooms` reads such a map as a drawing
+    if its dark lines are also mostly a wall thick (:data:`DRAWN_WALLS`; a lidar map's are not).
+    """
+    grey = rgb[..., 0]
+    edge = np.concatenate([grey[0], grey[-1], grey[:, 0], grey[:, -1]])
+    return bool((edge == 255).any()) and is_occupancy(rgb)
 
 
 def _colour(rgb: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
@@ -196,6 +215,40 @@ def _wall_centres(walls: np.ndarray, box: tuple[slice, slice], px_per_m: float
     return r0 - half[0], c0 - half[2], r1 + half[1], c1 + half[3]
 
 
+def _drawn_walls(grey: np.ndarray, px_per_m: float, square: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """
+    Read a grey-level floor plan's walls, outside and furniture: bool [rows, cols] each.
+
+    None where the map's dark lines are mostly thinner than a wall: no drawing.
+
+    Dark pixels (as an occupancy map's occupied ones) at least :data:`WALL_LINE_M` thick are
+    walls, and dark blobs wider than furniture are furniture; thinner lines (furniture
+    outlines, door leaves and swings) are neither. Outside is the white paper the walls, their
+    doorways closed, leave connected to the map's edge: the rooms' floors may be as white as
+    the paper (black on white), or grey (a grey plan, whose windows are no walls).
+    """
+    dark = grey <= OCCUPIED_GREY
+    obstacles = _opened(dark, square)
+    line = max(WALL_LINE_PX, int(round(WALL_LINE_M * px_per_m)))
+    lines = dark & ~obstacles
+    del dark
+    walls = _opened(lines, line)
+    if walls.sum() < DRAWN_WALLS * lines.sum():
+        return None
+    del lines
+    # Doorways closed, but not the paper between the building and the map's edge: past the
+    # edge is open here (a margin wider than the closing keeps _closed's walled edge away).
+    length = max(2, int(round(DOOR_CLOSING_M * px_per_m)))
+    margin = length + 2
+    sealed = _closed(np.pad(walls | obstacles, margin), length)[margin:-margin, margin:-margin]
+    regions, _ = ndimage.label((grey == 255) & ~sealed)
+    del sealed
+    edge = np.unique(np.concatenate([regions[0], regions[-1], regions[:, 0], regions[:, -1]]))
+    outside = np.isin(regions, edge[edge > 0])
+    return walls, outside, obstacles
+
+
 def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
     """
     Segment a map into rooms and read their doorways, windows and walls.
@@ -210,7 +263,11 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
         raise RoomParseError(f'{source}: pixels per metre must be positive, got {px_per_m}')
     occupancy = is_occupancy(rgb)
     square = max(2, int(round(FURNITURE_M * px_per_m)))
-    if occupancy:
+    drawn = _drawn_walls(rgb[..., 0], px_per_m, square) if is_line_drawing(rgb) else None
+    if drawn is not None:
+        walls, outside, obstacles = drawn
+        window = np.zeros(walls.shape, bool)      # not told from a wall in grey levels
+    elif occupancy:
         grey = rgb[..., 0]
         outside = grey == OCC_UNKNOWN
         occupied = grey <= OCCUPIED_GREY
