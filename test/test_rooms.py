@@ -471,6 +471,16 @@ def test_room_objects_reader_and_model(tiny_synth, tmp_path, text_encoder):
     cells = model_room_input(big, rgb, PX_PER_M)
     assert cells.shape == (5 + len(OBJECT_KINDS), *big.config.cell_hw)
     assert torch.equal(cells[5:], torch.from_numpy(seen)[cells[3]].permute(2, 0, 1))
+    # What the readers believe comes out beside the input, as the chooser would read it.
+    from dialoc_ros.model.room_reader import (
+        readers_of, room_object_probabilities, room_type_probabilities)
+    reading = {}
+    assert torch.equal(model_room_input(big, rgb, PX_PER_M, rooms=parsed, reading=reading), cells)
+    readers = readers_of(big)
+    assert np.array_equal(reading['types'], room_type_probabilities(readers['reader'], rgb,
+                                                                    parsed, PX_PER_M))
+    assert np.array_equal(reading['objects'], room_object_probabilities(
+        readers['object_reader'], rgb, parsed, PX_PER_M))
     with pytest.raises(ValueError, match='give both'):
         room_input(rgb, PX_PER_M, (28, 56), object_reader=reader)
     # Trained from a room-types model, it keeps its object reader; the session uses it.
@@ -490,6 +500,29 @@ def test_room_objects_reader_and_model(tiny_synth, tmp_path, text_encoder):
     assert model.room_object_writer.linear.weight.abs().sum() > 0
     assert np.isfinite(_localize(out / 'best.pt', tiny_synth, text_encoder,
                                  'There is a piano next to me.')).all()
+    # The question chooser takes the readers' beliefs the session read with the map.
+    from dialoc_ros.localizer.choose import QuestionChooser
+    from dialoc_ros.localizer.maps import from_image
+    from dialoc_ros.localizer.session import LocalizerSession
+    from dialoc_ros.model import room_reader
+
+    session = LocalizerSession(str(out / 'best.pt'), text_encoder=text_encoder)
+    session.set_map(from_image(rgb, 1.0 / PX_PER_M))
+    assert set(session.room_reading) == {'types', 'objects'}
+    calls = []
+    real = room_reader._reader_logits
+    room_reader._reader_logits = lambda *a: calls.append(1) or real(*a)
+    try:
+        chooser = QuestionChooser(session, answers='objects')
+        where = chooser._where()
+        assert calls == []
+        session.room_reading = {}                      # without them: read again, the same
+        again = chooser._where()
+        assert len(calls) == 2
+    finally:
+        room_reader._reader_logits = real
+    assert np.array_equal(where.types, again.types) and np.array_equal(where.objects,
+                                                                       again.objects)
 
 
 def test_room_head_follows_the_rooms_and_trains(tiny_synth, tmp_path, text_encoder):

@@ -392,14 +392,18 @@ class QuestionChooser:
 
         readers = room_reader.readers_of(session.model)
         px_per_m = 1.0 / grid.resolution_m
-        types = objects = None
         read_objects = readers['object_reader'] is not None and self.answers == 'objects'
+        # What the session's readers read of its parse at the map's intake, else read here.
+        known = session.room_reading if rooms is session.room_parse else {}
+        types = known.get('types') if readers['reader'] is not None else None
+        objects = known.get('objects') if read_objects else None
         crops = room_reader.room_crops(grid.rgb, rooms, px_per_m) if rooms.count and (
-            readers['reader'] is not None or read_objects) else None
-        if readers['reader'] is not None:
+            (readers['reader'] is not None and types is None) or
+            (read_objects and objects is None)) else None
+        if readers['reader'] is not None and types is None:
             types = room_reader.room_type_probabilities(readers['reader'], grid.rgb, rooms,
                                                         px_per_m, crops)
-        if read_objects:
+        if read_objects and objects is None:
             objects = room_reader.room_object_probabilities(readers['object_reader'], grid.rgb,
                                                             rooms, px_per_m, crops)
         return waypoint_rooms(rooms, grid.metres_to_pixels(session.waypoints_xy), px_per_m,

@@ -158,6 +158,9 @@ class LocalizerSession:
         self.confidence_radius_m = confidence_radius_m
         self.map: GridMap | None = None
         self.room_parse: Rooms | None = None      # the map's rooms, for a room-facts model
+        # What the model's readers believe of each parsed room (room_reader.room_input's
+        # ``reading``: 'types', 'objects'), read with the map.
+        self.room_reading: dict[str, np.ndarray] = {}
         self.waypoints_xy = np.zeros((0, 2))
         self._waypoint_px = np.zeros((0, 2))
         self._decoder: tuple[BeliefDecoder, ScanNodes] | None = None
@@ -215,6 +218,7 @@ class LocalizerSession:
         # The old map's arrays go first: on a large map they are tens of MB beside the new
         # one's parse at its peak.
         self.map, self.room_parse, self._encoded, self._state = None, None, None, None
+        self.room_reading = {}
         self._decoder, self._free_cells, self._cell_xy = None, None, np.zeros((0, 2))
         self._cells_hw = (0, 0)
         size = self.model.input_hw
@@ -223,7 +227,7 @@ class LocalizerSession:
         if self.config.model.room_facts:     # read from the map at its own resolution
             self.room_parse = parse_rooms(grid.rgb, 1.0 / grid.resolution_m, grid.source)
             rooms = model_room_input(self.model, grid.rgb, 1.0 / grid.resolution_m, grid.source,
-                                     self.room_parse)[None].to(self.device)
+                                     self.room_parse, self.room_reading)[None].to(self.device)
         self._encoded = self.model.encode(normalise(image), rooms)
         self.map = grid
         self._cells_hw = (0, 0)

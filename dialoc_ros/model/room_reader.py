@@ -144,13 +144,19 @@ def read_room_types(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
         np.int64)
 
 
+def _object_logits(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float,
+                   crops: torch.Tensor | None = None) -> torch.Tensor:
+    """Return the object reader's logits per room and kind: [count, KINDS]."""
+    if not rooms.count:
+        return torch.zeros(0, len(OBJECT_KINDS))
+    return _reader_logits(reader, _crops(rgb, rooms, px_per_m, crops))
+
+
 def room_object_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
                               px_per_m: float, crops: torch.Tensor | None = None) -> np.ndarray:
     """Return the object reader's belief that each room holds each kind: [count + 1, KINDS]."""
     out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)))
-    if rooms.count:
-        out[1:] = torch.sigmoid(_reader_logits(reader, _crops(rgb, rooms, px_per_m,
-                                                              crops))).numpy()
+    out[1:] = torch.sigmoid(_object_logits(reader, rgb, rooms, px_per_m, crops)).numpy()
     return out
 
 
@@ -158,15 +164,14 @@ def read_room_objects(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_
                       crops: torch.Tensor | None = None) -> np.ndarray:
     """Tell the furniture kinds of each room: int64 [count + 1, OBJECT_KINDS], 1 where seen."""
     out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)), np.int64)
-    if rooms.count:
-        out[1:] = (_reader_logits(reader, _crops(rgb, rooms, px_per_m, crops)) > 0).numpy()
+    out[1:] = (_object_logits(reader, rgb, rooms, px_per_m, crops) > 0).numpy()
     return out
 
 
 def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
                source: str = 'map', reader: nn.Module | None = None,
-               rooms: Rooms | None = None, object_reader: nn.Module | None = None
-               ) -> torch.Tensor:
+               rooms: Rooms | None = None, object_reader: nn.Module | None = None,
+               reading: dict[str, np.ndarray] | None = None) -> torch.Tensor:
     """
     Read a map's room facts from its pixels alone, as a ``model.room_facts`` model takes them.
 
@@ -178,18 +183,26 @@ def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
     the room's type as the reader names it (``ROOM_CLASSES``; 0 outside). With an
     ``object_reader`` (``model.room_objects``, which needs the room reader too), one channel
     more per kind of ``OBJECT_KINDS``: 1 where the cell's room holds that furniture. ``rooms``
-    is the map's parse where the caller has it already.
+    is the map's parse where the caller has it already. ``reading``, a dict, receives what the
+    readers believe, for a caller that asks the same of the map later (the question chooser):
+    ``'types'`` :func:`room_type_probabilities`, ``'objects'`` :func:`room_object_probabilities`.
     """
     if object_reader is not None and reader is None:
         raise ValueError('room_input: the object reader comes after the room reader; give both')
     rooms = parse_rooms(rgb, px_per_m, source) if rooms is None else rooms
     cells = room_cells(rooms, cell_hw, px_per_m)
     crops = room_crops(rgb, rooms, px_per_m) if reader is not None and rooms.count else None
+    reading = {} if reading is None else reading
     if reader is not None:
-        types = read_room_types(reader, rgb, rooms, px_per_m, crops)
+        reading['types'] = room_type_probabilities(reader, rgb, rooms, px_per_m, crops)
+        types = reading['types'].argmax(1).astype(np.int64)      # read_room_types
         cells = np.concatenate([cells, types[cells[3]][None]])
     if object_reader is not None:
-        objects = read_room_objects(object_reader, rgb, rooms, px_per_m, crops)
+        logits = _object_logits(object_reader, rgb, rooms, px_per_m, crops)
+        reading['objects'] = np.zeros((rooms.count + 1, len(OBJECT_KINDS)))
+        reading['objects'][1:] = torch.sigmoid(logits).numpy()   # room_object_probabilities
+        objects = np.zeros((rooms.count + 1, len(OBJECT_KINDS)), np.int64)
+        objects[1:] = (logits > 0).numpy()                       # read_room_objects
         cells = np.concatenate([cells, objects[cells[3]].transpose(2, 0, 1)])
     return torch.from_numpy(cells)
 
@@ -201,10 +214,11 @@ def readers_of(model: nn.Module | None) -> dict[str, nn.Module | None]:
 
 
 def model_room_input(model: nn.Module, rgb: np.ndarray, px_per_m: float,
-                     source: str = 'map', rooms: Rooms | None = None) -> torch.Tensor:
+                     source: str = 'map', rooms: Rooms | None = None,
+                     reading: dict[str, np.ndarray] | None = None) -> torch.Tensor:
     """Return :func:`room_input` for ``model``: its cell grid and its readers, if it has any."""
     return room_input(rgb, px_per_m, model.config.cell_hw, source, rooms=rooms,
-                      **readers_of(model))
+                      reading=reading, **readers_of(model))
 
 
 def load_reader_weights(reader: RoomReader, path: Path | str, target: str = 'type',
