@@ -42,14 +42,32 @@ def test_a_dialog_records_what_it_asked_and_answered():
     """Check asked questions, an unprompted description, and an answer to the suggestion."""
     d = DialogQuestions()
     d.observe('Observer: i am next to a red sofa')          # nobody asked: the open question
-    assert d.done == ['open']
+    assert d.done == ['open', 'has:sofa']                   # and the sofa is said
     d.observe('Observer: two doors', suggested='doors')     # the answer to the suggestion
     d.observe('Locator: what kind of room is it?\nObserver: a kitchen')
     d.observe('Locator: is there a window near you?')       # asked, not yet answered
-    assert d.asked == ['type', 'window'] and d.answered == ['open', 'doors', 'type']
-    assert d.done == ['type', 'window', 'open', 'doors']
+    assert d.asked == ['type', 'window'] and d.answered == ['open', 'has:sofa', 'doors', 'type']
+    assert d.done == ['type', 'window', 'open', 'has:sofa', 'doors']
     d.reset()
     assert d.done == []
+
+
+def test_what_the_observer_says_unasked_answers_its_question():
+    """Check a described window, door count, corner, room type or furniture is not asked."""
+    from dialoc_ros.localizer.asked import answered_by
+
+    assert answered_by('Observer: I am in a bedroom with a bed and a window.') == [
+        'type', 'window', 'has:bed']
+    assert answered_by('there are two doors.') == ['doors']
+    assert answered_by('I see a door') == []                # not a count
+    assert answered_by('no windows here, I am in the corner by the washing machine') == [
+        'window', 'position', 'has:washing machine']
+    assert answered_by('a kitchen with three wooden doors and two sofas') == [
+        'type', 'doors', 'has:sofa']
+    assert answered_by('nothing much, a grey wall') == []
+    d = DialogQuestions()
+    d.observe('Observer: a bathroom, one door, a window over the bathtub')
+    assert d.done == ['open', 'type', 'window', 'doors', 'has:bathtub']
 
 
 def test_a_question_gaining_under_a_hundredth_is_not_suggested():

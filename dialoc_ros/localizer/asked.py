@@ -20,9 +20,11 @@ A turn's Locator lines are matched against the bank (:func:`match_question`: the
 each sentence of it, then the question's intent by its words); a matched question is asked, and
 answered when the turn has an Observer line. A turn with no Locator question answers the
 question last suggested (the operator typed the answer alone), or, with none suggested, the
-open "what do you see?" (the observer described the place unprompted). The chooser then never
-proposes one of those again, and proposes nothing when no question left is expected to gain at
-least :data:`MIN_GAIN`. No torch, no ROS.
+open "what do you see?" (the observer described the place unprompted). What the Observer's words
+tell already answers its question too (:func:`answered_by`: "two doors", "a window", "the
+kitchen", "a sofa", "in the corner"), asked or not. The chooser then never proposes one of those
+again, and proposes nothing when no question left is expected to gain at least
+:data:`MIN_GAIN`. No torch, no ROS.
 """
 
 from __future__ import annotations
@@ -51,6 +53,31 @@ _INTENTS = (('window', re.compile(r'\bwindows?\b')),
             ('near', re.compile(r'next to you|closest to you|beside you')),
             ('type', re.compile(r'(what|which|kind of|type of) room|room (is it|are you in)')),
             (OPEN, re.compile(r'what (do|can) you see|describe|around you|surroundings')))
+
+
+# What an Observer's words answer without being asked (first the question, then its pattern).
+_COUNTED_DOORS = re.compile(r'\b(no|one|two|three|four|five|six|a single|single|several|many|'
+                            r'only one|\d+)\s+(?:\w+\s+)?(doors?|doorways?|exits?|ways out)\b')
+_SAID = (('window', re.compile(r'\bwindows?\b')), ('doors', _COUNTED_DOORS),
+         ('position', re.compile(r'\bcorner\b|\bmiddle\b|\bcent(?:er|re) of the room\b')))
+
+
+def answered_by(observer: str) -> list[str]:
+    """
+    Return the bank questions an Observer's words answer already (ids, the bank's order).
+
+    A window said (there or not), a count of doors, a corner or the middle, a room type of the
+    type question's answers, a kind of furniture the bank asks about ("has:sofa").
+    """
+    text = _SPEAKER.sub('', observer).lower()
+    said = {qid for qid, pattern in _SAID if pattern.search(text)}
+    for q in bank():
+        if q.qid == 'type':
+            if any(re.search(rf'\b{re.escape(a.values[0])}s?\b', text) for a in q.answers()):
+                said.add('type')
+        elif q.kind == 'has' and re.search(rf'\b{re.escape(q.qid[4:])}(?:e?s)?\b', text):
+            said.add(q.qid)
+    return [q.qid for q in bank() if q.qid in said]
 
 
 def question_of(locator: str) -> Question | None:
@@ -108,6 +135,8 @@ class DialogQuestions:
             self.answered += [q.qid for q in questions]
         elif not said['locator']:
             self.answered.append(suggested or OPEN)
+        self.answered += [q for q in answered_by(' '.join(said['observer']))
+                          if q not in self.answered]
 
 
 def next_question(chooser: QuestionChooser, probabilities, done: list[str]
