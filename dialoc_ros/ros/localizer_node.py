@@ -93,6 +93,11 @@ DEVICES = 'cpu, cuda, cuda:N, auto'
 OUTPUT_DEPTH = 10
 # An operator's screen: a larger map's overlay is scaled down to this (the heatmap is not).
 DEFAULT_OVERLAY_MAX_SIDE = 1024
+# Bank answers per slice of the question chooser's idle-time reading: a turn waits for one slice
+# at most (about 50 ms on a 1536 x 1504 map, where 64 took about 230; the whole reading is no
+# slower: 1.3-1.7 s against 2.1 s; answer model within 1e-7 of 64's, the same suggestions on
+# the three shared maps).
+CHOOSER_SLICE = 16
 INITIALPOSE_TOPIC = '/initialpose'
 INITIALPOSE_DEPTH = 10                     # what nav2 AMCL's subscription keeps
 
@@ -456,7 +461,7 @@ class LocalizerNode(LifecycleNode):
         except (CheckpointError, FileNotFoundError) as e:
             raise StartupError(f'checkpoint: {e}') from None
         s = self.session
-        self.chooser = QuestionChooser(s)
+        self.chooser = QuestionChooser(s, batch_size=CHOOSER_SLICE)
         self._chooser_for: tuple = ()
         self._questions = DialogQuestions()           # asked and answered in this dialog
         self._suggestion = None
@@ -887,7 +892,8 @@ class LocalizerNode(LifecycleNode):
         key = self._chooser_key(slot)
         if self._preparations.get(slot, ((),))[0] == key:
             return
-        chooser = self.chooser if not slot else QuestionChooser(self.floors[slot])
+        chooser = self.chooser if not slot else \
+            QuestionChooser(self.floors[slot], batch_size=CHOOSER_SLICE)
         self._preparations[slot] = (key, chooser, chooser.preparing())
 
     def _wait_for_chooser(self, slot: str, probabilities: np.ndarray) -> None:
