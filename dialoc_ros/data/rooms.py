@@ -125,9 +125,7 @@ def is_line_drawing(rgb: np.ndarray) -> bool:
     with white free space has unknown cells). :func:`parse_rooms` reads such a map as a drawing
     if its dark lines are also mostly a wall thick (:data:`DRAWN_WALLS`; a lidar map's are not).
     """
-    grey = rgb[..., 0]
-    edge = np.concatenate([grey[0], grey[-1], grey[:, 0], grey[:, -1]])
-    return bool((edge == 255).any()) and is_occupancy(rgb)
+    return bool((_edge(rgb[..., 0]) == 255).any()) and is_occupancy(rgb)
 
 
 def _colour(rgb: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
@@ -153,6 +151,18 @@ def _counts(labels: np.ndarray, n: int) -> np.ndarray:
     for row in range(0, labels.shape[0], step):
         out += np.bincount(labels[row:row + step].ravel(), minlength=n + 1)
     return out
+
+
+def _edge(image: np.ndarray) -> np.ndarray:
+    """Return the pixels of an image's border: first and last row, first and last column."""
+    return np.concatenate([image[0], image[-1], image[:, 0], image[:, -1]])
+
+
+def _reaching_edge(mask: np.ndarray) -> np.ndarray:
+    """Return the pixels of ``mask`` in its connected pieces that touch the image's border."""
+    regions, _ = ndimage.label(mask)
+    edge = np.unique(_edge(regions))
+    return np.isin(regions, edge[edge > 0])
 
 
 def _neighbour_labels(label: np.ndarray, rows: np.ndarray, cols: np.ndarray, outside: int
@@ -242,10 +252,7 @@ def _drawn_walls(grey: np.ndarray, px_per_m: float, square: int
     length = max(2, int(round(DOOR_CLOSING_M * px_per_m)))
     margin = length + 2
     sealed = _closed(np.pad(walls | obstacles, margin), length)[margin:-margin, margin:-margin]
-    regions, _ = ndimage.label((grey == 255) & ~sealed)
-    del sealed
-    edge = np.unique(np.concatenate([regions[0], regions[-1], regions[:, 0], regions[:, -1]]))
-    outside = np.isin(regions, edge[edge > 0])
+    outside = _reaching_edge((grey == 255) & ~sealed)
     return walls, outside, obstacles
 
 
@@ -279,11 +286,8 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
         window = np.zeros(grey.shape, bool)
     else:
         white = _colour(rgb, (255, 255, 255))
-        regions, _ = ndimage.label(white)
-        edge = np.unique(np.concatenate([regions[0], regions[-1], regions[:, 0],
-                                         regions[:, -1]]))
-        outside = np.isin(regions, edge[edge > 0])
-        del white, regions          # a full-size label image, not needed past here
+        outside = _reaching_edge(white)
+        del white
         window = _colour(rgb, WINDOW_RGB)
         walls = _colour(rgb, WALL_RGB) | window
         obstacles = np.zeros(walls.shape, bool)

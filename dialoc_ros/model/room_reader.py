@@ -152,20 +152,24 @@ def _object_logits(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: 
     return _reader_logits(reader, _crops(rgb, rooms, px_per_m, crops))
 
 
+def _objects_of(logits: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """From the object logits [count, KINDS]: the beliefs and the kinds seen, row 0 no room."""
+    belief = np.zeros((len(logits) + 1, len(OBJECT_KINDS)))
+    seen = np.zeros((len(logits) + 1, len(OBJECT_KINDS)), np.int64)
+    belief[1:], seen[1:] = torch.sigmoid(logits).numpy(), (logits > 0).numpy()
+    return belief, seen
+
+
 def room_object_probabilities(reader: RoomReader, rgb: np.ndarray, rooms: Rooms,
                               px_per_m: float, crops: torch.Tensor | None = None) -> np.ndarray:
     """Return the object reader's belief that each room holds each kind: [count + 1, KINDS]."""
-    out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)))
-    out[1:] = torch.sigmoid(_object_logits(reader, rgb, rooms, px_per_m, crops)).numpy()
-    return out
+    return _objects_of(_object_logits(reader, rgb, rooms, px_per_m, crops))[0]
 
 
 def read_room_objects(reader: RoomReader, rgb: np.ndarray, rooms: Rooms, px_per_m: float,
                       crops: torch.Tensor | None = None) -> np.ndarray:
     """Tell the furniture kinds of each room: int64 [count + 1, OBJECT_KINDS], 1 where seen."""
-    out = np.zeros((rooms.count + 1, len(OBJECT_KINDS)), np.int64)
-    out[1:] = (_object_logits(reader, rgb, rooms, px_per_m, crops) > 0).numpy()
-    return out
+    return _objects_of(_object_logits(reader, rgb, rooms, px_per_m, crops))[1]
 
 
 def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
@@ -198,11 +202,8 @@ def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
         types = reading['types'].argmax(1).astype(np.int64)      # read_room_types
         cells = np.concatenate([cells, types[cells[3]][None]])
     if object_reader is not None:
-        logits = _object_logits(object_reader, rgb, rooms, px_per_m, crops)
-        reading['objects'] = np.zeros((rooms.count + 1, len(OBJECT_KINDS)))
-        reading['objects'][1:] = torch.sigmoid(logits).numpy()   # room_object_probabilities
-        objects = np.zeros((rooms.count + 1, len(OBJECT_KINDS)), np.int64)
-        objects[1:] = (logits > 0).numpy()                       # read_room_objects
+        reading['objects'], objects = _objects_of(
+            _object_logits(object_reader, rgb, rooms, px_per_m, crops))
         cells = np.concatenate([cells, objects[cells[3]].transpose(2, 0, 1)])
     return torch.from_numpy(cells)
 
