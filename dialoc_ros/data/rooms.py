@@ -64,6 +64,8 @@ CORRIDOR_DOORS = 2          # with at least this many doorways
 WALL_LINE_M = 0.09          # on a grey line drawing, a dark line this thick or more is a wall
 WALL_LINE_PX = 3            # and at least this many pixels (furniture is outlined thinner)
 DRAWN_WALLS = 0.5           # a drawing's dark lines are mostly that thick (a lidar map's are not)
+LIDAR_LINE_M = 0.12         # on a lidar map fewer than LIDAR_THIN_SHARE of the occupied pixels
+LIDAR_THIN_SHARE = 0.8      # are on parts this thick (a map drawn from a plan: all of them)
 
 
 class RoomParseError(ValueError):
@@ -126,6 +128,26 @@ def is_line_drawing(rgb: np.ndarray) -> bool:
     if its dark lines are also mostly a wall thick (:data:`DRAWN_WALLS`; a lidar map's are not).
     """
     return bool((_edge(rgb[..., 0]) == 255).any()) and is_occupancy(rgb)
+
+
+def is_lidar_map(rgb: np.ndarray, px_per_m: float) -> bool:
+    """
+    Whether an RGB map is an occupancy map as a lidar makes it: its occupied cells thin lines.
+
+    A 2-D lidar sees the faces of things, not their inside: on a SLAM map a wall is a line or two
+    of occupied cells a cell or two thick, a cabinet an outline, a table its legs; an occupancy
+    map drawn from a plan has walls a wall thick and furniture solid. Grey levels only, no pure
+    white at the edge (a drawing's paper), and fewer than :data:`LIDAR_THIN_SHARE` of the
+    occupied pixels left by an opening with a square :data:`LIDAR_LINE_M` wide (at least
+    :data:`WALL_LINE_PX` pixels): such a map is read with the readers a model learnt on lidar
+    maps (``model.lidar_readers``).
+    """
+    if not is_occupancy(rgb) or bool((_edge(rgb[..., 0]) == 255).any()):
+        return False
+    occupied = rgb[..., 0] <= OCCUPIED_GREY
+    total = int(occupied.sum())
+    line = max(WALL_LINE_PX, int(round(LIDAR_LINE_M * px_per_m)))
+    return total > 0 and int(_opened(occupied, line).sum()) < LIDAR_THIN_SHARE * total
 
 
 def _colour(rgb: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:

@@ -397,9 +397,11 @@ class QuestionChooser:
         known = session.room_reading if rooms is session.room_parse else {}
         types = known.get('types') if readers['reader'] is not None else None
         objects = known.get('objects') if read_objects else None
-        crops = room_reader.room_crops(grid.rgb, rooms, px_per_m) if rooms.count and (
-            (readers['reader'] is not None and types is None) or
-            (read_objects and objects is None)) else None
+        crops = None
+        if rooms.count and ((readers['reader'] is not None and types is None) or
+                            (read_objects and objects is None)):
+            readers = room_reader.readers_of(session.model, grid.rgb, px_per_m)   # this map's
+            crops = room_reader.room_crops(grid.rgb, rooms, px_per_m)
         if readers['reader'] is not None and types is None:
             types = room_reader.room_type_probabilities(readers['reader'], grid.rgb, rooms,
                                                         px_per_m, crops)

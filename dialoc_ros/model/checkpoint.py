@@ -44,13 +44,14 @@ ARCH_FIELDS = ('arch', 'mode', 'vit', 'vit_depth', 'vit_stem', 'map_size', 'map_
                'map_detail', 'text_dim', 'text_layers', 'fusion_depth', 'fusion_heads',
                'fusion_mlp_ratio', 'heatmap_size', 'head_channels', 'accumulate', 'motion_kernel',
                'plain_map', 'room_facts', 'room_pool', 'room_types', 'room_objects',
-               'room_head', 'lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
+               'room_head', 'lidar_readers', 'lingunet_map_hw', 'lingunet_channels',
+               'lingunet_lstm')
 
 
 DIALOC_ONLY = ('vit', 'vit_depth', 'vit_stem', 'map_size', 'map_width', 'map_detail',
                'fusion_depth', 'fusion_heads', 'fusion_mlp_ratio', 'heatmap_size', 'head_channels',
                'accumulate', 'motion_kernel', 'plain_map', 'room_facts', 'room_pool',
-               'room_types', 'room_objects', 'room_head')
+               'room_types', 'room_objects', 'room_head', 'lidar_readers')
 LINGUNET_ONLY = ('lingunet_map_hw', 'lingunet_channels', 'lingunet_lstm')
 
 
@@ -72,7 +73,8 @@ def without_weight_files(model: ModelConfig) -> ModelConfig:
     """
     from dataclasses import replace
 
-    return replace(model, vit_weights='', room_reader='', room_object_reader='')
+    return replace(model, vit_weights='', room_reader='', room_object_reader='',
+                   lidar_room_reader='', lidar_object_reader='')
 
 
 def save(path: Path, model: TurnByTurn, config: Config, **extra: Any) -> None:

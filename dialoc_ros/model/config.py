@@ -94,6 +94,14 @@ class ModelConfig:
     # --target objects, or a checkpoint's object reader), read when the model is built.
     room_objects: bool = False
     room_object_reader: str = ''
+    # With room_types: a second room reader (and object reader, with room_objects) for the maps
+    # rooms.is_lidar_map calls lidar maps (a robot's SLAM map: walls and boxes seen as thin
+    # lines), trained on lidar-SLAM rooms; every other map is read by the first pair.
+    # lidar_room_reader, lidar_object_reader: their weights files (as room_reader's), read when
+    # the model is built; a checkpoint holds them.
+    lidar_readers: bool = False
+    lidar_room_reader: str = ''
+    lidar_object_reader: str = ''
     # With room_types and accumulate='bayes': the head's room-aligned term (dialoc.RoomGate).
     # Each heatmap cell's evidence gains the product of the head's last features there with an
     # embedding, zero at the start, of that cell's room: its type as the reader names it, its
@@ -179,6 +187,13 @@ class ModelConfig:
                              "model.accumulate='bayes'")
         if self.room_object_reader and not self.room_objects:
             raise ValueError('model.room_object_reader needs model.room_objects=true')
+        if self.lidar_readers and not self.room_types:
+            raise ValueError('model.lidar_readers=true needs model.room_types=true')
+        if (self.lidar_room_reader or self.lidar_object_reader) and not self.lidar_readers:
+            raise ValueError('model.lidar_room_reader and model.lidar_object_reader need '
+                             'model.lidar_readers=true')
+        if self.lidar_object_reader and not self.room_objects:
+            raise ValueError('model.lidar_object_reader needs model.room_objects=true')
         if self.room_facts and self.arch != 'dialoc':
             raise ValueError(f'model.room_facts=true needs model.arch=dialoc, got {self.arch}')
         if not 0.0 <= self.evidence_floor < 1.0:

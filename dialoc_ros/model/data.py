@@ -101,9 +101,10 @@ class MapStore:
         key = (scan, floor, style)
         if key not in self._rooms:
             rgb = map_to_rgb(self.dataset.load_map(scan, floor, style))
-            self._rooms[key] = room_input(rgb, self.dataset.px_per_m(scan, floor), cell_hw,
+            px_per_m = self.dataset.px_per_m(scan, floor)
+            self._rooms[key] = room_input(rgb, px_per_m, cell_hw,
                                           source=str(self.dataset.map_path(scan, floor, style)),
-                                          **readers_of(self.reading))
+                                          **readers_of(self.reading, rgb, px_per_m))
         return self._rooms[key]
 
     def id_of(self, scan: str, floor: int, style: str) -> int:

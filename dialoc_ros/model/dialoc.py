@@ -377,6 +377,20 @@ class DiaLoc(TurnByTurn):
                 load_reader_weights(self.room_object_reader, config.room_object_reader,
                                     'objects', 'model.room_object_reader')
             self.room_object_writer = CellWriter(dim, (2,) * len(OBJECT_KINDS))
+        self.lidar_room_reader = self.lidar_object_reader = None
+        if config.lidar_readers:     # the same readers, for lidar maps (rooms.is_lidar_map)
+            from dialoc_ros.model.room_reader import load_reader_weights, OBJECT_KINDS, RoomReader
+
+            self.lidar_room_reader = RoomReader().requires_grad_(False)
+            if config.lidar_room_reader:
+                load_reader_weights(self.lidar_room_reader, config.lidar_room_reader,
+                                    setting='model.lidar_room_reader')
+            if config.room_objects:
+                self.lidar_object_reader = RoomReader(classes=len(OBJECT_KINDS)
+                                                      ).requires_grad_(False)
+                if config.lidar_object_reader:
+                    load_reader_weights(self.lidar_object_reader, config.lidar_object_reader,
+                                        'objects', 'model.lidar_object_reader')
         self.room_gate = None
         if config.room_head:
             from dialoc_ros.model.room_reader import OBJECT_KINDS

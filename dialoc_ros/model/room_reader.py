@@ -40,7 +40,7 @@ from pathlib import Path
 import time
 from typing import Sequence
 
-from dialoc_ros.data.rooms import parse_rooms, room_cells, Rooms
+from dialoc_ros.data.rooms import is_lidar_map, parse_rooms, room_cells, Rooms
 from dialoc_ros.data.way import DEFAULT_MAP_STYLES, MAP_STYLES
 from dialoc_ros.model.map_labels import ITEM_CLASSES, ROOM_CLASSES
 import numpy as np
@@ -208,8 +208,18 @@ def room_input(rgb: np.ndarray, px_per_m: float, cell_hw: tuple[int, int],
     return torch.from_numpy(cells)
 
 
-def readers_of(model: nn.Module | None) -> dict[str, nn.Module | None]:
-    """Return :func:`room_input`'s ``reader`` and ``object_reader`` of ``model`` (None: none)."""
+def readers_of(model: nn.Module | None, rgb: np.ndarray | None = None,
+               px_per_m: float = 0.0) -> dict[str, nn.Module | None]:
+    """
+    Return :func:`room_input`'s ``reader`` and ``object_reader`` of ``model`` (None: none).
+
+    Given the map (``rgb`` at ``px_per_m``), a model with ``model.lidar_readers`` reads a lidar
+    map (:func:`~dialoc_ros.data.rooms.is_lidar_map`) with its lidar readers.
+    """
+    if getattr(model, 'lidar_room_reader', None) is not None and rgb is not None and \
+            is_lidar_map(rgb, px_per_m):
+        return {'reader': model.lidar_room_reader,
+                'object_reader': getattr(model, 'lidar_object_reader', None)}
     return {'reader': getattr(model, 'room_reader', None),
             'object_reader': getattr(model, 'room_object_reader', None)}
 
@@ -217,9 +227,9 @@ def readers_of(model: nn.Module | None) -> dict[str, nn.Module | None]:
 def model_room_input(model: nn.Module, rgb: np.ndarray, px_per_m: float,
                      source: str = 'map', rooms: Rooms | None = None,
                      reading: dict[str, np.ndarray] | None = None) -> torch.Tensor:
-    """Return :func:`room_input` for ``model``: its cell grid and its readers, if it has any."""
+    """Return :func:`room_input` for ``model``: its cell grid and its readers for this map."""
     return room_input(rgb, px_per_m, model.config.cell_hw, source, rooms=rooms,
-                      reading=reading, **readers_of(model))
+                      reading=reading, **readers_of(model, rgb, px_per_m))
 
 
 def load_reader_weights(reader: RoomReader, path: Path | str, target: str = 'type',

@@ -114,7 +114,9 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     or ``model.room_types`` gets their writers at zero (and the room reader of
     ``model.room_reader``), so the run starts as the loaded model; so does one without
     ``model.room_objects`` (with the object reader of ``model.room_object_reader``), and one
-    without ``model.room_head`` gets its room gate at zero; a model
+    without ``model.room_head`` gets its room gate at zero, and one without
+    ``model.lidar_readers`` the lidar readers ``model.lidar_room_reader`` and
+    ``model.lidar_object_reader`` name (until trained on, the lidar maps' only change); a model
     that has them takes the readers those two name, when they name one. The text
     features may come from another number of encoder layers (``model.text_layers``): the
     weights fit, and fine-tuning adapts them. Any other difference is refused. The file is read
@@ -139,6 +141,9 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
     add_head = config.model.room_head and not saved.model.room_head
     if add_head:
         expected = replace(expected, room_head=False)
+    add_lidar = config.model.lidar_readers and not saved.model.lidar_readers
+    if add_lidar:
+        expected = replace(expected, lidar_readers=False)
     if add_rooms or add_pool or add_types or add_objects:
         expected = replace(expected, room_facts=not add_rooms and config.model.room_facts,
                            room_pool=not add_pool and config.model.room_pool,
@@ -164,7 +169,10 @@ def _init_from(model: TurnByTurn, path: str, config: Config) -> bool:
                         ('room_type_writer', add_types),
                         ('room_object_reader',
                          add_objects or bool(config.model.room_object_reader)),
-                        ('room_object_writer', add_objects), ('room_gate', add_head)):
+                        ('room_object_writer', add_objects), ('room_gate', add_head),
+                        ('lidar_room_reader', add_lidar or bool(config.model.lidar_room_reader)),
+                        ('lidar_object_reader', config.model.room_objects and (
+                            add_lidar or bool(config.model.lidar_object_reader)))):
         if taken:
             state.update({f'{name}.{k}': v for k, v in getattr(model, name).state_dict().items()})
     if grow:
