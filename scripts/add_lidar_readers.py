@@ -41,15 +41,17 @@ def main(argv: list[str]) -> int:
     if config.model.lidar_readers:
         print(f'{source}: has lidar readers already', file=sys.stderr)
         return 1
-    wanted = replace(config.model, lidar_readers=True, lidar_room_reader=type_reader,
-                     lidar_object_reader=object_reader if config.model.room_objects else '')
-    grown = build_model(wanted)          # reads the two readers' files
+    readers = {'lidar_readers': True, 'lidar_room_reader': type_reader,
+               'lidar_object_reader': object_reader if config.model.room_objects else ''}
+    # The checkpoint's own weight files need not exist here; the lidar readers' files are read.
+    grown = build_model(replace(checkpoint.without_weight_files(config.model), **readers))
     state = model.state_dict()
     state.update({k: v for k, v in grown.state_dict().items() if k.startswith('lidar_')})
     grown.load_state_dict(state)
     kept = ('format', 'config', 'versions', 'model')
     extra = {k: v for k, v in payload.items() if k not in kept}
-    saved = replace(config, model=checkpoint.without_weight_files(wanted))
+    # The files it was made from are named, as the other readers' are (loading never reads them).
+    saved = replace(config, model=replace(config.model, **readers))
     checkpoint.save(Path(out), grown, saved, **extra)
     print(f'wrote {out}: {source} with the lidar readers {type_reader}, {object_reader}')
     return 0

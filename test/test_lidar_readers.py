@@ -120,7 +120,7 @@ def test_a_checkpoint_takes_lidar_readers_and_keeps_everything_else(tmp_path, re
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     model, saved, _ = checkpoint.load(out)
-    assert saved.model.lidar_readers and not saved.model.lidar_room_reader
+    assert saved.model.lidar_readers and saved.model.lidar_room_reader == str(files[0])
     state, before = model.state_dict(), plain.state_dict()
     assert set(state) - set(before) == {k for k in state if k.startswith('lidar_')} != set()
     assert all(torch.equal(state[k], v) for k, v in before.items())
