@@ -30,7 +30,10 @@
 #   9. that checkpoint one epoch on a mixture of building families, map styles and wrong
 #      answers (seed 105; MX, stage 8), one on a second mixture in other words (seed 107; WL,
 #      stage 9), then, with room and object readers trained on all five map styles, two on a
-#      third mixture (seed 110; RX3, RX5, stage 10), the result into the package.
+#      third mixture (seed 110; RX3, RX5, stage 10), then one more with the readers trained
+#      longer (seed 120; RX8, stage 11);
+#  10. readers for lidar maps, stage 11's trained on a fifth mixture's lidar-SLAM rooms, added
+#      to it untrained (stage 12), the result into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -157,6 +160,17 @@ scripts/mixture_data.sh train120
 readers=(--set model.room_reader=runs/readers/RT3/reader.pt
   --set model.room_object_reader=runs/readers/RO3/reader.pt)
 mixture_stage data/train120 runs/RX8 runs/RX5/best.pt 1.0e-4 21 data/fam74w "${readers[@]}" "$@"
+# Last (round 82, stage 12), readers for lidar maps: RX8's room and object readers 6 more epochs
+# each on the lidar-SLAM rooms of a fifth mixture (train140's command at seed 147 on 1,000
+# buildings; about 12 and 14 minutes), added to RX8 untrained beside its own readers: the model
+# reads the maps rooms.is_lidar_map calls lidar maps with them, every other map as RX8 does.
+scripts/mixture_data.sh train147
+.venv/bin/dialoc room-reader --data data/train147 --held-out data/fam74 --target type \
+  --styles slam --epochs 6 --init runs/RX8/best.pt --out runs/readers/RTS
+.venv/bin/dialoc room-reader --data data/train147 --held-out data/fam74 --target objects \
+  --styles slam --epochs 6 --init runs/RX8/best.pt --out runs/readers/ROS
+.venv/bin/python scripts/add_lidar_readers.py runs/RX8/best.pt runs/readers/RTS/reader.pt \
+  runs/readers/ROS/reader.pt runs/stage12.pt
 mkdir -p dialoc_ros/checkpoints
-cp runs/RX8/best.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/stage12.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

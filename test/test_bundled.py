@@ -49,11 +49,17 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
     # object reader's furniture kinds.
     assert config.model.room_facts and config.model.room_types and config.model.room_objects
     assert not config.model.room_pool
-    for reader in (model.room_reader, model.room_object_reader):
+    # And (stage 12) a second pair for lidar maps (rooms.is_lidar_map), trained on lidar-SLAM
+    # rooms and added untrained beside the first.
+    assert config.model.lidar_readers
+    for reader in (model.room_reader, model.room_object_reader, model.lidar_room_reader,
+                   model.lidar_object_reader):
         assert reader is not None and not reader.training
     assert replace(config.model, vit_weights='', room_facts=False, room_types=False,
-                   room_reader='', room_objects=False, room_object_reader='') == recipe.model
-    # scripts/rebuild_checkpoint.sh's last stage (RX8, stage 11): stage 10 (stage 9, the
+                   room_reader='', room_objects=False, room_object_reader='',
+                   lidar_readers=False, lidar_room_reader='', lidar_object_reader='') == \
+        recipe.model
+    # scripts/rebuild_checkpoint.sh's last training stage (RX8, stage 11): stage 10 (stage 9, the
     # preset's fine-tunes with the rooms and their furniture read from the map and one epoch on
     # each of three mixtures of building families, map styles and wordings) one epoch on the
     # seed-120 mixture's 4000 dialogs with readers trained longer on five map styles, its ViT
