@@ -70,6 +70,19 @@ def test_a_lidar_map_is_told_from_maps_drawn_from_plans(renders):
     assert not is_lidar_map(map_to_rgb(grey), 20.0), 'no occupied cell: nothing to tell'
 
 
+def test_the_thick_pixels_are_counted_as_the_opening_does():
+    """Check the sparse count of pixels in a fitting square equals the opening's, edges too."""
+    from dialoc_ros.data.rooms import _in_squares, _opened
+
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        mask = rng.random((int(rng.integers(3, 40)), int(rng.integers(3, 40)))) < \
+            rng.uniform(0.3, 0.95)
+        size = int(rng.integers(1, 7))
+        rows, cols = np.nonzero(mask)
+        assert _in_squares(mask, rows, cols, size) == int(_opened(mask, size).sum())
+
+
 def _models():
     config = preset('test')
     base = replace(config.model, room_facts=True, room_types=True, room_objects=True)

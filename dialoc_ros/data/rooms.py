@@ -145,9 +145,30 @@ def is_lidar_map(rgb: np.ndarray, px_per_m: float) -> bool:
     if not is_occupancy(rgb) or bool((_edge(rgb[..., 0]) == 255).any()):
         return False
     occupied = rgb[..., 0] <= OCCUPIED_GREY
-    total = int(occupied.sum())
+    rows, cols = np.nonzero(occupied)
     line = max(WALL_LINE_PX, int(round(LIDAR_LINE_M * px_per_m)))
-    return total > 0 and int(_opened(occupied, line).sum()) < LIDAR_THIN_SHARE * total
+    return len(rows) > 0 and _in_squares(occupied, rows, cols, line) < LIDAR_THIN_SHARE * len(rows)
+
+
+def _in_squares(mask: np.ndarray, rows: np.ndarray, cols: np.ndarray, size: int) -> int:
+    """
+    Count the pixels of ``mask`` (at ``rows``, ``cols``: all of them) in a ``size`` square in it.
+
+    What ``_opened(mask, size).sum()`` gives, from the mask's pixels alone: on a map whose few
+    occupied pixels are thin lines, a fraction of the full-size filters' cost.
+    """
+    h, w = mask.shape
+    fits = (rows + size <= h) & (cols + size <= w)      # a square's top left corner
+    r, c = rows[fits], cols[fits]
+    for dr in range(size):
+        for dc in range(size):
+            inside = mask[r + dr, c + dc]
+            r, c = r[inside], c[inside]
+    covered = np.zeros(mask.shape, bool)
+    for dr in range(size):
+        for dc in range(size):
+            covered[r + dr, c + dc] = True
+    return int(covered.sum())
 
 
 def _colour(rgb: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
