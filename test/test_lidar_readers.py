@@ -147,3 +147,28 @@ def test_a_checkpoint_takes_lidar_readers_and_keeps_everything_else(tmp_path, re
     again = subprocess.run([sys.executable, str(script), str(out), *map(str, files),
                             str(tmp_path / 'twice.pt')], capture_output=True, text=True)
     assert again.returncode == 1 and 'has lidar readers already' in again.stderr
+
+
+def test_the_session_reads_a_lidar_map_with_the_lidar_readers(tmp_path, renders):
+    """Check the node's session reads an occupancy grid from a lidar with the lidar readers."""
+    from dialoc_ros.data.geometry import occupancy_values
+    from dialoc_ros.data.rooms import parse_rooms
+    from dialoc_ros.localizer.maps import from_occupancy
+    from dialoc_ros.localizer.session import LocalizerSession
+    from dialoc_ros.model.room_reader import room_type_probabilities
+
+    px_per_m, maps = renders
+    config, base, plain, lidar = _models()
+    path = tmp_path / 'lidar.pt'
+    checkpoint.save(path, lidar, replace(config, model=replace(base, lidar_readers=True)))
+    session = LocalizerSession(str(path), top_k=2, waypoint_spacing_m=1.0)
+    for style, reader in (('slam', session.model.lidar_room_reader),
+                          ('occupancy', session.model.room_reader)):
+        grey = maps[style][..., 0]
+        grid = from_occupancy(occupancy_values(grey)[::-1].ravel(), grey.shape[1], grey.shape[0],
+                              1 / px_per_m, (0.0, 0.0, 0.0))
+        session.set_map(grid)
+        rooms = parse_rooms(grid.rgb, px_per_m)
+        with torch.no_grad():
+            want = room_type_probabilities(reader, grid.rgb, rooms, px_per_m)
+        assert np.allclose(session.room_reading['types'], want), style
