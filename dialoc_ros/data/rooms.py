@@ -127,7 +127,12 @@ def is_line_drawing(rgb: np.ndarray) -> bool:
     with white free space has unknown cells). :func:`parse_rooms` reads such a map as a drawing
     if its dark lines are also mostly a wall thick (:data:`DRAWN_WALLS`; a lidar map's are not).
     """
-    return bool((_edge(rgb[..., 0]) == 255).any()) and is_occupancy(rgb)
+    return _on_paper(rgb) and is_occupancy(rgb)
+
+
+def _on_paper(rgb: np.ndarray) -> bool:
+    """Whether a map's edge has pure white pixels: a drawing's paper (map_server's free is 254)."""
+    return bool((_edge(rgb[..., 0]) == 255).any())
 
 
 def is_lidar_map(rgb: np.ndarray, px_per_m: float) -> bool:
@@ -142,7 +147,7 @@ def is_lidar_map(rgb: np.ndarray, px_per_m: float) -> bool:
     :data:`WALL_LINE_PX` pixels): such a map is read with the readers a model learnt on lidar
     maps (``model.lidar_readers``).
     """
-    if not is_occupancy(rgb) or bool((_edge(rgb[..., 0]) == 255).any()):
+    if _on_paper(rgb) or not is_occupancy(rgb):
         return False
     occupied = rgb[..., 0] <= OCCUPIED_GREY
     rows, cols = np.nonzero(occupied)

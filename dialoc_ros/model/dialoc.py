@@ -362,35 +362,26 @@ class DiaLoc(TurnByTurn):
         self.room_pool = RoomPool(dim) if config.room_pool else None
         self.room_reader = self.room_type_writer = None
         if config.room_types:
-            from dialoc_ros.model.room_reader import load_reader_weights, RoomReader
+            from dialoc_ros.model.room_reader import frozen_reader
 
-            self.room_reader = RoomReader().requires_grad_(False)
-            if config.room_reader:
-                load_reader_weights(self.room_reader, config.room_reader)
+            self.room_reader = frozen_reader('type', config.room_reader, 'model.room_reader')
             self.room_type_writer = CellWriter(dim, (len(ROOM_CLASSES),))
         self.room_object_reader = self.room_object_writer = None
         if config.room_objects:
-            from dialoc_ros.model.room_reader import load_reader_weights, OBJECT_KINDS, RoomReader
+            from dialoc_ros.model.room_reader import frozen_reader, OBJECT_KINDS
 
-            self.room_object_reader = RoomReader(classes=len(OBJECT_KINDS)).requires_grad_(False)
-            if config.room_object_reader:
-                load_reader_weights(self.room_object_reader, config.room_object_reader,
-                                    'objects', 'model.room_object_reader')
+            self.room_object_reader = frozen_reader('objects', config.room_object_reader,
+                                                    'model.room_object_reader')
             self.room_object_writer = CellWriter(dim, (2,) * len(OBJECT_KINDS))
         self.lidar_room_reader = self.lidar_object_reader = None
         if config.lidar_readers:     # the same readers, for lidar maps (rooms.is_lidar_map)
-            from dialoc_ros.model.room_reader import load_reader_weights, OBJECT_KINDS, RoomReader
+            from dialoc_ros.model.room_reader import frozen_reader
 
-            self.lidar_room_reader = RoomReader().requires_grad_(False)
-            if config.lidar_room_reader:
-                load_reader_weights(self.lidar_room_reader, config.lidar_room_reader,
-                                    setting='model.lidar_room_reader')
+            self.lidar_room_reader = frozen_reader('type', config.lidar_room_reader,
+                                                   'model.lidar_room_reader')
             if config.room_objects:
-                self.lidar_object_reader = RoomReader(classes=len(OBJECT_KINDS)
-                                                      ).requires_grad_(False)
-                if config.lidar_object_reader:
-                    load_reader_weights(self.lidar_object_reader, config.lidar_object_reader,
-                                        'objects', 'model.lidar_object_reader')
+                self.lidar_object_reader = frozen_reader('objects', config.lidar_object_reader,
+                                                         'model.lidar_object_reader')
         self.room_gate = None
         if config.room_head:
             from dialoc_ros.model.room_reader import OBJECT_KINDS

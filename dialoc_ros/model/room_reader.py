@@ -249,6 +249,21 @@ def load_reader_weights(reader: RoomReader, path: Path | str, target: str = 'typ
                          f'({str(e).strip().splitlines()[0][:160]})') from None
 
 
+def frozen_reader(target: str, path: Path | str = '', setting: str = 'model.room_reader'
+                  ) -> RoomReader:
+    """
+    Return a frozen reader of ``target`` ('type' or 'objects'), with ``path``'s weights if given.
+
+    What a model holds for ``model.room_types``, ``model.room_objects`` and their lidar pair;
+    ``setting`` names the field in any failure (:func:`load_reader_weights`).
+    """
+    classes = len(ROOM_CLASSES) if target == 'type' else len(OBJECT_KINDS)
+    reader = RoomReader(classes=classes).requires_grad_(False)
+    if path:
+        load_reader_weights(reader, path, target, setting)
+    return reader
+
+
 def _reader_state(path: Path | str, target: str, setting: str = 'room reader init'
                   ) -> dict[str, torch.Tensor]:
     """Return the weights of a ``reader.pt``, or of a checkpoint's reader of ``target``."""
