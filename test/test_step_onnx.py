@@ -67,6 +67,33 @@ def test_the_graphs_step_as_the_model_does(bayes, tmp_path):
             assert _close(stepped.heatmap(got), model.heatmap(want))
 
 
+def test_a_model_reading_every_turn_from_the_map_alone_steps_in_the_graphs(tmp_path):
+    """Check model.state_input=false: the graph has no state input, and still steps alike."""
+    from dialoc_ros.model.factory import build_model
+    from dialoc_ros.model.step_onnx import onnx_stepped, OnnxStepped
+
+    torch.manual_seed(0)
+    config = _bayes_config(state_input=False)
+    model = build_model(config.model).eval()
+    h, w = model.input_hw
+    with torch.no_grad():
+        v = model.encode(torch.randn(1, 3, h, w, generator=torch.Generator().manual_seed(1)),
+                         None)
+    stepped = onnx_stepped(model, v, config.model.text_dim, tmp_path)
+    assert isinstance(stepped, OnnxStepped)
+    names = {i.name for graph in stepped._graphs.values() for i in graph.session.get_inputs()}
+    assert 's' not in names and {'v', 'belief', 'text', 'mask'} <= names
+    g = torch.Generator().manual_seed(2)
+    want = got = model.initial_state(v)
+    with torch.no_grad():
+        for n in (3, 30, 48):
+            text = torch.randn(1, n, config.model.text_dim, generator=g)
+            mask = torch.ones(1, n, dtype=torch.bool)
+            want, evidence = model.step_evidence(v, want, text, mask)
+            got, got_evidence = stepped.step_evidence(v, got, text, mask)
+            assert _close(got[1], want[1]) and _close(got_evidence, evidence), n
+
+
 def test_what_the_graphs_do_not_take_runs_in_torch(bayes, tmp_path):
     """Check a batch of two and an over-long turn are the model's own step, exactly."""
     from dialoc_ros.model.step_onnx import onnx_stepped

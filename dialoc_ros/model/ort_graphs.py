@@ -130,6 +130,7 @@ class Graph:
         self._options.enable_cpu_mem_arena = False
         self.read_from: Path | None = None
         self.session = None
+        self._inputs: set[str] | None = None
         cached = _read(path)
         if cached is not None:
             try:
@@ -148,9 +149,16 @@ class Graph:
         return ort.InferenceSession(graph, self._options, providers=['CPUExecutionProvider'])
 
     def run(self, **inputs: torch.Tensor) -> list[torch.Tensor]:
-        """Run the graph on its inputs by name (CPU tensors, float ones as fp32)."""
+        """
+        Run the graph on its inputs by name (CPU tensors, float ones as fp32).
+
+        An input the exporter left out of the graph (one no output depends on, as a DiaLoc-e
+        step's state when every turn reads the map alone) is not fed.
+        """
+        if self._inputs is None:
+            self._inputs = {i.name for i in self.session.get_inputs()}
         feeds = {name: (t.detach().float() if t.is_floating_point() else t.detach())
-                 .contiguous().numpy() for name, t in inputs.items()}
+                 .contiguous().numpy() for name, t in inputs.items() if name in self._inputs}
         return [torch.from_numpy(out) for out in self.session.run(None, feeds)]
 
 
