@@ -1,0 +1,224 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The fact filter: each turn's room-level facts read from its words, matched to the map's rooms.
+
+A layout-free second opinion beside the model's belief. A :class:`TurnReader` reads what a turn
+says of the observer's room (its type, its furniture, its doors, a window, a corner or the
+middle) and whether the observer moved, from the turn's text features alone (no map). Each
+waypoint's room, as the room parse and the model's readers read the map, makes each of those
+facts likely or not (:func:`slot_probabilities`). :class:`FactFilter` keeps, turn after turn,
+the log-likelihood of what was said at every waypoint: a move to another room clears what was
+said before it, a move within the room the spot facts. Its log evidence, ``weight`` times, is
+added to the log of the model's final belief over the waypoints (:func:`combine`).
+
+On the held-out families of seeds 137-139 this adds 4.2 points Acc@5 to stage 12
+(docs/experiments.md, round 84); it is scored by ``scripts/fact_filter.py`` and is not yet part
+of the session, ``dialoc eval`` or the node.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+from dialoc_ros.data.rooms import Rooms, spots
+from dialoc_ros.model.map_labels import ROOM_CLASSES
+from dialoc_ros.model.room_reader import OBJECT_KINDS
+import numpy as np
+import torch
+from torch import nn
+
+# What a turn can say of the observer's room, one slot each: its type, a kind of furniture in
+# it, its doorways (4: four or more), a window or none, the observer in a corner or the middle.
+SLOTS: tuple[tuple, ...] = (tuple(('type', t) for t in ROOM_CLASSES[1:])
+                            + tuple(('object', k) for k in OBJECT_KINDS)
+                            + tuple(('doors', n) for n in (1, 2, 3, 4))
+                            + (('window', True), ('window', False), ('corner',), ('middle',)))
+SLOT_INDEX = {s: i for i, s in enumerate(SLOTS)}
+# The spot's slots: a move within the room clears them, the room's stay.
+SPOT_SLOTS = np.array([s[0] in ('corner', 'middle') for s in SLOTS])
+# How the observer moved before the turn, as the generator's facts say it.
+MOVES = ('', 'room', 'within')
+# A fact the map reads as false still leaves this much likelihood (reading and wording err).
+EPS = 0.1
+
+
+def _slot(fact: tuple) -> tuple | None:
+    kind = fact[0]
+    if kind == 'doors':
+        return ('doors', min(int(fact[1]), 4))
+    if kind in ('object', 'type'):
+        return (kind, fact[1])
+    if kind in ('window', 'corner', 'middle'):
+        return tuple(fact)
+    return None
+
+
+def slot_labels(facts: Sequence[tuple]) -> np.ndarray:
+    """Return one turn's generator facts as 0/1 over :data:`SLOTS` (other facts are left out)."""
+    out = np.zeros(len(SLOTS), np.float32)
+    for fact in facts:
+        index = SLOT_INDEX.get(_slot(fact))
+        if index is not None:
+            out[index] = 1.0
+    return out
+
+
+def pooled(features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Pool a turn's token features [B, N, D] (``mask`` [B, N]) to their mean and max, [B, 2D]."""
+    m = mask[..., None].to(features.dtype)
+    mean = (features * m).sum(1) / m.sum(1).clamp(min=1)
+    peak = features.masked_fill(~mask[..., None], float('-inf')).amax(1)
+    return torch.cat([mean, torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))], -1)
+
+
+class TurnReader(nn.Module):
+    """Read a turn's room-level facts and its move from its text features (no map)."""
+
+    def __init__(self, text_dim: int = 384, hidden: int = 384):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(2 * text_dim, hidden), nn.GELU(), nn.Dropout(0.1),
+                                 nn.Linear(hidden, len(SLOTS) + len(MOVES)))
+
+    def forward(self, features: torch.Tensor, mask: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return the slot logits [B, SLOTS] and the move logits [B, MOVES]."""
+        out = self.net(pooled(features.float(), mask))
+        return out[:, :len(SLOTS)], out[:, len(SLOTS):]
+
+    @torch.no_grad()
+    def read(self, features: torch.Tensor, mask: torch.Tensor
+             ) -> list[tuple[np.ndarray, float, float]]:
+        """Per turn: how surely it says each slot, P(moved to another room), P(within it)."""
+        self.eval()
+        slots, moves = self(features, mask)
+        q, p = torch.sigmoid(slots).numpy(), torch.softmax(moves, -1).numpy()
+        return [(q[i], float(p[i, 1]), float(p[i, 2])) for i in range(len(q))]
+
+
+def save_reader(reader: TurnReader, path: Path | str) -> None:
+    """Write the reader's weights with the slots it reads (a change of slots is refused)."""
+    torch.save({'slots': list(SLOTS), 'moves': list(MOVES), 'state': reader.state_dict()},
+               path)
+
+
+def load_reader(path: Path | str) -> TurnReader:
+    """Read a reader :func:`save_reader` wrote; one line naming the file if it does not fit."""
+    try:
+        saved = torch.load(path, map_location='cpu', weights_only=True)
+    except Exception as e:                   # noqa: B902 torch raises several types
+        raise ValueError(f'turn reader {path}: not readable '
+                         f'({str(e).splitlines()[0][:120]})') from None
+    if not isinstance(saved, dict) or [tuple(s) for s in saved.get('slots', [])] != list(SLOTS):
+        raise ValueError(f'turn reader {path}: written for other slots than this version reads')
+    reader = TurnReader(saved['state']['net.0.weight'].shape[1] // 2)
+    reader.load_state_dict(saved['state'])
+    return reader.eval()
+
+
+def train_reader(features: Sequence[torch.Tensor], slots: np.ndarray, moves: Sequence[int],
+                 epochs: int = 120, seed: int = 0, batch_size: int = 256) -> TurnReader:
+    """
+    Train a reader on turns' token features [n_i, D], their slot labels and moves.
+
+    Binary cross-entropy on the slots (ten times, against the move's cross-entropy), AdamW at
+    1e-3; the features are pooled once.
+    """
+    torch.manual_seed(seed)
+    x = torch.stack([pooled(f.float()[None], torch.ones(1, len(f), dtype=torch.bool))[0]
+                     for f in features])
+    y, m = torch.as_tensor(slots, dtype=torch.float32), torch.as_tensor(list(moves))
+    reader = TurnReader(x.shape[1] // 2)
+    opt = torch.optim.AdamW(reader.parameters(), 1e-3, weight_decay=0.01)
+    generator = torch.Generator().manual_seed(seed)
+    for _ in range(epochs):
+        reader.train()
+        order = torch.randperm(len(x), generator=generator)
+        for i in range(0, len(x), batch_size):
+            b = order[i:i + batch_size]
+            out = reader.net(x[b])
+            loss = 10 * nn.functional.binary_cross_entropy_with_logits(out[:, :len(SLOTS)], y[b]) \
+                + nn.functional.cross_entropy(out[:, len(SLOTS):], m[b])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    return reader.eval()
+
+
+def slot_probabilities(rooms: Rooms, reading: dict[str, np.ndarray], rows: np.ndarray,
+                       cols: np.ndarray, px_per_m: float) -> np.ndarray:
+    """
+    Say how likely each slot is true at each spot (pixel ``rows``, ``cols``): float [n, SLOTS].
+
+    ``reading`` is what :func:`~dialoc_ros.model.room_reader.room_input` fills: ``'types'``
+    (needed) and ``'objects'``. The parse gives the doorways, the window (none on an occupancy
+    map: 0.5) and the place; a corridor is a hallway whatever the reader says. Spots outside
+    every room are 0.5 throughout.
+    """
+    room, place = spots(rooms, rows, cols, px_per_m)
+    out = np.full((len(room), len(SLOTS)), 0.5)
+    types = reading['types'][room]
+    objects = reading.get('objects')
+    for i, slot in enumerate(SLOTS):
+        kind = slot[0]
+        if kind == 'type':
+            p = types[:, ROOM_CLASSES.index(slot[1])]
+            out[:, i] = np.maximum(p, rooms.hallways[room]) if slot[1] == 'hallway' else p
+        elif kind == 'object' and objects is not None:
+            out[:, i] = objects[room, OBJECT_KINDS.index(slot[1])]
+        elif kind == 'doors':
+            out[:, i] = np.minimum(rooms.doors[room], 4) == slot[1]
+        elif kind == 'window' and not rooms.occupancy:
+            out[:, i] = rooms.window[room] == slot[1]
+        elif kind == 'corner':
+            out[:, i] = place == 2
+        elif kind == 'middle':
+            out[:, i] = place == 4
+    out[room == 0] = 0.5
+    return out
+
+
+class FactFilter:
+    """The log-likelihood of what the turns said of the room, at each spot, turn by turn."""
+
+    def __init__(self, probabilities: np.ndarray):
+        self.log_likelihood = np.log(EPS + (1 - 2 * EPS) * np.asarray(probabilities, float))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every turn."""
+        n = len(self.log_likelihood)
+        self._room, self._spot = np.zeros(n), np.zeros(n)
+
+    def update(self, said: np.ndarray, to_room: float, within: float) -> None:
+        """Add a turn: how surely it says each slot, and how likely the observer moved."""
+        said = np.asarray(said, float)
+        self._room = (1 - to_room) * self._room + self.log_likelihood[:, ~SPOT_SLOTS] @ \
+            said[~SPOT_SLOTS]
+        self._spot = max(0.0, 1 - to_room - within) * self._spot + \
+            self.log_likelihood[:, SPOT_SLOTS] @ said[SPOT_SLOTS]
+
+    @property
+    def log_evidence(self) -> np.ndarray:
+        """Return the log-likelihood of the turns so far at each spot."""
+        return self._room + self._spot
+
+
+def combine(belief: np.ndarray, log_evidence: np.ndarray, weight: float) -> np.ndarray:
+    """Multiply a belief over spots by the filter's evidence, ``weight`` times; renormalised."""
+    log_p = np.log(np.maximum(np.asarray(belief, float), 1e-12)) + weight * log_evidence
+    p = np.exp(log_p - log_p.max())
+    return p / p.sum()

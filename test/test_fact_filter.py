@@ -1,0 +1,139 @@
+# Copyright 2026 dialoc_ros developers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The fact filter: the turn reader's slots, the filter's turns and moves, the map's reading."""
+
+import numpy as np
+import pytest
+import torch
+
+
+def _said(*facts):
+    from dialoc_ros.model.fact_filter import slot_labels
+
+    return slot_labels(facts)
+
+
+def test_slot_labels_keep_the_room_level_facts():
+    """Check each room-level fact takes its slot and the relational ones none."""
+    from dialoc_ros.model.fact_filter import SLOT_INDEX
+
+    y = _said(('type', 'kitchen'), ('object', 'fridge', 'white'), ('doors', 7),
+              ('window', False), ('corner',), ('facing', 'door', 'sink', 3),
+              ('through', 'bedroom'), ('type', 'ward room'))
+    on = {s for s, i in SLOT_INDEX.items() if y[i]}
+    assert on == {('type', 'kitchen'), ('object', 'fridge'), ('doors', 4), ('window', False),
+                  ('corner',)}
+
+
+def test_the_filter_follows_the_turns_and_the_moves():
+    """Check a kitchen turn favours the kitchen, a move away forgets it, within keeps it."""
+    from dialoc_ros.model.fact_filter import combine, FactFilter, SLOT_INDEX, SLOTS
+
+    # Two spots: one in a kitchen's corner, one in the middle of a bedroom.
+    p = np.full((2, len(SLOTS)), 0.0)
+    p[0, SLOT_INDEX[('type', 'kitchen')]] = p[1, SLOT_INDEX[('type', 'bedroom')]] = 1.0
+    p[0, SLOT_INDEX[('corner',)]] = p[1, SLOT_INDEX[('middle',)]] = 1.0
+    f = FactFilter(p)
+    assert np.allclose(f.log_evidence, 0.0)
+    f.update(_said(('type', 'kitchen')), 0.0, 0.0)
+    assert f.log_evidence[0] - f.log_evidence[1] == pytest.approx(np.log(9))
+    belief = combine(np.array([0.5, 0.5]), f.log_evidence, 1.0)
+    assert belief[0] == pytest.approx(0.9)
+    assert np.allclose(combine(np.array([0.3, 0.7]), f.log_evidence, 0.0), [0.3, 0.7])
+    f.update(_said(('corner',)), 0.0, 0.0)
+    kitchen_corner = f.log_evidence[0] - f.log_evidence[1]
+    f.update(_said(), 0.0, 1.0)                          # moved within the room
+    assert kitchen_corner == pytest.approx(2 * np.log(9))
+    assert f.log_evidence[0] - f.log_evidence[1] == pytest.approx(np.log(9))
+    f.update(_said(), 1.0, 0.0)                          # moved to another room
+    assert np.allclose(f.log_evidence, 0.0)
+    f.update(_said(('type', 'kitchen')), 0.0, 0.0)
+    f.reset()
+    assert np.allclose(f.log_evidence, 0.0)
+
+
+def test_slot_probabilities_read_the_parse_and_the_readers():
+    """Check a spot's slots come from its parsed room and the readers' beliefs."""
+    from dialoc_ros.data.rooms import Rooms
+    from dialoc_ros.model.fact_filter import slot_probabilities, SLOT_INDEX
+    from dialoc_ros.model.map_labels import ROOM_CLASSES
+    from dialoc_ros.model.room_reader import OBJECT_KINDS
+
+    member = np.zeros((40, 80), np.int64)
+    member[5:35, 5:38] = 1                                # a room with a window, one door
+    member[5:35, 42:75] = 2                               # a corridor
+    rooms = Rooms(member=member, doors=np.array([0, 1, 3]),
+                  window=np.array([False, True, False]),
+                  boxes=np.array([[0, 0, 0, 0], [5, 5, 35, 38], [5, 42, 35, 75]], float),
+                  hallways=np.array([False, False, True]), occupancy=False)
+    types = np.zeros((3, len(ROOM_CLASSES)))
+    types[1, ROOM_CLASSES.index('kitchen')] = 0.8
+    types[1, ROOM_CLASSES.index('bathroom')] = 0.2
+    types[2, ROOM_CLASSES.index('office')] = 1.0          # the reader is wrong: still a hallway
+    objects = np.zeros((3, len(OBJECT_KINDS)))
+    objects[1, OBJECT_KINDS.index('fridge')] = 0.7
+    p = slot_probabilities(rooms, {'types': types, 'objects': objects}, np.array([20, 20, 1]),
+                           np.array([20, 60, 1]), 10.0)
+    assert p[0, SLOT_INDEX[('type', 'kitchen')]] == pytest.approx(0.8)
+    assert p[0, SLOT_INDEX[('object', 'fridge')]] == pytest.approx(0.7)
+    assert p[0, SLOT_INDEX[('doors', 1)]] == 1 and p[1, SLOT_INDEX[('doors', 3)]] == 1
+    assert p[0, SLOT_INDEX[('window', True)]] == 1 and p[1, SLOT_INDEX[('window', False)]] == 1
+    hallway = SLOT_INDEX[('type', 'hallway')]
+    assert p[1, hallway] == 1 and p[0, hallway] == 0
+    assert np.allclose(p[2], 0.5)                        # outside every room: no opinion
+    occupancy = Rooms(**{**rooms.__dict__, 'occupancy': True})
+    q = slot_probabilities(occupancy, {'types': types}, np.array([20]), np.array([20]), 10.0)
+    assert q[0, SLOT_INDEX[('window', True)]] == 0.5 and q[0, SLOT_INDEX[('object', 'bed')]] == 0.5
+
+
+def test_the_reader_learns_the_slots_and_the_moves(tmp_path):
+    """Check the reader learns features that carry the slots, and saves and loads alike."""
+    from dialoc_ros.model.fact_filter import load_reader, save_reader, SLOT_INDEX, SLOTS, \
+        train_reader
+
+    g = torch.Generator().manual_seed(0)
+    keys = [('type', 'kitchen'), ('type', 'bedroom'), ('object', 'sofa'), ('corner',)]
+    codes = torch.randn(len(keys) + 2, 16, generator=g)
+    features, slots, moves = [], [], []
+    for i in range(600):
+        on = [k for j, k in enumerate(keys) if (i >> j) & 1]
+        move = i % 3
+        x = 0.3 * torch.randn(5, 16, generator=g)
+        for j, k in enumerate(keys):
+            if k in on:
+                x[j] += codes[j]
+        x[4] += codes[len(keys) + move - 1] if move else 0
+        features.append(x)
+        y = np.zeros(len(SLOTS), np.float32)
+        for k in on:
+            y[SLOT_INDEX[k]] = 1
+        slots.append(y)
+        moves.append(move)
+    reader = train_reader(features, np.stack(slots), moves, epochs=60, seed=0)
+    x = torch.stack(features[:64])
+    mask = torch.ones(64, 5, dtype=torch.bool)
+    read = reader.read(x, mask)
+    cols = [SLOT_INDEX[k] for k in keys]
+    said = np.stack([r[0][cols] for r in read]) > 0.5
+    assert (said == (np.stack(slots[:64])[:, cols] > 0.5)).mean() > 0.95
+    heard = [int(np.argmax([1 - r[1] - r[2], r[1], r[2]])) for r in read]
+    assert np.mean(np.asarray(heard) == np.asarray(moves[:64])) > 0.95
+    path = tmp_path / 'reader.pt'
+    save_reader(reader, path)
+    again = load_reader(path).read(x, mask)
+    assert all(np.allclose(a[0], b[0]) for a, b in zip(read, again))
+    (tmp_path / 'bad.pt').write_bytes(b'not a reader')
+    with pytest.raises(ValueError, match='bad.pt'):
+        load_reader(tmp_path / 'bad.pt')
