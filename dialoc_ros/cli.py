@@ -295,6 +295,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
             config = use_evidence_floor(model, config, args.evidence_floor)
         except ValueError as e:
             raise CliError(f'--evidence-floor {args.evidence_floor}: {e}') from None
+    if args.fact_weight is not None:
+        if args.fact_weight and getattr(model, 'fact_reader', None) is None:
+            raise CliError(f'--fact-weight {args.fact_weight}: checkpoint {args.checkpoint} '
+                           'carries no turn reader (scripts/add_fact_filter.py adds one)')
+        try:
+            model.config = replace(config.model, fact_weight=args.fact_weight)
+        except ValueError as e:
+            raise CliError(f'--fact-weight {args.fact_weight}: {e}') from None
+        config = replace(config, model=model.config)
     decodes = list(dict.fromkeys(args.decode))
     if args.floors == 'all' and args.floor_pick == 'joint' and decodes[0] != 'acc5':
         raise CliError("--floor-pick joint weighs the acc5 decode's scores; --decode "
@@ -722,6 +731,10 @@ def add_eval(sub: Subparsers) -> None:
     p.add_argument('--evidence-floor', type=float, metavar='EPS',
                    help="a Bayes model's robust update: each turn's evidence keeps at least EPS "
                    "of its best cell's (model.evidence_floor; default: the checkpoint's, 0)")
+    p.add_argument('--fact-weight', type=float, metavar='W',
+                   help="the fact filter's weight (model.fact_weight: each turn's room facts, "
+                   'read from its words, matched to the rooms read from the map; default: the '
+                   "checkpoint's; 0 is the model alone)")
     p.add_argument('--text-precision', choices=TEXT_PRECISIONS, default='fp32',
                    help='the text encoder: fp32 (default, as trained) or int8 (attention and '
                    'first feed-forward projection quantised, one turn at a time as a session '

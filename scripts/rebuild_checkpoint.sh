@@ -33,7 +33,9 @@
 #      third mixture (seed 110; RX3, RX5, stage 10), then one more with the readers trained
 #      longer (seed 120; RX8, stage 11);
 #  10. readers for lidar maps, stage 11's trained on a fifth mixture's lidar-SLAM rooms, added
-#      to it untrained (stage 12), the result into the package.
+#      to it untrained (stage 12);
+#  11. the fact filter's turn reader, trained on that mixture's dialogs, added at weight 1
+#      (stage 13), the result into the package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -171,6 +173,11 @@ scripts/mixture_data.sh train147
   --styles slam --epochs 6 --init runs/RX8/best.pt --out runs/readers/ROS
 .venv/bin/python scripts/add_lidar_readers.py runs/RX8/best.pt runs/readers/RTS/reader.pt \
   runs/readers/ROS/reader.pt runs/stage12.pt
+# Last (rounds 84-86, stage 13), the fact filter: a turn reader trained on train147's first 4000
+# dialogs (what each turn says of the room, from its words; under a minute), carried by stage 12
+# at weight 1: the localizer adds its log evidence to the belief after each turn.
+.venv/bin/python scripts/fact_filter.py train --data data/train147 --out runs/turn_reader.pt
+.venv/bin/python scripts/add_fact_filter.py runs/stage12.pt runs/turn_reader.pt runs/stage13.pt
 mkdir -p dialoc_ros/checkpoints
-cp runs/stage12.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/stage13.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

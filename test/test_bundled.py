@@ -55,10 +55,12 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
     for reader in (model.room_reader, model.room_object_reader, model.lidar_room_reader,
                    model.lidar_object_reader):
         assert reader is not None and not reader.training
+    # And (stage 13) the fact filter: the turn reader it carries, at weight 1.
+    assert config.model.fact_weight == 1.0 and model.fact_reader is not None
     assert replace(config.model, vit_weights='', room_facts=False, room_types=False,
                    room_reader='', room_objects=False, room_object_reader='',
-                   lidar_readers=False, lidar_room_reader='', lidar_object_reader='') == \
-        recipe.model
+                   lidar_readers=False, lidar_room_reader='', lidar_object_reader='',
+                   fact_weight=0.0) == recipe.model
     # scripts/rebuild_checkpoint.sh's last training stage (RX8, stage 11): stage 10 (stage 9, the
     # preset's fine-tunes with the rooms and their furniture read from the map and one epoch on
     # each of three mixtures of building families, map styles and wordings) one epoch on the

@@ -137,3 +137,108 @@ def test_the_reader_learns_the_slots_and_the_moves(tmp_path):
     (tmp_path / 'bad.pt').write_bytes(b'not a reader')
     with pytest.raises(ValueError, match='bad.pt'):
         load_reader(tmp_path / 'bad.pt')
+
+
+def _checkpoint(tmp_path, weight=1.0, reader=True):
+    """Save a tiny model that reads rooms, with a turn reader at ``weight``."""
+    from dataclasses import replace
+
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.config import preset
+    from dialoc_ros.model.fact_filter import PAYLOAD_KEY, reader_entry, TurnReader
+    from dialoc_ros.model.factory import build_model
+
+    config = preset('test')
+    model_config = replace(config.model, room_facts=True, room_types=True, room_objects=True,
+                           fact_weight=weight)
+    torch.manual_seed(0)
+    model = build_model(model_config).eval()
+    turn_reader = TurnReader(model_config.text_dim)
+    with torch.no_grad():                  # says a kitchen with a sofa, whatever the words
+        turn_reader.net[-1].weight.mul_(0.01)
+    path = tmp_path / f'facts{weight}.pt'
+    extra = {PAYLOAD_KEY: reader_entry(turn_reader)} if reader else {}
+    checkpoint.save(path, model, replace(config, model=model_config), **extra)
+    return path
+
+
+@pytest.fixture(scope='module')
+def plan():
+    """Draw a synthetic floor plan as the node takes it, with its scale."""
+    from dialoc_ros.data.synth.generate import make_synth_building
+    from dialoc_ros.data.synth.render import render_floorplan
+    from dialoc_ros.data.way import map_to_rgb
+    from dialoc_ros.localizer.maps import from_image
+
+    sb = make_synth_building(1, 0, 0.0, set())
+    b = sb.building
+    rgb = map_to_rgb(render_floorplan(b, b.floors[0]))
+    return from_image(rgb, 1 / b.px_per_m, (0.0, 0.0, 0.0)), b.px_per_m
+
+
+TURN = 'Locator: what do you see?\nObserver: a kitchen with a sofa, one door.'
+
+
+def test_the_session_adds_the_filter_to_its_belief(tmp_path, plan):
+    """Check the belief is the model's times the filter's evidence, cell by cell, per turn."""
+    from dialoc_ros.localizer.session import LocalizerSession
+    from dialoc_ros.model.fact_filter import cell_probabilities, FactFilter
+
+    grid, px_per_m = plan
+    on = LocalizerSession(str(_checkpoint(tmp_path, 1.0)), runtime='torch')
+    off = LocalizerSession(str(_checkpoint(tmp_path, 0.0)), runtime='torch')
+    assert on.turn_reader is not None and off.turn_reader is None
+    for s in (on, off):
+        s.set_map(grid)
+    facts = None
+    for turn in range(2):
+        a, b = on.add_turn(TURN), off.add_turn(TURN)
+        h, w = b.probabilities.shape
+        if facts is None:
+            facts = FactFilter(cell_probabilities(on.room_parse, on.room_reading, px_per_m,
+                                                  (h, w)))
+        features, mask = on.text([TURN], on.config.model.max_turn_tokens)
+        facts.update(*on.turn_reader.read(features, mask)[0])
+        gap = np.log(a.probabilities) - np.log(b.probabilities) - facts.log_evidence.reshape(h, w)
+        assert np.ptp(gap) < 1e-3, turn                # equal up to the normaliser
+        assert np.ptp(facts.log_evidence) > 0.1         # and the filter did weigh something
+    on.reset()
+    again = on.add_turn(TURN)
+    first = LocalizerSession(str(_checkpoint(tmp_path, 1.0)), runtime='torch')
+    first.set_map(grid)
+    assert np.allclose(again.probabilities, first.add_turn(TURN).probabilities, atol=1e-6)
+
+
+def test_a_fact_weight_without_a_reader_is_refused(tmp_path):
+    """Check a checkpoint that weighs a filter it does not carry fails with one clear line."""
+    from dialoc_ros.model import checkpoint
+
+    path = _checkpoint(tmp_path, 1.0, reader=False)
+    with pytest.raises(checkpoint.CheckpointError, match='carries no turn reader'):
+        checkpoint.load(path)
+
+
+def test_eval_adds_the_filter_to_each_turn(tmp_path, tiny_synth, text_encoder):
+    """Check dialoc eval's beliefs: the model's with the filter's evidence, turn by turn."""
+    from dataclasses import replace
+
+    from dialoc_ros.data.way import WayDataset
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.data import collate
+    from dialoc_ros.model.evaluate import build_eval_data, fact_logits, predict
+
+    model, config, _ = checkpoint.load(_checkpoint(tmp_path, 1.0))
+    data = build_eval_data(WayDataset(tiny_synth), 'valSeen', config, text_encoder, 'floorplan',
+                           True, 3, None, progress=False, model=model)
+    with_facts = predict(model, data, torch.device('cpu'), progress=False, decode='acc5')
+    batch = collate([data[0]])
+    hw = with_facts[0].probabilities.shape[-2:]
+    facts = fact_logits(model, data, batch, [data.episodes[0].final.floor], hw, {})[0]
+    model.config = replace(config.model, fact_weight=0.0)
+    assert fact_logits(model, data, batch, [data.episodes[0].final.floor], hw, {}) is None
+    alone = predict(model, data, torch.device('cpu'), progress=False, decode='acc5')
+    a, b = with_facts[0].probabilities, alone[0].probabilities
+    for t in range(len(a)):
+        gap = np.log(a[t]) - np.log(b[t]) - facts[t].numpy()
+        assert np.ptp(gap) < 1e-3, t
+    assert float(np.ptp(facts.numpy())) > 0.1

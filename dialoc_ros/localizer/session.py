@@ -37,7 +37,7 @@ from dialoc_ros.data.scoring import BeliefDecoder, DECODERS
 from dialoc_ros.data.way import ScanNodes
 from dialoc_ros.localizer import DEFAULT_DECODE, DEFAULT_RUNTIME, DEFAULT_TEXT_PRECISION
 from dialoc_ros.localizer.maps import GridMap, MapError
-from dialoc_ros.model import checkpoint
+from dialoc_ros.model import checkpoint, fact_filter
 from dialoc_ros.model.data import dialog_text, normalise, resize_map
 from dialoc_ros.model.ort_graphs import resolve_runtime
 from dialoc_ros.model.room_reader import model_room_input
@@ -135,6 +135,9 @@ class LocalizerSession:
         self.device = pick_device(device)          # 'auto', 'cpu', 'cuda[:N]' (ValueError)
         self.model, self.config, self.meta = checkpoint.load(checkpoint_path, device=self.device)
         self.checkpoint = str(checkpoint.resolve(checkpoint_path))
+        # The fact filter (model.fact_weight, the reader the checkpoint carries): None, none.
+        self.turn_reader = getattr(self.model, 'fact_reader', None)
+        self._facts: fact_filter.FactFilter | None = None
         name, layers = self.config.model.text_encoder, self.config.model.text_layers
         if text_encoder is None or not text_encoder.gives(name, layers, text_precision):
             # A given encoder is used only if it gives the features this checkpoint read, at
@@ -219,6 +222,7 @@ class LocalizerSession:
         # one's parse at its peak.
         self.map, self.room_parse, self._encoded, self._state = None, None, None, None
         self.room_reading = {}
+        self._facts = None
         self._decoder, self._free_cells, self._cell_xy = None, None, np.zeros((0, 2))
         self._cells_hw = (0, 0)
         size = self.model.input_hw
@@ -302,6 +306,8 @@ class LocalizerSession:
         """Forget the dialog; keep the map. The next turn starts a new belief."""
         self._turns = []
         self._state = None if self._encoded is None else self.model.initial_state(self._encoded)
+        if self._facts is not None:
+            self._facts.reset()
 
     @torch.no_grad()
     def add_turn(self, text: str) -> Belief:
@@ -323,10 +329,27 @@ class LocalizerSession:
         self._state = self.model.step(self._encoded, state, features, mask)
         self._turns.append(text)
         logits = self.model.heatmap(self._state)[0].float()
+        if self.turn_reader is not None and not single:
+            logits = logits + self._fact_evidence(features, mask, tuple(logits.shape))
         belief = self._belief(logits)
         belief.warnings = warnings + belief.warnings
         belief.latency_s = time.perf_counter() - started
         return belief
+
+    def _fact_evidence(self, features: torch.Tensor, mask: torch.Tensor,
+                       hw: tuple[int, int]) -> torch.Tensor:
+        """Add the turn to the fact filter; return its weighted log evidence on [h, w] cells."""
+        if self._facts is None:
+            if self.room_parse is None or 'types' not in self.room_reading:
+                return torch.zeros(hw)
+            grid = self.map
+            assert grid is not None
+            self._facts = fact_filter.FactFilter(fact_filter.cell_probabilities(
+                self.room_parse, self.room_reading, 1.0 / grid.resolution_m, hw))
+        said, to_room, within = self.turn_reader.read(features.float().cpu(), mask.cpu())[0]
+        self._facts.update(said, to_room, within)
+        evidence = self.config.model.fact_weight * self._facts.log_evidence.reshape(hw)
+        return torch.from_numpy(evidence).float()
 
     def _cells(self, h: int, w: int) -> None:
         """Per cell of the model's [h, w] belief: its centre in metres and its free share."""

@@ -167,6 +167,22 @@ def load(path: str | Path, expected: ModelConfig | None = None,
                               f'{len(result.unexpected_keys)} unexpected, e.g. {keys})')
     model.to(device).eval()
     meta = {k: v for k, v in payload.items() if k != 'model'}
+    # The fact filter's turn reader, where the checkpoint carries one and weighs it: an
+    # attribute, not a module of the model (its weights are not the model's).
+    reader = None
+    if config.model.fact_weight:
+        from dialoc_ros.model.fact_filter import reader_of
+
+        try:
+            reader = reader_of(meta, str(path))
+        except (ValueError, KeyError, RuntimeError) as e:
+            raise CheckpointError(f'checkpoint {path}: its turn reader does not load ({e})') \
+                from None
+        if reader is None:
+            raise CheckpointError(f'checkpoint {path}: model.fact_weight is '
+                                  f'{config.model.fact_weight} but it carries no turn reader '
+                                  '(scripts/add_fact_filter.py adds one)')
+    object.__setattr__(model, 'fact_reader', reader)
     return model, config, meta
 
 

@@ -22,6 +22,7 @@ the command line overrides any (``dialoc train --preset tiny-cpu --set train.epo
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
+import math
 from typing import Any
 
 from dialoc_ros.data.scoring import DECODERS
@@ -120,6 +121,11 @@ class ModelConfig:
     # cell out for good. No weights: set it at inference (dialoc eval --evidence-floor); 0 is
     # the plain sum.
     evidence_floor: float = 0.0
+    # The fact filter (dialoc_ros.model.fact_filter): its log evidence, this many times, is
+    # added to the belief after each turn; it needs the turn reader the checkpoint carries
+    # (scripts/add_fact_filter.py) and the rooms read from the map (model.room_types). No
+    # weights of the model: 0 is the model alone (dialoc eval --fact-weight 0).
+    fact_weight: float = 0.0
     # Head: the G x G' token grid (14 x 14 at 224) to a 4G x 4G' map of logits; heatmap_size
     # is its rows (56 at 224).
     heatmap_size: int = 56
@@ -196,6 +202,11 @@ class ModelConfig:
             raise ValueError('model.lidar_object_reader needs model.room_objects=true')
         if self.room_facts and self.arch != 'dialoc':
             raise ValueError(f'model.room_facts=true needs model.arch=dialoc, got {self.arch}')
+        if not (self.fact_weight >= 0.0 and math.isfinite(self.fact_weight)):
+            raise ValueError(f'model.fact_weight must be 0 or more, got {self.fact_weight}')
+        if self.fact_weight and not self.room_types:
+            raise ValueError('model.fact_weight needs model.room_types=true (the rooms it '
+                             'weighs are read from the map)')
         if not 0.0 <= self.evidence_floor < 1.0:
             raise ValueError(f'model.evidence_floor must be in [0, 1), got {self.evidence_floor}')
         if self.evidence_floor and self.accumulate != 'bayes':

@@ -24,9 +24,10 @@ the log-likelihood of what was said at every waypoint: a move to another room cl
 said before it, a move within the room the spot facts. Its log evidence, ``weight`` times, is
 added to the log of the model's final belief over the waypoints (:func:`combine`).
 
-On the held-out families of seeds 137-139 this adds 4.2 points Acc@5 to stage 12
-(docs/experiments.md, round 84); it is scored by ``scripts/fact_filter.py`` and is not yet part
-of the session, ``dialoc eval`` or the node.
+A checkpoint that carries a reader (``scripts/add_fact_filter.py``) and a ``model.fact_weight``
+above 0 has the filter in the session (the node, ``dialoc localize``) and in ``dialoc eval``
+(floor given), on its belief's cells: each cell's room. ``scripts/fact_filter.py`` trains the
+reader and scores the filter over the waypoints.
 """
 
 from __future__ import annotations
@@ -109,10 +110,33 @@ class TurnReader(nn.Module):
         return [(q[i], float(p[i, 1]), float(p[i, 2])) for i in range(len(q))]
 
 
+# A checkpoint's key for the turn reader it carries (scripts/add_fact_filter.py).
+PAYLOAD_KEY = 'turn_reader'
+
+
+def reader_entry(reader: TurnReader) -> dict:
+    """Return the reader as saved: its weights with the slots it reads."""
+    return {'slots': list(SLOTS), 'moves': list(MOVES),
+            'state': {k: v.detach().cpu() for k, v in reader.state_dict().items()}}
+
+
+def _from_entry(saved, where: str) -> TurnReader:
+    if not isinstance(saved, dict) or [tuple(s) for s in saved.get('slots', [])] != list(SLOTS):
+        raise ValueError(f'turn reader {where}: written for other slots than this version reads')
+    reader = TurnReader(saved['state']['net.0.weight'].shape[1] // 2)
+    reader.load_state_dict(saved['state'])
+    return reader.eval()
+
+
+def reader_of(payload: dict, where: str = 'checkpoint') -> TurnReader | None:
+    """Return the turn reader a checkpoint's payload carries, or None."""
+    saved = payload.get(PAYLOAD_KEY)
+    return None if saved is None else _from_entry(saved, where)
+
+
 def save_reader(reader: TurnReader, path: Path | str) -> None:
     """Write the reader's weights with the slots it reads (a change of slots is refused)."""
-    torch.save({'slots': list(SLOTS), 'moves': list(MOVES), 'state': reader.state_dict()},
-               path)
+    torch.save(reader_entry(reader), path)
 
 
 def load_reader(path: Path | str) -> TurnReader:
@@ -122,11 +146,7 @@ def load_reader(path: Path | str) -> TurnReader:
     except Exception as e:                   # noqa: B902 torch raises several types
         raise ValueError(f'turn reader {path}: not readable '
                          f'({str(e).splitlines()[0][:120]})') from None
-    if not isinstance(saved, dict) or [tuple(s) for s in saved.get('slots', [])] != list(SLOTS):
-        raise ValueError(f'turn reader {path}: written for other slots than this version reads')
-    reader = TurnReader(saved['state']['net.0.weight'].shape[1] // 2)
-    reader.load_state_dict(saved['state'])
-    return reader.eval()
+    return _from_entry(saved, str(path))
 
 
 def train_reader(features: Sequence[torch.Tensor], slots: np.ndarray, moves: Sequence[int],
@@ -189,6 +209,16 @@ def slot_probabilities(rooms: Rooms, reading: dict[str, np.ndarray], rows: np.nd
             out[:, i] = place == 4
     out[room == 0] = 0.5
     return out
+
+
+def cell_probabilities(rooms: Rooms, reading: dict[str, np.ndarray], px_per_m: float,
+                       hw: tuple[int, int]) -> np.ndarray:
+    """:func:`slot_probabilities` at the centres of an [h, w] belief over the whole map."""
+    h, w = hw
+    rows, cols = rooms.member.shape
+    rr, cc = np.meshgrid((np.arange(h) + 0.5) * rows / h, (np.arange(w) + 0.5) * cols / w,
+                         indexing='ij')
+    return slot_probabilities(rooms, reading, rr.ravel(), cc.ravel(), px_per_m)
 
 
 class FactFilter:

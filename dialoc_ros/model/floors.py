@@ -88,7 +88,9 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
     autocast = bf16_autocast(bf16, device)
     decoder = BeliefDecoder(decode)
     room_facts = data.config.model.room_facts
-    out, outcomes = [], []
+    from dialoc_ros.model.evaluate import fact_logits
+
+    out, outcomes, fact_maps = [], [], {}
     for batch in tqdm(loader, desc='evaluating all floors', unit='batch',
                       disable=not progress, leave=False):
         batch = batch.to(device)
@@ -107,6 +109,9 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
                 logits, evidence = model(normalise(maps), batch.texts, batch.text_masks,
                                          with_evidence=True, rooms=rooms)
             per_floor_evidence.append(turn_log_evidence(logits, evidence).cpu().numpy())
+            facts = fact_logits(model, data, batch, at, tuple(logits.shape[-2:]), fact_maps)
+            if facts is not None:         # within the floor; its mass is the model's
+                logits = logits.float() + facts.to(logits.device)
             per_floor_probs.append(torch.softmax(logits.float().flatten(-2), -1)
                                    .view_as(logits).cpu().numpy())
         for i, e in enumerate(episodes):
