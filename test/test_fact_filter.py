@@ -225,7 +225,8 @@ def test_eval_adds_the_filter_to_each_turn(tmp_path, tiny_synth, text_encoder):
     from dialoc_ros.data.way import WayDataset
     from dialoc_ros.model import checkpoint
     from dialoc_ros.model.data import collate
-    from dialoc_ros.model.evaluate import build_eval_data, fact_logits, predict
+    from dialoc_ros.model.evaluate import build_eval_data, predict
+    from dialoc_ros.model.fact_filter import batch_evidence
 
     model, config, _ = checkpoint.load(_checkpoint(tmp_path, 1.0))
     data = build_eval_data(WayDataset(tiny_synth), 'valSeen', config, text_encoder, 'floorplan',
@@ -233,9 +234,9 @@ def test_eval_adds_the_filter_to_each_turn(tmp_path, tiny_synth, text_encoder):
     with_facts = predict(model, data, torch.device('cpu'), progress=False, decode='acc5')
     batch = collate([data[0]])
     hw = with_facts[0].probabilities.shape[-2:]
-    facts = fact_logits(model, data, batch, [data.episodes[0].final.floor], hw, {})[0]
+    facts = batch_evidence(model, data, batch, [data.episodes[0].final.floor], hw, {})[0]
     model.config = replace(config.model, fact_weight=0.0)
-    assert fact_logits(model, data, batch, [data.episodes[0].final.floor], hw, {}) is None
+    assert batch_evidence(model, data, batch, [data.episodes[0].final.floor], hw, {}) is None
     alone = predict(model, data, torch.device('cpu'), progress=False, decode='acc5')
     a, b = with_facts[0].probabilities, alone[0].probabilities
     for t in range(len(a)):

@@ -38,6 +38,7 @@ from dialoc_ros.data.scoring import (
     BeliefDecoder, EpisodeBelief, format_metrics, Prediction, probability_at_pixel,
     score_episodes, score_predictions, snap_to_node, write_metrics, write_predictions)
 from dialoc_ros.data.way import Episode, MAP_HEIGHT_PX, MAP_WIDTH_PX, WayDataset, WayWarning
+from dialoc_ros.model import fact_filter
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.config import Config
 from dialoc_ros.model.data import (
@@ -98,43 +99,6 @@ def handed(tokens: torch.Tensor, batch: Batch,
     return tokens, texts
 
 
-def fact_logits(model: TurnByTurn, data: EpisodeDataset, batch: Batch, floors: list[int],
-                hw: tuple[int, int], cache: dict) -> torch.Tensor | None:
-    """
-    Return the fact filter's weighted log evidence [B, T, h, w] for a batch on ``floors``' maps.
-
-    None when the model has no turn reader or no weight, or reads the dialog in one piece. Each
-    map's parse and reading are kept in ``cache``.
-    """
-    from dialoc_ros.data.rooms import parse_rooms
-    from dialoc_ros.data.way import map_to_rgb, style_mix
-    from dialoc_ros.model import fact_filter
-    from dialoc_ros.model.room_reader import readers_of, room_input
-
-    reader = getattr(model, 'fact_reader', None)
-    weight = model.config.fact_weight if reader is not None else 0.0
-    if not weight or data.text_form != 'turns':
-        return None
-    style = style_mix(data.style)[0]
-    out = torch.zeros(batch.texts.shape[0], batch.texts.shape[1], *hw)
-    for j, i in enumerate(batch.index):
-        e = data.episodes[int(i)]
-        key = (e.scan, floors[j], style)
-        if key not in cache:
-            rgb = map_to_rgb(data.dataset.load_map(e.scan, floors[j], style))
-            px_per_m = data.dataset.px_per_m(e.scan, floors[j])
-            rooms, reading = parse_rooms(rgb, px_per_m), {}
-            room_input(rgb, px_per_m, (8, 8), rooms=rooms, reading=reading,
-                       **readers_of(model, rgb, px_per_m))
-            cache[key] = fact_filter.cell_probabilities(rooms, reading, px_per_m, hw)
-        facts = fact_filter.FactFilter(cache[key])
-        turns = reader.read(batch.texts[j].float().cpu(), batch.text_masks[j].cpu())
-        for t, (said, to_room, within) in enumerate(turns):
-            facts.update(said, to_room, within)
-            out[j, t] = torch.from_numpy(weight * facts.log_evidence.reshape(hw))
-    return out
-
-
 @torch.no_grad()
 def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
             batch_size: int = 16, progress: bool = True, bf16: bool = False,
@@ -172,8 +136,9 @@ def predict(model: TurnByTurn, data: EpisodeDataset, device: torch.device,
                 logits = model(maps, batch.texts, batch.text_masks, rooms=batch.rooms)
         samples = [data[int(i)] for i in batch.index]
         episodes = [data.episodes[int(i)] for i in batch.index]
-        facts = fact_logits(model, data, batch, [e.final.floor for e in episodes],
-                            tuple(logits.shape[-2:]), fact_maps)
+        facts = fact_filter.batch_evidence(model, data, batch,
+                                           [e.final.floor for e in episodes],
+                                           tuple(logits.shape[-2:]), fact_maps)
         if facts is not None:
             logits = logits.float() + facts.to(logits.device)
         probs = torch.softmax(logits.float().flatten(-2), -1).view_as(logits)

@@ -35,9 +35,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from dialoc_ros.data.rooms import Rooms, spots
+from dialoc_ros.data.rooms import parse_rooms, Rooms, spots
+from dialoc_ros.data.way import map_to_rgb, style_mix
 from dialoc_ros.model.map_labels import ROOM_CLASSES
-from dialoc_ros.model.room_reader import OBJECT_KINDS
+from dialoc_ros.model.room_reader import OBJECT_KINDS, readers_of, room_input
 import numpy as np
 import torch
 from torch import nn
@@ -245,6 +246,39 @@ class FactFilter:
     def log_evidence(self) -> np.ndarray:
         """Return the log-likelihood of the turns so far at each spot."""
         return self._room + self._spot
+
+
+def batch_evidence(model: nn.Module, data, batch, floors: list[int], hw: tuple[int, int],
+                   cache: dict) -> torch.Tensor | None:
+    """
+    Return the filter's weighted log evidence [B, T, h, w] for an eval batch on ``floors``' maps.
+
+    ``data`` is an :class:`~dialoc_ros.model.data.EpisodeDataset`, ``batch`` its collated
+    batch. None when the model has no turn reader or no weight, or reads the dialog in one
+    piece. Each map's parse and reading are kept in ``cache``.
+    """
+    reader = getattr(model, 'fact_reader', None)
+    weight = model.config.fact_weight if reader is not None else 0.0
+    if not weight or data.text_form != 'turns':
+        return None
+    style = style_mix(data.style)[0]
+    out = torch.zeros(batch.texts.shape[0], batch.texts.shape[1], *hw)
+    for j, i in enumerate(batch.index):
+        e = data.episodes[int(i)]
+        key = (e.scan, floors[j], style)
+        if key not in cache:
+            rgb = map_to_rgb(data.dataset.load_map(e.scan, floors[j], style))
+            px_per_m = data.dataset.px_per_m(e.scan, floors[j])
+            rooms, reading = parse_rooms(rgb, px_per_m), {}
+            room_input(rgb, px_per_m, (8, 8), rooms=rooms, reading=reading,
+                       **readers_of(model, rgb, px_per_m))
+            cache[key] = cell_probabilities(rooms, reading, px_per_m, hw)
+        facts = FactFilter(cache[key])
+        turns = reader.read(batch.texts[j].float().cpu(), batch.text_masks[j].cpu())
+        for t, (said, to_room, within) in enumerate(turns):
+            facts.update(said, to_room, within)
+            out[j, t] = torch.from_numpy(weight * facts.log_evidence.reshape(hw))
+    return out
 
 
 def combine(belief: np.ndarray, log_evidence: np.ndarray, weight: float) -> np.ndarray:

@@ -32,6 +32,7 @@ from typing import Any
 
 from dialoc_ros.data.floors import FloorMass, pick_floor
 from dialoc_ros.data.scoring import BeliefDecoder, EpisodeBelief, probability_at_pixel
+from dialoc_ros.model import fact_filter
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
 from dialoc_ros.model.data import collate, EpisodeDataset, normalise, turn_texts
 import numpy as np
@@ -88,8 +89,6 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
     autocast = bf16_autocast(bf16, device)
     decoder = BeliefDecoder(decode)
     room_facts = data.config.model.room_facts
-    from dialoc_ros.model.evaluate import fact_logits
-
     out, outcomes, fact_maps = [], [], {}
     for batch in tqdm(loader, desc='evaluating all floors', unit='batch',
                       disable=not progress, leave=False):
@@ -109,7 +108,8 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
                 logits, evidence = model(normalise(maps), batch.texts, batch.text_masks,
                                          with_evidence=True, rooms=rooms)
             per_floor_evidence.append(turn_log_evidence(logits, evidence).cpu().numpy())
-            facts = fact_logits(model, data, batch, at, tuple(logits.shape[-2:]), fact_maps)
+            facts = fact_filter.batch_evidence(model, data, batch, at,
+                                               tuple(logits.shape[-2:]), fact_maps)
             if facts is not None:         # within the floor; its mass is the model's
                 logits = logits.float() + facts.to(logits.device)
             per_floor_probs.append(torch.softmax(logits.float().flatten(-2), -1)
