@@ -34,14 +34,12 @@ import json
 from pathlib import Path
 
 from dialoc_ros.data.facts import BenchmarkFacts
-from dialoc_ros.data.rooms import parse_rooms
 from dialoc_ros.data.scoring import BeliefDecoder, Prediction, score_episodes
-from dialoc_ros.data.way import map_to_rgb, WayDataset
+from dialoc_ros.data.way import WayDataset
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model import fact_filter as ff
 from dialoc_ros.model.data import collate, normalise
 from dialoc_ros.model.evaluate import build_eval_data
-from dialoc_ros.model.room_reader import readers_of, room_input
 from dialoc_ros.model.text import text_cache_dir, TextCache, TextEncoder
 import numpy as np
 import torch
@@ -103,12 +101,7 @@ def score(args: argparse.Namespace) -> None:
                 candidates, mass = decoder.node_belief(nodes, floor, probs[j, len(floors) - 1])
                 key = (e.scan, floor)
                 if key not in maps:
-                    rgb = map_to_rgb(dataset.load_map(e.scan, floor, args.map_style))
-                    px_per_m = dataset.px_per_m(e.scan, floor)
-                    rooms, reading = parse_rooms(rgb, px_per_m), {}
-                    room_input(rgb, px_per_m, (8, 8), rooms=rooms, reading=reading,
-                               **readers_of(model, rgb, px_per_m))
-                    maps[key] = (rooms, reading, px_per_m)
+                    maps[key] = ff.read_map(model, dataset, e.scan, floor, args.map_style)
                 rooms, reading, px_per_m = maps[key]
                 xy = nodes.pixels_xy[candidates]
                 filt = ff.FactFilter(ff.slot_probabilities(rooms, reading, xy[:, 1], xy[:, 0],

@@ -248,6 +248,17 @@ class FactFilter:
         return self._room + self._spot
 
 
+def read_map(model: nn.Module, dataset, scan: str, floor: int, style: str
+             ) -> tuple[Rooms, dict[str, np.ndarray], float]:
+    """Parse a WAY map and read its rooms with ``model``'s readers: (rooms, reading, px/m)."""
+    rgb = map_to_rgb(dataset.load_map(scan, floor, style))
+    px_per_m = dataset.px_per_m(scan, floor)
+    rooms, reading = parse_rooms(rgb, px_per_m), {}
+    room_input(rgb, px_per_m, (8, 8), rooms=rooms, reading=reading,
+               **readers_of(model, rgb, px_per_m))
+    return rooms, reading, px_per_m
+
+
 def batch_evidence(model: nn.Module, data, batch, floors: list[int], hw: tuple[int, int],
                    cache: dict) -> torch.Tensor | None:
     """
@@ -267,12 +278,7 @@ def batch_evidence(model: nn.Module, data, batch, floors: list[int], hw: tuple[i
         e = data.episodes[int(i)]
         key = (e.scan, floors[j], style)
         if key not in cache:
-            rgb = map_to_rgb(data.dataset.load_map(e.scan, floors[j], style))
-            px_per_m = data.dataset.px_per_m(e.scan, floors[j])
-            rooms, reading = parse_rooms(rgb, px_per_m), {}
-            room_input(rgb, px_per_m, (8, 8), rooms=rooms, reading=reading,
-                       **readers_of(model, rgb, px_per_m))
-            cache[key] = cell_probabilities(rooms, reading, px_per_m, hw)
+            cache[key] = cell_probabilities(*read_map(model, data.dataset, *key), hw)
         facts = FactFilter(cache[key])
         turns = reader.read(batch.texts[j].float().cpu(), batch.text_masks[j].cpu())
         for t, (said, to_room, within) in enumerate(turns):
