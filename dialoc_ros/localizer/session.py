@@ -330,7 +330,8 @@ class LocalizerSession:
         self._turns.append(text)
         logits = self.model.heatmap(self._state)[0].float()
         if self.turn_reader is not None and not single:
-            logits = logits + self._fact_evidence(features, mask, tuple(logits.shape))
+            logits = logits + self._fact_evidence(features, mask,
+                                                  tuple(logits.shape)).to(logits.device)
         belief = self._belief(logits)
         belief.warnings = warnings + belief.warnings
         belief.latency_s = time.perf_counter() - started
