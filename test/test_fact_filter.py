@@ -154,7 +154,7 @@ def _checkpoint(tmp_path, weight=1.0, reader=True):
     torch.manual_seed(0)
     model = build_model(model_config).eval()
     turn_reader = TurnReader(model_config.text_dim)
-    with torch.no_grad():                  # says a kitchen with a sofa, whatever the words
+    with torch.no_grad():                  # its slots barely depend on the words
         turn_reader.net[-1].weight.mul_(0.01)
     path = tmp_path / f'facts{weight}.pt'
     extra = {PAYLOAD_KEY: reader_entry(turn_reader)} if reader else {}

@@ -226,21 +226,23 @@ class FactFilter:
     """The log-likelihood of what the turns said of the room, at each spot, turn by turn."""
 
     def __init__(self, probabilities: np.ndarray):
-        self.log_likelihood = np.log(EPS + (1 - 2 * EPS) * np.asarray(probabilities, float))
+        log_likelihood = np.log(EPS + (1 - 2 * EPS) * np.asarray(probabilities, float))
+        # The room's slots and the spot's apart, once: every turn weighs both.
+        self._room_ll = np.ascontiguousarray(log_likelihood[:, ~SPOT_SLOTS])
+        self._spot_ll = np.ascontiguousarray(log_likelihood[:, SPOT_SLOTS])
         self.reset()
 
     def reset(self) -> None:
         """Forget every turn."""
-        n = len(self.log_likelihood)
+        n = len(self._room_ll)
         self._room, self._spot = np.zeros(n), np.zeros(n)
 
     def update(self, said: np.ndarray, to_room: float, within: float) -> None:
         """Add a turn: how surely it says each slot, and how likely the observer moved."""
         said = np.asarray(said, float)
-        self._room = (1 - to_room) * self._room + self.log_likelihood[:, ~SPOT_SLOTS] @ \
-            said[~SPOT_SLOTS]
+        self._room = (1 - to_room) * self._room + self._room_ll @ said[~SPOT_SLOTS]
         self._spot = max(0.0, 1 - to_room - within) * self._spot + \
-            self.log_likelihood[:, SPOT_SLOTS] @ said[SPOT_SLOTS]
+            self._spot_ll @ said[SPOT_SLOTS]
 
     @property
     def log_evidence(self) -> np.ndarray:
