@@ -304,6 +304,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
         except ValueError as e:
             raise CliError(f'--fact-weight {args.fact_weight}: {e}') from None
         config = replace(config, model=model.config)
+    if args.fact_floors is not None:
+        model.config = replace(config.model, fact_floors=args.fact_floors == 'on')
+        config = replace(config, model=model.config)
     decodes = list(dict.fromkeys(args.decode))
     if args.floors == 'all' and args.floor_pick == 'joint' and decodes[0] != 'acc5':
         raise CliError("--floor-pick joint weighs the acc5 decode's scores; --decode "
@@ -735,6 +738,9 @@ def add_eval(sub: Subparsers) -> None:
                    help="the fact filter's weight (model.fact_weight: each turn's room facts, "
                    'read from its words, matched to the rooms read from the map; default: the '
                    "checkpoint's; 0 is the model alone)")
+    p.add_argument('--fact-floors', choices=('on', 'off'),
+                   help="with --floors all: on weighs each floor's share by what the fact "
+                   "filter says on it (model.fact_floors; default: the checkpoint's)")
     p.add_argument('--text-precision', choices=TEXT_PRECISIONS, default='fp32',
                    help='the text encoder: fp32 (default, as trained) or int8 (attention and '
                    'first feed-forward projection quantised, one turn at a time as a session '

@@ -26,15 +26,17 @@ def _said(*facts):
 
 
 def test_slot_labels_keep_the_room_level_facts():
-    """Check each room-level fact takes its slot and the relational ones none."""
+    """Check each fact takes its slot, near and on the furniture's, and left or right none."""
     from dialoc_ros.model.fact_filter import SLOT_INDEX
 
     y = _said(('type', 'kitchen'), ('object', 'fridge', 'white'), ('doors', 7),
               ('window', False), ('corner',), ('facing', 'door', 'sink', 3),
-              ('through', 'bedroom'), ('type', 'ward room'))
+              ('through', 'bedroom'), ('type', 'ward room'), ('near', 'sofa'),
+              ('on', 'rug', 'red'), ('hall_door', 'office'))
     on = {s for s, i in SLOT_INDEX.items() if y[i]}
     assert on == {('type', 'kitchen'), ('object', 'fridge'), ('doors', 4), ('window', False),
-                  ('corner',)}
+                  ('corner',), ('through', 'bedroom'), ('object', 'sofa'), ('object', 'rug'),
+                  ('hall_door', 'office')}
 
 
 def test_the_filter_follows_the_turns_and_the_moves():
@@ -98,6 +100,45 @@ def test_slot_probabilities_read_the_parse_and_the_readers():
     assert q[0, SLOT_INDEX[('window', True)]] == 0.5 and q[0, SLOT_INDEX[('object', 'bed')]] == 0.5
 
 
+def test_the_rooms_beyond_the_doorways():
+    """Check "through" reads a room's neighbours and "by the door" a corridor's doorway."""
+    from dialoc_ros.data.rooms import Rooms
+    from dialoc_ros.model.fact_filter import FactFilter, slot_probabilities, SLOT_INDEX, SLOTS
+    from dialoc_ros.model.map_labels import ROOM_CLASSES
+
+    member = np.zeros((40, 120), np.int64)
+    member[5:35, 5:38] = 1                                # a kitchen
+    member[5:35, 42:75] = 2                               # a corridor
+    member[5:35, 79:115] = 3                              # a bedroom
+    rooms = Rooms(member=member, doors=np.array([0, 1, 2, 1]),
+                  window=np.zeros(4, bool),
+                  boxes=np.array([[0, 0, 0, 0], [5, 5, 35, 38], [5, 42, 35, 75],
+                                  [5, 79, 35, 115]], float),
+                  hallways=np.array([False, False, True, False]), occupancy=False,
+                  door_px=np.array([[20.0, 40.0], [20.0, 77.0]]), door_rooms=((1, 2), (2, 3)))
+    types = np.zeros((4, len(ROOM_CLASSES)))
+    types[1, ROOM_CLASSES.index('kitchen')] = 0.8
+    types[3, ROOM_CLASSES.index('bedroom')] = 0.5
+    # A kitchen spot; corridor spots 0.5 m from the kitchen's doorway, 1.5 m from the
+    # bedroom's, 2 m from either; a bedroom spot.
+    p = slot_probabilities(rooms, {'types': types}, np.array([20, 20, 20, 30, 20]),
+                           np.array([20, 45, 62, 58, 100]), 10.0)
+    through = {t: p[:, SLOT_INDEX[('through', t)]] for t in ('hallway', 'kitchen', 'bedroom')}
+    assert through['hallway'] == pytest.approx([1, 0, 0, 0, 1])
+    assert through['kitchen'] == pytest.approx([0, 0.8, 0.8, 0.8, 0])
+    assert through['bedroom'] == pytest.approx([0, 0.5, 0.5, 0.5, 0])
+    by = {t: p[:, SLOT_INDEX[('hall_door', t)]] for t in ('kitchen', 'bedroom')}
+    assert by['kitchen'] == pytest.approx([0, 0.8, 0, 0, 0])
+    assert by['bedroom'] == pytest.approx([0, 0, 0.5, 0, 0])
+    # "By the kitchen door" is a spot fact: a move within the corridor forgets it.
+    f = FactFilter(p)
+    f.update(_said(('hall_door', 'kitchen')), 0.0, 0.0)
+    assert f.log_evidence[1] > f.log_evidence[2] + 1
+    f.update(_said(), 0.0, 1.0)
+    assert f.log_evidence[1] == pytest.approx(f.log_evidence[2])
+    assert len(SLOTS) == len(SLOT_INDEX)
+
+
 def test_the_reader_learns_the_slots_and_the_moves(tmp_path):
     """Check the reader learns features that carry the slots, and saves and loads alike."""
     from dialoc_ros.model.fact_filter import load_reader, save_reader, SLOT_INDEX, SLOTS, \
@@ -139,8 +180,30 @@ def test_the_reader_learns_the_slots_and_the_moves(tmp_path):
         load_reader(tmp_path / 'bad.pt')
 
 
-def _checkpoint(tmp_path, weight=1.0, reader=True):
-    """Save a tiny model that reads rooms, with a turn reader at ``weight``."""
+def test_a_reader_of_fewer_slots_still_reads(tmp_path):
+    """Check a reader saved for a subset of the slots loads, and leaves the others unsaid."""
+    from dialoc_ros.model.fact_filter import (
+        load_reader, reader_entry, save_reader, SLOT_INDEX, SLOTS, TurnReader)
+
+    torch.manual_seed(0)
+    older = TurnReader(16, 32, slots=SLOTS[:20]).eval()
+    save_reader(older, tmp_path / 'older.pt')
+    again = load_reader(tmp_path / 'older.pt')
+    x, mask = torch.randn(3, 4, 16), torch.ones(3, 4, dtype=torch.bool)
+    read = again.read(x, mask)
+    assert all(r[0].shape == (len(SLOTS),) for r in read)
+    assert all((r[0][20:] == 0).all() and (r[0][:20] > 0).all() for r in read)
+    assert np.allclose(read[0][0], older.read(x, mask)[0][0])
+    assert again.slots == list(SLOTS[:20]) and SLOT_INDEX[SLOTS[19]] == 19
+    entry = reader_entry(older)
+    entry['slots'] = entry['slots'] + [['type', 'ward room']]
+    torch.save(entry, tmp_path / 'other.pt')
+    with pytest.raises(ValueError, match='other slots.*ward room'):
+        load_reader(tmp_path / 'other.pt')
+
+
+def _checkpoint(tmp_path, weight=1.0, reader=True, floors=False):
+    """Save a tiny model that reads rooms, with a turn reader at ``weight`` (``floors``: too)."""
     from dataclasses import replace
 
     from dialoc_ros.model import checkpoint
@@ -150,30 +213,33 @@ def _checkpoint(tmp_path, weight=1.0, reader=True):
 
     config = preset('test')
     model_config = replace(config.model, room_facts=True, room_types=True, room_objects=True,
-                           fact_weight=weight)
+                           fact_weight=weight, fact_floors=floors)
     torch.manual_seed(0)
     model = build_model(model_config).eval()
     turn_reader = TurnReader(model_config.text_dim)
     with torch.no_grad():                  # its slots barely depend on the words
         turn_reader.net[-1].weight.mul_(0.01)
-    path = tmp_path / f'facts{weight}.pt'
+    path = tmp_path / f'facts{weight}{"floors" if floors else ""}.pt'
     extra = {PAYLOAD_KEY: reader_entry(turn_reader)} if reader else {}
     checkpoint.save(path, model, replace(config, model=model_config), **extra)
     return path
 
 
-@pytest.fixture(scope='module')
-def plan():
-    """Draw a synthetic floor plan as the node takes it, with its scale."""
+def _plan(seed):
     from dialoc_ros.data.synth.generate import make_synth_building
     from dialoc_ros.data.synth.render import render_floorplan
     from dialoc_ros.data.way import map_to_rgb
     from dialoc_ros.localizer.maps import from_image
 
-    sb = make_synth_building(1, 0, 0.0, set())
-    b = sb.building
+    b = make_synth_building(seed, 0, 0.0, set()).building
     rgb = map_to_rgb(render_floorplan(b, b.floors[0]))
     return from_image(rgb, 1 / b.px_per_m, (0.0, 0.0, 0.0)), b.px_per_m
+
+
+@pytest.fixture(scope='module')
+def plan():
+    """Draw a synthetic floor plan as the node takes it, with its scale."""
+    return _plan(1)
 
 
 TURN = 'Locator: what do you see?\nObserver: a kitchen with a sofa, one door.'
@@ -243,3 +309,39 @@ def test_eval_adds_the_filter_to_each_turn(tmp_path, tiny_synth, text_encoder):
         gap = np.log(a[t]) - np.log(b[t]) - facts[t].numpy()
         assert np.ptp(gap) < 1e-3, t
     assert float(np.ptp(facts.numpy())) > 0.1
+
+
+def test_what_the_evidence_is_worth_under_a_belief():
+    """Check log_worth is log sum_cells p(cell) e^E(cell), p the logits' softmax."""
+    from dialoc_ros.data.floors import weigh_shares
+    from dialoc_ros.model.fact_filter import log_worth
+
+    g = torch.Generator().manual_seed(0)
+    logits, evidence = torch.randn(3, 4, 5, generator=g), torch.randn(3, 4, 5, generator=g)
+    p = torch.softmax(logits.flatten(-2), -1)
+    want = torch.log((p * evidence.flatten(-2).exp()).sum(-1))
+    assert torch.allclose(log_worth(logits, evidence), want, atol=1e-5)
+    assert np.allclose(weigh_shares([0.5, 0.25, 0.25], np.log([1, 2, 2])), [1 / 3, 1 / 3, 1 / 3])
+
+
+def test_the_floors_shares_weigh_what_the_filter_says_on_each(tmp_path, plan):
+    """Check model.fact_floors: a floor's share times its evidence's worth under its belief."""
+    from dialoc_ros.data.floors import weigh_shares
+    from dialoc_ros.localizer.floors import MultiFloorSession
+    from dialoc_ros.localizer.session import LocalizerSession
+
+    maps = {'ground': plan[0], 'first': _plan(2)[0]}
+    shares, worth = {}, {}
+    for joint in (False, True):
+        floors = MultiFloorSession(LocalizerSession(
+            str(_checkpoint(tmp_path, 1.0, floors=joint)), runtime='torch'), list(maps))
+        for name, grid in maps.items():
+            floors.set_map(name, grid)
+        for _ in range(2):
+            last = floors.add_turn(TURN)
+        shares[joint] = [last.shares[n] for n in maps]
+        worth[joint] = [floors[n].fact_log_worth for n in maps]
+    assert np.allclose(worth[False], worth[True])         # the same model, the same filter
+    assert abs(worth[True][0] - worth[True][1]) > 1e-3     # which says more on one floor
+    assert np.allclose(shares[True], weigh_shares(shares[False], worth[True]), atol=1e-6)
+    assert not np.allclose(shares[True], shares[False], atol=1e-4)

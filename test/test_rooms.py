@@ -65,6 +65,14 @@ def test_rooms_of_a_floor_plan_by_hand():
     assert rooms.window[kitchen] and not rooms.window[bed] and not rooms.window[hall]
     assert room_at(0.1, 0.1) == 0                   # outside the building
     assert room_at(2.0, 0.9) == bed                 # on the wardrobe: still the bedroom
+    # Each doorway: the rooms it joins and its centre, where the plan puts the door.
+    joined = dict(zip(rooms.door_rooms, rooms.door_px / PX_PER_M))
+    plan = {tuple(sorted((hall, bed))): (5.0, 3.0), tuple(sorted((hall, kitchen))): (5.0, 9.0),
+            tuple(sorted((bed, kitchen))): (2.5, 6.5)}
+    assert set(joined) == set(plan)
+    for pair, (y_m, x_m) in plan.items():
+        assert np.hypot(joined[pair][0] - y_m, joined[pair][1] - x_m) < 0.3, (pair, joined)
+    assert sorted(rooms.neighbours(hall)) == sorted([bed, kitchen])
 
 
 def test_room_cells_agree_with_the_generator_labels_by_hand():

@@ -186,6 +186,13 @@ class FloorMass:
         return int(np.argmax(self.log_mass))
 
 
+def weigh_shares(shares: Sequence[float], log_worth: Sequence[float]) -> np.ndarray:
+    """Return the floors' shares each times e^``log_worth`` (another opinion's), renormalised."""
+    w = np.asarray(log_worth, dtype=np.float64)
+    p = np.asarray(shares, dtype=np.float64) * np.exp(w - w.max())
+    return p / p.sum()
+
+
 def check_floor_pick(pick: str) -> str:
     """Return ``pick`` if it is one of :data:`FLOOR_PICKS`; else a ValueError in one line."""
     if pick not in FLOOR_PICKS:

@@ -43,7 +43,7 @@ dialogs mean by them (:mod:`dialoc_ros.data.synth.dialogs`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from dialoc_ros.data.geometry import OCC_UNKNOWN
 from dialoc_ros.data.synth.dialogs import CORNER_M, MIDDLE_M
@@ -82,6 +82,13 @@ class Rooms:
     boxes: np.ndarray          # float [n + 1, 4]: row0, col0, row1, col1, at its walls' centres
     hallways: np.ndarray       # bool [n + 1]: the corridors (:func:`corridors`)
     occupancy: bool            # read as an occupancy map (no windows drawn)
+    # Each doorway: its centre (row, col) [k, 2] and the rooms it joins (two, rarely more).
+    door_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    door_rooms: tuple[tuple[int, ...], ...] = ()
+
+    def neighbours(self, room: int) -> list[int]:
+        """Return the rooms a doorway of ``room`` leads to, once each per doorway."""
+        return [o for joined in self.door_rooms if room in joined for o in joined if o != room]
 
     @property
     def count(self) -> int:
@@ -375,17 +382,23 @@ def parse_rooms(rgb: np.ndarray, px_per_m: float, source: str = 'map') -> Rooms:
         if gap_sizes[gap] >= MIN_DOOR_M2 * area:
             sides.setdefault(int(gap), set()).update(x for x in (int(hi), int(lo))
                                                      if 0 < x <= n)
-    for rooms in sides.values():
+    centre = np.stack([np.bincount(gaps[rows, cols], weights=w, minlength=g + 1)
+                       for w in (rows, cols)], 1) / np.maximum(gap_sizes, 1)[:, None]
+    door_px, door_rooms = [], []
+    for gap, rooms in sorted(sides.items()):
         if len(rooms) >= 2:
             for room in rooms:
                 doors[room] += 1
+            door_px.append(centre[gap])
+            door_rooms.append(tuple(sorted(rooms)))
     windowed = np.zeros(n + 1, bool)
     if window.any() and n:
         reach = max(1, int(round(WINDOW_REACH_M * px_per_m)))
         near = ndimage.grey_dilation(label, size=(2 * reach + 1, 2 * reach + 1))
         windowed[np.unique(near[window])] = True
         windowed[0] = False
-    return Rooms(member, doors, windowed, boxes, corridors(boxes, doors, px_per_m), occupancy)
+    return Rooms(member, doors, windowed, boxes, corridors(boxes, doors, px_per_m), occupancy,
+                 np.asarray(door_px, float).reshape(-1, 2), tuple(door_rooms))
 
 
 def place_of(walls: np.ndarray) -> np.ndarray:

@@ -19,12 +19,13 @@ Each floor has its own :class:`~dialoc_ros.localizer.session.LocalizerSession` (
 one text encoder serve them all), and each turn is read on every floor's map. The floors are
 weighed by their log mass (:class:`dialoc_ros.data.floors.FloorMass`): each turn adds the
 floor's marginal likelihood under the model's Bayes filter and the likelihood of the turn's
-floor words ("upstairs", "ground floor", "level 2"). The belief over the building is a floor's
-share times that floor's own belief; the pose is decoded on the most probable floor
-(``pick='likeliest'``), or on the floor whose share times its confidence (the belief within
-5 m of its pose) is highest (``'joint'``, :func:`dialoc_ros.data.floors.pick_floor`). Floors are
-listed from the lowest, the first being the ground floor (level 0) unless levels are given.
-Knows no ROS.
+floor words ("upstairs", "ground floor", "level 2"); with ``model.fact_floors`` each share is
+also weighed by what the fact filter's evidence is worth on that floor. The belief over the
+building is a floor's share times that floor's own belief; the pose is decoded on the most
+probable floor (``pick='likeliest'``), or on the floor whose share times its confidence (the
+belief within 5 m of its pose) is highest (``'joint'``,
+:func:`dialoc_ros.data.floors.pick_floor`). Floors are listed from the lowest, the first being
+the ground floor (level 0) unless levels are given. Knows no ROS.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from dialoc_ros.data.floors import (
-    check_floor_pick, DEFAULT_FLOOR_PICK, FloorMass, pick_floor)
+    check_floor_pick, DEFAULT_FLOOR_PICK, FloorMass, pick_floor, weigh_shares)
 from dialoc_ros.localizer.maps import GridMap, MapError
 from dialoc_ros.localizer.session import Belief, LocalizerSession
 from dialoc_ros.model.floors import turn_log_evidence
@@ -157,6 +158,8 @@ class MultiFloorSession:
             beliefs[name] = self.sessions[name].add_turn(text)
             evidence.append(self._log_evidence(name))
         shares = self.mass.add_turn(evidence, text)
+        if self.sessions[self.names[0]].config.model.fact_floors:
+            shares = weigh_shares(shares, [self.sessions[n].fact_log_worth for n in self.names])
         floor = self.names[pick_floor(shares, [beliefs[n].confidence for n in self.names],
                                       self.pick)]
         self.last = BuildingBelief(self.turns, floor,

@@ -138,6 +138,9 @@ class LocalizerSession:
         # The fact filter (model.fact_weight, the reader the checkpoint carries): None, none.
         self.turn_reader = getattr(self.model, 'fact_reader', None)
         self._facts: fact_filter.FactFilter | None = None
+        # What the filter's evidence of the last turn was worth under the model's belief (a
+        # floor's weight beside the others', model.fact_floors); 0 without a filter.
+        self.fact_log_worth = 0.0
         name, layers = self.config.model.text_encoder, self.config.model.text_layers
         if text_encoder is None or not text_encoder.gives(name, layers, text_precision):
             # A given encoder is used only if it gives the features this checkpoint read, at
@@ -306,6 +309,7 @@ class LocalizerSession:
         """Forget the dialog; keep the map. The next turn starts a new belief."""
         self._turns = []
         self._state = None if self._encoded is None else self.model.initial_state(self._encoded)
+        self.fact_log_worth = 0.0
         if self._facts is not None:
             self._facts.reset()
 
@@ -330,8 +334,9 @@ class LocalizerSession:
         self._turns.append(text)
         logits = self.model.heatmap(self._state)[0].float()
         if self.turn_reader is not None and not single:
-            logits = logits + self._fact_evidence(features, mask,
-                                                  tuple(logits.shape)).to(logits.device)
+            evidence = self._fact_evidence(features, mask, tuple(logits.shape)).to(logits.device)
+            self.fact_log_worth = float(fact_filter.log_worth(logits, evidence))
+            logits = logits + evidence
         belief = self._belief(logits)
         belief.warnings = warnings + belief.warnings
         belief.latency_s = time.perf_counter() - started

@@ -126,6 +126,10 @@ class ModelConfig:
     # (scripts/add_fact_filter.py) and the rooms read from the map (model.room_types). No
     # weights of the model: 0 is the model alone (dialoc eval --fact-weight 0).
     fact_weight: float = 0.0
+    # With the floor unknown, the filter also weighs the floors: each floor's share times what
+    # its weighted evidence is worth under that floor's belief (the joint posterior over floor
+    # and cell); false keeps the floors' shares the model's own.
+    fact_floors: bool = False
     # Head: the G x G' token grid (14 x 14 at 224) to a 4G x 4G' map of logits; heatmap_size
     # is its rows (56 at 224).
     heatmap_size: int = 56

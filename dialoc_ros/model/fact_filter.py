@@ -44,14 +44,20 @@ import torch
 from torch import nn
 
 # What a turn can say of the observer's room, one slot each: its type, a kind of furniture in
-# it, its doorways (4: four or more), a window or none, the observer in a corner or the middle.
+# it (standing near it or on it says so too), its doorways (4: four or more), a window or none,
+# a room of a type through one of its doorways, the observer in a corner or the middle, and in
+# a corridor by the doorway of a room of a type.
 SLOTS: tuple[tuple, ...] = (tuple(('type', t) for t in ROOM_CLASSES[1:])
                             + tuple(('object', k) for k in OBJECT_KINDS)
                             + tuple(('doors', n) for n in (1, 2, 3, 4))
-                            + (('window', True), ('window', False), ('corner',), ('middle',)))
+                            + (('window', True), ('window', False), ('corner',), ('middle',))
+                            + tuple(('through', t) for t in ROOM_CLASSES[1:])
+                            + tuple(('hall_door', t) for t in ROOM_CLASSES[1:]))
 SLOT_INDEX = {s: i for i, s in enumerate(SLOTS)}
 # The spot's slots: a move within the room clears them, the room's stay.
-SPOT_SLOTS = np.array([s[0] in ('corner', 'middle') for s in SLOTS])
+SPOT_SLOTS = np.array([s[0] in ('corner', 'middle', 'hall_door') for s in SLOTS])
+# A corridor's doorway is the one the observer stands by within this distance (dialogs.py).
+HALL_DOOR_M = 1.8
 # How the observer moved before the turn, as the generator's facts say it.
 MOVES = ('', 'room', 'within')
 # A fact the map reads as false still leaves this much likelihood (reading and wording err).
@@ -62,8 +68,10 @@ def _slot(fact: tuple) -> tuple | None:
     kind = fact[0]
     if kind == 'doors':
         return ('doors', min(int(fact[1]), 4))
-    if kind in ('object', 'type'):
+    if kind in ('object', 'type', 'through', 'hall_door'):
         return (kind, fact[1])
+    if kind in ('near', 'on'):
+        return ('object', fact[1])
     if kind in ('window', 'corner', 'middle'):
         return tuple(fact)
     return None
@@ -90,24 +98,33 @@ def pooled(features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
 class TurnReader(nn.Module):
     """Read a turn's room-level facts and its move from its text features (no map)."""
 
-    def __init__(self, text_dim: int = 384, hidden: int = 384):
+    def __init__(self, text_dim: int = 384, hidden: int = 384,
+                 slots: Sequence[tuple] = SLOTS):
+        """``slots``: those it reads, :data:`SLOTS` or (a reader saved before some) a subset."""
         super().__init__()
+        self.slots = [tuple(s) for s in slots]
+        self.columns = np.array([SLOT_INDEX[s] for s in self.slots], int)
         self.net = nn.Sequential(nn.Linear(2 * text_dim, hidden), nn.GELU(), nn.Dropout(0.1),
-                                 nn.Linear(hidden, len(SLOTS) + len(MOVES)))
+                                 nn.Linear(hidden, len(self.slots) + len(MOVES)))
 
     def forward(self, features: torch.Tensor, mask: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Return the slot logits [B, SLOTS] and the move logits [B, MOVES]."""
+        """Return the logits of the slots it reads [B, slots] and of the moves [B, MOVES]."""
         out = self.net(pooled(features.float(), mask))
-        return out[:, :len(SLOTS)], out[:, len(SLOTS):]
+        return out[:, :len(self.slots)], out[:, len(self.slots):]
 
     @torch.no_grad()
     def read(self, features: torch.Tensor, mask: torch.Tensor
              ) -> list[tuple[np.ndarray, float, float]]:
-        """Per turn: how surely it says each slot, P(moved to another room), P(within it)."""
+        """
+        Per turn: how surely it says each of :data:`SLOTS`, P(moved to another room), P(within).
+
+        A slot the reader does not read is never said (0).
+        """
         self.eval()
         slots, moves = self(features, mask)
-        q, p = torch.sigmoid(slots).numpy(), torch.softmax(moves, -1).numpy()
+        q, p = np.zeros((len(slots), len(SLOTS)), np.float32), torch.softmax(moves, -1).numpy()
+        q[:, self.columns] = torch.sigmoid(slots).numpy()
         return [(q[i], float(p[i, 1]), float(p[i, 2])) for i in range(len(q))]
 
 
@@ -117,14 +134,18 @@ PAYLOAD_KEY = 'turn_reader'
 
 def reader_entry(reader: TurnReader) -> dict:
     """Return the reader as saved: its weights with the slots it reads."""
-    return {'slots': list(SLOTS), 'moves': list(MOVES),
+    return {'slots': [list(s) for s in reader.slots], 'moves': list(MOVES),
             'state': {k: v.detach().cpu() for k, v in reader.state_dict().items()}}
 
 
 def _from_entry(saved, where: str) -> TurnReader:
-    if not isinstance(saved, dict) or [tuple(s) for s in saved.get('slots', [])] != list(SLOTS):
-        raise ValueError(f'turn reader {where}: written for other slots than this version reads')
-    reader = TurnReader(saved['state']['net.0.weight'].shape[1] // 2)
+    slots = [tuple(s) for s in saved.get('slots', [])] if isinstance(saved, dict) else []
+    unknown = [s for s in slots if s not in SLOT_INDEX]
+    if not slots or unknown or len(set(slots)) != len(slots):
+        raise ValueError(f'turn reader {where}: written for other slots than this version reads'
+                         + (f' ({unknown[0]!r} among them)' if unknown else ''))
+    hidden, inputs = saved['state']['net.0.weight'].shape
+    reader = TurnReader(inputs // 2, hidden, slots=slots)
     reader.load_state_dict(saved['state'])
     return reader.eval()
 
@@ -191,13 +212,15 @@ def slot_probabilities(rooms: Rooms, reading: dict[str, np.ndarray], rows: np.nd
     """
     room, place = spots(rooms, rows, cols, px_per_m)
     out = np.full((len(room), len(SLOTS)), 0.5)
-    types = reading['types'][room]
+    room_types = _room_types(rooms, reading['types'])
+    types, through = room_types[room], _through(rooms, room_types)[room]
+    hall_door = _hall_door(rooms, room_types, room, rows, cols, px_per_m)
     objects = reading.get('objects')
     for i, slot in enumerate(SLOTS):
         kind = slot[0]
-        if kind == 'type':
-            p = types[:, ROOM_CLASSES.index(slot[1])]
-            out[:, i] = np.maximum(p, rooms.hallways[room]) if slot[1] == 'hallway' else p
+        if kind in ('type', 'through', 'hall_door'):
+            c = ROOM_CLASSES.index(slot[1])
+            out[:, i] = {'type': types, 'through': through, 'hall_door': hall_door}[kind][:, c]
         elif kind == 'object' and objects is not None:
             out[:, i] = objects[room, OBJECT_KINDS.index(slot[1])]
         elif kind == 'doors':
@@ -209,6 +232,45 @@ def slot_probabilities(rooms: Rooms, reading: dict[str, np.ndarray], rows: np.nd
         elif kind == 'middle':
             out[:, i] = place == 4
     out[room == 0] = 0.5
+    return out
+
+
+def _room_types(rooms: Rooms, types: np.ndarray) -> np.ndarray:
+    """Each room's type probabilities [n + 1, ROOM_CLASSES]; a corridor is a hallway."""
+    out = np.array(types, float)
+    hall = ROOM_CLASSES.index('hallway')
+    out[:, hall] = np.maximum(out[:, hall], rooms.hallways[:len(out)])
+    return out
+
+
+def _through(rooms: Rooms, room_types: np.ndarray) -> np.ndarray:
+    """P(a doorway of each room leads to a room of each type) [n + 1, ROOM_CLASSES]."""
+    none = np.ones_like(room_types)
+    for joined in rooms.door_rooms:
+        for a in joined:
+            for b in joined:
+                if a != b:
+                    none[a] *= 1 - room_types[b]
+    return 1 - none
+
+
+def _hall_door(rooms: Rooms, room_types: np.ndarray, room: np.ndarray, rows: np.ndarray,
+               cols: np.ndarray, px_per_m: float) -> np.ndarray:
+    """P(a spot in a corridor by the doorway of a room of each type) [n, ROOM_CLASSES]."""
+    out = np.zeros((len(room), room_types.shape[1]))
+    if not len(rooms.door_rooms):
+        return out
+    corridor = room_types[room, ROOM_CLASSES.index('hallway')]
+    d = np.hypot(np.asarray(rows, float)[:, None] - rooms.door_px[None, :, 0],
+                 np.asarray(cols, float)[:, None] - rooms.door_px[None, :, 1])
+    own = np.array([[r in joined for joined in rooms.door_rooms] for r in range(len(room_types))])
+    d = np.where(own[room], d, np.inf)
+    nearest = np.argmin(d, 1)
+    by_door = d[np.arange(len(room)), nearest] < HALL_DOOR_M * px_per_m
+    for k, joined in enumerate(rooms.door_rooms):
+        for r in joined:
+            at = by_door & (nearest == k) & (room == r)
+            out[at] = corridor[at, None] * room_types[[o for o in joined if o != r]].max(0)
     return out
 
 
@@ -287,6 +349,18 @@ def batch_evidence(model: nn.Module, data, batch, floors: list[int], hw: tuple[i
             facts.update(said, to_room, within)
             out[j, t] = torch.from_numpy(weight * facts.log_evidence.reshape(hw))
     return out
+
+
+def log_worth(logits: torch.Tensor, evidence: torch.Tensor) -> torch.Tensor:
+    """
+    Return what the filter's evidence is worth under a belief: log sum_cells p(cell) e^E, [...].
+
+    ``logits`` and ``evidence`` are [..., h, w]: the model's belief and the weighted log evidence
+    on its cells. Across the floors of a building it weighs each floor's share (the joint
+    posterior over floor and cell, ``model.fact_floors``).
+    """
+    flat = logits.float().flatten(-2)
+    return (flat + evidence.float().flatten(-2)).logsumexp(-1) - flat.logsumexp(-1)
 
 
 def combine(belief: np.ndarray, log_evidence: np.ndarray, weight: float) -> np.ndarray:

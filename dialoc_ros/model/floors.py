@@ -30,7 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from dialoc_ros.data.floors import FloorMass, pick_floor
+from dialoc_ros.data.floors import FloorMass, pick_floor, weigh_shares
 from dialoc_ros.data.scoring import BeliefDecoder, EpisodeBelief, probability_at_pixel
 from dialoc_ros.model import fact_filter
 from dialoc_ros.model.base import bf16_autocast, TurnByTurn
@@ -95,7 +95,7 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
         batch = batch.to(device)
         episodes = [data.episodes[int(i)] for i in batch.index]
         levels = [data.dataset.floors(e.scan) for e in episodes]
-        per_floor_probs, per_floor_evidence = [], []
+        per_floor_probs, per_floor_evidence, per_floor_worth = [], [], []
         for k in range(max(len(v) for v in levels)):
             at = [v[min(k, len(v) - 1)] for v in levels]
             maps = torch.stack([data.maps.get(e.scan, f, data.style)
@@ -110,8 +110,11 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
             per_floor_evidence.append(turn_log_evidence(logits, evidence).cpu().numpy())
             facts = fact_filter.batch_evidence(model, data, batch, at,
                                                tuple(logits.shape[-2:]), fact_maps)
-            if facts is not None:         # within the floor; its mass is the model's
-                logits = logits.float() + facts.to(logits.device)
+            if facts is not None:         # within the floor; its mass the model's, or joint
+                facts = facts.to(logits.device)
+                if model.config.fact_floors:
+                    per_floor_worth.append(fact_filter.log_worth(logits, facts).cpu().numpy())
+                logits = logits.float() + facts
             per_floor_probs.append(torch.softmax(logits.float().flatten(-2), -1)
                                    .view_as(logits).cpu().numpy())
         for i, e in enumerate(episodes):
@@ -123,7 +126,10 @@ def predict_all_floors(model: TurnByTurn, data: EpisodeDataset, device: torch.de
             for t in range(n):
                 p = mass.add_turn([per_floor_evidence[k][i, t]
                                    for k in range(len(levels[i]))], texts[t])
-                k = mass.picked if pick == 'likeliest' or len(levels[i]) < 2 else pick_floor(
+                if per_floor_worth:
+                    p = weigh_shares(p, [per_floor_worth[k][i, t] for k in range(len(levels[i]))])
+                likeliest = pick == 'likeliest' or len(levels[i]) < 2
+                k = int(np.argmax(p)) if likeliest else pick_floor(
                     p, [float(decoder.scores(nodes, f, per_floor_probs[j][i, t])[1].max())
                         for j, f in enumerate(levels[i])], pick)
                 loc = e.turn_location(first + t)
