@@ -35,7 +35,9 @@
 #  10. readers for lidar maps, stage 11's trained on a fifth mixture's lidar-SLAM rooms, added
 #      to it untrained (stage 12);
 #  11. the fact filter's turn reader, trained on that mixture's dialogs, added at weight 1
-#      (stage 13), the result into the package.
+#      (stage 13; from round 87 it also reads a room's neighbours through its doorways, a
+#      corridor's doorway and the furniture stood near or on: stage 14), the result into the
+#      package.
 # Extra arguments go to `dialoc train` and win over the ones above, e.g. --set train.seed=1.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -173,11 +175,12 @@ scripts/mixture_data.sh train147
   --styles slam --epochs 6 --init runs/RX8/best.pt --out runs/readers/ROS
 .venv/bin/python scripts/add_lidar_readers.py runs/RX8/best.pt runs/readers/RTS/reader.pt \
   runs/readers/ROS/reader.pt runs/stage12.pt
-# Last (rounds 84-86, stage 13), the fact filter: a turn reader trained on train147's first 4000
-# dialogs (what each turn says of the room, from its words; under a minute), carried by stage 12
-# at weight 1: the localizer adds its log evidence to the belief after each turn.
-.venv/bin/python scripts/fact_filter.py train --data data/train147 --out runs/turn_reader.pt
-.venv/bin/python scripts/add_fact_filter.py runs/stage12.pt runs/turn_reader.pt runs/stage13.pt
+# Last (rounds 84-87, stages 13 and 14), the fact filter: a turn reader trained on train147's
+# first 4000 dialogs (what each turn says of the room and its doorways, from its words; under a
+# minute), carried by stage 12 at weight 1: the localizer adds its log evidence to the belief
+# after each turn.
+.venv/bin/python scripts/fact_filter.py train --data data/train147 --out runs/turn_reader2.pt
+.venv/bin/python scripts/add_fact_filter.py runs/stage12.pt runs/turn_reader2.pt runs/stage14.pt
 mkdir -p dialoc_ros/checkpoints
-cp runs/stage13.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
+cp runs/stage14.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

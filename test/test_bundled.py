@@ -22,6 +22,7 @@ from dialoc_ros.data.way import map_to_rgb
 from dialoc_ros.model import checkpoint
 from dialoc_ros.model.config import preset, PretrainConfig
 from dialoc_ros.model.data import normalise, resize_map
+from dialoc_ros.model.fact_filter import SLOTS
 from dialoc_ros.model.map_labels import floor_labels, ROOM_CLASSES
 from dialoc_ros.model.pretrain import _STREAM
 from dialoc_ros.model.room_reader import model_room_input
@@ -55,8 +56,10 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
     for reader in (model.room_reader, model.room_object_reader, model.lidar_room_reader,
                    model.lidar_object_reader):
         assert reader is not None and not reader.training
-    # And (stage 13) the fact filter: the turn reader it carries, at weight 1.
+    # And (stage 13) the fact filter: the turn reader it carries, at weight 1, reading (stage
+    # 14) every slot, a room's neighbours through its doorways among them.
     assert config.model.fact_weight == 1.0 and model.fact_reader is not None
+    assert model.fact_reader.slots == list(SLOTS) and ('through', 'kitchen') in SLOTS
     assert replace(config.model, vit_weights='', room_facts=False, room_types=False,
                    room_reader='', room_objects=False, room_object_reader='',
                    lidar_readers=False, lidar_room_reader='', lidar_object_reader='',
