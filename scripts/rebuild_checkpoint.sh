@@ -178,9 +178,10 @@ scripts/mixture_data.sh train147
 # Last (rounds 84-87, stages 13 and 14), the fact filter: a turn reader trained on train147's
 # first 4000 dialogs (what each turn says of the room and its doorways, from its words; under a
 # minute), carried by stage 12 at weight 1: the localizer adds its log evidence to the belief
-# after each turn.
+# after each turn, and with the floor unknown weighs each floor's share by it (round 88).
 .venv/bin/python scripts/fact_filter.py train --data data/train147 --out runs/turn_reader2.pt
-.venv/bin/python scripts/add_fact_filter.py runs/stage12.pt runs/turn_reader2.pt runs/stage14.pt
+.venv/bin/python scripts/add_fact_filter.py runs/stage12.pt runs/turn_reader2.pt runs/stage14.pt \
+  1 --floors
 mkdir -p dialoc_ros/checkpoints
 cp runs/stage14.pt dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt
 echo "bundled: dialoc_ros/checkpoints/dialoc_e_tiny_cpu.pt"

@@ -60,10 +60,11 @@ def test_bundled_checkpoint_is_the_documented_model(bundled):
     # 14) every slot, a room's neighbours through its doorways among them.
     assert config.model.fact_weight == 1.0 and model.fact_reader is not None
     assert model.fact_reader.slots == list(SLOTS) and ('through', 'kitchen') in SLOTS
+    assert config.model.fact_floors                   # and it weighs the floors (round 88)
     assert replace(config.model, vit_weights='', room_facts=False, room_types=False,
                    room_reader='', room_objects=False, room_object_reader='',
                    lidar_readers=False, lidar_room_reader='', lidar_object_reader='',
-                   fact_weight=0.0) == recipe.model
+                   fact_weight=0.0, fact_floors=False) == recipe.model
     # scripts/rebuild_checkpoint.sh's last training stage (RX8, stage 11): stage 10 (stage 9, the
     # preset's fine-tunes with the rooms and their furniture read from the map and one epoch on
     # each of three mixtures of building families, map styles and wordings) one epoch on the
