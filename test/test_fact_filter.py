@@ -166,6 +166,10 @@ def test_the_reader_learns_the_slots_and_the_moves(tmp_path):
     x = torch.stack(features[:64])
     mask = torch.ones(64, 5, dtype=torch.bool)
     read = reader.read(x, mask)
+    with torch.no_grad():                              # read() is the forward, in numpy
+        slot_logits, move_logits = reader(x, mask)
+    assert np.allclose(np.stack([r[0] for r in read]), torch.sigmoid(slot_logits), atol=1e-5)
+    assert np.allclose([r[1] for r in read], torch.softmax(move_logits, -1)[:, 1], atol=1e-5)
     cols = [SLOT_INDEX[k] for k in keys]
     said = np.stack([r[0][cols] for r in read]) > 0.5
     assert (said == (np.stack(slots[:64])[:, cols] > 0.5)).mean() > 0.95

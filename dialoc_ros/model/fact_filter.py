@@ -40,6 +40,7 @@ from dialoc_ros.data.way import map_to_rgb, style_mix
 from dialoc_ros.model.map_labels import ROOM_CLASSES
 from dialoc_ros.model.room_reader import OBJECT_KINDS, readers_of, room_input
 import numpy as np
+from scipy import special
 import torch
 from torch import nn
 
@@ -119,12 +120,19 @@ class TurnReader(nn.Module):
         """
         Per turn: how surely it says each of :data:`SLOTS`, P(moved to another room), P(within).
 
-        A slot the reader does not read is never said (0).
+        A slot the reader does not read is never said (0). Its forward in numpy without BLAS
+        (as :func:`_weighed`; the node calls it every turn beside its own thread pools).
         """
         self.eval()
-        slots, moves = self(features, mask)
-        q, p = np.zeros((len(slots), len(SLOTS)), np.float32), torch.softmax(moves, -1).numpy()
-        q[:, self.columns] = torch.sigmoid(slots).numpy()
+        x = pooled(features.float(), mask).numpy().astype(np.float64)
+        first, last = self.net[0], self.net[-1]
+        h = np.einsum('bi,oi->bo', x, first.weight.numpy()) + first.bias.numpy()
+        h = 0.5 * h * (1.0 + special.erf(h / np.sqrt(2.0)))          # GELU
+        out = np.einsum('bi,oi->bo', h, last.weight.numpy()) + last.bias.numpy()
+        n = len(self.slots)
+        q = np.zeros((len(out), len(SLOTS)), np.float32)
+        q[:, self.columns] = special.expit(out[:, :n])
+        p = special.softmax(out[:, n:], axis=-1)
         return [(q[i], float(p[i, 1]), float(p[i, 2])) for i in range(len(q))]
 
 
@@ -284,6 +292,17 @@ def cell_probabilities(rooms: Rooms, reading: dict[str, np.ndarray], px_per_m: f
     return slot_probabilities(rooms, reading, rr.ravel(), cc.ravel(), px_per_m)
 
 
+def _weighed(log_likelihood: np.ndarray, said: np.ndarray) -> np.ndarray:
+    """
+    Return ``log_likelihood @ said`` over the slots a turn says at all (> 1e-3).
+
+    Without BLAS: a BLAS matrix-vector product wakes its thread pool beside the node's others
+    on every turn, for a few hundred thousand multiply-adds.
+    """
+    at = np.flatnonzero(said > 1e-3)
+    return np.einsum('ij,j->i', log_likelihood[:, at], said[at])
+
+
 class FactFilter:
     """The log-likelihood of what the turns said of the room, at each spot, turn by turn."""
 
@@ -302,9 +321,9 @@ class FactFilter:
     def update(self, said: np.ndarray, to_room: float, within: float) -> None:
         """Add a turn: how surely it says each slot, and how likely the observer moved."""
         said = np.asarray(said, float)
-        self._room = (1 - to_room) * self._room + self._room_ll @ said[~SPOT_SLOTS]
+        self._room = (1 - to_room) * self._room + _weighed(self._room_ll, said[~SPOT_SLOTS])
         self._spot = max(0.0, 1 - to_room - within) * self._spot + \
-            self._spot_ll @ said[SPOT_SLOTS]
+            _weighed(self._spot_ll, said[SPOT_SLOTS])
 
     @property
     def log_evidence(self) -> np.ndarray:
