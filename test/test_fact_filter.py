@@ -252,7 +252,7 @@ TURN = 'Locator: what do you see?\nObserver: a kitchen with a sofa, one door.'
 def test_the_session_adds_the_filter_to_its_belief(tmp_path, plan):
     """Check the belief is the model's times the filter's evidence, cell by cell, per turn."""
     from dialoc_ros.localizer.session import LocalizerSession
-    from dialoc_ros.model.fact_filter import cell_probabilities, FactFilter
+    from dialoc_ros.model.fact_filter import cell_probabilities, FactFilter, heard
 
     grid, px_per_m = plan
     on = LocalizerSession(str(_checkpoint(tmp_path, 1.0)), runtime='torch')
@@ -268,7 +268,9 @@ def test_the_session_adds_the_filter_to_its_belief(tmp_path, plan):
             facts = FactFilter(cell_probabilities(on.room_parse, on.room_reading, px_per_m,
                                                   (h, w)))
         features, mask = on.text([TURN], on.config.model.max_turn_tokens)
-        facts.update(*on.turn_reader.read(features, mask)[0])
+        read = on.turn_reader.read(features, mask)[0]
+        facts.update(*read)
+        assert a.heard == heard(*read) and b.heard == []        # in words, for an operator
         gap = np.log(a.probabilities) - np.log(b.probabilities) - facts.log_evidence.reshape(h, w)
         assert np.ptp(gap) < 1e-3, turn                # equal up to the normaliser
         assert np.ptp(facts.log_evidence) > 0.1         # and the filter did weigh something
@@ -349,3 +351,67 @@ def test_the_floors_shares_weigh_what_the_filter_says_on_each(tmp_path, plan):
     assert abs(worth[True][0] - worth[True][1]) > 1e-3     # which says more on one floor
     assert np.allclose(shares[True], weigh_shares(shares[False], worth[True]), atol=1e-6)
     assert not np.allclose(shares[True], shares[False], atol=1e-4)
+
+
+def test_what_a_turn_was_heard_to_say_in_words():
+    """Check the operator's words for a reading: the slots said surely, then the move."""
+    from dialoc_ros.model.fact_filter import heard
+
+    said = _said(('type', 'kitchen'), ('object', 'sofa', ''), ('doors', 1), ('window', False),
+                 ('through', 'bedroom'), ('hall_door', 'office'), ('corner',))
+    assert heard(said, 0.0, 0.0) == ['kitchen', 'a sofa', '1 door', 'no window', 'in a corner',
+                                     'a bedroom through a doorway', "by the office's door"]
+    assert heard(0.4 * _said(('type', 'kitchen')), 0.9, 0.0) == ['moved to another room']
+    assert heard(_said(('doors', 9)), 0.2, 0.7) == ['4 or more doors', 'moved within the room']
+
+
+def test_the_node_says_what_it_heard_in_its_diagnostics(tmp_path):
+    """Check /diagnostics carries the filter's reading of the last turn, in words."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from dialoc_ros.model.fact_filter import heard
+    from test_node import Graph, occupancy_grid
+
+    g = Graph(_checkpoint(tmp_path, 1.0))
+    try:
+        diagnostics = []
+        g.probe.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+        g.map_pub.publish(occupancy_grid())
+        assert g.wait(lambda: g.node.session.map is not None)
+        g.say(TURN)
+        session = g.node.session
+        features, mask = session.text([TURN], session.config.model.max_turn_tokens)
+        want = '; '.join(heard(*session.turn_reader.read(features, mask)[0]))
+
+        def told():
+            values = [{v.key: v.value for v in s.values} for d in diagnostics for s in d.status]
+            return any(v.get('facts_heard') == want and v.get('turns_applied') == '1'
+                       for v in values)
+        assert g.wait(told, 5.0)
+    finally:
+        g.close()
+
+
+def test_localize_prints_what_it_heard(tmp_path, plan):
+    """Check dialoc localize prints the filter's reading of each turn, and none without one."""
+    import io
+
+    from PIL import Image
+
+    from dialoc_ros.localizer.session import LocalizerSession
+    from dialoc_ros.localizer.terminal import localize
+    from dialoc_ros.model.fact_filter import heard
+
+    grid, px_per_m = plan
+    Image.fromarray(grid.rgb).save(tmp_path / 'map.png')
+    printed = {}
+    for weight in (1.0, 0.0):
+        echo = io.StringIO()
+        localize(tmp_path / 'map.png', io.StringIO(TURN.replace('\n', '\\n') + '\n'),
+                 tmp_path / 'out', str(_checkpoint(tmp_path, weight)),
+                 resolution_m=1 / px_per_m, echo=echo, runtime='torch')
+        printed[weight] = echo.getvalue()
+    session = LocalizerSession(str(_checkpoint(tmp_path, 1.0)), runtime='torch')
+    features, mask = session.text([TURN], session.config.model.max_turn_tokens)
+    words = heard(*session.turn_reader.read(features, mask)[0])
+    assert words and f'  heard: {"; ".join(words)}\n' in printed[1.0]
+    assert 'heard:' not in printed[0.0]

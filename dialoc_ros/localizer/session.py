@@ -108,6 +108,7 @@ class Belief:
     confidence: float = 0.0                   # belief mass within confidence_radius_m of pose
     free_mass: float = 1.0                    # share of the model's belief on free space
     warnings: list[str] = field(default_factory=list)
+    heard: list[str] = field(default_factory=list)   # the fact filter's reading of the turn
     _heatmap: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -138,6 +139,7 @@ class LocalizerSession:
         # The fact filter (model.fact_weight, the reader the checkpoint carries): None, none.
         self.turn_reader = getattr(self.model, 'fact_reader', None)
         self._facts: fact_filter.FactFilter | None = None
+        self._heard: list[str] = []                 # what it heard in the last turn
         # What the filter's evidence of the last turn was worth under the model's belief (a
         # floor's weight beside the others', model.fact_floors); 0 without a filter.
         self.fact_log_worth = 0.0
@@ -309,7 +311,7 @@ class LocalizerSession:
         """Forget the dialog; keep the map. The next turn starts a new belief."""
         self._turns = []
         self._state = None if self._encoded is None else self.model.initial_state(self._encoded)
-        self.fact_log_worth = 0.0
+        self.fact_log_worth, self._heard = 0.0, []
         if self._facts is not None:
             self._facts.reset()
 
@@ -339,12 +341,15 @@ class LocalizerSession:
             logits = logits + evidence
         belief = self._belief(logits)
         belief.warnings = warnings + belief.warnings
+        belief.heard = self._heard
         belief.latency_s = time.perf_counter() - started
         return belief
 
     def _fact_evidence(self, features: torch.Tensor, mask: torch.Tensor,
                        hw: tuple[int, int]) -> torch.Tensor:
         """Add the turn to the fact filter; return its weighted log evidence on [h, w] cells."""
+        said, to_room, within = self.turn_reader.read(features.float().cpu(), mask.cpu())[0]
+        self._heard = fact_filter.heard(said, to_room, within)
         if self._facts is None:
             if self.room_parse is None or 'types' not in self.room_reading:
                 return torch.zeros(hw)
@@ -352,7 +357,6 @@ class LocalizerSession:
             assert grid is not None
             self._facts = fact_filter.FactFilter(fact_filter.cell_probabilities(
                 self.room_parse, self.room_reading, 1.0 / grid.resolution_m, hw))
-        said, to_room, within = self.turn_reader.read(features.float().cpu(), mask.cpu())[0]
         self._facts.update(said, to_room, within)
         evidence = self.config.model.fact_weight * self._facts.log_evidence.reshape(hw)
         return torch.from_numpy(evidence).float()

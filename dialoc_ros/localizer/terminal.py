@@ -114,6 +114,8 @@ def localize(map_path: Path, turns: TextIO, out: Path, checkpoint: str = 'defaul
         applied += 1
         for note in belief.warnings:
             print(f'  warning: {note}', file=echo)
+        if belief.heard:
+            print(f'  heard: {"; ".join(belief.heard)}', file=echo)
         x, y = belief.pose_xy
         sd = np.sqrt(np.diag(belief.covariance_xy))
         print(f'turn {belief.turn}: pose x={x:.2f} y={y:.2f} m (sd {sd[0]:.1f}, {sd[1]:.1f} m)'

@@ -292,6 +292,32 @@ def cell_probabilities(rooms: Rooms, reading: dict[str, np.ndarray], px_per_m: f
     return slot_probabilities(rooms, reading, rr.ravel(), cc.ravel(), px_per_m)
 
 
+def heard(said: np.ndarray, to_room: float, within: float, sure: float = 0.5) -> list[str]:
+    """
+    Say in words what a turn's reading heard: the slots said above ``sure``, then the move.
+
+    For an operator (``dialoc localize``, the node's diagnostics): "kitchen", "a sofa",
+    "2 doors", "a window", "no window", "in a corner", "in the middle", "a bedroom through a
+    doorway", "by the kitchen's door", "moved to another room", "moved within the room".
+    """
+    words = []
+    for i in np.flatnonzero(np.asarray(said) > sure):
+        kind, *value = SLOTS[i]
+        words.append({'type': lambda: value[0],
+                      'object': lambda: f'a {value[0]}',
+                      'doors': lambda: '4 or more doors' if value[0] == 4 else
+                      f'{value[0]} door' + ('s' if value[0] > 1 else ''),
+                      'window': lambda: 'a window' if value[0] else 'no window',
+                      'corner': lambda: 'in a corner', 'middle': lambda: 'in the middle',
+                      'through': lambda: f'a {value[0]} through a doorway',
+                      'hall_door': lambda: f"by the {value[0]}'s door"}[kind]())
+    if to_room > sure:
+        words.append('moved to another room')
+    elif within > sure:
+        words.append('moved within the room')
+    return words
+
+
 def _weighed(log_likelihood: np.ndarray, said: np.ndarray) -> np.ndarray:
     """
     Return ``log_likelihood @ said`` over the slots a turn says at all (> 1e-3).

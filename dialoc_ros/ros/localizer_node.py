@@ -308,6 +308,7 @@ class LocalizerNode(LifecycleNode):
         self._last_latency_s = 0.0
         self._last_confidence = float('nan')
         self._last_free_mass = float('nan')
+        self._last_heard: list[str] = []         # the fact filter's reading of the last turn
         self._turns_applied = 0
         self._turns_ignored = 0
         self._turns_dropped = 0
@@ -804,6 +805,7 @@ class LocalizerNode(LifecycleNode):
         self._turns_applied += 1
         self._last_latency_s = latency_s
         self._last_confidence, self._last_free_mass = result.confidence, picked.free_mass
+        self._last_heard = picked.heard
         self._questions.observe(text, None if self._suggestion is None
                                 else self._suggestion.question.qid)
         if self.floors is None:
@@ -975,6 +977,8 @@ class LocalizerNode(LifecycleNode):
                   'map_encode_ms': f'{s.map_encode_s * 1000:.1f}', 'decode': s.decode,
                   'model': f'{s.config.model.arch}-{s.config.model.mode}',
                   'checkpoint': s.checkpoint, 'device': str(s.device)}
+        if s.turn_reader is not None:               # the fact filter's reading of the last turn
+            values['facts_heard'] = '; '.join(self._last_heard)
         if self._suggestion is not None:
             values.update(suggested_question=self._suggestion.question.qid,
                           suggested_question_gain=f'{self._suggestion.gain:.4f}',
