@@ -415,3 +415,38 @@ def test_localize_prints_what_it_heard(tmp_path, plan):
     words = heard(*session.turn_reader.read(features, mask)[0])
     assert words and f'  heard: {"; ".join(words)}\n' in printed[1.0]
     assert 'heard:' not in printed[0.0]
+
+
+def test_eval_with_the_floor_unknown_weighs_the_floors_by_the_filter(
+        tmp_path, tiny_synth, text_encoder):
+    """Check --floors all with model.fact_floors: shares move on two floors, not on one."""
+    from dataclasses import replace
+
+    from dialoc_ros.cli import main
+    from dialoc_ros.data.way import WayDataset
+    from dialoc_ros.model import checkpoint
+    from dialoc_ros.model.evaluate import build_eval_data
+    from dialoc_ros.model.floors import predict_all_floors
+
+    path = _checkpoint(tmp_path, 1.0)
+    model, config, _ = checkpoint.load(path)
+    data = build_eval_data(WayDataset(tiny_synth), 'valUnseen', config, text_encoder,
+                           'floorplan', True, 0, None, progress=False, model=model)
+    outcomes = {}
+    for joint in (False, True):
+        model.config = replace(config.model, fact_floors=joint)
+        outcomes[joint] = predict_all_floors(model, data, torch.device('cpu'), decode='acc5',
+                                             progress=False)[1]
+    several = [k for k, o in enumerate(outcomes[False]) if len(o.levels) > 1]
+    assert several and len(several) < len(outcomes[False])
+    for k, (off, on) in enumerate(zip(outcomes[False], outcomes[True])):
+        assert np.allclose(on.probabilities.sum(-1), 1.0)
+        if k not in several:
+            assert np.allclose(on.probabilities, off.probabilities)
+    # The tiny untrained reader says about as much on every floor: the shares move a little.
+    assert any(not np.allclose(outcomes[True][k].probabilities, outcomes[False][k].probabilities,
+                               atol=1e-6, rtol=0) for k in several)
+    assert main(['eval', '--checkpoint', str(path), '--data', str(tiny_synth), '--split',
+                 'valUnseen', '--out', str(tmp_path / 'e'), '--cache', str(tmp_path / 'c'),
+                 '--decode', 'acc5', '--floors', 'all', '--fact-floors', 'on', '--limit', '4',
+                 '--quiet', '--device', 'cpu']) == 0
