@@ -438,4 +438,4 @@ class LocalizerSession:
                 if len(hypotheses) == self.top_k:
                     break
         return Belief(self.turns, heatmap, probs.astype(np.float32), pose, cov, hypotheses, 0.0,
-                      confidence, free_mass, warnings, heat)
+                      confidence, free_mass, warnings, _heatmap=heat)
