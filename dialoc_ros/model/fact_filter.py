@@ -271,7 +271,9 @@ def _hall_door(rooms: Rooms, room_types: np.ndarray, room: np.ndarray, rows: np.
     corridor = room_types[room, ROOM_CLASSES.index('hallway')]
     d = np.hypot(np.asarray(rows, float)[:, None] - rooms.door_px[None, :, 0],
                  np.asarray(cols, float)[:, None] - rooms.door_px[None, :, 1])
-    own = np.array([[r in joined for joined in rooms.door_rooms] for r in range(len(room_types))])
+    own = np.zeros((len(room_types), len(rooms.door_rooms)), bool)   # room r has doorway k
+    for k, joined in enumerate(rooms.door_rooms):
+        own[list(joined), k] = True
     d = np.where(own[room], d, np.inf)
     nearest = np.argmin(d, 1)
     by_door = d[np.arange(len(room)), nearest] < HALL_DOOR_M * px_per_m
@@ -300,22 +302,29 @@ def heard(said: np.ndarray, to_room: float, within: float, sure: float = 0.5) ->
     "2 doors", "a window", "no window", "in a corner", "in the middle", "a bedroom through a
     doorway", "by the kitchen's door", "moved to another room", "moved within the room".
     """
-    words = []
-    for i in np.flatnonzero(np.asarray(said) > sure):
-        kind, *value = SLOTS[i]
-        words.append({'type': lambda: value[0],
-                      'object': lambda: f'a {value[0]}',
-                      'doors': lambda: '4 or more doors' if value[0] == 4 else
-                      f'{value[0]} door' + ('s' if value[0] > 1 else ''),
-                      'window': lambda: 'a window' if value[0] else 'no window',
-                      'corner': lambda: 'in a corner', 'middle': lambda: 'in the middle',
-                      'through': lambda: f'a {value[0]} through a doorway',
-                      'hall_door': lambda: f"by the {value[0]}'s door"}[kind]())
+    words = [_slot_words(SLOTS[i]) for i in np.flatnonzero(np.asarray(said) > sure)]
     if to_room > sure:
         words.append('moved to another room')
     elif within > sure:
         words.append('moved within the room')
     return words
+
+
+def _slot_words(slot: tuple) -> str:
+    kind, value = slot[0], slot[1] if len(slot) > 1 else None
+    if kind == 'type':
+        return value
+    if kind == 'object':
+        return f'a {value}'
+    if kind == 'doors':
+        return '4 or more doors' if value == 4 else f'{value} door' + ('s' if value > 1 else '')
+    if kind == 'window':
+        return 'a window' if value else 'no window'
+    if kind == 'through':
+        return f'a {value} through a doorway'
+    if kind == 'hall_door':
+        return f"by the {value}'s door"
+    return {'corner': 'in a corner', 'middle': 'in the middle'}[kind]
 
 
 def _weighed(log_likelihood: np.ndarray, said: np.ndarray) -> np.ndarray:
